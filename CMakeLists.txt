@@ -1,0 +1,45 @@
+# telearm: supervisory teleoperation station for low-cost serial robot arms.
+cmake_minimum_required(VERSION 3.25)
+project(telearm VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(TELEARM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(TELEARM_WERROR "Treat warnings as errors on project targets" ON)
+option(TELEARM_BUILD_BENCH "Build the Google Benchmark binary" ON)
+option(TELEARM_BUILD_FIRMWARE "Cross-compile the ATmega328P firmware with avr-gcc" ON)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(TelearmTargets)
+
+if(TELEARM_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(fmt REQUIRED)
+find_package(Threads REQUIRED)
+find_package(Boost 1.74 REQUIRED COMPONENTS system)
+
+enable_testing()
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+add_subdirectory(src/telearm)
+# firmware/ always builds its portable core for the host (unit tests, fuzzing); the AVR
+# cross-build inside it is guarded by TELEARM_BUILD_FIRMWARE and avr-gcc being present.
+add_subdirectory(firmware)
+add_subdirectory(apps)
+add_subdirectory(tests)
+if(TELEARM_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

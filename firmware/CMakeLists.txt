@@ -1,0 +1,1 @@
+# firmware/: portable core (host build for tests and fuzzing) and the ATmega328P cross-build.

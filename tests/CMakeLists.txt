@@ -1,0 +1,7 @@
+# Test suites, labelled for ctest -L: unit, cli, integration (real firmware in simavr), fuzz.
+add_subdirectory(unit/kinematics)
+add_subdirectory(unit/link)
+add_subdirectory(unit/firmware)
+add_subdirectory(cli)
+add_subdirectory(integration)
+add_subdirectory(fuzz)

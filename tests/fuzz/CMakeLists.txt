@@ -1,0 +1,1 @@
+# tests/fuzz: see tests/CMakeLists.txt for the labels.

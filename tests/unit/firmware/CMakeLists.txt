@@ -1,0 +1,1 @@
+# tests/unit/firmware: see tests/CMakeLists.txt for the labels.

@@ -1,0 +1,1 @@
+# tests/unit/link: see tests/CMakeLists.txt for the labels.
