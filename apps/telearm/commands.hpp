@@ -1,0 +1,11 @@
+// Registration of the CLI's subcommand groups (one .cpp per group).
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+namespace telearm::cli {
+
+/// `fk` and `ik` (contracts in DESIGN.md and docs/kinematics.md).
+void add_kinematics_commands(CLI::App& app);
+
+}  // namespace telearm::cli

@@ -1,0 +1,292 @@
+// `telearm fk` and `telearm ik`: one-shot and --batch (JSON lines in, one result a line out).
+// A bad batch line yields {"line":N,"error":"..."} and the run goes on; a bad argument exits 2.
+#include "commands.hpp"
+
+#include "telearm/kinematics/forward_kinematics.hpp"
+#include "telearm/kinematics/ik_analytic.hpp"
+#include "telearm/kinematics/rotation.hpp"
+#include "telearm/model/model_file.hpp"
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace telearm::cli {
+namespace {
+
+using nlohmann::json;
+constexpr double kDeg = M_PI / 180.0;
+
+struct KinematicsOptions {
+  std::string model = "thesis-6dof";
+  std::vector<double> deg;
+  std::vector<double> pose;
+  std::vector<double> seed_deg;
+  bool json = false;
+  bool all = false;
+  bool batch = false;
+};
+
+void check_values(const std::vector<double>& v, size_t expected, const std::string& what, const std::string& hint) {
+  if (v.size() != expected)
+    throw std::invalid_argument(fmt::format("{}: expected {} numbers, got {} ({})", what, expected, v.size(), hint));
+  for (size_t i = 0; i < v.size(); ++i)
+    if (!std::isfinite(v[i])) throw std::invalid_argument(fmt::format("{}: value {} must be a finite number, got {}", what, i + 1, v[i]));
+}
+
+// Shortest round-trip decimal for each number: exact and fast (fmt uses Dragonbox).
+void append_array(std::string& out, const double* v, size_t n) {
+  out += '[';
+  for (size_t i = 0; i < n; ++i) {
+    if (i) out += ',';
+    fmt::format_to(std::back_inserter(out), "{}", v[i]);
+  }
+  out += ']';
+}
+
+struct FkOutput {
+  double position_mm[3];
+  double zyx_deg[3];
+  double T[16];
+};
+
+FkOutput fk_output(const RobotModel& model, const std::vector<double>& q_rad) {
+  const Eigen::Isometry3d T = tool_pose(model, q_rad);
+  const ZyxAngles a = zyx_from_rotation(T.linear());
+  FkOutput o{};
+  for (int i = 0; i < 3; ++i) o.position_mm[i] = T.translation()[i];
+  o.zyx_deg[0] = a.yaw_rad / kDeg;
+  o.zyx_deg[1] = a.pitch_rad / kDeg;
+  o.zyx_deg[2] = a.roll_rad / kDeg;
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) o.T[r * 4 + c] = T.matrix()(r, c);
+  return o;
+}
+
+void append_fk_json(std::string& out, const FkOutput& o) {
+  out += "{\"position_mm\":";
+  append_array(out, o.position_mm, 3);
+  out += ",\"zyx_deg\":";
+  append_array(out, o.zyx_deg, 3);
+  out += ",\"T\":[";
+  for (int r = 0; r < 4; ++r) {
+    if (r) out += ',';
+    append_array(out, o.T + r * 4, 4);
+  }
+  out += "]}";
+}
+
+Eigen::Isometry3d pose_from(const std::vector<double>& p) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.translation() << p[0], p[1], p[2];
+  T.linear() = rotation_from_zyx({p[3] * kDeg, p[4] * kDeg, p[5] * kDeg});
+  return T;
+}
+
+void append_ik_json(std::string& out, const IkResult& r, bool all) {
+  out += "{\"reachability\":\"";
+  out += to_string(r.reachability);
+  out += "\",\"solutions\":[";
+  bool first = true;
+  double deg[kMaxDof];
+  auto add = [&](int slot) {
+    const JointArray& q = r.q[static_cast<size_t>(slot)];
+    for (int i = 0; i < r.dof; ++i) deg[i] = q[static_cast<size_t>(i)] / kDeg;
+    if (!first) out += ',';
+    first = false;
+    out += "{\"deg\":";
+    append_array(out, deg, static_cast<size_t>(r.dof));
+    fmt::format_to(std::back_inserter(out), ",\"branch\":{}}}", slot);
+  };
+  if (all) {
+    for (int s = 0; s < r.branch_count; ++s)
+      if (r.status[static_cast<size_t>(s)] == BranchStatus::valid) add(s);
+  } else if (r.nearest >= 0) {
+    add(r.nearest);
+  }
+  out += ']';
+  if (all) {
+    out += ",\"branches\":[";
+    for (int s = 0; s < r.branch_count; ++s) {
+      if (s) out += ',';
+      fmt::format_to(std::back_inserter(out), "\"{}\"", to_string(r.status[static_cast<size_t>(s)]));
+    }
+    out += ']';
+  }
+  const Eigen::Vector3d& p = r.T_base_tool_solved.translation();
+  const ZyxAngles a = zyx_from_rotation(r.T_base_tool_solved.linear());
+  const double pose[6] = {p.x(), p.y(), p.z(), a.yaw_rad / kDeg, a.pitch_rad / kDeg, a.roll_rad / kDeg};
+  out += ",\"solved_pose\":";
+  append_array(out, pose, 6);
+  fmt::format_to(std::back_inserter(out), ",\"position_residual_mm\":{},\"orientation_residual_deg\":{}}}",
+                 r.position_residual_mm, r.orientation_residual_rad / kDeg);
+}
+
+std::vector<double> json_numbers(const json& obj, const char* key, size_t expected) {
+  if (!obj.contains(key)) throw std::invalid_argument(fmt::format("missing \"{}\" (expected an array of {} numbers)", key, expected));
+  const json& v = obj[key];
+  if (!v.is_array() || v.size() != expected)
+    throw std::invalid_argument(fmt::format("\"{}\" must be an array of {} numbers, got {}", key, expected, v.dump()));
+  std::vector<double> out;
+  out.reserve(expected);
+  for (const json& e : v) {
+    if (!e.is_number()) throw std::invalid_argument(fmt::format("\"{}\" must hold numbers only, got {}", key, e.dump()));
+    out.push_back(e.get<double>());
+  }
+  return out;
+}
+
+std::string error_line(size_t line, const std::string& what) {
+  return json{{"line", line}, {"error", what}}.dump();
+}
+
+std::unique_ptr<AnalyticIk> make_ik(const RobotModel& model) {
+  if (!spherical_wrist_arm_of(model))
+    throw std::invalid_argument(fmt::format(
+        "model '{}' is not of the closed-form family (thesis structure with a spherical wrist); "
+        "numeric IK for general chains comes with URDF import", model.name()));
+  return std::make_unique<AnalyticIk>(model);
+}
+
+template <typename LineFn>
+void run_batch(LineFn&& per_line) {
+  std::ios::sync_with_stdio(false);
+  std::string line, out;
+  size_t n = 0;
+  out.reserve(1 << 16);
+  while (std::getline(std::cin, line)) {
+    ++n;
+    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    try {
+      per_line(json::parse(line), out);
+    } catch (const json::parse_error& e) {
+      out += error_line(n, fmt::format("not valid JSON: {}", e.what()));
+    } catch (const std::exception& e) {
+      out += error_line(n, e.what());
+    }
+    out += '\n';
+    if (out.size() > (1 << 16) - 1024) {
+      std::fwrite(out.data(), 1, out.size(), stdout);
+      out.clear();
+    }
+  }
+  std::fwrite(out.data(), 1, out.size(), stdout);
+  std::fflush(stdout);
+}
+
+void run_fk(const KinematicsOptions& o) {
+  const RobotModel model = load_model(o.model);
+  const size_t dof = static_cast<size_t>(model.dof());
+  const std::string hint = fmt::format("model '{}' has {} joints; give joint angles in degrees", model.name(), dof);
+  if (o.batch) {
+    run_batch([&](const json& j, std::string& out) {
+      if (!j.is_object()) throw std::invalid_argument("expected an object {\"deg\": [...]}");
+      std::vector<double> q = json_numbers(j, "deg", dof);
+      for (double& v : q) v *= kDeg;
+      append_fk_json(out, fk_output(model, q));
+    });
+    return;
+  }
+  check_values(o.deg, dof, "--deg", hint);
+  std::vector<double> q = o.deg;
+  for (double& v : q) v *= kDeg;
+  const FkOutput f = fk_output(model, q);
+  if (o.json) {
+    std::string out;
+    append_fk_json(out, f);
+    std::puts(out.c_str());
+    return;
+  }
+  fmt::print("position_mm  {:.6f} {:.6f} {:.6f}\n", f.position_mm[0], f.position_mm[1], f.position_mm[2]);
+  fmt::print("zyx_deg      {:.6f} {:.6f} {:.6f}   (yaw pitch roll, R = Rz Ry Rx)\n", f.zyx_deg[0], f.zyx_deg[1], f.zyx_deg[2]);
+  fmt::print("T_base_tool\n");
+  for (int r = 0; r < 4; ++r)
+    fmt::print("  {:12.6f} {:12.6f} {:12.6f} {:12.6f}\n", f.T[r * 4], f.T[r * 4 + 1], f.T[r * 4 + 2], f.T[r * 4 + 3]);
+}
+
+void run_ik(const KinematicsOptions& o) {
+  const RobotModel model = load_model(o.model);
+  const auto ik = make_ik(model);
+  const size_t dof = static_cast<size_t>(model.dof());
+  const std::vector<double> home = [&] {
+    const Eigen::VectorXd h = model.home();
+    return std::vector<double>(h.data(), h.data() + h.size());
+  }();
+  IkResult result;
+  if (o.batch) {
+    std::vector<double> seed(dof);
+    run_batch([&](const json& j, std::string& out) {
+      if (!j.is_object()) throw std::invalid_argument("expected an object {\"pose\": [x,y,z,yaw,pitch,roll], \"seed_deg\": [...]}");
+      const std::vector<double> p = json_numbers(j, "pose", 6);
+      if (j.contains("seed_deg")) {
+        seed = json_numbers(j, "seed_deg", dof);
+        for (double& v : seed) v *= kDeg;
+      } else {
+        seed = home;
+      }
+      bool all = o.all;
+      if (j.contains("all")) {
+        if (!j["all"].is_boolean()) throw std::invalid_argument(fmt::format("\"all\" must be true or false, got {}", j["all"].dump()));
+        all = j["all"].get<bool>();
+      }
+      ik->solve(pose_from(p), seed, result);
+      append_ik_json(out, result, all);
+    });
+    return;
+  }
+  check_values(o.pose, 6, "--pose", "x_mm y_mm z_mm yaw_deg pitch_deg roll_deg");
+  std::vector<double> seed = home;
+  if (!o.seed_deg.empty()) {
+    check_values(o.seed_deg, dof, "--seed-deg", fmt::format("model '{}' has {} joints", model.name(), dof));
+    seed = o.seed_deg;
+    for (double& v : seed) v *= kDeg;
+  }
+  ik->solve(pose_from(o.pose), seed, result);
+  if (o.json) {
+    std::string out;
+    append_ik_json(out, result, o.all);
+    std::puts(out.c_str());
+  } else {
+    fmt::print("reachability {}  (position residual {:.6f} mm, orientation residual {:.6f} deg)\n",
+               to_string(result.reachability), result.position_residual_mm, result.orientation_residual_rad / kDeg);
+    for (int s = 0; s < result.branch_count; ++s) {
+      if (!o.all && s != result.nearest) continue;
+      const JointArray& q = result.q[static_cast<size_t>(s)];
+      std::string degs;
+      for (int i = 0; i < result.dof; ++i) degs += fmt::format(" {:10.4f}", q[static_cast<size_t>(i)] / kDeg);
+      fmt::print("branch {}  {:<15}{}\n", s, to_string(result.status[static_cast<size_t>(s)]), degs);
+    }
+  }
+  if (result.reachability == Reachability::unreachable) throw std::runtime_error("no solution within the joint limits");
+}
+
+}  // namespace
+
+void add_kinematics_commands(CLI::App& app) {
+  auto opts = std::make_shared<KinematicsOptions>();
+
+  CLI::App* fk = app.add_subcommand("fk", "Forward kinematics: joint angles (deg) -> tool pose");
+  fk->add_option("--model", opts->model, "Built-in model name or model file")->capture_default_str();
+  fk->add_option("--deg", opts->deg, "Joint angles in degrees, one per joint");
+  fk->add_flag("--json", opts->json, "Print JSON");
+  fk->add_flag("--batch", opts->batch, "Read {\"deg\":[...]} lines on stdin, write one JSON result a line");
+  fk->callback([opts] { run_fk(*opts); });
+
+  CLI::App* ik = app.add_subcommand("ik", "Inverse kinematics: tool pose -> joint angles (deg)");
+  ik->add_option("--model", opts->model, "Built-in model name or model file")->capture_default_str();
+  ik->add_option("--pose", opts->pose, "x_mm y_mm z_mm yaw_deg pitch_deg roll_deg (R = Rz(yaw) Ry(pitch) Rx(roll))");
+  ik->add_option("--seed-deg", opts->seed_deg, "Joint angles to stay near (default: the model's home)");
+  ik->add_flag("--all", opts->all, "List every valid branch, not just the one nearest the seed");
+  ik->add_flag("--json", opts->json, "Print JSON");
+  ik->add_flag("--batch", opts->batch, "Read {\"pose\":[...],\"seed_deg\":[...]} lines on stdin");
+  ik->callback([opts] { run_ik(*opts); });
+}
+
+}  // namespace telearm::cli

@@ -1,0 +1,21 @@
+// telearm: command-line entry. Subcommands live in *_commands.cpp; errors in user input are
+// reported as "telearm: error: ..." with exit code 2, never as a crash.
+#include "commands.hpp"
+
+#include <cstdio>
+#include <exception>
+
+int main(int argc, char** argv) {
+  CLI::App app{"telearm: supervisory teleoperation station for low-cost serial robot arms"};
+  app.require_subcommand(1);
+  telearm::cli::add_kinematics_commands(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "telearm: error: %s\n", e.what());
+    return 2;
+  }
+  return 0;
+}

@@ -1,0 +1,8 @@
+# One Google Benchmark binary; peers (Orocos KDL) are built on the identical chain in the same
+# binary so that ratios come from one run. Names: <what>/<who>, e.g. fk/telearm, fk/kdl.
+find_package(benchmark REQUIRED)
+find_package(orocos_kdl REQUIRED)
+add_executable(telearm_bench bench_kinematics.cpp)
+target_include_directories(telearm_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/support ${orocos_kdl_INCLUDE_DIRS})
+target_link_libraries(telearm_bench PRIVATE telearm_kinematics ${orocos_kdl_LIBRARIES} benchmark::benchmark fmt::fmt)
+telearm_warnings(telearm_bench)

@@ -1,0 +1,300 @@
+// Closed-form IK for the thesis arm family. Derivation and the singular-case choices are in
+// docs/kinematics.md; the structure follows SPEC §3 (wrist centre, planar 2R, node line for the
+// wrist), but with atan2 everywhere and every branch kept.
+#include "telearm/kinematics/ik_analytic.hpp"
+
+#include "telearm/kinematics/rotation.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace telearm {
+
+const char* to_string(Reachability r) noexcept {
+  switch (r) {
+    case Reachability::exact: return "exact";
+    case Reachability::orientation_adjusted: return "orientation_adjusted";
+    case Reachability::position_clamped: return "position_clamped";
+    case Reachability::unreachable: return "unreachable";
+  }
+  return "unreachable";
+}
+
+const char* to_string(BranchStatus s) noexcept {
+  switch (s) {
+    case BranchStatus::valid: return "valid";
+    case BranchStatus::unreachable: return "unreachable";
+    case BranchStatus::outside_limits: return "outside_limits";
+  }
+  return "unreachable";
+}
+
+int IkResult::valid_count() const noexcept {
+  int n = 0;
+  for (int i = 0; i < branch_count; ++i) n += status[static_cast<size_t>(i)] == BranchStatus::valid;
+  return n;
+}
+
+std::optional<SphericalWristArm> spherical_wrist_arm_of(const RobotModel& model) {
+  const auto& joints = model.joints();
+  if (joints.size() != 6 || model.dh_convention() != DhConvention::standard || !model.tool_is_identity()) return std::nullopt;
+  constexpr double h = M_PI / 2, tol = 1e-12;
+  const std::array<double, 6> alpha = {h, 0, -h, h, h, 0};
+  SphericalWristArm arm;
+  for (size_t i = 0; i < 6; ++i) {
+    const Joint& j = joints[i];
+    if (!j.dh) return std::nullopt;
+    const DhRow& r = *j.dh;
+    if (std::abs(r.alpha_rad - alpha[i]) > tol) return std::nullopt;
+    if (j.type == JointType::prismatic) return std::nullopt;
+    if (j.type == JointType::fixed && (i != 3 || std::abs(j.fixed_value + r.theta_offset_rad) > tol)) return std::nullopt;
+    const bool a_ok = (i == 1 || i == 2) ? true : std::abs(r.a_mm) <= tol;
+    const bool d_ok = (i == 0 || i == 5) ? true : std::abs(r.d_mm) <= tol;
+    if (!a_ok || !d_ok) return std::nullopt;
+    arm.theta_offset_rad[i] = j.type == JointType::fixed ? 0.0 : r.theta_offset_rad;
+    arm.min_rad[i] = j.min;
+    arm.max_rad[i] = j.max;
+  }
+  arm.five_dof = joints[3].type == JointType::fixed;
+  arm.d1_mm = joints[0].dh->d_mm;
+  arm.a2_mm = joints[1].dh->a_mm;
+  arm.a3_mm = joints[2].dh->a_mm;
+  arm.d6_mm = joints[5].dh->d_mm;
+  if (!(arm.a2_mm > 0 && arm.a3_mm > 0)) return std::nullopt;
+  return arm;
+}
+
+AnalyticIk::AnalyticIk(const RobotModel& model) {
+  auto arm = spherical_wrist_arm_of(model);
+  if (!arm)
+    throw std::invalid_argument(fmt::format(
+        "model '{}' is not of the closed-form family (standard DH, alpha = 90/0/-90/90/90/0 deg, "
+        "a = 0/a2/a3/0/0/0, d = d1/0/0/0/0/d6, no tool offset); use the numeric IK",
+        model.name()));
+  arm_ = *arm;
+}
+
+namespace {
+
+constexpr double kTwoPi = 2 * M_PI;
+
+// Minimal rotation taking unit vector `from` to unit vector `to` (about from x to).
+Eigen::Matrix3d rotation_between(const Eigen::Vector3d& from, const Eigen::Vector3d& to,
+                                 const Eigen::Vector3d& fallback_axis) noexcept {
+  const Eigen::Vector3d axis = from.cross(to);
+  const double s = axis.norm(), c = from.dot(to);
+  if (s < 1e-15) {
+    if (c > 0) return Eigen::Matrix3d::Identity();
+    return Eigen::AngleAxisd(M_PI, fallback_axis.normalized()).toRotationMatrix();
+  }
+  return Eigen::AngleAxisd(std::atan2(s, c), axis / s).toRotationMatrix();
+}
+
+// Rotates unit `a` in the plane of (a, b) so that its angle to unit `b` becomes `gamma`.
+Eigen::Vector3d set_angle_to(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double gamma,
+                             const Eigen::Vector3d& fallback_perp) noexcept {
+  Eigen::Vector3d u = a - a.dot(b) * b;
+  const double n = u.norm();
+  u = n > 1e-12 ? Eigen::Vector3d(u / n) : fallback_perp;
+  return std::cos(gamma) * b + std::sin(gamma) * u;
+}
+
+// Any unit vector perpendicular to unit v.
+Eigen::Vector3d perpendicular(const Eigen::Vector3d& v) noexcept {
+  const Eigen::Vector3d t = std::abs(v.z()) < 0.9 ? Eigen::Vector3d::UnitZ() : Eigen::Vector3d::UnitX();
+  return v.cross(t).normalized();
+}
+
+// Nearest representative of `angle` to `seed` (mod 2 pi) inside [lo, hi]; ok = false if none.
+double unwrap_into_limits(double angle, double seed, double lo, double hi, bool& ok) noexcept {
+  constexpr double tol = 1e-10;
+  const double base = angle + kTwoPi * std::nearbyint((seed - angle) / kTwoPi);
+  double best = base, best_dist = INFINITY;
+  ok = false;
+  for (int k = -2; k <= 2; ++k) {
+    const double cand = base + k * kTwoPi;
+    if (cand < lo - tol || cand > hi + tol) continue;
+    const double dist = std::abs(cand - seed);
+    if (dist < best_dist) {
+      best_dist = dist;
+      best = std::clamp(cand, lo, hi);
+      ok = true;
+    }
+  }
+  return best;
+}
+
+Eigen::Matrix3d R03_of(double t1, double t2, double t3) noexcept {
+  const double c1 = std::cos(t1), s1 = std::sin(t1);
+  const double c23 = std::cos(t2 + t3), s23 = std::sin(t2 + t3);
+  Eigen::Matrix3d R;
+  R << c1 * c23, -s1, -c1 * s23,
+       s1 * c23, c1, -s1 * s23,
+       s23, 0, c23;
+  return R;
+}
+
+}  // namespace
+
+void AnalyticIk::solve(const Eigen::Isometry3d& T_target, std::span<const double> seed, IkResult& out) const noexcept {
+  const SphericalWristArm& A = arm_;
+  const bool five = A.five_dof;
+  out.dof = five ? 5 : 6;
+  out.branch_count = five ? 4 : 8;
+  out.nearest = -1;
+  // seed in DH order (q4 = 0 for the five-joint arm)
+  std::array<double, 6> seed6{};
+  for (int i = 0, k = 0; i < 6; ++i) {
+    if (five && i == 3) continue;
+    seed6[static_cast<size_t>(i)] = static_cast<size_t>(k) < seed.size() ? seed[static_cast<size_t>(k)] : 0.0;
+    ++k;
+  }
+
+  const Eigen::Vector3d S(0, 0, A.d1_mm);  // shoulder centre
+  Eigen::Vector3d P = T_target.translation();
+  Eigen::Matrix3d R = T_target.linear();
+  Reachability reach = Reachability::exact;
+
+  // The five-joint arm's approach always lies in the vertical plane through the base axis and
+  // the tool point; project the requested approach into it (the nearest direction there).
+  Eigen::Vector3d plane_normal = Eigen::Vector3d::Zero();
+  double plane_azimuth = 0;
+  if (five) {
+    const Eigen::Vector3d a = R.col(2);
+    if (std::hypot(P.x(), P.y()) > 1e-9) plane_azimuth = std::atan2(P.y(), P.x());
+    else if (std::hypot(a.x(), a.y()) > 1e-12) plane_azimuth = std::atan2(a.y(), a.x());
+    else plane_azimuth = seed6[0] + A.theta_offset_rad[0];
+    plane_normal = Eigen::Vector3d(-std::sin(plane_azimuth), std::cos(plane_azimuth), 0);
+    Eigen::Vector3d a_in = a - a.dot(plane_normal) * plane_normal;
+    const double n = a_in.norm();
+    a_in = n > 1e-12 ? Eigen::Vector3d(a_in / n) : Eigen::Vector3d(0, 0, -1);
+    const Eigen::Matrix3d Q = rotation_between(a, a_in, plane_normal.cross(a_in));
+    R = Q * R;
+    // Below 1e-9 rad the request was in the plane up to the rounding of its azimuth.
+    if (rotation_distance_rad(Eigen::Matrix3d::Identity(), Q) > 1e-9) reach = Reachability::orientation_adjusted;
+  }
+
+  // Restricted workspace: the wrist centre w = P - d6 a must lie in the shell
+  // r_in <= |w - S| <= r_out. Keep P and turn the approach minimally toward (or away from) the
+  // shoulder when it does not (the thesis's cone, exact); if no approach works, P itself is out
+  // of reach and moves to the nearest reachable point.
+  {
+    const double r_out = A.a2_mm + A.a3_mm, r_in = std::abs(A.a2_mm - A.a3_mm), d6 = A.d6_mm;
+    const Eigen::Vector3d b = P - S;
+    const double B = b.norm();
+    const Eigen::Vector3d a = R.col(2);
+    const Eigen::Vector3d fallback_perp = five ? Eigen::Vector3d(plane_normal.cross(b.normalized())) : perpendicular(B > 1e-12 ? Eigen::Vector3d(b / B) : a);
+    const Eigen::Vector3d turn_axis_hint = five ? plane_normal : perpendicular(a);
+    if (B > r_out + d6 || B < r_in - d6 || B < 1e-12) {
+      Eigen::Vector3d b_hat = B > 1e-12 ? Eigen::Vector3d(b / B) : Eigen::Vector3d(std::cos(plane_azimuth), std::sin(plane_azimuth), 0);
+      const double B_new = B > r_out + d6 ? r_out + d6 : std::max(r_in - d6, 0.0);
+      // Fully stretched (or folded) along b_hat: approach radial outward (inward when folded).
+      const Eigen::Vector3d a_new = B > r_out + d6 || B_new <= 0 ? b_hat : Eigen::Vector3d(-b_hat);
+      P = S + B_new * b_hat;
+      R = rotation_between(a, a_new, turn_axis_hint) * R;
+      reach = Reachability::position_clamped;
+    } else {
+      const Eigen::Vector3d b_hat = b / B;
+      const double cos_ab = a.dot(b_hat);
+      const double c_min = (B * B + d6 * d6 - r_out * r_out) / (2 * B * d6);
+      const double c_max = (B * B + d6 * d6 - r_in * r_in) / (2 * B * d6);
+      double gamma = -1;
+      if (cos_ab < c_min) gamma = std::acos(std::clamp(c_min, -1.0, 1.0));
+      else if (cos_ab > c_max) gamma = std::acos(std::clamp(c_max, -1.0, 1.0));
+      if (gamma >= 0) {
+        const Eigen::Vector3d a_new = set_angle_to(a, b_hat, gamma, fallback_perp);
+        R = rotation_between(a, a_new, turn_axis_hint) * R;
+        if (reach == Reachability::exact) reach = Reachability::orientation_adjusted;
+      }
+    }
+  }
+
+  out.T_base_tool_solved.linear() = R;
+  out.T_base_tool_solved.translation() = P;
+  out.position_residual_mm = (P - T_target.translation()).norm();
+  out.orientation_residual_rad = rotation_distance_rad(T_target.linear(), R);
+
+  const Eigen::Vector3d a = R.col(2), n = R.col(0);
+  const Eigen::Vector3d w = P - A.d6_mm * a;
+  const double wxy = std::hypot(w.x(), w.y());
+  // q1 of the first shoulder branch (DH theta); on the base axis it is free: keep the seed's
+  // (or, for five joints, the approach plane's).
+  double t1_front;
+  if (wxy > 1e-9) t1_front = std::atan2(w.y(), w.x());
+  else t1_front = five ? plane_azimuth : seed6[0] + A.theta_offset_rad[0];
+
+  const double a2 = A.a2_mm, a3 = A.a3_mm, h = w.z() - A.d1_mm;
+  double best_dist = INFINITY;
+  for (int shoulder = 0; shoulder < 2; ++shoulder) {
+    const double t1 = t1_front + shoulder * M_PI;
+    const double r = std::cos(t1) * w.x() + std::sin(t1) * w.y();
+    double D = (r * r + h * h - a2 * a2 - a3 * a3) / (2 * a2 * a3);
+    const bool reachable = std::abs(D) <= 1 + 1e-9;
+    D = std::clamp(D, -1.0, 1.0);
+    for (int elbow = 0; elbow < 2; ++elbow) {
+      const double s3 = (elbow == 0 ? 1.0 : -1.0) * std::sqrt(std::max(0.0, 1 - D * D));
+      const double t3 = std::atan2(s3, D);
+      const double t2 = std::atan2(h, r) - std::atan2(a3 * s3, a2 + a3 * D);
+      const Eigen::Matrix3d R03 = R03_of(t1, t2, t3);
+      for (int wrist = 0; wrist < (five ? 1 : 2); ++wrist) {
+        std::array<double, 6> t{t1, t2, t3, 0, 0, 0};
+        if (five) {
+          const Eigen::Vector3d a3v = R03.transpose() * a;  // (s5, 0, -c5)
+          const Eigen::Vector3d n3 = R03.transpose() * n;
+          t[4] = std::atan2(a3v.x(), -a3v.z());
+          const double c5 = std::cos(t[4]), s5 = std::sin(t[4]);
+          t[5] = std::atan2(-n3.y(), c5 * n3.x() + s5 * n3.z());
+        } else {
+          const Eigen::Matrix3d R36 = R03.transpose() * R;
+          const double s5_abs = std::hypot(R36(0, 2), R36(1, 2));
+          const double sign = wrist == 0 ? 1.0 : -1.0;
+          t[4] = std::atan2(sign * s5_abs, -R36(2, 2));
+          // q4 from the approach; at the singular set (q5 = 0 or pi) only q4 -/+ q6 is
+          // defined, so keep the seed's q4 (flipped by pi in the second wrist slot).
+          if (s5_abs > 1e-12) t[3] = std::atan2(sign * R36(1, 2), sign * R36(0, 2));
+          else t[3] = seed6[3] + A.theta_offset_rad[3] + wrist * M_PI;
+          // q6 exactly for that q4 and q5: (R34 R45)^T R36 = Rz(q6). Reading q6 from R36's
+          // third row instead would lose digits as s5 -> 0 (its entries scale with s5).
+          const double c4 = std::cos(t[3]), s4 = std::sin(t[3]);
+          const double c5 = std::cos(t[4]), s5 = std::sin(t[4]);
+          Eigen::Matrix3d R35;
+          R35 << c4 * c5, s4, c4 * s5,
+                 s4 * c5, -c4, s4 * s5,
+                 s5, 0, -c5;
+          const Eigen::Matrix3d R56 = R35.transpose() * R36;
+          t[5] = std::atan2(R56(1, 0), R56(0, 0));
+        }
+        const int slot = five ? shoulder * 2 + elbow : shoulder * 4 + elbow * 2 + wrist;
+        JointArray& q = out.q[static_cast<size_t>(slot)];
+        q.fill(0);
+        bool in_limits = true;
+        double dist = 0;
+        for (int i = 0, k = 0; i < 6; ++i) {
+          if (five && i == 3) continue;
+          const size_t ui = static_cast<size_t>(i);
+          bool ok = false;
+          const double v = unwrap_into_limits(t[ui] - A.theta_offset_rad[ui], seed6[ui], A.min_rad[ui], A.max_rad[ui], ok);
+          in_limits = in_limits && ok;
+          q[static_cast<size_t>(k++)] = v;
+          dist += (v - seed6[ui]) * (v - seed6[ui]);
+        }
+        BranchStatus st = !reachable ? BranchStatus::unreachable : in_limits ? BranchStatus::valid : BranchStatus::outside_limits;
+        out.status[static_cast<size_t>(slot)] = st;
+        if (st == BranchStatus::valid && dist < best_dist) {
+          best_dist = dist;
+          out.nearest = slot;
+        }
+      }
+    }
+  }
+  for (int i = out.branch_count; i < kMaxIkBranches; ++i) {
+    out.status[static_cast<size_t>(i)] = BranchStatus::unreachable;
+    out.q[static_cast<size_t>(i)].fill(0);
+  }
+  out.reachability = out.nearest < 0 ? Reachability::unreachable : reach;
+}
+
+}  // namespace telearm

@@ -1,0 +1,24 @@
+// The telearm model file (JSON, documented in docs/kinematics.md): load with strict validation
+// and save. Every error names the field and says what form was expected.
+#pragma once
+
+#include "telearm/model/robot_model.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <string>
+
+namespace telearm {
+
+/// Parses a model document. Throws std::invalid_argument naming the offending field.
+RobotModel model_from_json(const nlohmann::json& doc, const std::string& source = "model");
+/// Writes a DH model back into the file format (round-trips through model_from_json).
+nlohmann::json model_to_json(const RobotModel& model);
+
+RobotModel load_model_file(const std::string& path);
+void save_model_file(const RobotModel& model, const std::string& path);
+
+/// A built-in name (see builtin_model_names()) or a path to a model file.
+RobotModel load_model(const std::string& name_or_path);
+
+}  // namespace telearm

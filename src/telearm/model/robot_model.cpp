@@ -1,0 +1,142 @@
+// RobotModel construction and validation from DH rows.
+#include "telearm/model/robot_model.hpp"
+
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace telearm {
+
+Eigen::Isometry3d rot_x(double angle_rad) {
+  return Eigen::Isometry3d(Eigen::AngleAxisd(angle_rad, Eigen::Vector3d::UnitX()));
+}
+Eigen::Isometry3d rot_z(double angle_rad) {
+  return Eigen::Isometry3d(Eigen::AngleAxisd(angle_rad, Eigen::Vector3d::UnitZ()));
+}
+Eigen::Isometry3d trans_x(double mm) {
+  return Eigen::Isometry3d(Eigen::Translation3d(mm, 0, 0));
+}
+Eigen::Isometry3d trans_z(double mm) {
+  return Eigen::Isometry3d(Eigen::Translation3d(0, 0, mm));
+}
+
+namespace {
+
+// Rx(±90°) built from cos/sin would leave 6e-17 where a 0 belongs; exact zeros keep the
+// closed-form and matrix FK bit-comparable and the frames the UI draws clean.
+Eigen::Isometry3d exact_rot_x(double alpha) {
+  Eigen::Isometry3d T = rot_x(alpha);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c)
+      if (std::abs(T.linear()(r, c)) < 1e-15) T.linear()(r, c) = 0.0;
+  return T;
+}
+
+void check_finite(double v, const std::string& where, const char* field) {
+  if (!std::isfinite(v))
+    throw std::invalid_argument(fmt::format("{}: field '{}' must be a finite number, got {}", where, field, v));
+}
+
+}  // namespace
+
+RobotModel RobotModel::from_dh(std::string name, DhConvention convention,
+                               const std::vector<DhJointSpec>& rows,
+                               const Eigen::Isometry3d& T_flange_tool) {
+  if (rows.empty()) throw std::invalid_argument(fmt::format("model '{}': expected at least one joint, got none", name));
+  if (rows.size() > 16) throw std::invalid_argument(fmt::format("model '{}': at most 16 joints are supported, got {}", name, rows.size()));
+  RobotModel m;
+  m.name_ = std::move(name);
+  m.convention_ = convention;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const DhJointSpec& r = rows[i];
+    const std::string where = fmt::format("model '{}', joint {} ('{}')", m.name_, i + 1, r.name);
+    check_finite(r.dh.a_mm, where, "a_mm");
+    check_finite(r.dh.alpha_rad, where, "alpha");
+    check_finite(r.dh.d_mm, where, "d_mm");
+    check_finite(r.dh.theta_offset_rad, where, "theta_offset");
+    check_finite(r.min, where, "min");
+    check_finite(r.max, where, "max");
+    check_finite(r.home, where, "home");
+    check_finite(r.max_velocity, where, "max_velocity");
+    check_finite(r.fixed_value, where, "value");
+    if (r.type != JointType::fixed) {
+      if (r.min > r.max)
+        throw std::invalid_argument(fmt::format("{}: limits must satisfy min <= max, got min {} > max {}", where, r.min, r.max));
+      if (r.home < r.min || r.home > r.max)
+        throw std::invalid_argument(fmt::format("{}: home {} lies outside the limits [{}, {}]", where, r.home, r.min, r.max));
+    }
+    if (r.max_velocity < 0)
+      throw std::invalid_argument(fmt::format("{}: max_velocity must be >= 0, got {}", where, r.max_velocity));
+    if (r.name.empty()) throw std::invalid_argument(fmt::format("{}: every joint needs a non-empty name", where));
+    for (const Joint& prev : m.joints_)
+      if (prev.name == r.name) throw std::invalid_argument(fmt::format("{}: joint name '{}' is used twice", where, r.name));
+
+    Joint j;
+    j.name = r.name;
+    j.type = r.type;
+    j.dh = r.dh;
+    j.min = r.min;
+    j.max = r.max;
+    j.max_velocity = r.max_velocity;
+    j.home = r.home;
+    j.fixed_value = r.fixed_value;
+    // A revolute row moves theta (offset theta_offset); a prismatic row moves d (offset d_mm)
+    // and keeps theta fixed; a fixed row is a revolute row locked at fixed_value.
+    const bool prismatic = r.type == JointType::prismatic;
+    if (convention == DhConvention::standard) {
+      if (prismatic) {
+        j.T_before = rot_z(r.dh.theta_offset_rad);
+        j.before_is_identity = false;
+        j.offset = r.dh.d_mm;
+        j.T_after = trans_x(r.dh.a_mm) * exact_rot_x(r.dh.alpha_rad);
+      } else {
+        j.offset = r.dh.theta_offset_rad;
+        j.T_after = trans_z(r.dh.d_mm) * trans_x(r.dh.a_mm) * exact_rot_x(r.dh.alpha_rad);
+      }
+    } else {
+      j.T_before = exact_rot_x(r.dh.alpha_rad) * trans_x(r.dh.a_mm);
+      j.before_is_identity = false;
+      if (prismatic) {
+        j.T_before = j.T_before * rot_z(r.dh.theta_offset_rad);
+        j.offset = r.dh.d_mm;
+      } else {
+        j.offset = r.dh.theta_offset_rad;
+        j.T_after = trans_z(r.dh.d_mm);
+      }
+    }
+    if (r.type != JointType::fixed) m.actuated_.push_back(static_cast<int>(i));
+    m.joints_.push_back(std::move(j));
+  }
+  m.dof_ = static_cast<int>(m.actuated_.size());
+  if (m.dof_ == 0) throw std::invalid_argument(fmt::format("model '{}': expected at least one non-fixed joint", m.name_));
+  m.T_flange_tool_ = T_flange_tool;
+  m.tool_is_identity_ = T_flange_tool.matrix().isIdentity(0.0);
+  return m;
+}
+
+Eigen::VectorXd RobotModel::home() const {
+  Eigen::VectorXd q(dof_);
+  for (int i = 0; i < dof_; ++i) q[i] = actuated_joint(i).home;
+  return q;
+}
+Eigen::VectorXd RobotModel::lower_limits() const {
+  Eigen::VectorXd q(dof_);
+  for (int i = 0; i < dof_; ++i) q[i] = actuated_joint(i).min;
+  return q;
+}
+Eigen::VectorXd RobotModel::upper_limits() const {
+  Eigen::VectorXd q(dof_);
+  for (int i = 0; i < dof_; ++i) q[i] = actuated_joint(i).max;
+  return q;
+}
+bool RobotModel::within_limits(const Eigen::VectorXd& q, double tolerance) const {
+  if (q.size() != dof_) return false;
+  for (int i = 0; i < dof_; ++i) {
+    const Joint& j = actuated_joint(i);
+    if (!(q[i] >= j.min - tolerance && q[i] <= j.max + tolerance)) return false;
+  }
+  return true;
+}
+
+}  // namespace telearm

@@ -1,0 +1,99 @@
+// RobotModel: the const description of a serial arm (joints, fixed transforms, limits, home).
+// Built once (from DH rows, a model file, or later a URDF) and never changed; every algorithm
+// takes it by const reference and writes into a caller-owned workspace.
+#pragma once
+
+#include <Eigen/Geometry>
+
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace telearm {
+
+/// How a joint moves. `fixed` rows are locked at `fixed_value` (e.g. the thesis's virtual q4):
+/// they take part in the chain and its frames but are not part of the joint vector q.
+enum class JointType { revolute, prismatic, fixed };
+
+/// Which DH convention the rows of a model were written in (kept for export and display).
+enum class DhConvention { standard, modified };
+
+/// DH parameters of one row, in the model's convention. Lengths in mm, angles in rad.
+struct DhRow {
+  double a_mm = 0;
+  double alpha_rad = 0;
+  double d_mm = 0;
+  double theta_offset_rad = 0;  // for prismatic rows: the fixed theta
+};
+
+/// One joint of the chain. The motion is always about (revolute) or along (prismatic) the local
+/// z axis of the frame  T_prev * T_before ; the link frame that follows is
+///   T_link = T_prev * T_before * Motion(q + offset) * T_after.
+/// Standard DH:  T_before = I,             Motion = Rz(theta) or Tz(d),  T_after = Tz(d)Tx(a)Rx(alpha)
+/// Modified DH:  T_before = Rx(alpha)Tx(a), Motion as above,             T_after = Tz(d)
+struct Joint {
+  std::string name;
+  JointType type = JointType::revolute;
+  Eigen::Isometry3d T_before = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d T_after = Eigen::Isometry3d::Identity();
+  bool before_is_identity = true;  // lets FK skip one product for standard-DH chains
+  double offset = 0;               // rad or mm added to q before the motion
+  double fixed_value = 0;          // value used when type == fixed (rad or mm)
+  double min = 0, max = 0;         // joint limits (rad or mm), min <= max
+  double max_velocity = 0;         // rad/s or mm/s, 0 = unspecified
+  double home = 0;                 // home value (rad or mm)
+  std::optional<DhRow> dh;         // present when the joint came from a DH row
+};
+
+class RobotModel {
+ public:
+  /// Builds from DH rows; validates (finite numbers, min <= max, home within limits).
+  /// Throws std::invalid_argument naming the row and field on bad input.
+  struct DhJointSpec {
+    std::string name;
+    JointType type = JointType::revolute;
+    DhRow dh;
+    double min = -M_PI, max = M_PI;
+    double max_velocity = 0;
+    double home = 0;
+    double fixed_value = 0;
+  };
+  static RobotModel from_dh(std::string name, DhConvention convention,
+                            const std::vector<DhJointSpec>& rows,
+                            const Eigen::Isometry3d& T_flange_tool = Eigen::Isometry3d::Identity());
+
+  const std::string& name() const { return name_; }
+  /// Number of actuated joints (length of q).
+  int dof() const { return dof_; }
+  /// All rows, fixed ones included, in chain order.
+  const std::vector<Joint>& joints() const { return joints_; }
+  /// Index into joints() of actuated joint i.
+  int joint_index(int actuated) const { return actuated_[static_cast<size_t>(actuated)]; }
+  const Joint& actuated_joint(int i) const { return joints_[static_cast<size_t>(joint_index(i))]; }
+  std::optional<DhConvention> dh_convention() const { return convention_; }
+  /// Extra transform from the last link frame (flange) to the tool point.
+  const Eigen::Isometry3d& T_flange_tool() const { return T_flange_tool_; }
+  bool tool_is_identity() const { return tool_is_identity_; }
+
+  Eigen::VectorXd home() const;
+  Eigen::VectorXd lower_limits() const;
+  Eigen::VectorXd upper_limits() const;
+  bool within_limits(const Eigen::VectorXd& q, double tolerance = 1e-12) const;
+
+ private:
+  std::string name_;
+  std::vector<Joint> joints_;
+  std::vector<int> actuated_;
+  int dof_ = 0;
+  std::optional<DhConvention> convention_;
+  Eigen::Isometry3d T_flange_tool_ = Eigen::Isometry3d::Identity();
+  bool tool_is_identity_ = true;
+};
+
+/// Transform helpers in the DH vocabulary (lengths mm, angles rad).
+Eigen::Isometry3d rot_x(double angle_rad);
+Eigen::Isometry3d rot_z(double angle_rad);
+Eigen::Isometry3d trans_x(double mm);
+Eigen::Isometry3d trans_z(double mm);
+
+}  // namespace telearm

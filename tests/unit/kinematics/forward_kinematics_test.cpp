@@ -1,0 +1,112 @@
+// FK checked three independent ways: the thesis's closed-form expansion (thesis experiment 1),
+// Orocos KDL on the same DH table, and hand-derived poses from SPEC §2. Plus fast_sincos.
+#include "kdl_chain.hpp"
+#include "random_configs.hpp"
+
+#include "telearm/kinematics/fast_sincos.hpp"
+#include "telearm/kinematics/forward_kinematics.hpp"
+#include "telearm/kinematics/thesis_closed_form.hpp"
+#include "telearm/model/builtin_models.hpp"
+
+#include <gtest/gtest.h>
+#include <kdl/chainfksolverpos_recursive.hpp>
+
+#include <array>
+#include <cmath>
+
+namespace telearm {
+namespace {
+
+constexpr double kDeg = M_PI / 180;
+
+TEST(ForwardKinematics, ThesisClosedFormEqualsMatrixProduct) {
+  const RobotModel m = thesis_6dof_model();
+  const ThesisLinkLengths L{136.3, 135.7, 128.2};
+  std::mt19937_64 rng(1);
+  for (int k = 0; k < 20000; ++k) {
+    const auto q = testing::random_config(m, rng);
+    const Eigen::Isometry3d A = tool_pose(m, q);
+    const Eigen::Isometry3d B = thesis_fk_closed_form(L, {q[0], q[1], q[2], q[3], q[4], q[5]});
+    ASSERT_LT((A.translation() - B.translation()).norm(), 1e-10) << "k=" << k;
+    ASSERT_LT((A.linear() - B.linear()).cwiseAbs().maxCoeff(), 1e-13) << "k=" << k;
+  }
+}
+
+TEST(ForwardKinematics, MatchesKdlOnTheSameChain) {
+  for (const RobotModel& m : {thesis_6dof_model(), thesis_5dof_model()}) {
+    const KDL::Chain chain = testing::kdl_chain_of(m);
+    KDL::ChainFkSolverPos_recursive kdl(chain);
+    std::mt19937_64 rng(2);
+    for (int k = 0; k < 5000; ++k) {
+      const auto q = testing::random_config(m, rng);
+      KDL::JntArray jq(static_cast<unsigned>(m.dof()));
+      for (unsigned i = 0; i < jq.rows(); ++i) jq(i) = q[i];
+      KDL::Frame F;
+      ASSERT_GE(kdl.JntToCart(jq, F), 0);
+      const Eigen::Isometry3d T = tool_pose(m, q);
+      for (int r = 0; r < 3; ++r) {
+        ASSERT_NEAR(T.translation()[r], F.p(r), 1e-10);
+        for (int c = 0; c < 3; ++c) ASSERT_NEAR(T.linear()(r, c), F.M(r, c), 1e-13);
+      }
+    }
+  }
+}
+
+TEST(ForwardKinematics, SpecPoses) {
+  const RobotModel m = thesis_6dof_model();
+  // q = 0: arm along +x0, wrist centre at x = a2 + a3 = 272, approach pointing down.
+  const Eigen::Isometry3d T0 = tool_pose(m, std::array<double, 6>{});
+  EXPECT_NEAR((T0.translation() - Eigen::Vector3d(272, 0, -128.2)).norm(), 0, 1e-12);
+  EXPECT_NEAR((T0.linear().col(2) - Eigen::Vector3d(0, 0, -1)).norm(), 0, 1e-15);
+  // The vertical configuration (home): straight up, tool point at a2 + a3 + d6.
+  const Eigen::VectorXd home = m.home();
+  const Eigen::Isometry3d Tv = tool_pose(m, as_span(home));
+  EXPECT_NEAR((Tv.translation() - Eigen::Vector3d(0, 0, 400.2)).norm(), 0, 1e-12);
+  EXPECT_NEAR((Tv.linear().col(2) - Eigen::Vector3d(0, 0, 1)).norm(), 0, 1e-15);
+  // SPEC §5: the thesis's printed example q = (41, 108, -140, 36, 159, -57) deg gives
+  // about (109.0, 130.5, 139.5) mm from the DH table.
+  const std::array<double, 6> qx{41 * kDeg, 108 * kDeg, -140 * kDeg, 36 * kDeg, 159 * kDeg, -57 * kDeg};
+  const Eigen::Vector3d p = tool_pose(m, qx).translation();
+  EXPECT_NEAR(p.x(), 109.0, 0.1);
+  EXPECT_NEAR(p.y(), 130.5, 0.1);
+  EXPECT_NEAR(p.z(), 139.5, 0.1);
+}
+
+TEST(ForwardKinematics, AllFramesAgreeWithToolPoseAndChainFrames) {
+  const RobotModel m = thesis_5dof_model();
+  FkWorkspace ws(m);
+  std::mt19937_64 rng(3);
+  for (int k = 0; k < 1000; ++k) {
+    const auto q = testing::random_config(m, rng);
+    forward_kinematics(m, q, ws);
+    ASSERT_TRUE(ws.T_base_tool.isApprox(tool_pose(m, q), 1e-14));
+    ASSERT_EQ(ws.T_base_link.size(), 7u);
+    // Spherical wrist: frames 3, 4 and 5 share one origin (the wrist centre).
+    ASSERT_LT((ws.T_base_link[3].translation() - ws.T_base_link[5].translation()).norm(), 1e-10);
+    // Frame 5 is 4 rotated by the locked q4 = 0 about z3, frame 1 sits at the base origin.
+    ASSERT_LT(ws.T_base_link[1].translation().norm(), 1e-12);
+  }
+}
+
+TEST(FastSinCos, MatchesLibmWithinAFewUlp) {
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<double> u(-50, 50), big(-1e5, 1e5);
+  double worst = 0;
+  for (int k = 0; k < 200000; ++k) {
+    const double x = k % 4 == 0 ? big(rng) : u(rng);
+    double s, c;
+    fast_sincos(x, s, c);
+    worst = std::max({worst, std::abs(s - std::sin(x)), std::abs(c - std::cos(x))});
+  }
+  EXPECT_LT(worst, 4e-16);
+  double s, c;
+  fast_sincos(1e9, s, c);  // outside the fast range: falls back to libm
+  EXPECT_EQ(s, std::sin(1e9));
+  fast_sincos(std::nan(""), s, c);
+  EXPECT_TRUE(std::isnan(s) && std::isnan(c));
+  fast_sincos(M_PI / 2, s, c);
+  EXPECT_NEAR(s, 1.0, 1e-16);
+}
+
+}  // namespace
+}  // namespace telearm
