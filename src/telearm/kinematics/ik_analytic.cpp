@@ -3,6 +3,7 @@
 // wrist), but with atan2 everywhere and every branch kept.
 #include "telearm/kinematics/ik_analytic.hpp"
 
+#include "telearm/kinematics/fast_trig.hpp"
 #include "telearm/kinematics/rotation.hpp"
 
 #include <algorithm>
@@ -111,30 +112,44 @@ Eigen::Vector3d perpendicular(const Eigen::Vector3d& v) noexcept {
 // Nearest representative of `angle` to `seed` (mod 2 pi) inside [lo, hi]; ok = false if none.
 double unwrap_into_limits(double angle, double seed, double lo, double hi, bool& ok) noexcept {
   constexpr double tol = 1e-10;
-  const double base = angle + kTwoPi * std::nearbyint((seed - angle) / kTwoPi);
-  double best = base, best_dist = INFINITY;
+  const double base = angle + kTwoPi * fast_round((seed - angle) * (1.0 / kTwoPi));
+  ok = true;
+  if (base >= lo - tol && base <= hi + tol) return std::clamp(base, lo, hi);  // the usual case
+  // The representative nearest the seed is outside the limits: the next ones out, nearest first.
+  const double first = base < lo ? base + kTwoPi : base - kTwoPi;
+  const double second = base < lo ? base - kTwoPi : base + kTwoPi;
+  for (double cand : {first, second, first + (first - base), second + (second - base)})
+    if (cand >= lo - tol && cand <= hi + tol) return std::clamp(cand, lo, hi);
   ok = false;
-  for (int k = -2; k <= 2; ++k) {
-    const double cand = base + k * kTwoPi;
-    if (cand < lo - tol || cand > hi + tol) continue;
-    const double dist = std::abs(cand - seed);
-    if (dist < best_dist) {
-      best_dist = dist;
-      best = std::clamp(cand, lo, hi);
-      ok = true;
-    }
-  }
-  return best;
+  return base;
 }
 
-Eigen::Matrix3d R03_of(double t1, double t2, double t3) noexcept {
-  const double c1 = std::cos(t1), s1 = std::sin(t1);
-  const double c23 = std::cos(t2 + t3), s23 = std::sin(t2 + t3);
-  Eigen::Matrix3d R;
-  R << c1 * c23, -s1, -c1 * s23,
-       s1 * c23, c1, -s1 * s23,
-       s23, 0, c23;
-  return R;
+// sqrt(x^2 + y^2) without std::hypot's overflow care (a libm call): lengths here are mm and
+// unit-vector components, far from overflow.
+inline double norm2(double x, double y) noexcept { return std::sqrt(x * x + y * y); }
+
+// Writes branch `slot` from its DH angles: unwrap toward the seed inside the limits, status,
+// and nearest-so-far bookkeeping.
+inline void store_branch(const SphericalWristArm& A, const std::array<double, 6>& t, const std::array<double, 6>& seed6,
+                         bool reachable, int slot, IkResult& out, double& best_dist) noexcept {
+  JointArray& q = out.q[static_cast<size_t>(slot)];
+  bool in_limits = true;
+  double dist = 0;
+  size_t k = 0;
+  for (size_t i = 0; i < 6; ++i) {
+    if (i == 3 && A.five_dof) continue;
+    bool ok;
+    const double v = unwrap_into_limits(t[i] - A.theta_offset_rad[i], seed6[i], A.min_rad[i], A.max_rad[i], ok);
+    in_limits &= ok;
+    q[k++] = v;
+    dist += (v - seed6[i]) * (v - seed6[i]);
+  }
+  const BranchStatus st = !reachable ? BranchStatus::unreachable : in_limits ? BranchStatus::valid : BranchStatus::outside_limits;
+  out.status[static_cast<size_t>(slot)] = st;
+  if (st == BranchStatus::valid && dist < best_dist) {
+    best_dist = dist;
+    out.nearest = slot;
+  }
 }
 
 }  // namespace
@@ -214,86 +229,106 @@ void AnalyticIk::solve(const Eigen::Isometry3d& T_target, std::span<const double
 
   out.T_base_tool_solved.linear() = R;
   out.T_base_tool_solved.translation() = P;
-  out.position_residual_mm = (P - T_target.translation()).norm();
-  out.orientation_residual_rad = rotation_distance_rad(T_target.linear(), R);
+  out.position_residual_mm = reach == Reachability::exact ? 0.0 : (P - T_target.translation()).norm();
+  out.orientation_residual_rad = reach == Reachability::exact ? 0.0 : rotation_distance_rad(T_target.linear(), R);
 
   const Eigen::Vector3d a = R.col(2), n = R.col(0);
   const Eigen::Vector3d w = P - A.d6_mm * a;
-  const double wxy = std::hypot(w.x(), w.y());
-  // q1 of the first shoulder branch (DH theta); on the base axis it is free: keep the seed's
-  // (or, for five joints, the approach plane's).
-  double t1_front;
-  if (wxy > 1e-9) t1_front = std::atan2(w.y(), w.x());
-  else t1_front = five ? plane_azimuth : seed6[0] + A.theta_offset_rad[0];
-
+  const double wxy = norm2(w.x(), w.y());
+  // Everything below is algebra on cosines and sines; the only transcendental calls are the
+  // atan2 that turn them into joint angles (inlined), so all branches together cost about
+  // as much as a handful of libm calls.
+  //
+  // q1 of the front shoulder branch (DH theta); the back branch is q1 + pi (c1, s1 negated).
+  // On the base axis q1 is free: keep the seed's (five joints: the approach plane's).
+  double t1, c1, s1;
+  if (wxy > 1e-9) {
+    t1 = fast_atan2(w.y(), w.x());
+    c1 = w.x() / wxy;
+    s1 = w.y() / wxy;
+  } else {
+    t1 = five ? plane_azimuth : seed6[0] + A.theta_offset_rad[0];
+    fast_sincos(t1, s1, c1);
+  }
   const double a2 = A.a2_mm, a3 = A.a3_mm, h = w.z() - A.d1_mm;
+  const double r_front = c1 * w.x() + s1 * w.y();
+  const double rho2 = r_front * r_front + h * h;  // |w - shoulder|^2, the same for both shoulders
+  double D = (rho2 - a2 * a2 - a3 * a3) / (2 * a2 * a3);  // cos q3
+  const bool reachable = std::abs(D) <= 1 + 1e-9;
+  D = std::clamp(D, -1.0, 1.0);
+  const double s3_abs = std::sqrt(std::max(0.0, 1 - D * D));
+  const double t3_up = fast_atan2(s3_abs, D);
+
   double best_dist = INFINITY;
   for (int shoulder = 0; shoulder < 2; ++shoulder) {
-    const double t1 = t1_front + shoulder * M_PI;
-    const double r = std::cos(t1) * w.x() + std::sin(t1) * w.y();
-    double D = (r * r + h * h - a2 * a2 - a3 * a3) / (2 * a2 * a3);
-    const bool reachable = std::abs(D) <= 1 + 1e-9;
-    D = std::clamp(D, -1.0, 1.0);
+    const double sg = shoulder == 0 ? 1.0 : -1.0;
+    const double c1b = sg * c1, s1b = sg * s1, r = sg * r_front;
+    const double t1b = shoulder == 0 ? t1 : t1 + M_PI;
     for (int elbow = 0; elbow < 2; ++elbow) {
-      const double s3 = (elbow == 0 ? 1.0 : -1.0) * std::sqrt(std::max(0.0, 1 - D * D));
-      const double t3 = std::atan2(s3, D);
-      const double t2 = std::atan2(h, r) - std::atan2(a3 * s3, a2 + a3 * D);
-      const Eigen::Matrix3d R03 = R03_of(t1, t2, t3);
-      for (int wrist = 0; wrist < (five ? 1 : 2); ++wrist) {
-        std::array<double, 6> t{t1, t2, t3, 0, 0, 0};
-        if (five) {
-          const Eigen::Vector3d a3v = R03.transpose() * a;  // (s5, 0, -c5)
-          const Eigen::Vector3d n3 = R03.transpose() * n;
-          t[4] = std::atan2(a3v.x(), -a3v.z());
-          const double c5 = std::cos(t[4]), s5 = std::sin(t[4]);
-          t[5] = std::atan2(-n3.y(), c5 * n3.x() + s5 * n3.z());
-        } else {
-          const Eigen::Matrix3d R36 = R03.transpose() * R;
-          const double s5_abs = std::hypot(R36(0, 2), R36(1, 2));
-          const double sign = wrist == 0 ? 1.0 : -1.0;
-          t[4] = std::atan2(sign * s5_abs, -R36(2, 2));
-          // q4 from the approach; at the singular set (q5 = 0 or pi) only q4 -/+ q6 is
-          // defined, so keep the seed's q4 (flipped by pi in the second wrist slot).
-          if (s5_abs > 1e-12) t[3] = std::atan2(sign * R36(1, 2), sign * R36(0, 2));
-          else t[3] = seed6[3] + A.theta_offset_rad[3] + wrist * M_PI;
-          // q6 exactly for that q4 and q5: (R34 R45)^T R36 = Rz(q6). Reading q6 from R36's
-          // third row instead would lose digits as s5 -> 0 (its entries scale with s5).
-          const double c4 = std::cos(t[3]), s4 = std::sin(t[3]);
-          const double c5 = std::cos(t[4]), s5 = std::sin(t[4]);
-          Eigen::Matrix3d R35;
-          R35 << c4 * c5, s4, c4 * s5,
-                 s4 * c5, -c4, s4 * s5,
-                 s5, 0, -c5;
-          const Eigen::Matrix3d R56 = R35.transpose() * R36;
-          t[5] = std::atan2(R56(1, 0), R56(0, 0));
-        }
-        const int slot = five ? shoulder * 2 + elbow : shoulder * 4 + elbow * 2 + wrist;
-        JointArray& q = out.q[static_cast<size_t>(slot)];
-        q.fill(0);
-        bool in_limits = true;
-        double dist = 0;
-        for (int i = 0, k = 0; i < 6; ++i) {
-          if (five && i == 3) continue;
-          const size_t ui = static_cast<size_t>(i);
-          bool ok = false;
-          const double v = unwrap_into_limits(t[ui] - A.theta_offset_rad[ui], seed6[ui], A.min_rad[ui], A.max_rad[ui], ok);
-          in_limits = in_limits && ok;
-          q[static_cast<size_t>(k++)] = v;
-          dist += (v - seed6[ui]) * (v - seed6[ui]);
-        }
-        BranchStatus st = !reachable ? BranchStatus::unreachable : in_limits ? BranchStatus::valid : BranchStatus::outside_limits;
-        out.status[static_cast<size_t>(slot)] = st;
-        if (st == BranchStatus::valid && dist < best_dist) {
-          best_dist = dist;
-          out.nearest = slot;
-        }
+      const double s3 = elbow == 0 ? s3_abs : -s3_abs;
+      const double t3 = elbow == 0 ? t3_up : -t3_up;
+      // q2 = atan2(h, r) - atan2(a3 s3, a2 + a3 c3); |(a2 + a3 c3, a3 s3)| = |(r, h)| = rho.
+      const double k1 = a2 + a3 * D, k2 = a3 * s3;
+      double c2, s2, t2;
+      if (rho2 > 1e-18) {
+        c2 = (r * k1 + h * k2) / rho2;
+        s2 = (h * k1 - r * k2) / rho2;
+        t2 = fast_atan2(s2, c2);
+      } else {  // wrist centre on the shoulder (a2 = a3): q2 is free, keep the seed's
+        t2 = seed6[1] + A.theta_offset_rad[1];
+        fast_sincos(t2, s2, c2);
       }
+      const double c23 = c2 * D - s2 * s3, s23 = s2 * D + c2 * s3;
+      Eigen::Matrix3d R03;
+      R03 << c1b * c23, -s1b, -c1b * s23,
+             s1b * c23, c1b, -s1b * s23,
+             s23, 0, c23;
+      std::array<double, 6> t{t1b, t2, t3, 0, 0, 0};
+      if (five) {
+        const Eigen::Vector3d a3v = R03.transpose() * a;  // (s5, 0, -c5)
+        const Eigen::Vector3d n3 = R03.transpose() * n;
+        t[4] = fast_atan2(a3v.x(), -a3v.z());
+        const double l = norm2(a3v.x(), a3v.z());
+        const double c5 = -a3v.z() / l, s5 = a3v.x() / l;
+        t[5] = fast_atan2(-n3.y(), c5 * n3.x() + s5 * n3.z());
+        store_branch(A, t, seed6, reachable, shoulder * 2 + elbow, out, best_dist);
+        continue;
+      }
+      const Eigen::Matrix3d R36 = R03.transpose() * R;
+      const double s5 = norm2(R36(0, 2), R36(1, 2)), c5 = -R36(2, 2);
+      t[4] = fast_atan2(s5, c5);
+      // q4 from the approach; on the singular set (q5 = 0 or pi) only q4 -/+ q6 is defined,
+      // so keep the seed's q4.
+      double c4, s4;
+      if (s5 > 1e-12) {
+        c4 = R36(0, 2) / s5;
+        s4 = R36(1, 2) / s5;
+        t[3] = fast_atan2(s4, c4);
+      } else {
+        t[3] = seed6[3] + A.theta_offset_rad[3];
+        fast_sincos(t[3], s4, c4);
+      }
+      // q6 exactly for that q4 and q5: Rz(q6) = (R34 R45)^T R36, first column. Reading q6
+      // from R36's third row instead would lose digits as s5 -> 0 (its entries scale with s5).
+      const double m00 = (c4 * c5) * R36(0, 0) + (s4 * c5) * R36(1, 0) + s5 * R36(2, 0);
+      const double m10 = s4 * R36(0, 0) - c4 * R36(1, 0);
+      t[5] = fast_atan2(m10, m00);
+      const int slot = shoulder * 4 + elbow * 2;
+      store_branch(A, t, seed6, reachable, slot, out, best_dist);
+      // The flipped wrist (q4 + pi, -q5, q6 + pi) reaches the same orientation. At the
+      // singular set this also puts the seed's q4 + pi in the second slot.
+      const std::array<double, 6> flip{t1b, t2, t3, t[3] + M_PI, -t[4], t[5] + M_PI};
+      store_branch(A, flip, seed6, reachable, slot + 1, out, best_dist);
     }
   }
+  // Unused slots and entries past dof read as zeros and 'unreachable', never stale values.
+  for (int i = 0; i < out.branch_count; ++i)
+    for (int k = out.dof; k < kMaxDof; ++k) out.q[static_cast<size_t>(i)][static_cast<size_t>(k)] = 0;
   for (int i = out.branch_count; i < kMaxIkBranches; ++i) {
     out.status[static_cast<size_t>(i)] = BranchStatus::unreachable;
     out.q[static_cast<size_t>(i)].fill(0);
   }
+
   out.reachability = out.nearest < 0 ? Reachability::unreachable : reach;
 }
 

@@ -105,6 +105,20 @@ RobotModel RobotModel::from_dh(std::string name, DhConvention convention,
         j.T_after = trans_z(r.dh.d_mm);
       }
     }
+    if (convention == DhConvention::standard) {
+      j.standard_dh = true;
+      const Eigen::Matrix3d Ra = exact_rot_x(r.dh.alpha_rad).linear();
+      j.cos_alpha = Ra(1, 1);
+      j.sin_alpha = Ra(2, 1);
+      j.alpha_kind = j.sin_alpha == 0 && j.cos_alpha == 1 ? 1 : j.cos_alpha == 0 && j.sin_alpha == 1 ? 2
+                     : j.cos_alpha == 0 && j.sin_alpha == -1 ? 3 : 0;
+      j.dh_a_mm = r.dh.a_mm;
+      j.dh_d_mm = r.dh.d_mm;
+      j.cos_theta = std::cos(r.dh.theta_offset_rad);
+      j.sin_theta = std::sin(r.dh.theta_offset_rad);
+    }
+    j.before_3x4 = Pose3x4::from(j.T_before);
+    j.after_3x4 = Pose3x4::from(j.T_after);
     if (r.type != JointType::fixed) m.actuated_.push_back(static_cast<int>(i));
     m.joints_.push_back(std::move(j));
   }

@@ -5,6 +5,7 @@
 
 #include <Eigen/Geometry>
 
+#include <array>
 #include <optional>
 #include <string>
 #include <vector>
@@ -26,6 +27,28 @@ struct DhRow {
   double theta_offset_rad = 0;  // for prismatic rows: the fixed theta
 };
 
+/// Row-major [R | p] of a rigid transform: the compact form the FK hot path multiplies
+/// (12 doubles, no Eigen expression machinery, no calls).
+struct Pose3x4 {
+  std::array<double, 12> m{1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0};
+  static Pose3x4 from(const Eigen::Isometry3d& T) noexcept {
+    Pose3x4 p;
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) p.m[static_cast<size_t>(r * 4 + c)] = T.linear()(r, c);
+      p.m[static_cast<size_t>(r * 4 + 3)] = T.translation()[r];
+    }
+    return p;
+  }
+  Eigen::Isometry3d to_isometry() const noexcept {
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) T.linear()(r, c) = m[static_cast<size_t>(r * 4 + c)];
+      T.translation()[r] = m[static_cast<size_t>(r * 4 + 3)];
+    }
+    return T;
+  }
+};
+
 /// One joint of the chain. The motion is always about (revolute) or along (prismatic) the local
 /// z axis of the frame  T_prev * T_before ; the link frame that follows is
 ///   T_link = T_prev * T_before * Motion(q + offset) * T_after.
@@ -37,6 +60,15 @@ struct Joint {
   Eigen::Isometry3d T_before = Eigen::Isometry3d::Identity();
   Eigen::Isometry3d T_after = Eigen::Isometry3d::Identity();
   bool before_is_identity = true;  // lets FK skip one product for standard-DH chains
+  Pose3x4 before_3x4, after_3x4;    // T_before, T_after in compact form (set with them)
+  // Standard-DH rows also keep the scalars of  Rz(theta) Tz(d) Tx(a) Rx(alpha),  so FK can
+  // update the frame's columns directly (about half the flops of a 3x4 product).
+  bool standard_dh = false;
+  // alpha of 0 and +-90 deg (most arms) turns the y/z update into moves: 0 general, 1 zero,
+  // 2 plus 90, 3 minus 90.
+  int alpha_kind = 0;
+  double cos_alpha = 1, sin_alpha = 0, dh_a_mm = 0, dh_d_mm = 0;
+  double cos_theta = 1, sin_theta = 0;  // the fixed theta of a prismatic row
   double offset = 0;               // rad or mm added to q before the motion
   double fixed_value = 0;          // value used when type == fixed (rad or mm)
   double min = 0, max = 0;         // joint limits (rad or mm), min <= max

@@ -3,7 +3,7 @@
 #include "kdl_chain.hpp"
 #include "random_configs.hpp"
 
-#include "telearm/kinematics/fast_sincos.hpp"
+#include "telearm/kinematics/fast_trig.hpp"
 #include "telearm/kinematics/forward_kinematics.hpp"
 #include "telearm/kinematics/thesis_closed_form.hpp"
 #include "telearm/model/builtin_models.hpp"
@@ -86,6 +86,31 @@ TEST(ForwardKinematics, AllFramesAgreeWithToolPoseAndChainFrames) {
     // Frame 5 is 4 rotated by the locked q4 = 0 about z3, frame 1 sits at the base origin.
     ASSERT_LT(ws.T_base_link[1].translation().norm(), 1e-12);
   }
+}
+
+TEST(FastAtan2, MatchesLibmWithinAFewUlp) {
+  std::mt19937_64 rng(17);
+  std::normal_distribution<double> n(0, 1);
+  std::uniform_real_distribution<double> e(-30, 30);
+  double worst = 0;
+  for (int k = 0; k < 500000; ++k) {
+    const double y = n(rng) * std::pow(10.0, e(rng) / 10), x = n(rng) * std::pow(10.0, e(rng) / 10);
+    const double ref = std::atan2(y, x);
+    worst = std::max(worst, std::abs(fast_atan2(y, x) - ref) / std::max(1.0, std::abs(ref)));
+  }
+  EXPECT_LT(worst, 5e-16);
+  // Axes and signed zeros as the IK meets them.
+  EXPECT_EQ(fast_atan2(0.0, 1.0), 0.0);
+  EXPECT_NEAR(fast_atan2(0.0, -1.0), M_PI, 1e-16);
+  EXPECT_NEAR(fast_atan2(1.0, 0.0), M_PI / 2, 1e-16);
+  EXPECT_NEAR(fast_atan2(-1.0, 0.0), -M_PI / 2, 1e-16);
+  EXPECT_NEAR(fast_atan2(-1e-300, -1.0), -M_PI, 1e-16);
+  EXPECT_EQ(fast_atan2(0.0, 0.0), 0.0);
+  EXPECT_NEAR(fast_atan2(1.0, 1.0), M_PI / 4, 1e-16);
+  EXPECT_NEAR(fast_atan2(0.5, 1.0), std::atan(0.5), 1e-16);
+  EXPECT_TRUE(std::isnan(fast_atan2(std::nan(""), 1.0)));
+  EXPECT_EQ(fast_round(2.5), 2.0);
+  EXPECT_EQ(fast_round(-3.7), -4.0);
 }
 
 TEST(FastSinCos, MatchesLibmWithinAFewUlp) {
