@@ -1,1 +1,2 @@
 add_subdirectory(telearm)
+add_subdirectory(telearm-avrsim)
