@@ -54,7 +54,7 @@ struct Options {
   double duration_s = 0.0;
   bool exit_on_stdin_eof = false;
   std::string vcd_path;
-  int simavr_log_level = 1;
+  int simavr_log_level = 2;  // LOG_ERROR
   bool servo_model = false;
   telearm::avrsim::ServoResponseParams servo;
 };
@@ -134,9 +134,9 @@ void add_options(CLI::App& app, Options& o) {
   app.add_flag("--exit-on-stdin-eof", o.exit_on_stdin_eof,
                "Stop when stdin reaches end of file (so the simulator dies with its parent)");
   app.add_option("--vcd", o.vcd_path, "Write a VCD trace of the six servo pins to this file");
-  app.add_option("--simavr-log", o.simavr_log_level, "simavr log level to stderr (0 none .. 4 trace)")
+  app.add_option("--simavr-log", o.simavr_log_level, "simavr log level to stderr (0 none, 2 errors, 3 warnings, 4 trace, 5 debug)")
       ->capture_default_str()
-      ->check(CLI::Range(0, 4));
+      ->check(CLI::Range(0, 5));
   app.add_flag("--servo-model", o.servo_model,
                "Add \"measured_deg\": hobby-servo response (rate-limited first-order) per channel");
   app.add_option("--servo-s-per-60deg", o.servo.seconds_per_60deg, "Servo rated speed, seconds per 60 degrees")

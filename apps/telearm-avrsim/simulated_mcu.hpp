@@ -17,7 +17,7 @@ struct McuOptions {
   std::string elf_path;
   std::string mcu = "atmega328p";   // used when the ELF carries no .mmcu section
   std::uint32_t f_cpu_hz = 16000000;  // likewise
-  int simavr_log_level = 1;         // simavr LOG_ERROR; messages go to stderr
+  int simavr_log_level = 2;         // simavr LOG_ERROR; messages go to stderr
 };
 
 class SimulatedMcu {

@@ -91,10 +91,11 @@ void UartPtyBridge::on_uart_xon(avr_irq_t*, std::uint32_t, void* param) {
   self->feed_uart();
 }
 
+// Never feed from here: simavr updates an IRQ's value only after its hooks return, and XOFF is
+// a filtered IRQ, so an XOFF(1) raised by a FIFO we fill inside the XOFF(0) hook would be
+// swallowed and bytes overrun. simavr always follows XOFF(0) with XON, which feeds.
 void UartPtyBridge::on_uart_xoff(avr_irq_t*, std::uint32_t value, void* param) {
-  auto* self = static_cast<UartPtyBridge*>(param);
-  self->uart_has_room_ = value == 0;
-  if (self->uart_has_room_) self->feed_uart();
+  static_cast<UartPtyBridge*>(param)->uart_has_room_ = value == 0;
 }
 
 void UartPtyBridge::feed_uart() {
