@@ -1,0 +1,113 @@
+// A decoded protocol v1 frame plus the two bounded cursors every message codec is built from:
+// FrameWriter (header, little-endian fields, CRC, straight into a caller buffer) and
+// PayloadReader (little-endian fields out of a frame, never reading past LEN).
+#ifndef TELEARM_LINK_PROTOCOL_FRAME_HPP
+#define TELEARM_LINK_PROTOCOL_FRAME_HPP
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "telearm/link/protocol/crc16.hpp"
+#include "telearm/link/protocol/protocol_v1.hpp"
+
+namespace telearm {
+namespace protocol {
+
+// One frame whose CRC checked. `type` is kept raw so a frame of an unknown type can still be
+// NACKed with its own sequence number.
+struct Frame {
+  uint8_t seq = 0;
+  uint8_t type = 0;
+  uint8_t length = 0;  // payload bytes, <= kMaxPayload
+  uint8_t payload[kMaxPayload] = {};
+};
+
+// Writes one frame into out[0..capacity). Fields go straight to their final place; finish()
+// fills LEN and the CRC. Any write past the capacity or past kMaxPayload marks the writer
+// failed and finish() then returns 0, so callers need one check, at the end.
+class FrameWriter {
+ public:
+  FrameWriter(uint8_t* out, size_t capacity, uint8_t seq, MsgType type)
+      : out_(out), capacity_(capacity), ok_(capacity >= kFrameOverhead && out != nullptr) {
+    if (ok_) {
+      out_[0] = kStartByte;
+      out_[1] = 0;
+      out_[2] = seq;
+      out_[3] = static_cast<uint8_t>(type);
+    }
+  }
+
+  void u8(uint8_t v) {
+    // The byte and the CRC after it must both fit.
+    if (!ok_ || length_ >= kMaxPayload ||
+        static_cast<size_t>(kHeaderSize) + length_ + 1u + kCrcSize > capacity_) {
+      ok_ = false;
+      return;
+    }
+    out_[kHeaderSize + length_] = v;
+    ++length_;
+  }
+  void u16(uint16_t v) {
+    u8(static_cast<uint8_t>(v & 0xFFu));
+    u8(static_cast<uint8_t>(v >> 8));
+  }
+  void u32(uint32_t v) {
+    u16(static_cast<uint16_t>(v & 0xFFFFu));
+    u16(static_cast<uint16_t>(v >> 16));
+  }
+
+  // Total frame length in bytes, or 0 if anything did not fit.
+  TELEARM_NODISCARD size_t finish() {
+    if (!ok_) return 0;
+    out_[1] = length_;
+    const uint16_t crc = crc16_ccitt(out_ + 1, static_cast<size_t>(kHeaderSize - 1 + length_));
+    out_[kHeaderSize + length_] = static_cast<uint8_t>(crc & 0xFFu);
+    out_[kHeaderSize + length_ + 1] = static_cast<uint8_t>(crc >> 8);
+    return static_cast<size_t>(kFrameOverhead + length_);
+  }
+
+ private:
+  uint8_t* out_;
+  size_t capacity_;
+  uint8_t length_ = 0;
+  bool ok_;
+};
+
+// Reads little-endian fields from a frame's payload. Reading past LEN yields 0 and marks the
+// reader failed; decoders check ok() and at_end() once, after reading every field.
+class PayloadReader {
+ public:
+  explicit PayloadReader(const Frame& frame) : frame_(frame) {}
+
+  uint8_t u8() {
+    if (pos_ >= frame_.length) {
+      ok_ = false;
+      return 0;
+    }
+    return frame_.payload[pos_++];
+  }
+  uint16_t u16() {
+    const uint16_t lo = u8();
+    const uint16_t hi = u8();
+    return static_cast<uint16_t>(lo | (hi << 8));
+  }
+  uint32_t u32() {
+    const uint32_t lo = u16();
+    const uint32_t hi = u16();
+    return lo | (hi << 16);
+  }
+
+  bool ok() const { return ok_; }
+  bool at_end() const { return pos_ == frame_.length; }
+  uint8_t remaining() const { return static_cast<uint8_t>(frame_.length - pos_); }
+
+ private:
+  const Frame& frame_;
+  uint8_t pos_ = 0;
+  bool ok_ = true;
+};
+
+}  // namespace protocol
+}  // namespace telearm
+
+#endif
