@@ -1,0 +1,251 @@
+// ATmega328P register-level HAL (see avr_hal.hpp). The interrupt handlers are kept short, and
+// the USART RX handler lets the servo handler preempt it, because a delayed Timer1 compare
+// handler is a wrong pulse width: the servo edges are set in software, like the Arduino Servo
+// library does, so simavr's pin-change IRQs can measure them.
+#include "firmware/hal/avr/avr_hal.hpp"
+
+#include <avr/eeprom.h>
+#include <avr/interrupt.h>
+#include <avr/io.h>
+#include <avr/wdt.h>
+#include <util/atomic.h>
+
+#include "telearm/link/protocol/protocol_v1.hpp"
+
+#if F_CPU != 16000000UL
+#error "timer and baud constants below assume a 16 MHz clock"
+#endif
+
+namespace {
+
+constexpr uint8_t kServoChannels = telearm::protocol::kServoCount;
+constexpr uint16_t kTicksPerUs = 2;          // Timer1 prescaler 8 at 16 MHz: 0.5 µs per tick
+constexpr uint16_t kFrameTicks = 20000 * kTicksPerUs;  // 50 Hz servo frame
+constexpr uint8_t kRxSize = 64;   // powers of two: index masking instead of a modulo
+constexpr uint8_t kTxSize = 128;  // the largest frame (70 bytes) plus ACKs queued behind it
+
+volatile uint8_t g_rx_buf[kRxSize];
+volatile uint8_t g_rx_head = 0;  // written by the ISR
+volatile uint8_t g_rx_tail = 0;  // written by the main loop
+volatile uint8_t g_tx_buf[kTxSize];
+volatile uint8_t g_tx_head = 0;  // main loop
+volatile uint8_t g_tx_tail = 0;  // ISR
+volatile uint16_t g_overruns = 0;
+volatile uint16_t g_framing_errors = 0;
+volatile uint32_t g_millis = 0;
+
+volatile uint16_t g_pulse_ticks[kServoChannels] = {3000, 3000, 3000, 3000, 3000, 3000};
+volatile bool g_outputs_on = false;
+uint8_t g_servo_slot = kServoChannels;  // channel whose pulse is high; kServoChannels = frame gap
+uint16_t g_next_compare = 0;
+uint16_t g_frame_start = 0;
+
+// PD3, PD5, PD6 (Arduino 3, 5, 6) and PB1, PB2, PB3 (Arduino 9, 10, 11), in servo order.
+constexpr uint8_t kPortDMask = _BV(PD3) | _BV(PD5) | _BV(PD6);
+constexpr uint8_t kPortBMask = _BV(PB1) | _BV(PB2) | _BV(PB3);
+
+inline void pin_high(uint8_t ch) {
+  switch (ch) {
+    case 0: PORTD |= _BV(PD3); break;
+    case 1: PORTD |= _BV(PD5); break;
+    case 2: PORTD |= _BV(PD6); break;
+    case 3: PORTB |= _BV(PB1); break;
+    case 4: PORTB |= _BV(PB2); break;
+    default: PORTB |= _BV(PB3); break;
+  }
+}
+
+inline void pin_low(uint8_t ch) {
+  switch (ch) {
+    case 0: PORTD &= static_cast<uint8_t>(~_BV(PD3)); break;
+    case 1: PORTD &= static_cast<uint8_t>(~_BV(PD5)); break;
+    case 2: PORTD &= static_cast<uint8_t>(~_BV(PD6)); break;
+    case 3: PORTB &= static_cast<uint8_t>(~_BV(PB1)); break;
+    case 4: PORTB &= static_cast<uint8_t>(~_BV(PB2)); break;
+    default: PORTB &= static_cast<uint8_t>(~_BV(PB3)); break;
+  }
+}
+
+}  // namespace
+
+// MCUSR must be read and the watchdog disabled before anything else runs: after a watchdog
+// reset the WDT stays enabled at its shortest timeout and would reset the chip again during C++
+// start-up. .init3 runs before .data/.bss initialisation, hence .noinit for the saved value.
+uint8_t g_reset_flags __attribute__((section(".noinit")));
+extern "C" void telearm_save_reset_cause() __attribute__((naked, used, section(".init3")));
+extern "C" void telearm_save_reset_cause() {
+  g_reset_flags = MCUSR;
+  MCUSR = 0;
+  wdt_disable();
+}
+
+// Servo pulse train: each compare ends the current channel's pulse and starts the next one, so
+// the six pulses follow each other (at most 6 x 2.6 ms) inside the 20 ms frame. Compares are
+// scheduled relative to the previous compare time, not to TCNT1, so handler latency delays
+// both edges of a pulse equally and never accumulates.
+ISR(TIMER1_COMPA_vect) {
+  const uint16_t now = g_next_compare;
+  if (g_servo_slot < kServoChannels) {
+    pin_low(g_servo_slot);
+    ++g_servo_slot;
+  } else {
+    g_servo_slot = 0;
+    g_frame_start = now;
+  }
+  if (g_servo_slot < kServoChannels) {
+    // A disabled output stays low for the whole slot; a pulse already running is finished, not
+    // cut short: a runt pulse would command an extreme position.
+    if (g_outputs_on) pin_high(g_servo_slot);
+    g_next_compare = static_cast<uint16_t>(now + g_pulse_ticks[g_servo_slot]);
+  } else {
+    g_next_compare = static_cast<uint16_t>(g_frame_start + kFrameTicks);
+  }
+  OCR1A = g_next_compare;
+}
+
+ISR(TIMER0_COMPA_vect, ISR_NOBLOCK) { g_millis = g_millis + 1; }
+
+ISR(USART_RX_vect) {
+  const uint8_t status = UCSR0A;  // error flags belong to the byte in UDR0: read them first
+  const uint8_t byte = UDR0;
+  // Mask only this interrupt and let Timer1 in: servo edges must not wait for the ring update.
+  UCSR0B &= static_cast<uint8_t>(~_BV(RXCIE0));
+  sei();
+  if (status & _BV(FE0)) g_framing_errors = static_cast<uint16_t>(g_framing_errors + 1);
+  if (status & _BV(DOR0)) g_overruns = static_cast<uint16_t>(g_overruns + 1);
+  const uint8_t next = static_cast<uint8_t>((g_rx_head + 1) & (kRxSize - 1));
+  if (next == g_rx_tail) {
+    g_overruns = static_cast<uint16_t>(g_overruns + 1);
+  } else {
+    g_rx_buf[g_rx_head] = byte;
+    g_rx_head = next;
+  }
+  cli();
+  UCSR0B |= _BV(RXCIE0);
+}
+
+ISR(USART_UDRE_vect) {
+  if (g_tx_head == g_tx_tail) {
+    UCSR0B &= static_cast<uint8_t>(~_BV(UDRIE0));
+    return;
+  }
+  UDR0 = g_tx_buf[g_tx_tail];
+  g_tx_tail = static_cast<uint8_t>((g_tx_tail + 1) & (kTxSize - 1));
+}
+
+namespace telearm {
+namespace fw {
+
+void AvrHal::init() {
+  cli();
+  // Servo pins: outputs, low.
+  PORTD &= static_cast<uint8_t>(~kPortDMask);
+  PORTB &= static_cast<uint8_t>(~kPortBMask);
+  DDRD |= kPortDMask;
+  DDRB |= kPortBMask;
+
+  // USART0: 115200 8N1, double speed (UBRR 16 -> 117647 baud, +2.1 %).
+  UBRR0 = 16;
+  UCSR0A = _BV(U2X0);
+  UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
+  UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
+
+  // Timer0: CTC at 1 kHz (16 MHz / 64 / 250).
+  TCCR0A = _BV(WGM01);
+  OCR0A = 249;
+  TCCR0B = _BV(CS01) | _BV(CS00);
+  TIMSK0 = _BV(OCIE0A);
+
+  // Timer1: free-running at 2 MHz, compare A schedules the servo edges.
+  TCCR1A = 0;
+  TCCR1B = _BV(CS11);
+  TCNT1 = 0;
+  g_servo_slot = kServoChannels;
+  g_next_compare = 2000;  // first frame 1 ms after start-up
+  OCR1A = g_next_compare;
+  TIFR1 = _BV(OCF1A);
+  TIMSK1 = _BV(OCIE1A);
+
+  // Last line of defence against a hung main loop; the loop kicks it every iteration and the
+  // EEPROM writer between bytes.
+  wdt_enable(WDTO_500MS);
+  sei();
+}
+
+uint32_t AvrHal::millis() {
+  uint32_t v;
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { v = g_millis; }
+  return v;
+}
+
+uint16_t AvrHal::micros16() {
+  uint16_t ticks;
+  // 16-bit timer reads share the TEMP register with the ISR's OCR1A write.
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { ticks = TCNT1; }
+  return static_cast<uint16_t>(ticks / kTicksPerUs);
+}
+
+bool AvrHal::uart_read(uint8_t& byte) {
+  const uint8_t tail = g_rx_tail;
+  if (tail == g_rx_head) return false;
+  byte = g_rx_buf[tail];
+  g_rx_tail = static_cast<uint8_t>((tail + 1) & (kRxSize - 1));
+  return true;
+}
+
+bool AvrHal::uart_write(const uint8_t* data, uint8_t length) {
+  const uint8_t used = static_cast<uint8_t>((g_tx_head - g_tx_tail) & (kTxSize - 1));
+  if (length > static_cast<uint8_t>(kTxSize - 1 - used)) return false;
+  uint8_t head = g_tx_head;
+  for (uint8_t i = 0; i < length; ++i) {
+    g_tx_buf[head] = data[i];
+    head = static_cast<uint8_t>((head + 1) & (kTxSize - 1));
+  }
+  g_tx_head = head;
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { UCSR0B |= _BV(UDRIE0); }
+  return true;
+}
+
+uint16_t AvrHal::uart_take_overruns() {
+  uint16_t v;
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+    v = g_overruns;
+    g_overruns = 0;
+  }
+  return v;
+}
+
+uint16_t AvrHal::uart_take_framing_errors() {
+  uint16_t v;
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+    v = g_framing_errors;
+    g_framing_errors = 0;
+  }
+  return v;
+}
+
+void AvrHal::servo_write(uint8_t channel, uint16_t pulse_us) {
+  if (channel >= kServoChannels) return;
+  const uint16_t ticks = static_cast<uint16_t>(pulse_us * kTicksPerUs);
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { g_pulse_ticks[channel] = ticks; }
+}
+
+void AvrHal::servo_enable(bool on) { g_outputs_on = on; }
+
+void AvrHal::eeprom_read(uint16_t address, uint8_t* data, uint8_t length) {
+  eeprom_read_block(data, reinterpret_cast<const void*>(address), length);
+}
+
+void AvrHal::eeprom_write(uint16_t address, const uint8_t* data, uint8_t length) {
+  for (uint8_t i = 0; i < length; ++i) {
+    wdt_reset();  // each changed byte takes 3.4 ms
+    eeprom_update_byte(reinterpret_cast<uint8_t*>(address + i), data[i]);
+  }
+}
+
+void AvrHal::watchdog_kick() { wdt_reset(); }
+
+bool AvrHal::reset_was_watchdog() { return (g_reset_flags & _BV(WDRF)) != 0; }
+
+}  // namespace fw
+}  // namespace telearm
