@@ -35,36 +35,20 @@ volatile uint16_t g_framing_errors = 0;
 volatile uint32_t g_millis = 0;
 
 volatile uint16_t g_pulse_ticks[kServoChannels] = {3000, 3000, 3000, 3000, 3000, 3000};
-volatile bool g_outputs_on = false;
-uint8_t g_servo_slot = kServoChannels;  // channel whose pulse is high; kServoChannels = frame gap
+// 0xFF while outputs are on, 0x00 while off: ANDed with the prepared pin state so that enabling
+// and disabling cost the ISR the same cycles either way.
+volatile uint8_t g_output_mask = 0;
+uint8_t g_slot = kServoChannels;  // what the next compare starts: channel 0..5, or the gap
+uint8_t g_next_portd = 0;         // pin state the next compare writes, prepared in advance
+uint8_t g_next_portb = 0;
 uint16_t g_next_compare = 0;
 uint16_t g_frame_start = 0;
 
 // PD3, PD5, PD6 (Arduino 3, 5, 6) and PB1, PB2, PB3 (Arduino 9, 10, 11), in servo order.
 constexpr uint8_t kPortDMask = _BV(PD3) | _BV(PD5) | _BV(PD6);
 constexpr uint8_t kPortBMask = _BV(PB1) | _BV(PB2) | _BV(PB3);
-
-inline void pin_high(uint8_t ch) {
-  switch (ch) {
-    case 0: PORTD |= _BV(PD3); break;
-    case 1: PORTD |= _BV(PD5); break;
-    case 2: PORTD |= _BV(PD6); break;
-    case 3: PORTB |= _BV(PB1); break;
-    case 4: PORTB |= _BV(PB2); break;
-    default: PORTB |= _BV(PB3); break;
-  }
-}
-
-inline void pin_low(uint8_t ch) {
-  switch (ch) {
-    case 0: PORTD &= static_cast<uint8_t>(~_BV(PD3)); break;
-    case 1: PORTD &= static_cast<uint8_t>(~_BV(PD5)); break;
-    case 2: PORTD &= static_cast<uint8_t>(~_BV(PD6)); break;
-    case 3: PORTB &= static_cast<uint8_t>(~_BV(PB1)); break;
-    case 4: PORTB &= static_cast<uint8_t>(~_BV(PB2)); break;
-    default: PORTB &= static_cast<uint8_t>(~_BV(PB3)); break;
-  }
-}
+constexpr uint8_t kChannelPortD[kServoChannels] = {_BV(PD3), _BV(PD5), _BV(PD6), 0, 0, 0};
+constexpr uint8_t kChannelPortB[kServoChannels] = {0, 0, 0, _BV(PB1), _BV(PB2), _BV(PB3)};
 
 }  // namespace
 
@@ -79,27 +63,32 @@ extern "C" void telearm_save_reset_cause() {
   wdt_disable();
 }
 
-// Servo pulse train: each compare ends the current channel's pulse and starts the next one, so
-// the six pulses follow each other (at most 6 x 2.6 ms) inside the 20 ms frame. Compares are
-// scheduled relative to the previous compare time, not to TCNT1, so handler latency delays
-// both edges of a pulse equally and never accumulates.
+// Servo pulse train: the six pulses follow each other (at most 6 x 2.6 ms) inside a 20 ms
+// frame. Each compare first writes a pin state prepared by the previous compare — ending one
+// channel's pulse and starting the next in the same two port writes — so the rising and the
+// falling edge of a pulse are written by the same instruction at the same offset from the
+// interrupt: the width is exact to the timer tick (0.5 µs), whatever the handler does after.
+// Compares are scheduled from the previous compare time, never from TCNT1, so latency does not
+// accumulate. A pulse already running when outputs are disabled is finished, not cut short: a
+// runt pulse would command an extreme position.
 ISR(TIMER1_COMPA_vect) {
+  const uint8_t mask = g_output_mask;
+  PORTD = static_cast<uint8_t>((PORTD & ~kPortDMask) | (g_next_portd & mask));
+  PORTB = static_cast<uint8_t>((PORTB & ~kPortBMask) | (g_next_portb & mask));
   const uint16_t now = g_next_compare;
-  if (g_servo_slot < kServoChannels) {
-    pin_low(g_servo_slot);
-    ++g_servo_slot;
-  } else {
-    g_servo_slot = 0;
-    g_frame_start = now;
-  }
-  if (g_servo_slot < kServoChannels) {
-    // A disabled output stays low for the whole slot; a pulse already running is finished, not
-    // cut short: a runt pulse would command an extreme position.
-    if (g_outputs_on) pin_high(g_servo_slot);
-    g_next_compare = static_cast<uint16_t>(now + g_pulse_ticks[g_servo_slot]);
+  const uint8_t started = g_slot;
+  if (started < kServoChannels) {
+    if (started == 0) g_frame_start = now;
+    g_next_compare = static_cast<uint16_t>(now + g_pulse_ticks[started]);
+    g_slot = static_cast<uint8_t>(started + 1);
   } else {
     g_next_compare = static_cast<uint16_t>(g_frame_start + kFrameTicks);
+    g_slot = 0;
   }
+  // Prepare what the next compare writes: the next channel high, or everything low for the gap.
+  const uint8_t next = g_slot;
+  g_next_portd = next < kServoChannels ? kChannelPortD[next] : 0;
+  g_next_portb = next < kServoChannels ? kChannelPortB[next] : 0;
   OCR1A = g_next_compare;
 }
 
@@ -160,7 +149,10 @@ void AvrHal::init() {
   TCCR1A = 0;
   TCCR1B = _BV(CS11);
   TCNT1 = 0;
-  g_servo_slot = kServoChannels;
+  g_slot = 0;
+  g_next_portd = kChannelPortD[0];
+  g_next_portb = kChannelPortB[0];
+  g_frame_start = 2000;
   g_next_compare = 2000;  // first frame 1 ms after start-up
   OCR1A = g_next_compare;
   TIFR1 = _BV(OCF1A);
@@ -230,7 +222,7 @@ void AvrHal::servo_write(uint8_t channel, uint16_t pulse_us) {
   ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { g_pulse_ticks[channel] = ticks; }
 }
 
-void AvrHal::servo_enable(bool on) { g_outputs_on = on; }
+void AvrHal::servo_enable(bool on) { g_output_mask = on ? 0xFF : 0x00; }
 
 void AvrHal::eeprom_read(uint16_t address, uint8_t* data, uint8_t length) {
   eeprom_read_block(data, reinterpret_cast<const void*>(address), length);

@@ -8,6 +8,10 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#if defined(__AVR__)
+#include <util/crc16.h>
+#endif
+
 namespace telearm {
 namespace protocol {
 
@@ -36,10 +40,20 @@ constexpr uint16_t crc16_ccitt_update_bitwise(uint16_t crc, uint8_t byte) {
   return crc;
 }
 
+#if defined(__AVR__)
+// On the AVR the shifts by 12, 5 and 4 above compile to bit loops (no barrel shifter), ~100
+// cycles a byte; avr-libc's hand-written _crc_xmodem_update is the same MSB-first 0x1021 update
+// (XMODEM differs from CCITT-FALSE only in its initial value, which the caller passes) in ~20.
+inline uint16_t crc16_ccitt(const uint8_t* data, size_t length, uint16_t crc = kCrc16Init) {
+  for (size_t i = 0; i < length; ++i) crc = _crc_xmodem_update(crc, data[i]);
+  return crc;
+}
+#else
 constexpr uint16_t crc16_ccitt(const uint8_t* data, size_t length, uint16_t crc = kCrc16Init) {
   for (size_t i = 0; i < length; ++i) crc = crc16_ccitt_update(crc, data[i]);
   return crc;
 }
+#endif
 
 }  // namespace protocol
 }  // namespace telearm
