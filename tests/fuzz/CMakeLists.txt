@@ -1,1 +1,40 @@
-# tests/fuzz: see tests/CMakeLists.txt for the labels.
+# tests/fuzz: libFuzzer targets (clang only, so the `asan` preset: ASan + UBSan + fuzzer).
+# Each runs as a ctest labelled `fuzz` for a bounded time over a seed corpus of valid frames
+# that telearm_fuzz_seeds writes at test time (fixture fuzz_corpus); libFuzzer prints the
+# execution count ("Done N runs", stat::number_of_executed_units) in the test log (ctest -V).
+if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  return()
+endif()
+
+set(TELEARM_FUZZ_SECONDS 45 CACHE STRING "Seconds each fuzz ctest runs")
+
+add_executable(telearm_fuzz_seeds fuzz_seed_corpus.cpp)
+target_link_libraries(telearm_fuzz_seeds PRIVATE telearm_protocol)
+target_include_directories(telearm_fuzz_seeds PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+telearm_warnings(telearm_fuzz_seeds)
+
+set(corpus_root ${CMAKE_CURRENT_BINARY_DIR}/corpus)
+add_test(NAME fuzz.seed_corpus COMMAND telearm_fuzz_seeds ${corpus_root})
+set_tests_properties(fuzz.seed_corpus PROPERTIES LABELS fuzz FIXTURES_SETUP fuzz_corpus)
+
+# telearm_fuzzer(name source corpus_subdir libs...)
+function(telearm_fuzzer name source corpus)
+  add_executable(${name} ${source})
+  target_link_libraries(${name} PRIVATE ${ARGN})
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+  target_compile_options(${name} PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_options(${name} PRIVATE -fsanitize=fuzzer,address,undefined)
+  telearm_warnings(${name})
+  # First directory: the working corpus libFuzzer grows; second: the pristine seeds.
+  add_test(NAME fuzz.${corpus}
+           COMMAND ${name} -max_total_time=${TELEARM_FUZZ_SECONDS} -timeout=10 -print_final_stats=1
+                   ${corpus_root}/work/${corpus} ${corpus_root}/seeds/${corpus})
+  set_tests_properties(fuzz.${corpus} PROPERTIES
+    LABELS fuzz
+    FIXTURES_REQUIRED fuzz_corpus
+    TIMEOUT 180
+    FAIL_REGULAR_EXPRESSION "ERROR: AddressSanitizer;ERROR: libFuzzer;runtime error:;INVARIANT")
+endfunction()
+
+telearm_fuzzer(telearm_fuzz_protocol fuzz_protocol_parser.cpp protocol telearm_protocol)
+telearm_fuzzer(telearm_fuzz_firmware fuzz_firmware_core.cpp firmware telearm_firmware_host)
