@@ -133,9 +133,10 @@ void AvrHal::init() {
   DDRD |= kPortDMask;
   DDRB |= kPortBMask;
 
-  // USART0: 115200 8N1, double speed (UBRR 16 -> 117647 baud, +2.1 %).
-  UBRR0 = 16;
+  // USART0: 115200 8N1, double speed (UBRR 16 -> 117647 baud, +2.1 %). U2X before UBRR:
+  // simavr derives its byte timing when UBRR is written, and would otherwise simulate half speed.
   UCSR0A = _BV(U2X0);
+  UBRR0 = 16;
   UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
   UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
 
