@@ -1,8 +1,10 @@
-# One Google Benchmark binary; peers (Orocos KDL) are built on the identical chain in the same
-# binary so that ratios come from one run. Names: <what>/<who>, e.g. fk/telearm, fk/kdl.
+# One Google Benchmark binary for every hot path; peers (Orocos KDL) are built on the identical
+# chain in the same binary so that ratios come from one run. Names: <what>/<who>, e.g. fk/telearm,
+# fk/kdl. bench_kinematics.cpp provides main(). Run with --benchmark_format=json.
 find_package(benchmark REQUIRED)
 find_package(orocos_kdl REQUIRED)
-add_executable(telearm_bench bench_kinematics.cpp)
+add_executable(telearm_bench bench_kinematics.cpp bench_protocol.cpp)
 target_include_directories(telearm_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/support ${orocos_kdl_INCLUDE_DIRS})
-target_link_libraries(telearm_bench PRIVATE telearm_kinematics ${orocos_kdl_LIBRARIES} benchmark::benchmark fmt::fmt)
+target_link_libraries(telearm_bench PRIVATE telearm_kinematics telearm_protocol ${orocos_kdl_LIBRARIES}
+                                            benchmark::benchmark fmt::fmt)
 telearm_warnings(telearm_bench)

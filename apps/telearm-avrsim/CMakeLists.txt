@@ -19,12 +19,8 @@ target_link_libraries(telearm-avrsim PRIVATE telearm_avrsim_core PkgConfig::SIMA
                       nlohmann_json::nlohmann_json CLI11::CLI11 util)
 telearm_warnings(telearm-avrsim)
 
-# The firmware branch exports TELEARM_FIRMWARE_ELF; without it --elf is required.
-if(DEFINED TELEARM_FIRMWARE_ELF)
-  set(_default_elf "${TELEARM_FIRMWARE_ELF}")
-elseif(TARGET telearm_firmware)
-  set(_default_elf "${CMAKE_BINARY_DIR}/firmware/telearm_fw.elf")
-endif()
-if(DEFINED _default_elf)
-  target_compile_definitions(telearm-avrsim PRIVATE TELEARM_AVRSIM_DEFAULT_ELF="${_default_elf}")
+# firmware/ sets TELEARM_FIRMWARE_ELF (empty when avr-gcc is missing or the cross-build is off);
+# when it is set, that ELF is the default for --elf, otherwise --elf is required.
+if(TELEARM_FIRMWARE_ELF)
+  target_compile_definitions(telearm-avrsim PRIVATE TELEARM_AVRSIM_DEFAULT_ELF="${TELEARM_FIRMWARE_ELF}")
 endif()
