@@ -12,7 +12,7 @@ build: bootstrap
 	cmake --build --preset release
 
 run: build
-	build/release/apps/telearm/telearm run
+	scripts/demo
 
 test: bootstrap test-release test-asan
 
