@@ -168,9 +168,11 @@ void BM_ik_kdl_lma(benchmark::State& state) {
 }
 BENCHMARK(BM_ik_kdl_lma)->Name("ik/kdl_lma");
 
-// Success over the same 10k random reachable poses: telearm's every valid branch must
-// reproduce the pose (1e-9 mm, 1e-9 rad); KDL LMA must converge from a zero seed and
-// reproduce it within 1e-3 mm and 1e-6 rad.
+// Success over the same 10k random reachable poses (FK of seeded random configurations),
+// counted at three accuracies: the pose reproduced by FK of the answer within 1e-9 mm and 1e-9
+// rad (what our tests demand), 1e-3 mm and 1e-6 rad, and 0.1 mm and 1e-3 rad. For telearm
+// every valid branch must meet it; KDL's LMA runs with its defaults from a zero seed (the
+// chain in metres, as its tolerances assume).
 void print_success_table() {
   const RobotModel& m = model6();
   std::mt19937_64 rng(7);
@@ -182,29 +184,37 @@ void print_success_table() {
     for (double& x : q) x = u(rng);
     poses.push_back(tool_pose(m, q));
   }
+  struct Tally {
+    int tight = 0, mid = 0, loose = 0;
+    void add(double dp_mm, double dr_rad) {
+      tight += dp_mm <= 1e-9 && dr_rad <= 1e-9;
+      mid += dp_mm <= 1e-3 && dr_rad <= 1e-6;
+      loose += dp_mm <= 0.1 && dr_rad <= 1e-3;
+    }
+  };
   const AnalyticIk ik(m);
   IkResult r;
   const std::array<double, 6> zero{};
-  int ok_ours = 0;
   auto t0 = std::chrono::steady_clock::now();
   for (const auto& T : poses) ik.solve(T, zero, r);
   const double us_ours = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count() / n;
+  Tally ours;
   for (const auto& T : poses) {
     ik.solve(T, zero, r);
-    bool good = r.reachability == Reachability::exact && r.valid_count() > 0;
-    for (int s = 0; s < r.branch_count && good; ++s) {
+    double worst_p = r.reachability == Reachability::exact && r.valid_count() > 0 ? 0 : INFINITY, worst_r = worst_p;
+    for (int s = 0; s < r.branch_count; ++s) {
       if (r.status[static_cast<size_t>(s)] != BranchStatus::valid) continue;
       const Eigen::Isometry3d F = tool_pose(m, std::span<const double>(r.q[static_cast<size_t>(s)].data(), 6));
-      good = (F.translation() - T.translation()).norm() <= 1e-9 && rotation_distance_rad(F.linear(), T.linear()) <= 1e-9;
+      worst_p = std::max(worst_p, (F.translation() - T.translation()).norm());
+      worst_r = std::max(worst_r, rotation_distance_rad(F.linear(), T.linear()));
     }
-    ok_ours += good;
+    ours.add(worst_p, worst_r);
   }
 
   const KDL::Chain chain = testing::kdl_chain_of(m, 1e-3);
   KDL::ChainIkSolverPos_LMA lma(chain);
   KDL::ChainFkSolverPos_recursive kfk(chain);
   KDL::JntArray seed(6), out(6);
-  int ok_kdl = 0;
   t0 = std::chrono::steady_clock::now();
   std::vector<int> rcs;
   std::vector<KDL::JntArray> outs;
@@ -213,19 +223,19 @@ void print_success_table() {
     outs.push_back(out);
   }
   const double us_kdl = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count() / n;
+  Tally kdl;
   for (int k = 0; k < n; ++k) {
     if (rcs[static_cast<size_t>(k)] < 0) continue;
     KDL::Frame F;
     kfk.JntToCart(outs[static_cast<size_t>(k)], F);
     const KDL::Frame target = to_kdl(poses[static_cast<size_t>(k)], 1e-3);
-    const double dp = (F.p - target.p).Norm() * 1e3;
-    const KDL::Vector rot = KDL::diff(F.M, target.M);
-    if (dp <= 1e-3 && rot.Norm() <= 1e-6) ++ok_kdl;
+    kdl.add((F.p - target.p).Norm() * 1e3, KDL::diff(F.M, target.M).Norm());
   }
+  auto pct = [&](int c) { return 100.0 * c / n; };
   fmt::print(stderr, "\nIK success over {} random reachable poses (thesis-6dof, seeded)\n", n);
-  fmt::print(stderr, "| solver | success | mean time per pose |\n|---|---|---|\n");
-  fmt::print(stderr, "| telearm analytic (all 8 branches) | {:.2f} % | {:.3f} us |\n", 100.0 * ok_ours / n, us_ours);
-  fmt::print(stderr, "| KDL ChainIkSolverPos_LMA (zero seed) | {:.2f} % | {:.3f} us |\n", 100.0 * ok_kdl / n, us_kdl);
+  fmt::print(stderr, "| solver | 1e-9 mm, 1e-9 rad | 1e-3 mm, 1e-6 rad | 0.1 mm, 1e-3 rad | mean time per pose |\n|---|---|---|---|---|\n");
+  fmt::print(stderr, "| telearm analytic (all branches) | {:.2f} % | {:.2f} % | {:.2f} % | {:.3f} us |\n", pct(ours.tight), pct(ours.mid), pct(ours.loose), us_ours);
+  fmt::print(stderr, "| KDL ChainIkSolverPos_LMA (zero seed, defaults) | {:.2f} % | {:.2f} % | {:.2f} % | {:.3f} us |\n", pct(kdl.tight), pct(kdl.mid), pct(kdl.loose), us_kdl);
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 // `telearm fk` and `telearm ik`: one-shot and --batch (JSON lines in, one result a line out).
 // A bad batch line yields {"line":N,"error":"..."} and the run goes on; a bad argument exits 2.
 #include "commands.hpp"
+#include "json_line_scanner.hpp"
 
 #include "telearm/kinematics/forward_kinematics.hpp"
 #include "telearm/kinematics/ik_analytic.hpp"
@@ -10,6 +11,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <iostream>
@@ -41,12 +43,19 @@ void check_values(const std::vector<double>& v, size_t expected, const std::stri
     if (!std::isfinite(v[i])) throw std::invalid_argument(fmt::format("{}: value {} must be a finite number, got {}", what, i + 1, v[i]));
 }
 
-// Shortest round-trip decimal for each number: exact and fast (fmt uses Dragonbox).
+// Shortest decimal that reads back to the same double (std::to_chars), so batch output is
+// exact and cheap.
+void append_number(std::string& out, double v) {
+  char buf[32];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  out.append(buf, r.ptr);
+}
+
 void append_array(std::string& out, const double* v, size_t n) {
   out += '[';
   for (size_t i = 0; i < n; ++i) {
     if (i) out += ',';
-    fmt::format_to(std::back_inserter(out), "{}", v[i]);
+    append_number(out, v[i]);
   }
   out += ']';
 }
@@ -103,7 +112,9 @@ void append_ik_json(std::string& out, const IkResult& r, bool all) {
     first = false;
     out += "{\"deg\":";
     append_array(out, deg, static_cast<size_t>(r.dof));
-    fmt::format_to(std::back_inserter(out), ",\"branch\":{}}}", slot);
+    out += ",\"branch\":";
+    out += static_cast<char>('0' + slot);
+    out += '}';
   };
   if (all) {
     for (int s = 0; s < r.branch_count; ++s)
@@ -125,22 +136,91 @@ void append_ik_json(std::string& out, const IkResult& r, bool all) {
   const double pose[6] = {p.x(), p.y(), p.z(), a.yaw_rad / kDeg, a.pitch_rad / kDeg, a.roll_rad / kDeg};
   out += ",\"solved_pose\":";
   append_array(out, pose, 6);
-  fmt::format_to(std::back_inserter(out), ",\"position_residual_mm\":{},\"orientation_residual_deg\":{}}}",
-                 r.position_residual_mm, r.orientation_residual_rad / kDeg);
+  out += ",\"position_residual_mm\":";
+  append_number(out, r.position_residual_mm);
+  out += ",\"orientation_residual_deg\":";
+  append_number(out, r.orientation_residual_rad / kDeg);
+  out += '}';
 }
 
-std::vector<double> json_numbers(const json& obj, const char* key, size_t expected) {
-  if (!obj.contains(key)) throw std::invalid_argument(fmt::format("missing \"{}\" (expected an array of {} numbers)", key, expected));
-  const json& v = obj[key];
-  if (!v.is_array() || v.size() != expected)
-    throw std::invalid_argument(fmt::format("\"{}\" must be an array of {} numbers, got {}", key, expected, v.dump()));
-  std::vector<double> out;
-  out.reserve(expected);
-  for (const json& e : v) {
-    if (!e.is_number()) throw std::invalid_argument(fmt::format("\"{}\" must hold numbers only, got {}", key, e.dump()));
-    out.push_back(e.get<double>());
+// One batch line's fields, from the fast scanner or from nlohmann::json, checked the same way.
+struct BatchLine {
+  struct Numbers {
+    bool present = false;
+    double v[16];
+    size_t n = 0;
+  };
+  Numbers deg, pose, seed_deg;
+  bool has_all = false, all = false;
+};
+
+constexpr const char* kBatchKeys = "\"deg\" (fk); \"pose\", \"seed_deg\", \"all\" (ik)";
+
+BatchLine::Numbers* numbers_slot(BatchLine& line, std::string_view key) {
+  if (key == "deg") return &line.deg;
+  if (key == "pose") return &line.pose;
+  if (key == "seed_deg") return &line.seed_deg;
+  return nullptr;
+}
+
+[[noreturn]] void unknown_key(std::string_view key) {
+  throw std::invalid_argument(fmt::format("unknown key \"{}\" (expected {})", key, kBatchKeys));
+}
+
+void check_finite_numbers(std::string_view key, const BatchLine::Numbers& nums) {
+  for (size_t i = 0; i < nums.n; ++i)
+    if (!std::isfinite(nums.v[i])) throw std::invalid_argument(fmt::format("\"{}\" must hold finite numbers", key));
+}
+
+BatchLine batch_line_from(const ScannedLine& scanned) {
+  BatchLine line;
+  for (size_t f = 0; f < scanned.count; ++f) {
+    const ScannedField& field = scanned.fields[f];
+    if (field.key == "all") {
+      if (!field.is_bool) throw std::invalid_argument("\"all\" must be true or false");
+      line.has_all = true;
+      line.all = field.bool_value;
+      continue;
+    }
+    BatchLine::Numbers* slot = numbers_slot(line, field.key);
+    if (!slot) unknown_key(field.key);
+    if (field.is_bool) throw std::invalid_argument(fmt::format("\"{}\" must be an array of numbers, got {}", field.key, field.bool_value));
+    slot->present = true;
+    slot->n = field.count;
+    std::copy(field.numbers, field.numbers + field.count, slot->v);
+    check_finite_numbers(field.key, *slot);
   }
-  return out;
+  return line;
+}
+
+BatchLine batch_line_from(const json& j) {
+  if (!j.is_object()) throw std::invalid_argument(fmt::format("expected a JSON object with {}, got {}", kBatchKeys, j.dump()));
+  BatchLine line;
+  for (const auto& [key, v] : j.items()) {
+    if (key == "all") {
+      if (!v.is_boolean()) throw std::invalid_argument(fmt::format("\"all\" must be true or false, got {}", v.dump()));
+      line.has_all = true;
+      line.all = v.get<bool>();
+      continue;
+    }
+    BatchLine::Numbers* slot = numbers_slot(line, key);
+    if (!slot) unknown_key(key);
+    if (!v.is_array() || v.size() > 16) throw std::invalid_argument(fmt::format("\"{}\" must be an array of numbers, got {}", key, v.dump()));
+    slot->present = true;
+    for (const json& e : v) {
+      if (!e.is_number()) throw std::invalid_argument(fmt::format("\"{}\" must hold numbers only, got {}", key, e.dump()));
+      slot->v[slot->n++] = e.get<double>();
+    }
+    check_finite_numbers(key, *slot);
+  }
+  return line;
+}
+
+const double* required(const BatchLine::Numbers& nums, const char* key, size_t expected) {
+  if (!nums.present) throw std::invalid_argument(fmt::format("missing \"{}\" (expected an array of {} numbers)", key, expected));
+  if (nums.n != expected)
+    throw std::invalid_argument(fmt::format("\"{}\" must be an array of {} numbers, got {}", key, expected, nums.n));
+  return nums.v;
 }
 
 std::string error_line(size_t line, const std::string& what) {
@@ -161,11 +241,12 @@ void run_batch(LineFn&& per_line) {
   std::string line, out;
   size_t n = 0;
   out.reserve(1 << 16);
+  ScannedLine scanned;
   while (std::getline(std::cin, line)) {
     ++n;
     if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
     try {
-      per_line(json::parse(line), out);
+      per_line(scan_json_line(line, scanned) ? batch_line_from(scanned) : batch_line_from(json::parse(line)), out);
     } catch (const json::parse_error& e) {
       out += error_line(n, fmt::format("not valid JSON: {}", e.what()));
     } catch (const std::exception& e) {
@@ -186,10 +267,12 @@ void run_fk(const KinematicsOptions& o) {
   const size_t dof = static_cast<size_t>(model.dof());
   const std::string hint = fmt::format("model '{}' has {} joints; give joint angles in degrees", model.name(), dof);
   if (o.batch) {
-    run_batch([&](const json& j, std::string& out) {
-      if (!j.is_object()) throw std::invalid_argument("expected an object {\"deg\": [...]}");
-      std::vector<double> q = json_numbers(j, "deg", dof);
-      for (double& v : q) v *= kDeg;
+    std::vector<double> q(dof);
+    run_batch([&](const BatchLine& line, std::string& out) {
+      if (line.pose.present || line.seed_deg.present || line.has_all)
+        throw std::invalid_argument("fk lines take only \"deg\" (\"pose\", \"seed_deg\" and \"all\" are for ik)");
+      const double* deg = required(line.deg, "deg", dof);
+      for (size_t i = 0; i < dof; ++i) q[i] = deg[i] * kDeg;
       append_fk_json(out, fk_output(model, q));
     });
     return;
@@ -221,23 +304,19 @@ void run_ik(const KinematicsOptions& o) {
   }();
   IkResult result;
   if (o.batch) {
-    std::vector<double> seed(dof);
-    run_batch([&](const json& j, std::string& out) {
-      if (!j.is_object()) throw std::invalid_argument("expected an object {\"pose\": [x,y,z,yaw,pitch,roll], \"seed_deg\": [...]}");
-      const std::vector<double> p = json_numbers(j, "pose", 6);
-      if (j.contains("seed_deg")) {
-        seed = json_numbers(j, "seed_deg", dof);
-        for (double& v : seed) v *= kDeg;
+    std::vector<double> seed(dof), p(6);
+    run_batch([&](const BatchLine& line, std::string& out) {
+      if (line.deg.present) throw std::invalid_argument("ik lines take \"pose\" (and \"seed_deg\", \"all\"); \"deg\" is for fk");
+      const double* pose = required(line.pose, "pose", 6);
+      p.assign(pose, pose + 6);
+      if (line.seed_deg.present) {
+        const double* sd = required(line.seed_deg, "seed_deg", dof);
+        for (size_t i = 0; i < dof; ++i) seed[i] = sd[i] * kDeg;
       } else {
         seed = home;
       }
-      bool all = o.all;
-      if (j.contains("all")) {
-        if (!j["all"].is_boolean()) throw std::invalid_argument(fmt::format("\"all\" must be true or false, got {}", j["all"].dump()));
-        all = j["all"].get<bool>();
-      }
       ik->solve(pose_from(p), seed, result);
-      append_ik_json(out, result, all);
+      append_ik_json(out, result, line.has_all ? line.all : o.all);
     });
     return;
   }

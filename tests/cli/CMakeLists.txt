@@ -2,3 +2,5 @@
 telearm_test(telearm_cli_tests LABELS cli SOURCES kinematics_cli_test.cpp LIBS telearm_kinematics nlohmann_json::nlohmann_json)
 target_compile_definitions(telearm_cli_tests PRIVATE TELEARM_CLI="$<TARGET_FILE:telearm>")
 add_dependencies(telearm_cli_tests telearm)
+telearm_test(telearm_json_line_scanner_tests LABELS unit SOURCES json_line_scanner_test.cpp LIBS nlohmann_json::nlohmann_json)
+target_include_directories(telearm_json_line_scanner_tests PRIVATE ${PROJECT_SOURCE_DIR}/apps/telearm)

@@ -101,16 +101,20 @@ TEST(KinematicsCli, BatchKeepsGoingPastBadLines) {
   const std::string ik_in =
       "{\"pose\":[150,120,80,20,-30,40],\"seed_deg\":[0,0,0,0,0,0]}\n"
       "{\"pose\":[150,120,80,20,-30]}\n"
-      "{\"pose\":[150,120,80,20,-30,40],\"all\":true}\n";
+      "{\"pose\":[150,120,80,20,-30,40],\"all\":true}\n"
+      "{\"pose\":[150,120,80,20,-30,40],\"seed\":[0,0,0,0,0,0]}\n";
   const auto ik = run_command("ik --batch", ik_in);
   ASSERT_EQ(ik.exit_code, 0) << ik.err;
   std::istringstream ik_lines(ik.out);
   std::vector<json> ik_out;
   for (std::string l; std::getline(ik_lines, l);) ik_out.push_back(json::parse(l));
-  ASSERT_EQ(ik_out.size(), 3u);
+  ASSERT_EQ(ik_out.size(), 4u);
   EXPECT_EQ(ik_out[0]["solutions"].size(), 1u);
   EXPECT_EQ(ik_out[1]["line"], 2);
   EXPECT_EQ(ik_out[2]["solutions"].size(), 8u);
+  // A typo'd key is an error, not silently ignored.
+  EXPECT_EQ(ik_out[3]["line"], 4);
+  EXPECT_NE(ik_out[3]["error"].get<std::string>().find("unknown key \"seed\""), std::string::npos) << ik_out[3];
 }
 
 }  // namespace
