@@ -121,7 +121,7 @@ void forward_kinematics(const RobotModel& model, std::span<const double> q, FkWo
   ws.T_base_link[0].setIdentity();
   for (size_t i = 0; i < joints.size(); ++i) {
     const Joint& j = joints[i];
-    if (!j.before_is_identity) post_multiply(F, j.before_3x4);
+    if (!j.before_is_identity && !j.standard_dh) post_multiply(F, j.before_3x4);  // DH rows do it in apply_joint
     ws.T_base_motion[i] = F.isometry();
     apply_joint(F, j, t, i);
     ws.T_base_link[i + 1] = F.isometry();
@@ -137,7 +137,7 @@ Eigen::Isometry3d tool_pose(const RobotModel& model, std::span<const double> q) 
   const auto& joints = model.joints();
   for (size_t i = 0; i < joints.size(); ++i) {
     const Joint& j = joints[i];
-    if (!j.before_is_identity) post_multiply(F, j.before_3x4);
+    if (!j.before_is_identity && !j.standard_dh) post_multiply(F, j.before_3x4);  // DH rows do it in apply_joint
     apply_joint(F, j, t, i);
   }
   const Eigen::Isometry3d T = F.isometry();

@@ -52,6 +52,63 @@ TEST(ForwardKinematics, MatchesKdlOnTheSameChain) {
   }
 }
 
+// Random chains in both conventions (with offsets and locked rows), against KDL.
+RobotModel random_chain(DhConvention conv, std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> len(-300, 300), ang(-M_PI, M_PI);
+  const double alphas[] = {0, M_PI / 2, -M_PI / 2};
+  std::vector<RobotModel::DhJointSpec> rows;
+  for (int i = 0; i < 7; ++i) {
+    RobotModel::DhJointSpec r{std::string(1, static_cast<char>('a' + i)), i == 4 ? JointType::fixed : JointType::revolute,
+                              {len(rng), i % 2 ? alphas[rng() % 3] : ang(rng), len(rng), ang(rng)}, -M_PI, M_PI, 0, 0, ang(rng)};
+    rows.push_back(r);
+  }
+  return RobotModel::from_dh("random", conv, rows);
+}
+
+TEST(ForwardKinematics, BothDhConventionsMatchKdl) {
+  std::mt19937_64 rng(31);
+  for (DhConvention conv : {DhConvention::standard, DhConvention::modified}) {
+    for (int c = 0; c < 50; ++c) {
+      const RobotModel m = random_chain(conv, rng);
+      const KDL::Chain chain = testing::kdl_chain_of(m);  // the solver keeps a reference
+      KDL::ChainFkSolverPos_recursive kdl(chain);
+      FkWorkspace ws(m);
+      for (int k = 0; k < 100; ++k) {
+        const auto q = testing::random_config(m, rng);
+        KDL::JntArray jq(static_cast<unsigned>(m.dof()));
+        for (unsigned i = 0; i < jq.rows(); ++i) jq(i) = q[i];
+        KDL::Frame F;
+        ASSERT_GE(kdl.JntToCart(jq, F), 0);
+        forward_kinematics(m, q, ws);
+        for (const Eigen::Isometry3d& T : {tool_pose(m, q), ws.T_base_tool})
+          for (int r = 0; r < 3; ++r) {
+            ASSERT_NEAR(T.translation()[r], F.p(r), 1e-9);
+            for (int cc = 0; cc < 3; ++cc) ASSERT_NEAR(T.linear()(r, cc), F.M(r, cc), 1e-12);
+          }
+      }
+    }
+  }
+}
+
+TEST(ForwardKinematics, PrismaticRowsMoveAlongZ) {
+  // Standard DH prismatic row: Rz(theta) Tz(d + q) Tx(a) Rx(alpha), built by hand here.
+  const RobotModel m = RobotModel::from_dh(
+      "slide", DhConvention::standard,
+      {{"turn", JointType::revolute, {10, M_PI / 2, 5, 0.2}, -M_PI, M_PI, 0, 0, 0},
+       {"slide", JointType::prismatic, {20, -M_PI / 2, 30, 0.4}, 0, 100, 0, 0, 0}});
+  const std::array<double, 2> q{0.7, 42.0};
+  const Eigen::Isometry3d expected = rot_z(0.7 + 0.2) * trans_z(5) * trans_x(10) * rot_x(M_PI / 2) *
+                                     rot_z(0.4) * trans_z(30 + 42.0) * trans_x(20) * rot_x(-M_PI / 2);
+  EXPECT_TRUE(tool_pose(m, q).isApprox(expected, 1e-12));
+  const RobotModel mm = RobotModel::from_dh(
+      "slide-modified", DhConvention::modified,
+      {{"turn", JointType::revolute, {10, M_PI / 2, 5, 0.2}, -M_PI, M_PI, 0, 0, 0},
+       {"slide", JointType::prismatic, {20, -M_PI / 2, 30, 0.4}, 0, 100, 0, 0, 0}});
+  const Eigen::Isometry3d expected_modified = rot_x(M_PI / 2) * trans_x(10) * rot_z(0.7 + 0.2) * trans_z(5) *
+                                              rot_x(-M_PI / 2) * trans_x(20) * rot_z(0.4) * trans_z(30 + 42.0);
+  EXPECT_TRUE(tool_pose(mm, q).isApprox(expected_modified, 1e-12));
+}
+
 TEST(ForwardKinematics, SpecPoses) {
   const RobotModel m = thesis_6dof_model();
   // q = 0: arm along +x0, wrist centre at x = a2 + a3 = 272, approach pointing down.
