@@ -1,11 +1,8 @@
 # Test suites, labelled for ctest -L: unit, cli, integration (real firmware in simavr), fuzz.
+add_subdirectory(unit/kinematics)
+add_subdirectory(unit/motion)
 add_subdirectory(unit/link)
 add_subdirectory(unit/firmware)
+add_subdirectory(cli)
 add_subdirectory(integration)
 add_subdirectory(fuzz)
-# Suites owned by other branches; skipped until they exist so each branch configures alone.
-foreach(dir unit/kinematics cli)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
-    add_subdirectory(${dir})
-  endif()
-endforeach()
