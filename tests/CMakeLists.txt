@@ -1,6 +1,7 @@
 # Test suites, labelled for ctest -L: unit, cli, integration (real firmware in simavr), fuzz.
 add_subdirectory(unit/kinematics)
 add_subdirectory(unit/motion)
+add_subdirectory(unit/station)
 add_subdirectory(unit/link)
 add_subdirectory(unit/firmware)
 add_subdirectory(cli)

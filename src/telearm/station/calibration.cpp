@@ -1,0 +1,186 @@
+// Joint space <-> servo space (see calibration.hpp).
+#include "telearm/station/calibration.hpp"
+
+#include <cmath>
+#include <set>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace telearm {
+namespace {
+
+constexpr double kDeg = M_PI / 180;
+using nlohmann::json;
+
+[[noreturn]] void fail(const std::string& where, const std::string& what) {
+  throw std::invalid_argument(fmt::format("{}: {}", where, what));
+}
+
+double num(const json& j, const char* key, const std::string& where) {
+  if (!j.contains(key)) fail(where, fmt::format("missing field '{}' (expected a finite number)", key));
+  if (!j[key].is_number() || !std::isfinite(j[key].get<double>()))
+    fail(where, fmt::format("field '{}' must be a finite number, got {}", key, j[key].dump()));
+  return j[key].get<double>();
+}
+
+void only_keys(const json& j, const std::set<std::string>& keys, const std::string& where) {
+  for (const auto& [k, v] : j.items())
+    if (!keys.count(k)) fail(where, fmt::format("unknown key '{}'", k));
+}
+
+}  // namespace
+
+Calibration Calibration::thesis_default(const RobotModel& model) {
+  const bool five = model.dof() == 5;
+  if (model.dof() != 5 && model.dof() != 6)
+    throw std::invalid_argument(fmt::format("the thesis calibration fits thesis-6dof or thesis-5dof, got model '{}' with {} joints", model.name(), model.dof()));
+  // Vertical configuration: servo (base, shoulder, elbow, pitch, roll) = (80, 80, 38, 105, 68)
+  // at q = (0, 90, 0, [q4 = 0], 90, 0) deg.
+  struct Row {
+    int channel;
+    double servo_at_vertical, q_vertical_deg;
+  };
+  const Row base{0, 80, 0}, shoulder{1, 80, 90}, elbow{2, 38, 0}, pitch{3, 105, 90}, roll{4, 68, 0};
+  std::vector<Row> rows = {base, shoulder, elbow};
+  if (!five) rows.push_back({-1, 0, 0});  // virtual forearm roll: no servo
+  rows.push_back(pitch);
+  rows.push_back(roll);
+  Calibration c;
+  c.model = model.name();
+  for (const Row& r : rows) {
+    JointCalibration j;
+    j.servo_channel = r.channel;
+    j.offset_servo_deg = r.servo_at_vertical - r.q_vertical_deg;
+    c.joints.push_back(j);
+  }
+  c.validate(model);
+  return c;
+}
+
+void Calibration::validate(const RobotModel& m) const {
+  const std::string where = fmt::format("calibration for '{}'", model);
+  if (static_cast<int>(joints.size()) != m.dof())
+    fail(where, fmt::format("expected {} joints (model '{}'), got {}", m.dof(), m.name(), joints.size()));
+  if (!(std::isfinite(pulse_min_us) && std::isfinite(pulse_max_us) && pulse_min_us < pulse_max_us))
+    fail(where, fmt::format("pulse range must be finite and increasing, got {} .. {} us", pulse_min_us, pulse_max_us));
+  std::set<int> used;
+  if (gripper_channel >= 0) used.insert(gripper_channel);
+  if (gripper_channel < -1 || gripper_channel > 5) fail(where, fmt::format("gripper_channel must be -1 or 0..5, got {}", gripper_channel));
+  for (size_t i = 0; i < joints.size(); ++i) {
+    const JointCalibration& j = joints[i];
+    const std::string w = fmt::format("{} joint {} ('{}')", where, i, m.actuated_joint(static_cast<int>(i)).name);
+    if (j.servo_channel < -1 || j.servo_channel > 5) fail(w, fmt::format("servo_channel must be -1 (virtual) or 0..5, got {}", j.servo_channel));
+    if (j.servo_channel >= 0 && !used.insert(j.servo_channel).second) fail(w, fmt::format("servo channel {} is used twice", j.servo_channel));
+    if (j.sign != 1 && j.sign != -1) fail(w, fmt::format("sign must be +1 or -1, got {}", j.sign));
+    if (!(std::isfinite(j.scale) && j.scale > 0)) fail(w, fmt::format("scale must be a finite number > 0, got {}", j.scale));
+    if (!std::isfinite(j.offset_servo_deg)) fail(w, "offset_servo_deg must be finite");
+    if (!(std::isfinite(j.servo_min_deg) && std::isfinite(j.servo_max_deg) && j.servo_min_deg <= j.servo_max_deg))
+      fail(w, fmt::format("servo range must satisfy min <= max, got {} .. {}", j.servo_min_deg, j.servo_max_deg));
+  }
+}
+
+double Calibration::servo_deg(int i, double q_rad) const noexcept {
+  const JointCalibration& j = joints[static_cast<size_t>(i)];
+  return j.offset_servo_deg + j.sign * j.scale * (q_rad / kDeg);
+}
+
+double Calibration::joint_rad(int i, double s) const noexcept {
+  const JointCalibration& j = joints[static_cast<size_t>(i)];
+  return (s - j.offset_servo_deg) / (j.sign * j.scale) * kDeg;
+}
+
+double Calibration::pulse_us(double s) const noexcept { return pulse_min_us + (pulse_max_us - pulse_min_us) * s / 180.0; }
+
+double Calibration::servo_deg_from_pulse(double p) const noexcept { return (p - pulse_min_us) * 180.0 / (pulse_max_us - pulse_min_us); }
+
+void Calibration::joint_range_rad(int i, double& lo, double& hi) const noexcept {
+  const JointCalibration& j = joints[static_cast<size_t>(i)];
+  if (j.servo_channel < 0) {
+    lo = hi = 0;
+    return;
+  }
+  const double a = joint_rad(i, j.servo_min_deg), b = joint_rad(i, j.servo_max_deg);
+  lo = std::min(a, b);
+  hi = std::max(a, b);
+}
+
+bool Calibration::pulses_from_joints(std::span<const double> q, std::span<double, 6> pulses, double gripper_pulse_us) const noexcept {
+  double out[6];
+  for (size_t c = 0; c < 6; ++c) out[c] = pulses[c];
+  if (gripper_channel >= 0) out[gripper_channel] = gripper_pulse_us;
+  for (size_t i = 0; i < joints.size() && i < q.size(); ++i) {
+    const JointCalibration& j = joints[i];
+    if (j.servo_channel < 0) continue;
+    const double s = servo_deg(static_cast<int>(i), q[i]);
+    if (!(s >= j.servo_min_deg - 1e-9 && s <= j.servo_max_deg + 1e-9)) return false;
+    out[j.servo_channel] = pulse_us(s);
+  }
+  for (size_t c = 0; c < 6; ++c) pulses[c] = out[c];
+  return true;
+}
+
+void Calibration::record_offset(int i, double q_ref_rad, double servo_deg_at_ref) {
+  if (i < 0 || static_cast<size_t>(i) >= joints.size())
+    throw std::invalid_argument(fmt::format("record_offset: joint index must be 0..{}, got {}", joints.size() - 1, i));
+  if (!std::isfinite(q_ref_rad) || !std::isfinite(servo_deg_at_ref)) throw std::invalid_argument("record_offset: values must be finite");
+  JointCalibration& j = joints[static_cast<size_t>(i)];
+  j.offset_servo_deg = servo_deg_at_ref - j.sign * j.scale * (q_ref_rad / kDeg);
+}
+
+json Calibration::to_json() const {
+  json doc;
+  doc["telearm_calibration"] = 1;
+  doc["model"] = model;
+  doc["pulse_min_us"] = pulse_min_us;
+  doc["pulse_max_us"] = pulse_max_us;
+  doc["gripper_channel"] = gripper_channel;
+  json js = json::array();
+  for (const JointCalibration& j : joints)
+    js.push_back({{"servo_channel", j.servo_channel}, {"sign", j.sign}, {"scale", j.scale}, {"offset_servo_deg", j.offset_servo_deg},
+                  {"servo_min_deg", j.servo_min_deg}, {"servo_max_deg", j.servo_max_deg}});
+  doc["joints"] = js;
+  return doc;
+}
+
+Calibration Calibration::from_json(const json& doc, const std::string& source) {
+  if (!doc.is_object()) fail(source, "expected a JSON object");
+  only_keys(doc, {"telearm_calibration", "model", "pulse_min_us", "pulse_max_us", "gripper_channel", "joints"}, source);
+  if (num(doc, "telearm_calibration", source) != 1) fail(source, "field 'telearm_calibration' must be 1 (the format version)");
+  Calibration c;
+  if (!doc.contains("model") || !doc["model"].is_string()) fail(source, "field 'model' must be a string");
+  c.model = doc["model"].get<std::string>();
+  c.pulse_min_us = num(doc, "pulse_min_us", source);
+  c.pulse_max_us = num(doc, "pulse_max_us", source);
+  c.gripper_channel = static_cast<int>(num(doc, "gripper_channel", source));
+  if (!doc.contains("joints") || !doc["joints"].is_array()) fail(source, "field 'joints' must be an array");
+  size_t k = 0;
+  for (const json& j : doc["joints"]) {
+    const std::string w = fmt::format("{}: joints[{}]", source, k++);
+    if (!j.is_object()) fail(w, "expected an object");
+    only_keys(j, {"servo_channel", "sign", "scale", "offset_servo_deg", "servo_min_deg", "servo_max_deg"}, w);
+    JointCalibration jc;
+    jc.servo_channel = static_cast<int>(num(j, "servo_channel", w));
+    jc.sign = num(j, "sign", w);
+    jc.scale = num(j, "scale", w);
+    jc.offset_servo_deg = num(j, "offset_servo_deg", w);
+    jc.servo_min_deg = num(j, "servo_min_deg", w);
+    jc.servo_max_deg = num(j, "servo_max_deg", w);
+    c.joints.push_back(jc);
+  }
+  return c;
+}
+
+std::optional<bool> detect_reversed_joint(std::span<const double> commanded, std::span<const double> measured, double min_step) {
+  if (commanded.size() != measured.size())
+    throw std::invalid_argument(fmt::format("detect_reversed_joint: {} commanded steps but {} measured", commanded.size(), measured.size()));
+  int agree = 0, disagree = 0;
+  for (size_t i = 0; i < commanded.size(); ++i) {
+    if (std::abs(commanded[i]) < min_step || std::abs(measured[i]) < min_step) continue;
+    ((commanded[i] > 0) == (measured[i] > 0) ? agree : disagree)++;
+  }
+  if (agree + disagree < 3) return std::nullopt;
+  return disagree > agree;
+}
+
+}  // namespace telearm

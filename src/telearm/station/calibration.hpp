@@ -1,0 +1,73 @@
+// Calibration: the per-joint affine map between joint space (the kinematic model's q, rad) and
+// servo space (the servo's command angle, degrees 0..180, and its pulse in µs) — the thesis's
+// "DH3" matrix written as one line per joint — plus the procedures that find it on a real arm.
+//
+//   servo_deg = offset_servo_deg + sign * scale * q_deg          (per joint with a servo)
+//   pulse_us  = pulse_min_us + (pulse_max_us - pulse_min_us) * servo_deg / 180
+#pragma once
+
+#include "telearm/model/robot_model.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace telearm {
+
+struct JointCalibration {
+  int servo_channel = -1;          // firmware channel 0..5, or -1 for a virtual joint (held at 0)
+  double sign = 1;                 // +1 or -1: does the servo turn the joint's positive way?
+  double scale = 1;                // servo degrees per joint degree (> 0)
+  double offset_servo_deg = 90;    // servo angle at q = 0
+  double servo_min_deg = 0, servo_max_deg = 180;  // the servo's usable range
+};
+
+struct Calibration {
+  std::string model;                       // the model it was made for
+  std::vector<JointCalibration> joints;    // one per actuated joint, in model order
+  double pulse_min_us = 544, pulse_max_us = 2400;  // servo 0 and 180 degrees (Arduino Servo map)
+  int gripper_channel = 5;                 // -1 when the arm has none
+
+  /// The thesis prototype's default (SPEC §2), for thesis-6dof or thesis-5dof. Assumptions, as
+  /// the thesis gives no per-joint map: unit scale; offsets from the vertical configuration
+  /// (servo {80, 80, 38, 105, 68} <-> q = (0, 90, 0, [0], 90, 0) deg); signs +1; q4 virtual. A
+  /// wrong sign shows up in `detect_reversed_joint` and is fixed in the calibration file.
+  static Calibration thesis_default(const RobotModel& model);
+
+  /// Throws std::invalid_argument when the calibration does not fit the model (joint count,
+  /// channels out of 0..5 or used twice, non-finite numbers, sign not +-1, scale <= 0,
+  /// min > max, pulse range not increasing).
+  void validate(const RobotModel& model) const;
+
+  double servo_deg(int joint, double q_rad) const noexcept;
+  double joint_rad(int joint, double servo_deg) const noexcept;
+  double pulse_us(double servo_deg) const noexcept;
+  double servo_deg_from_pulse(double pulse_us) const noexcept;
+  /// The joint range the servo can reach, in rad (min <= max whatever the sign).
+  void joint_range_rad(int joint, double& lo, double& hi) const noexcept;
+
+  /// Joint vector -> six servo pulses (channels without a joint keep `idle_pulse_us`, e.g. the
+  /// gripper's own command). Returns false (pulses untouched) when a joint's servo angle falls
+  /// outside its servo range.
+  bool pulses_from_joints(std::span<const double> q_rad, std::span<double, 6> pulses_us, double gripper_pulse_us) const noexcept;
+
+  /// Calibration step: the operator jogged joint `joint` until the arm sits at the reference
+  /// angle q_ref_rad (e.g. the vertical pose); the servo was then at `servo_deg`. Sets the
+  /// offset so that the map reproduces that pair.
+  void record_offset(int joint, double q_ref_rad, double servo_deg_at_ref);
+
+  nlohmann::json to_json() const;
+  static Calibration from_json(const nlohmann::json& doc, const std::string& source = "calibration");
+};
+
+/// A reversed joint: for a series of commanded joint steps and the steps the arm was measured
+/// to make (same joint, any units proportional to each other), true when they mostly disagree
+/// in sign — the calibration's sign for that joint is wrong. Needs at least 3 steps larger than
+/// `min_step` in magnitude; returns nullopt when there is not enough motion to tell.
+std::optional<bool> detect_reversed_joint(std::span<const double> commanded_steps, std::span<const double> measured_steps,
+                                          double min_step);
+
+}  // namespace telearm
