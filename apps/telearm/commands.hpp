@@ -8,4 +8,7 @@ namespace telearm::cli {
 /// `fk` and `ik` (contracts in DESIGN.md and docs/kinematics.md).
 void add_kinematics_commands(CLI::App& app);
 
+/// `sessions`, `export` (recordings).
+void add_recording_commands(CLI::App& app);
+
 }  // namespace telearm::cli
