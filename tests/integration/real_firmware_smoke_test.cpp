@@ -1,12 +1,18 @@
-// real_firmware_smoke_test.cpp — the real telearm firmware ELF boots inside telearm-avrsim.
+// real_firmware_smoke_test.cpp — the real telearm firmware ELF running inside telearm-avrsim.
 //
 // Checks what must hold before any host talks to the arm: after boot no servo pin pulses (no
 // sweep: the thesis controller drove every servo to 0° here), the device streams well-formed
 // protocol v1 frames over the pty, and a lone 0xFE (the thesis's "say who you are") is answered
-// with an IDENTIFY_REPLY. Frames are decoded with the shared protocol codec, not by hand.
+// with an IDENTIFY_REPLY. Then, driven by raw protocol frames (no session library), commanded
+// targets must appear as measured pulse widths on the pins, and be held when the host goes
+// silent. Frames are built and decoded with the shared protocol codec, not by hand.
 #include <chrono>
+#include <cmath>
+#include <thread>
 #include <cstring>
+#include <optional>
 #include <gtest/gtest.h>
+#include <iostream>
 #include <string>
 #include <vector>
 
@@ -88,6 +94,105 @@ TEST(RealFirmwareInAvrsim, BootsWithoutPulsesAndAnswersSayWhoYouAre) {
   auto line = sim.next_event("pulses", 2s);
   ASSERT_TRUE(line);
   for (int ch = 0; ch < 6; ++ch) EXPECT_TRUE((*line)["pulse_us"][ch].is_null());
+}
+
+// Sends protocol frames on the pty and collects the device's frames from it.
+class Link {
+ public:
+  explicit Link(PtyClient& pty) : pty_(pty) {}
+
+  template <typename Msg>
+  std::uint8_t send(const Msg& m) {
+    std::uint8_t buf[proto::kMaxFrameSize];
+    const std::size_t n = proto::encode(m, ++seq_, buf, sizeof buf);
+    EXPECT_GT(n, 0u);
+    pty_.write_all(std::vector<unsigned char>(buf, buf + n));
+    return seq_;
+  }
+
+  // Frames that arrived within `for_how_long`.
+  std::vector<proto::Frame> collect(std::chrono::milliseconds for_how_long) {
+    const auto bytes = pty_.read_until_quiet(for_how_long, for_how_long);
+    std::vector<proto::Frame> out;
+    for (const unsigned char b : bytes) {
+      if (parser_.feed(b) == proto::ParseStatus::kFrame) out.push_back(parser_.frame());
+      while (parser_.pending())
+        if (parser_.poll() == proto::ParseStatus::kFrame) out.push_back(parser_.frame());
+    }
+    return out;
+  }
+  [[nodiscard]] const proto::ParserStats& stats() const { return parser_.stats(); }
+
+ private:
+  PtyClient& pty_;
+  proto::FrameParser parser_;
+  std::uint8_t seq_ = 0;
+};
+
+std::optional<proto::Telemetry> last_telemetry(const std::vector<proto::Frame>& frames) {
+  std::optional<proto::Telemetry> last;
+  for (const auto& f : frames) {
+    proto::Telemetry t;
+    if (f.type == static_cast<uint8_t>(proto::MsgType::kTelemetry) && proto::decode(f, t) == proto::DecodeStatus::kOk)
+      last = t;
+  }
+  return last;
+}
+
+TEST(RealFirmwareInAvrsim, CommandedTargetsAppearAsMeasuredPulsesAndAreHeldOnLinkLoss) {
+  AvrsimProcess sim(kExe, {"--elf", kFirmware, "--report-hz", "50"});
+  auto ready = sim.next_json(5s);
+  ASSERT_TRUE(ready) << sim.stderr_text();
+  PtyClient pty((*ready)["pty"].get<std::string>());
+  Link link(pty);
+
+  const std::uint8_t arm_seq = link.send(proto::Arm{});
+  bool armed = false;
+  for (const auto& f : link.collect(150ms)) {
+    proto::Ack ack;
+    if (f.type == static_cast<uint8_t>(proto::MsgType::kAck) && proto::decode(f, ack) == proto::DecodeStatus::kOk &&
+        ack.acked_seq == arm_seq && ack.acked_type == static_cast<uint8_t>(proto::MsgType::kArm))
+      armed = true;
+  }
+  ASSERT_TRUE(armed) << "no ACK for ARM";
+
+  // Targets inside the default limits (544..2400 µs); the firmware slews at most 1000 µs/s from
+  // home (1500), so 1000 and 2000 µs are reached after 0.5 s. Re-sent every 50 ms (5x inside the
+  // 250 ms watchdog), as a host streaming commands would.
+  proto::SetTargets cmd;
+  const std::uint16_t targets[6] = {1000, 1200, 1400, 1600, 1800, 2000};
+  for (int i = 0; i < 6; ++i) cmd.target_us[i] = targets[i];
+  const auto until = std::chrono::steady_clock::now() + 1200ms;
+  while (std::chrono::steady_clock::now() < until) {
+    link.send(cmd);
+    link.collect(50ms);
+  }
+  // The last reports while still commanding: each pin at its target within ±2 µs.
+  nlohmann::json reports = nlohmann::json::array();
+  while (auto line = sim.next_json(20ms))
+    if ((*line)["event"] == "pulses") reports.push_back(*line);
+  ASSERT_GE(reports.size(), 5u);
+  const auto& settled = reports[reports.size() - 1];
+  std::cout << "commanded 1000..2000 us, measured " << settled["pulse_us"].dump() << '\n';
+  for (int ch = 0; ch < 6; ++ch) {
+    ASSERT_FALSE(settled["pulse_us"][ch].is_null()) << "channel " << ch;
+    EXPECT_NEAR(settled["pulse_us"][ch].get<double>(), targets[ch], 2.0) << "channel " << ch;
+    EXPECT_NEAR(settled["period_us"][ch].get<double>(), 20000.0, 100.0) << "channel " << ch;
+  }
+
+  // The host goes silent: after the 250 ms watchdog the device reports LINK_LOST and keeps
+  // emitting the same pulses (hold, not limp, not a jump).
+  const auto frames = link.collect(600ms);
+  const auto telemetry = last_telemetry(frames);
+  ASSERT_TRUE(telemetry);
+  EXPECT_EQ(telemetry->state, proto::DeviceState::kLinkLost);
+  auto held = sim.next_event("pulses", 2s);
+  ASSERT_TRUE(held);
+  for (int ch = 0; ch < 6; ++ch) {
+    ASSERT_FALSE((*held)["pulse_us"][ch].is_null()) << "channel " << ch << " stopped pulsing on link loss";
+    EXPECT_NEAR((*held)["pulse_us"][ch].get<double>(), targets[ch], 2.0) << "channel " << ch;
+  }
+  EXPECT_EQ(link.stats().crc_errors, 0u);
 }
 
 }  // namespace
