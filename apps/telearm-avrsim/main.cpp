@@ -16,6 +16,7 @@
 #include <csignal>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -54,6 +55,7 @@ struct Options {
   double duration_s = 0.0;
   bool exit_on_stdin_eof = false;
   std::string vcd_path;
+  std::string pty_link;
   int simavr_log_level = 2;  // LOG_ERROR
   bool servo_model = false;
   telearm::avrsim::ServoResponseParams servo;
@@ -96,6 +98,29 @@ class JsonLineWriter {
   bool broken_ = false;
 };
 
+// A symlink to the pty that lives as long as the simulator. An existing symlink is replaced
+// (a previous run that was killed leaves one behind); any other existing file is an error.
+class PtyLink {
+ public:
+  PtyLink(std::string link_path, const std::string& pty_path) : path_(std::move(link_path)) {
+    if (path_.empty()) return;
+    std::error_code ec;
+    if (std::filesystem::is_symlink(path_, ec)) std::filesystem::remove(path_, ec);
+    if (::symlink(pty_path.c_str(), path_.c_str()) != 0) {
+      throw std::runtime_error("cannot create --pty-link '" + path_ + "': " + std::strerror(errno) +
+                               " (expected a free path in a writable directory)");
+    }
+  }
+  ~PtyLink() {
+    if (!path_.empty()) ::unlink(path_.c_str());
+  }
+  PtyLink(const PtyLink&) = delete;
+  PtyLink& operator=(const PtyLink&) = delete;
+
+ private:
+  std::string path_;
+};
+
 struct ReportTimer {
   telearm::avrsim::ServoPinMonitor* monitor = nullptr;
   JsonLineWriter* out = nullptr;
@@ -134,6 +159,8 @@ void add_options(CLI::App& app, Options& o) {
   app.add_flag("--exit-on-stdin-eof", o.exit_on_stdin_eof,
                "Stop when stdin reaches end of file (so the simulator dies with its parent)");
   app.add_option("--vcd", o.vcd_path, "Write a VCD trace of the six servo pins to this file");
+  app.add_option("--pty-link", o.pty_link,
+                 "Also make this path a symlink to the pty (for humans and tools; removed at exit)");
   app.add_option("--simavr-log", o.simavr_log_level, "simavr log level to stderr (0 none, 2 errors, 3 warnings, 4 trace, 5 debug)")
       ->capture_default_str()
       ->check(CLI::Range(0, 5));
@@ -168,6 +195,9 @@ int run(const Options& o) {
   if (!mcu.notes().empty()) std::fprintf(stderr, "telearm-avrsim: %s\n", mcu.notes().c_str());
 
   telearm::avrsim::UartPtyBridge bridge(mcu, '0');
+  // The stable name is optional sugar: the pty path in the ready line is the contract, and a
+  // per-instance path (not a fixed one like uart_pty's /tmp/simavr-uart0) keeps instances apart.
+  PtyLink link(o.pty_link, bridge.pty_path());
   std::optional<telearm::avrsim::ServoResponseParams> model;
   if (o.servo_model) model = o.servo;
   telearm::avrsim::ServoPinMonitor monitor(mcu, model);
@@ -190,10 +220,11 @@ int run(const Options& o) {
     avr_cycle_timer_register(mcu.avr(), report.period_cycles, on_report_timer, &report);
   }
 
-  const nlohmann::ordered_json ready = {{"event", "ready"},     {"pty", bridge.pty_path()}, {"elf", o.elf},
+  nlohmann::ordered_json ready = {{"event", "ready"},     {"pty", bridge.pty_path()}, {"elf", std::filesystem::absolute(o.elf).string()},
                                 {"mcu", mcu.mcu_name()}, {"f_cpu", mcu.f_cpu_hz()}, {"speed", o.speed},
                                 {"report_hz", o.report_hz}, {"servo_model", o.servo_model},
                                 {"pid", getpid()},      {"channels", channels_json()}};
+  if (!o.pty_link.empty()) ready["pty_link"] = o.pty_link;
   if (!out.write_required(ready.dump())) return 1;
 
   // Run in slices of 0.5 ms simulated time: between slices the pty is serviced (so a byte waits

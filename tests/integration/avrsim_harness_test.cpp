@@ -273,6 +273,32 @@ TEST(AvrsimHarness, RejectsMissingOrForeignElfAndBadArguments) {
     EXPECT_NE(*rc, 0);
     EXPECT_NE(sim.stderr_text().find("--speed"), std::string::npos) << sim.stderr_text();
   }
+  {
+    // The ready line names the ELF by absolute path, whatever the caller passed.
+    AvrsimProcess sim(kExe, fixture_args({"--speed", "0", "--duration-s", "0.01"}));
+    const auto ready = expect_ready(sim);
+    EXPECT_EQ(ready.value("elf", "").front(), '/');
+    EXPECT_EQ(sim.wait_exit(5s), 0);
+  }
+}
+
+TEST(AvrsimHarness, PtyLinkPointsAtThePtyWhileRunning) {
+  const std::string link = ::testing::TempDir() + "avrsim_pty_link_" + std::to_string(getpid());
+  AvrsimProcess sim(kExe, fixture_args({"--report-hz", "0", "--pty-link", link}));
+  const auto ready = expect_ready(sim);
+  EXPECT_EQ(ready.value("pty_link", ""), link);
+  char target[256] = {};
+  const ssize_t n = readlink(link.c_str(), target, sizeof target - 1);
+  ASSERT_GT(n, 0) << link;
+  EXPECT_EQ(std::string(target, static_cast<std::size_t>(n)), ready.value("pty", ""));
+  {
+    PtyClient pty(link);
+    expect_echo(pty, 20, 5);
+  }
+  sim.send_signal(SIGINT);
+  EXPECT_EQ(sim.wait_exit(5s), 0);
+  struct stat st {};
+  EXPECT_NE(lstat(link.c_str(), &st), 0) << "the link is removed at exit";
 }
 
 TEST(AvrsimHarness, WritesAVcdTraceOfTheServoPins) {
