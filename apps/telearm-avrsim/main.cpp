@@ -290,6 +290,10 @@ int run(const Options& o) {
   if (vcd) avr_vcd_close(vcd.get());
   const auto wall_s = std::chrono::duration<double>(telearm::avrsim::WallClockPacer::Clock::now() - wall_start).count();
   const auto& st = bridge.stats();
+  const auto cycle_time = [&](std::uint64_t cycle) -> nlohmann::ordered_json {
+    if (cycle == 0) return nullptr;
+    return std::round(static_cast<double>(cycle) / mcu.f_cpu_hz() * 1e7) / 1e7;
+  };
   const nlohmann::ordered_json stop = {{"event", "stop"},
                                {"reason", reason},
                                {"t_s", std::round(mcu.time_s() * 1e6) / 1e6},
@@ -298,6 +302,8 @@ int run(const Options& o) {
                                {"bytes_from_mcu", st.bytes_from_mcu},
                                {"bytes_dropped_no_host", st.bytes_dropped_no_host},
                                {"bytes_dropped_overflow", st.bytes_dropped_overflow},
+                               {"first_byte_to_mcu_t_s", cycle_time(st.first_to_mcu_cycle)},
+                               {"last_byte_from_mcu_t_s", cycle_time(st.last_from_mcu_cycle)},
                                {"reports_dropped", out.dropped()},
                                {"pacer_rebases", pacer.rebase_count()}};
   out.write_required(stop.dump());

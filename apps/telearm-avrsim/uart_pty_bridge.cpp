@@ -17,7 +17,10 @@
 
 extern "C" {
 #include <avr_uart.h>
+#include <sim_avr.h>
+#include <sim_io.h>
 #include <sim_irq.h>
+#include <sim_regbit.h>
 }
 
 namespace telearm::avrsim {
@@ -32,9 +35,18 @@ std::runtime_error sys_error(const std::string& what) {
   return std::runtime_error(what + ": " + std::strerror(errno));
 }
 
+avr_uart_t* find_uart(avr_t* avr, char name) {
+  for (avr_io_t* io = avr->io_port; io; io = io->next) {
+    // avr_uart_t starts with its avr_io_t, as every simavr peripheral does.
+    if (io->kind && std::strcmp(io->kind, "uart") == 0 && reinterpret_cast<avr_uart_t*>(io)->name == name)
+      return reinterpret_cast<avr_uart_t*>(io);
+  }
+  return nullptr;
+}
+
 }  // namespace
 
-UartPtyBridge::UartPtyBridge(SimulatedMcu& mcu, char uart) {
+UartPtyBridge::UartPtyBridge(SimulatedMcu& mcu, char uart) : mcu_(mcu) {
   int slave_fd = -1;
   std::array<char, 256> name{};
   if (openpty(&master_fd_, &slave_fd, name.data(), nullptr, nullptr) != 0) throw sys_error("openpty");
@@ -59,6 +71,7 @@ UartPtyBridge::UartPtyBridge(SimulatedMcu& mcu, char uart) {
   if (fcntl(master_fd_, F_SETFD, FD_CLOEXEC) != 0) throw sys_error("fcntl FD_CLOEXEC");
 
   uart_input_irq_ = mcu.uart_irq(uart, UART_IRQ_INPUT);
+  uart_ = find_uart(mcu.avr(), uart);
   avr_irq_register_notify(mcu.uart_irq(uart, UART_IRQ_OUTPUT), on_uart_output, this);
   avr_irq_register_notify(mcu.uart_irq(uart, UART_IRQ_OUT_XON), on_uart_xon, this);
   avr_irq_register_notify(mcu.uart_irq(uart, UART_IRQ_OUT_XOFF), on_uart_xoff, this);
@@ -72,6 +85,7 @@ UartPtyBridge::~UartPtyBridge() {
 void UartPtyBridge::on_uart_output(avr_irq_t*, std::uint32_t value, void* param) {
   auto* self = static_cast<UartPtyBridge*>(param);
   ++self->stats_.bytes_from_mcu;
+  self->stats_.last_from_mcu_cycle = self->mcu_.cycle();
   if (!self->host_connected_) {
     ++self->stats_.bytes_dropped_no_host;
     return;
@@ -103,7 +117,7 @@ void UartPtyBridge::feed_uart() {
   while (uart_has_room_ && !to_mcu_.empty()) {
     const std::uint8_t byte = to_mcu_.front();
     to_mcu_.pop_front();
-    ++stats_.bytes_to_mcu;
+    if (stats_.bytes_to_mcu++ == 0) stats_.first_to_mcu_cycle = mcu_.cycle();
     avr_raise_irq(uart_input_irq_, byte);
   }
 }
@@ -146,7 +160,22 @@ void UartPtyBridge::write_to_host() {
   to_host_.erase(to_host_.begin(), to_host_.begin() + static_cast<std::ptrdiff_t>(done));
 }
 
+void UartPtyBridge::correct_byte_time() {
+  if (!uart_) return;
+  avr_t* avr = uart_->io.avr;
+  const std::uint32_t ubrr = avr_regbit_get(avr, uart_->ubrrl) | (avr_regbit_get(avr, uart_->ubrrh) << 8u);
+  const std::uint64_t cycles_per_bit = (ubrr + 1u) * 8u * (avr_regbit_get(avr, uart_->u2x) ? 1u : 2u);
+  static constexpr unsigned kDataBits[8] = {5, 6, 7, 8, 8, 8, 8, 9};  // UCSZn2:0, as simavr decodes it
+  const unsigned data_bits = kDataBits[avr_regbit_get(avr, uart_->ucsz) | (avr_regbit_get(avr, uart_->ucsz2) << 2u)];
+  // UPMn1:0 are bits 5:4 of UCSRnC on the ATmega USART; non-zero = a parity bit is sent.
+  const unsigned parity_bits = uart_->r_ucsrc && ((avr->data[uart_->r_ucsrc] >> 4u) & 3u) ? 1u : 0u;
+  const unsigned stop_bits = 1u + avr_regbit_get(avr, uart_->usbs);
+  const std::uint64_t cycles = cycles_per_bit * (1u + data_bits + parity_bits + stop_bits);
+  if (uart_->cycles_per_byte != cycles) uart_->cycles_per_byte = cycles;
+}
+
 void UartPtyBridge::service() {
+  correct_byte_time();
   update_host_connected();
   read_from_host();
   feed_uart();

@@ -9,6 +9,9 @@
 // UART says it has room (simavr's XON/XOFF IRQs around its 64-byte RX FIFO); simavr then hands
 // them to the firmware at the configured baud rate. Nothing is dropped: when the queue is full we
 // stop reading the master and the host's writes block, like hardware flow control.
+// Byte timing: simavr 1.6 always counts a parity bit, so an 8N1 byte would take 11 bit times
+// instead of 10 and the simulated link would run 9 % slow; the bridge re-derives the byte time
+// from the UART registers (data, parity, stop bits) after the firmware configures it.
 // MCU -> host: bytes the firmware transmits go to the master. While no host has the slave open
 // they are dropped (and counted), as a serial line with nobody listening would lose them; a
 // reopened pty therefore never starts with stale replies.
@@ -21,6 +24,7 @@
 #include <vector>
 
 struct avr_irq_t;
+struct avr_uart_t;
 
 namespace telearm::avrsim {
 
@@ -31,6 +35,10 @@ struct UartPtyStats {
   std::uint64_t bytes_from_mcu = 0;
   std::uint64_t bytes_dropped_no_host = 0;   // transmitted while no host had the pty open
   std::uint64_t bytes_dropped_overflow = 0;  // host had it open but did not read
+  // CPU cycles of the first byte handed to the UART and of the last byte the firmware sent
+  // (0 = none yet): link activity in simulated time, independent of wall-clock noise.
+  std::uint64_t first_to_mcu_cycle = 0;
+  std::uint64_t last_from_mcu_cycle = 0;
 };
 
 class UartPtyBridge {
@@ -59,6 +67,7 @@ class UartPtyBridge {
   static void on_uart_xon(avr_irq_t* irq, std::uint32_t value, void* param);
   static void on_uart_xoff(avr_irq_t* irq, std::uint32_t value, void* param);
 
+  void correct_byte_time();
   void update_host_connected();
   void read_from_host();
   void feed_uart();
@@ -67,6 +76,8 @@ class UartPtyBridge {
   int master_fd_ = -1;
   std::string pty_path_;
   avr_irq_t* uart_input_irq_ = nullptr;
+  avr_uart_t* uart_ = nullptr;
+  SimulatedMcu& mcu_;  // simavr's UART state, for the byte-time correction
   bool uart_has_room_ = false;  // no room until the firmware enables its receiver (first XON)
   bool host_connected_ = false;
   std::deque<std::uint8_t> to_mcu_;

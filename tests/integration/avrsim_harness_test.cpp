@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <fstream>
+#include <iostream>
 #include <gtest/gtest.h>
 #include <sstream>
 #include <string>
@@ -124,6 +125,34 @@ TEST(AvrsimHarness, BytesWrittenToThePtyComeBackTransformed) {
   PtyClient pty(ready.value("pty", ""));
   // 1000 bytes: far more than simavr's 64-byte RX FIFO, so flow control must hold bytes back.
   expect_echo(pty, 1000, 1);
+}
+
+TEST(AvrsimHarness, BytesFlowAtTheFirmwaresBaudRate) {
+  // The fixture runs 115200 8N1 with U2X (UBRR 16): 117647 baud, 10 bits per byte = 85.0 µs.
+  // The stop line's simulated times of the first byte in and the last byte out bracket the echo
+  // of N bytes: N + 1 byte times on the wire, plus the fixture's few cycles per byte between
+  // "transmit complete" and its next UDR write. (simavr alone would charge 11 bits per byte.)
+  AvrsimProcess sim(kExe, fixture_args({"--report-hz", "0"}));
+  const auto ready = expect_ready(sim);
+  PtyClient pty(ready.value("pty", ""));
+  constexpr std::size_t kBytes = 1500;  // stays inside the fixture's 64-byte ring (TX ~ RX rate)
+  constexpr double kByteTime_s = 10.0 / 117647.0;
+  const auto sent = test_pattern(kBytes, 11);
+  const auto start = Clock::now();
+  pty.write_all(sent);
+  const auto got = pty.read_exactly(kBytes, 5s);
+  const double wall = std::chrono::duration<double>(Clock::now() - start).count();
+  EXPECT_EQ(got, plus_one(sent));
+  sim.send_signal(SIGTERM);
+  const auto stop = sim.next_event("stop", 5s);
+  ASSERT_TRUE(stop);
+  const double link_s = (*stop)["last_byte_from_mcu_t_s"].get<double>() - (*stop)["first_byte_to_mcu_t_s"].get<double>();
+  EXPECT_GE(link_s, (kBytes + 1) * kByteTime_s * 0.999);
+  EXPECT_LE(link_s, (kBytes + 1) * kByteTime_s * 1.03);
+  // Paced at --speed 1, so the wall clock agrees (loosely: pacing may catch up a short lag).
+  EXPECT_GE(wall, 0.8 * kBytes * kByteTime_s);
+  std::cout << "echo of " << kBytes << " bytes: " << link_s * 1e3 << " ms simulated, " << wall * 1e3
+            << " ms wall; wire time " << (kBytes + 1) * kByteTime_s * 1e3 << " ms\n";
 }
 
 TEST(AvrsimHarness, HostCanCloseAndReopenThePty) {
