@@ -12,6 +12,7 @@ telearm_warnings(telearm_avrsim_core)
 
 add_executable(telearm-avrsim
   main.cpp
+  eeprom_image.cpp
   simulated_mcu.cpp
   uart_pty_bridge.cpp
   servo_pin_monitor.cpp)

@@ -24,6 +24,7 @@
 #include <string>
 #include <vector>
 
+#include "eeprom_image.hpp"
 #include "servo_pin_monitor.hpp"
 #include "simulated_mcu.hpp"
 #include "uart_pty_bridge.hpp"
@@ -56,6 +57,7 @@ struct Options {
   bool exit_on_stdin_eof = false;
   std::string vcd_path;
   std::string pty_link;
+  std::string eeprom_path;
   int simavr_log_level = 2;  // LOG_ERROR
   bool servo_model = false;
   telearm::avrsim::ServoResponseParams servo;
@@ -159,6 +161,8 @@ void add_options(CLI::App& app, Options& o) {
   app.add_flag("--exit-on-stdin-eof", o.exit_on_stdin_eof,
                "Stop when stdin reaches end of file (so the simulator dies with its parent)");
   app.add_option("--vcd", o.vcd_path, "Write a VCD trace of the six servo pins to this file");
+  app.add_option("--eeprom", o.eeprom_path,
+                 "Raw EEPROM image: loaded at start if it exists, written back at exit (like a real board)");
   app.add_option("--pty-link", o.pty_link,
                  "Also make this path a symlink to the pty (for humans and tools; removed at exit)");
   app.add_option("--simavr-log", o.simavr_log_level, "simavr log level to stderr (0 none, 2 errors, 3 warnings, 4 trace, 5 debug)")
@@ -194,6 +198,9 @@ int run(const Options& o) {
   telearm::avrsim::SimulatedMcu mcu({o.elf, o.mcu, o.f_cpu_hz, o.simavr_log_level});
   if (!mcu.notes().empty()) std::fprintf(stderr, "telearm-avrsim: %s\n", mcu.notes().c_str());
 
+  // Before the first instruction: the firmware reads its stored CONFIG at boot.
+  const bool eeprom_loaded =
+      !o.eeprom_path.empty() && telearm::avrsim::load_eeprom_image(o.eeprom_path, mcu.eeprom());
   telearm::avrsim::UartPtyBridge bridge(mcu, '0');
   // The stable name is optional sugar: the pty path in the ready line is the contract, and a
   // per-instance path (not a fixed one like uart_pty's /tmp/simavr-uart0) keeps instances apart.
@@ -225,6 +232,7 @@ int run(const Options& o) {
                                 {"report_hz", o.report_hz}, {"servo_model", o.servo_model},
                                 {"pid", getpid()},      {"channels", channels_json()}};
   if (!o.pty_link.empty()) ready["pty_link"] = o.pty_link;
+  if (!o.eeprom_path.empty()) ready["eeprom"] = {{"path", o.eeprom_path}, {"loaded", eeprom_loaded}};
   if (!out.write_required(ready.dump())) return 1;
 
   // Run in slices of 0.5 ms simulated time: between slices the pty is serviced (so a byte waits
@@ -288,6 +296,14 @@ int run(const Options& o) {
   }
 
   if (vcd) avr_vcd_close(vcd.get());
+  if (!o.eeprom_path.empty()) {
+    try {
+      telearm::avrsim::save_eeprom_image(o.eeprom_path, mcu.eeprom());
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "telearm-avrsim: error: %s\n", e.what());
+      exit_code = 2;
+    }
+  }
   const auto wall_s = std::chrono::duration<double>(telearm::avrsim::WallClockPacer::Clock::now() - wall_start).count();
   const auto& st = bridge.stats();
   const auto cycle_time = [&](std::uint64_t cycle) -> nlohmann::ordered_json {

@@ -10,6 +10,7 @@
 #include <stdexcept>
 
 extern "C" {
+#include <avr_eeprom.h>
 #include <avr_extint.h>
 #include <avr_ioport.h>
 #include <avr_uart.h>
@@ -147,6 +148,15 @@ avr_irq_t* SimulatedMcu::port_pin_irq(char port, int pin) const {
   avr_irq_t* irq = avr_io_getirq(avr_, AVR_IOCTL_IOPORT_GETIRQ(port), pin);
   if (!irq) throw std::runtime_error(std::string("MCU ") + mcu_name_ + " has no port " + port);
   return irq;
+}
+
+std::span<std::uint8_t> SimulatedMcu::eeprom() const {
+  // simavr's EEPROM_SET refuses a full-size image (its bounds check is off by one), but GET with
+  // a null buffer hands out the storage itself, which serves both directions.
+  avr_eeprom_desc_t desc{nullptr, 0, 0};
+  avr_ioctl(avr_, AVR_IOCTL_EEPROM_GET, &desc);
+  if (!desc.ee) throw std::runtime_error("MCU " + mcu_name_ + " has no EEPROM");
+  return {desc.ee, static_cast<std::size_t>(avr_->e2end) + 1};
 }
 
 avr_irq_t* SimulatedMcu::uart_irq(char uart, int which) const {

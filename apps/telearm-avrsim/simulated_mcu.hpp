@@ -6,6 +6,7 @@
 #pragma once
 
 #include <cstdint>
+#include <span>
 #include <string>
 
 struct avr_t;
@@ -43,6 +44,9 @@ class SimulatedMcu {
 
   // The IRQ of one I/O port pin (port 'B', 'D', ...), for edge hooks and VCD traces.
   [[nodiscard]] avr_irq_t* port_pin_irq(char port, int pin) const;
+  // The simulated EEPROM itself (writes by the firmware land here), e.g. to persist it.
+  [[nodiscard]] std::span<std::uint8_t> eeprom() const;
+
   // One of the UART's IRQs (UART_IRQ_INPUT, UART_IRQ_OUTPUT, ...).
   [[nodiscard]] avr_irq_t* uart_irq(char uart, int which) const;
 

@@ -33,14 +33,14 @@ target_compile_definitions(avrsim_harness_test PRIVATE
   PULSE_FIXTURE_ELF="${PULSE_FIXTURE_ELF}")
 add_dependencies(avrsim_harness_test telearm-avrsim telearm_pulse_fixture)
 
-# The real firmware in the harness: boots without pulses, answers 0xFE (needs the AVR build).
+# The real firmware in the harness: boot, 0xFE, commanded pulses, link loss, EEPROM (needs the AVR build).
 if(TELEARM_FIRMWARE_ELF AND TARGET telearm_firmware)
-  telearm_test(real_firmware_smoke_test
+  telearm_test(real_firmware_in_avrsim_test
     LABELS integration
-    SOURCES real_firmware_smoke_test.cpp
+    SOURCES real_firmware_in_avrsim_test.cpp
     LIBS telearm_avrsim_testkit telearm_protocol)
-  target_compile_definitions(real_firmware_smoke_test PRIVATE
+  target_compile_definitions(real_firmware_in_avrsim_test PRIVATE
     TELEARM_AVRSIM_EXE="$<TARGET_FILE:telearm-avrsim>"
     TELEARM_FIRMWARE_ELF_PATH="${TELEARM_FIRMWARE_ELF}")
-  add_dependencies(real_firmware_smoke_test telearm-avrsim telearm_firmware)
+  add_dependencies(real_firmware_in_avrsim_test telearm-avrsim telearm_firmware)
 endif()

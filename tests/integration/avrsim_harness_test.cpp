@@ -330,6 +330,30 @@ TEST(AvrsimHarness, PtyLinkPointsAtThePtyWhileRunning) {
   EXPECT_NE(lstat(link.c_str(), &st), 0) << "the link is removed at exit";
 }
 
+TEST(AvrsimHarness, EepromImageIsLoadedAndWrittenBackAndCheckedForSize) {
+  const std::string path = ::testing::TempDir() + "avrsim_eeprom_image_" + std::to_string(getpid()) + ".bin";
+  std::vector<char> image(1024);
+  for (std::size_t i = 0; i < image.size(); ++i) image[i] = static_cast<char>((i * 7u + 3u) & 0xffu);
+  std::ofstream(path, std::ios::binary).write(image.data(), static_cast<std::streamsize>(image.size()));
+  {
+    AvrsimProcess sim(kExe, fixture_args({"--speed", "0", "--duration-s", "0.01", "--eeprom", path}));
+    const auto ready = expect_ready(sim);
+    EXPECT_TRUE(ready["eeprom"]["loaded"].get<bool>());
+    EXPECT_EQ(sim.wait_exit(5s), 0) << sim.stderr_text();
+  }
+  std::ifstream in(path, std::ios::binary);
+  const std::vector<char> back((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(back, image) << "the fixture never writes EEPROM, so the image must come back unchanged";
+
+  std::ofstream(path, std::ios::binary | std::ios::trunc).write(image.data(), 100);
+  AvrsimProcess bad(kExe, fixture_args({"--speed", "0", "--duration-s", "0.01", "--eeprom", path}));
+  const auto rc = bad.wait_exit(5s);
+  ASSERT_TRUE(rc);
+  EXPECT_NE(*rc, 0);
+  EXPECT_NE(bad.stderr_text().find("expected 1024"), std::string::npos) << bad.stderr_text();
+  std::remove(path.c_str());
+}
+
 TEST(AvrsimHarness, WritesAVcdTraceOfTheServoPins) {
   const std::string path = ::testing::TempDir() + "avrsim_servo_pins_" + std::to_string(getpid()) + ".vcd";
   AvrsimProcess sim(kExe, fixture_args({"--speed", "0", "--duration-s", "0.05", "--vcd", path}));

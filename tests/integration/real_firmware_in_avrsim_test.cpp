@@ -1,12 +1,17 @@
-// real_firmware_smoke_test.cpp — the real telearm firmware ELF running inside telearm-avrsim.
+// real_firmware_in_avrsim_test.cpp — the real telearm firmware ELF running inside telearm-avrsim.
 //
 // Checks what must hold before any host talks to the arm: after boot no servo pin pulses (no
 // sweep: the thesis controller drove every servo to 0° here), the device streams well-formed
 // protocol v1 frames over the pty, and a lone 0xFE (the thesis's "say who you are") is answered
 // with an IDENTIFY_REPLY. Then, driven by raw protocol frames (no session library), commanded
 // targets must appear as measured pulse widths on the pins, and be held when the host goes
-// silent. Frames are built and decoded with the shared protocol codec, not by hand.
+// silent, and a stored CONFIG must survive a simulator restart through --eeprom. Frames are
+// built and decoded with the shared protocol codec, not by hand.
+#include <signal.h>
+#include <unistd.h>
+
 #include <chrono>
+#include <cstdio>
 #include <cmath>
 #include <thread>
 #include <cstring>
@@ -193,6 +198,86 @@ TEST(RealFirmwareInAvrsim, CommandedTargetsAppearAsMeasuredPulsesAndAreHeldOnLin
     EXPECT_NEAR((*held)["pulse_us"][ch].get<double>(), targets[ch], 2.0) << "channel " << ch;
   }
   EXPECT_EQ(link.stats().crc_errors, 0u);
+}
+
+// One simulator run with --eeprom: CONFIG_GET, optionally CONFIG_SET, then a clean stop.
+struct ConfigRun {
+  proto::DeviceConfig read;
+  bool defaults_flag = false;  // TELEMETRY said the EEPROM failed its CRC (safe defaults)
+  bool set_acked = false;
+};
+
+ConfigRun run_with_eeprom(const std::string& eeprom, const proto::DeviceConfig* to_store) {
+  ConfigRun out;
+  AvrsimProcess sim(kExe, {"--elf", kFirmware, "--report-hz", "0", "--eeprom", eeprom});
+  auto ready = sim.next_json(5s);
+  EXPECT_TRUE(ready) << sim.stderr_text();
+  if (!ready) return out;
+  PtyClient pty((*ready)["pty"].get<std::string>());
+  Link link(pty);
+  const std::uint8_t get_seq = link.send(proto::ConfigGet{});
+  std::uint8_t set_seq = 0;
+  bool got_reply = false;
+  for (const auto& f : link.collect(200ms)) {
+    proto::ConfigReply r;
+    if (f.type == static_cast<uint8_t>(proto::MsgType::kConfigReply) && proto::decode(f, r) == proto::DecodeStatus::kOk &&
+        r.req_seq == get_seq) {
+      out.read = r.config;
+      got_reply = true;
+    }
+    proto::Telemetry t;
+    if (f.type == static_cast<uint8_t>(proto::MsgType::kTelemetry) && proto::decode(f, t) == proto::DecodeStatus::kOk)
+      out.defaults_flag = (t.flags & proto::kTelemetryFlagConfigDefaults) != 0;
+  }
+  EXPECT_TRUE(got_reply) << "no CONFIG_REPLY";
+  if (to_store) {
+    proto::ConfigSet set;
+    set.config = *to_store;
+    set_seq = link.send(set);
+    for (const auto& f : link.collect(200ms)) {
+      proto::Ack ack;
+      if (f.type == static_cast<uint8_t>(proto::MsgType::kAck) && proto::decode(f, ack) == proto::DecodeStatus::kOk &&
+          ack.acked_seq == set_seq)
+        out.set_acked = true;
+    }
+  }
+  sim.send_signal(SIGTERM);
+  EXPECT_EQ(sim.wait_exit(5s), 0) << sim.stderr_text();
+  return out;
+}
+
+bool same_config(const proto::DeviceConfig& a, const proto::DeviceConfig& b) {
+  std::uint8_t wa[proto::kMaxFrameSize], wb[proto::kMaxFrameSize];
+  proto::ConfigSet ma, mb;
+  ma.config = a;
+  mb.config = b;
+  const std::size_t na = proto::encode(ma, 0, wa, sizeof wa);
+  const std::size_t nb = proto::encode(mb, 0, wb, sizeof wb);
+  return na == nb && na > 0 && std::memcmp(wa, wb, na) == 0;  // compare the wire images
+}
+
+TEST(RealFirmwareInAvrsim, StoredConfigSurvivesASimulatorRestartWithEeprom) {
+  const std::string eeprom = ::testing::TempDir() + "avrsim_eeprom_" + std::to_string(getpid()) + ".bin";
+  std::remove(eeprom.c_str());
+
+  // Fresh board: erased EEPROM fails its CRC, so the firmware runs on its safe defaults.
+  const ConfigRun first = run_with_eeprom(eeprom, nullptr);
+  EXPECT_TRUE(first.defaults_flag);
+  proto::DeviceConfig changed = first.read;
+  changed.telemetry_period_ms = 100;
+  changed.servo[0].home_us = 1400;
+  changed.servo[5].max_us = 2300;
+  ASSERT_TRUE(proto::check_config(changed).ok);
+  ASSERT_FALSE(same_config(changed, first.read));
+
+  const ConfigRun store = run_with_eeprom(eeprom, &changed);
+  EXPECT_TRUE(store.set_acked) << "CONFIG_SET not acknowledged";
+
+  // Restarted simulator, same EEPROM image: the stored config is back, with a valid CRC.
+  const ConfigRun after = run_with_eeprom(eeprom, nullptr);
+  EXPECT_TRUE(same_config(after.read, changed));
+  EXPECT_FALSE(after.defaults_flag);
+  std::remove(eeprom.c_str());
 }
 
 }  // namespace
