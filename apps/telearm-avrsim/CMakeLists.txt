@@ -13,6 +13,8 @@ telearm_warnings(telearm_avrsim_core)
 add_executable(telearm-avrsim
   main.cpp
   eeprom_image.cpp
+  json_line_writer.cpp
+  pty_link.cpp
   simulated_mcu.cpp
   uart_pty_bridge.cpp
   servo_pin_monitor.cpp)

@@ -25,6 +25,8 @@
 #include <vector>
 
 #include "eeprom_image.hpp"
+#include "json_line_writer.hpp"
+#include "pty_link.hpp"
 #include "servo_pin_monitor.hpp"
 #include "simulated_mcu.hpp"
 #include "uart_pty_bridge.hpp"
@@ -63,69 +65,9 @@ struct Options {
   telearm::avrsim::ServoResponseParams servo;
 };
 
-// Writes whole JSON lines to stdout. Reports must never stall the simulated firmware: when the
-// reader falls behind (pipe full) a report is dropped and counted instead of blocking. A pipe
-// that polls writable has room for PIPE_BUF bytes, so a shorter line goes in whole.
-class JsonLineWriter {
- public:
-  // Always written (ready, stop): blocking is right for those.
-  bool write_required(const std::string& line) { return write_all(line + "\n"); }
-
-  void write_report(const std::string& line) {
-    pollfd pfd{STDOUT_FILENO, POLLOUT, 0};
-    if (line.size() + 1 > PIPE_BUF || poll(&pfd, 1, 0) != 1 || (pfd.revents & POLLOUT) == 0) {
-      ++dropped_;
-      return;
-    }
-    write_all(line + "\n");
-  }
-
-  [[nodiscard]] std::uint64_t dropped() const { return dropped_; }
-  [[nodiscard]] bool broken() const { return broken_; }
-
- private:
-  bool write_all(const std::string& text) {
-    std::size_t done = 0;
-    while (done < text.size() && !broken_) {
-      const ssize_t n = ::write(STDOUT_FILENO, text.data() + done, text.size() - done);
-      if (n > 0) {
-        done += static_cast<std::size_t>(n);
-      } else if (n < 0 && errno != EINTR && errno != EAGAIN) {
-        broken_ = true;  // EPIPE: whoever read our reports is gone
-      }
-    }
-    return !broken_;
-  }
-  std::uint64_t dropped_ = 0;
-  bool broken_ = false;
-};
-
-// A symlink to the pty that lives as long as the simulator. An existing symlink is replaced
-// (a previous run that was killed leaves one behind); any other existing file is an error.
-class PtyLink {
- public:
-  PtyLink(std::string link_path, const std::string& pty_path) : path_(std::move(link_path)) {
-    if (path_.empty()) return;
-    std::error_code ec;
-    if (std::filesystem::is_symlink(path_, ec)) std::filesystem::remove(path_, ec);
-    if (::symlink(pty_path.c_str(), path_.c_str()) != 0) {
-      throw std::runtime_error("cannot create --pty-link '" + path_ + "': " + std::strerror(errno) +
-                               " (expected a free path in a writable directory)");
-    }
-  }
-  ~PtyLink() {
-    if (!path_.empty()) ::unlink(path_.c_str());
-  }
-  PtyLink(const PtyLink&) = delete;
-  PtyLink& operator=(const PtyLink&) = delete;
-
- private:
-  std::string path_;
-};
-
 struct ReportTimer {
   telearm::avrsim::ServoPinMonitor* monitor = nullptr;
-  JsonLineWriter* out = nullptr;
+  telearm::avrsim::JsonLineWriter* out = nullptr;
   avr_cycle_count_t period_cycles = 0;
 };
 
@@ -194,7 +136,7 @@ nlohmann::ordered_json channels_json() {
 }
 
 int run(const Options& o) {
-  JsonLineWriter out;
+  telearm::avrsim::JsonLineWriter out;
   telearm::avrsim::SimulatedMcu mcu({o.elf, o.mcu, o.f_cpu_hz, o.simavr_log_level});
   if (!mcu.notes().empty()) std::fprintf(stderr, "telearm-avrsim: %s\n", mcu.notes().c_str());
 
@@ -204,7 +146,7 @@ int run(const Options& o) {
   telearm::avrsim::UartPtyBridge bridge(mcu, '0');
   // The stable name is optional sugar: the pty path in the ready line is the contract, and a
   // per-instance path (not a fixed one like uart_pty's /tmp/simavr-uart0) keeps instances apart.
-  PtyLink link(o.pty_link, bridge.pty_path());
+  telearm::avrsim::PtyLink link(o.pty_link, bridge.pty_path());
   std::optional<telearm::avrsim::ServoResponseParams> model;
   if (o.servo_model) model = o.servo;
   telearm::avrsim::ServoPinMonitor monitor(mcu, model);
@@ -244,6 +186,7 @@ int run(const Options& o) {
   const auto wall_start = telearm::avrsim::WallClockPacer::Clock::now();
   pacer.start(mcu.time_s(), wall_start);
   bool stdin_open = o.exit_on_stdin_eof;
+  bool warned_lag = false;
   std::string reason;
   int exit_code = 0;
 
@@ -274,6 +217,14 @@ int run(const Options& o) {
       if (out.broken()) reason = "stdout_closed";
       if (!reason.empty()) break;
       wait_s = pacer.wait_s(mcu.time_s(), telearm::avrsim::WallClockPacer::Clock::now());
+      if (pacer.rebase_count() == 1 && !warned_lag) {
+        // Once: a host too slow for --speed makes every timeout in the firmware run slow too.
+        warned_lag = true;
+        std::fprintf(stderr,
+                     "telearm-avrsim: simulation fell more than 0.25 s behind the wall clock at t=%.3f s "
+                     "(host too slow for --speed %g?); continuing from there, counted in pacer_rebases\n",
+                     mcu.time_s(), o.speed);
+      }
       std::vector<pollfd> fds;
       if (bridge.wait_fd() >= 0) fds.push_back({bridge.wait_fd(), bridge.wait_events(), 0});
       if (stdin_open) fds.push_back({STDIN_FILENO, POLLIN, 0});
