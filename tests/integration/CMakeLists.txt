@@ -43,4 +43,13 @@ if(TELEARM_FIRMWARE_ELF AND TARGET telearm_firmware)
     TELEARM_AVRSIM_EXE="$<TARGET_FILE:telearm-avrsim>"
     TELEARM_FIRMWARE_ELF_PATH="${TELEARM_FIRMWARE_ELF}")
   add_dependencies(real_firmware_in_avrsim_test telearm-avrsim telearm_firmware)
+
+  telearm_test(corrupted_link_test
+    LABELS integration
+    SOURCES corrupted_link_test.cpp
+    LIBS telearm_avrsim_testkit telearm_protocol Threads::Threads)
+  target_compile_definitions(corrupted_link_test PRIVATE
+    TELEARM_AVRSIM_EXE="$<TARGET_FILE:telearm-avrsim>"
+    TELEARM_FIRMWARE_ELF_PATH="${TELEARM_FIRMWARE_ELF}")
+  add_dependencies(corrupted_link_test telearm-avrsim telearm_firmware)
 endif()
