@@ -5,7 +5,7 @@
 //   line 1: {"event":"ready","pty":"/dev/pts/N",...}          (the host opens "pty")
 //   then  : {"event":"pulses","t_s":..,"pulse_us":[6],"period_us":[6][,"measured_deg":[6]]}
 //   last  : {"event":"stop","reason":..,...}
-// Diagnostics go to stderr; stdout carries only JSON lines. See docs in --help.
+// Diagnostics go to stderr; stdout carries only JSON lines. Reference: docs/avrsim.md.
 #include <poll.h>
 #include <signal.h>
 #include <unistd.h>
@@ -17,7 +17,6 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
-#include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -151,7 +150,8 @@ int run(const Options& o) {
   if (o.servo_model) model = o.servo;
   telearm::avrsim::ServoPinMonitor monitor(mcu, model);
 
-  // VCD first so it sees the pins from reset; simavr flushes it from its own cycle timer.
+  // Set up before the first instruction so the trace starts at reset; simavr flushes it from its
+  // own cycle timer.
   std::unique_ptr<avr_vcd_t> vcd;
   if (!o.vcd_path.empty()) {
     vcd = std::make_unique<avr_vcd_t>();
@@ -169,10 +169,16 @@ int run(const Options& o) {
     avr_cycle_timer_register(mcu.avr(), report.period_cycles, on_report_timer, &report);
   }
 
-  nlohmann::ordered_json ready = {{"event", "ready"},     {"pty", bridge.pty_path()}, {"elf", std::filesystem::absolute(o.elf).string()},
-                                {"mcu", mcu.mcu_name()}, {"f_cpu", mcu.f_cpu_hz()}, {"speed", o.speed},
-                                {"report_hz", o.report_hz}, {"servo_model", o.servo_model},
-                                {"pid", getpid()},      {"channels", channels_json()}};
+  nlohmann::ordered_json ready = {{"event", "ready"},
+                                  {"pty", bridge.pty_path()},
+                                  {"elf", std::filesystem::absolute(o.elf).string()},
+                                  {"mcu", mcu.mcu_name()},
+                                  {"f_cpu", mcu.f_cpu_hz()},
+                                  {"speed", o.speed},
+                                  {"report_hz", o.report_hz},
+                                  {"servo_model", o.servo_model},
+                                  {"pid", getpid()},
+                                  {"channels", channels_json()}};
   if (!o.pty_link.empty()) ready["pty_link"] = o.pty_link;
   if (!o.eeprom_path.empty()) ready["eeprom"] = {{"path", o.eeprom_path}, {"loaded", eeprom_loaded}};
   if (!out.write_required(ready.dump())) return 1;
@@ -262,17 +268,17 @@ int run(const Options& o) {
     return std::round(static_cast<double>(cycle) / mcu.f_cpu_hz() * 1e7) / 1e7;
   };
   const nlohmann::ordered_json stop = {{"event", "stop"},
-                               {"reason", reason},
-                               {"t_s", std::round(mcu.time_s() * 1e6) / 1e6},
-                               {"wall_s", std::round(wall_s * 1e6) / 1e6},
-                               {"bytes_to_mcu", st.bytes_to_mcu},
-                               {"bytes_from_mcu", st.bytes_from_mcu},
-                               {"bytes_dropped_no_host", st.bytes_dropped_no_host},
-                               {"bytes_dropped_overflow", st.bytes_dropped_overflow},
-                               {"first_byte_to_mcu_t_s", cycle_time(st.first_to_mcu_cycle)},
-                               {"last_byte_from_mcu_t_s", cycle_time(st.last_from_mcu_cycle)},
-                               {"reports_dropped", out.dropped()},
-                               {"pacer_rebases", pacer.rebase_count()}};
+                                       {"reason", reason},
+                                       {"t_s", std::round(mcu.time_s() * 1e6) / 1e6},
+                                       {"wall_s", std::round(wall_s * 1e6) / 1e6},
+                                       {"bytes_to_mcu", st.bytes_to_mcu},
+                                       {"bytes_from_mcu", st.bytes_from_mcu},
+                                       {"bytes_dropped_no_host", st.bytes_dropped_no_host},
+                                       {"bytes_dropped_overflow", st.bytes_dropped_overflow},
+                                       {"first_byte_to_mcu_t_s", cycle_time(st.first_to_mcu_cycle)},
+                                       {"last_byte_from_mcu_t_s", cycle_time(st.last_from_mcu_cycle)},
+                                       {"reports_dropped", out.dropped()},
+                                       {"pacer_rebases", pacer.rebase_count()}};
   out.write_required(stop.dump());
   return exit_code;
 }

@@ -152,11 +152,13 @@ PtyClient::~PtyClient() {
 
 void PtyClient::write_all(const std::vector<unsigned char>& bytes) {
   std::size_t done = 0;
-  const auto deadline = Clock::now() + std::chrono::seconds(10);
+  // Fails only when the simulator stops taking bytes for 10 s, however long the whole write is.
+  auto deadline = Clock::now() + std::chrono::seconds(10);
   while (done < bytes.size()) {
     const ssize_t n = write(fd_, bytes.data() + done, bytes.size() - done);
     if (n > 0) {
       done += static_cast<std::size_t>(n);
+      deadline = Clock::now() + std::chrono::seconds(10);
     } else if (n < 0 && errno != EAGAIN && errno != EINTR) {
       throw std::runtime_error(std::string("pty write: ") + std::strerror(errno));
     } else {

@@ -55,6 +55,7 @@ class PtyClient {
   PtyClient(const PtyClient&) = delete;
   PtyClient& operator=(const PtyClient&) = delete;
 
+  // Blocks until all bytes are written; throws if the simulator takes none for 10 s.
   void write_all(const std::vector<unsigned char>& bytes);
   // Reads until `count` bytes arrived or the timeout passed.
   std::vector<unsigned char> read_exactly(std::size_t count, std::chrono::milliseconds timeout);

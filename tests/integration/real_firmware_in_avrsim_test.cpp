@@ -126,6 +126,19 @@ class Link {
     }
     return out;
   }
+  // Collects frames until `done(all frames so far)` holds or `timeout` passes. Conditions, not
+  // fixed windows: on a loaded host the paced simulator may run behind the wall clock.
+  template <typename Pred>
+  std::vector<proto::Frame> collect_until(Pred done, std::chrono::milliseconds timeout) {
+    std::vector<proto::Frame> all;
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    while (std::chrono::steady_clock::now() < deadline) {
+      const auto more = collect(50ms);
+      all.insert(all.end(), more.begin(), more.end());
+      if (done(all)) break;
+    }
+    return all;
+  }
   [[nodiscard]] const proto::ParserStats& stats() const { return parser_.stats(); }
 
  private:
@@ -152,14 +165,14 @@ TEST(RealFirmwareInAvrsim, CommandedTargetsAppearAsMeasuredPulsesAndAreHeldOnLin
   Link link(pty);
 
   const std::uint8_t arm_seq = link.send(proto::Arm{});
-  bool armed = false;
-  for (const auto& f : link.collect(150ms)) {
+  const auto is_arm_ack = [&](const proto::Frame& f) {
     proto::Ack ack;
-    if (f.type == static_cast<uint8_t>(proto::MsgType::kAck) && proto::decode(f, ack) == proto::DecodeStatus::kOk &&
-        ack.acked_seq == arm_seq && ack.acked_type == static_cast<uint8_t>(proto::MsgType::kArm))
-      armed = true;
-  }
-  ASSERT_TRUE(armed) << "no ACK for ARM";
+    return f.type == static_cast<uint8_t>(proto::MsgType::kAck) && proto::decode(f, ack) == proto::DecodeStatus::kOk &&
+           ack.acked_seq == arm_seq && ack.acked_type == static_cast<uint8_t>(proto::MsgType::kArm);
+  };
+  const auto after_arm = link.collect_until(
+      [&](const std::vector<proto::Frame>& fs) { return std::any_of(fs.begin(), fs.end(), is_arm_ack); }, 3s);
+  ASSERT_TRUE(std::any_of(after_arm.begin(), after_arm.end(), is_arm_ack)) << "no ACK for ARM";
 
   // Targets inside the default limits (544..2400 µs); the firmware slews at most 1000 µs/s from
   // home (1500), so 1000 and 2000 µs are reached after 0.5 s. Re-sent every 50 ms (5x inside the
@@ -167,17 +180,23 @@ TEST(RealFirmwareInAvrsim, CommandedTargetsAppearAsMeasuredPulsesAndAreHeldOnLin
   proto::SetTargets cmd;
   const std::uint16_t targets[6] = {1000, 1200, 1400, 1600, 1800, 2000};
   for (int i = 0; i < 6; ++i) cmd.target_us[i] = targets[i];
-  const auto until = std::chrono::steady_clock::now() + 1200ms;
-  while (std::chrono::steady_clock::now() < until) {
+  // Command for 0.8 s of *simulated* time (slew 0.5 s + margin), judged from the reports' t_s.
+  std::optional<nlohmann::json> latest;
+  std::optional<double> t_first_command;
+  const auto give_up = std::chrono::steady_clock::now() + 10s;
+  while (std::chrono::steady_clock::now() < give_up) {
     link.send(cmd);
     link.collect(50ms);
+    while (auto line = sim.next_json(1ms))
+      if ((*line)["event"] == "pulses") latest = line;
+    if (!latest) continue;
+    const double t = (*latest)["t_s"].get<double>();
+    if (!t_first_command) t_first_command = t;
+    if (t >= *t_first_command + 0.8) break;
   }
-  // The last reports while still commanding: each pin at its target within ±2 µs.
-  nlohmann::json reports = nlohmann::json::array();
-  while (auto line = sim.next_json(20ms))
-    if ((*line)["event"] == "pulses") reports.push_back(*line);
-  ASSERT_GE(reports.size(), 5u);
-  const auto& settled = reports[reports.size() - 1];
+  ASSERT_TRUE(latest && t_first_command);
+  ASSERT_GE((*latest)["t_s"].get<double>(), *t_first_command + 0.8) << "simulator too slow";
+  const auto& settled = *latest;
   std::cout << "commanded 1000..2000 us, measured " << settled["pulse_us"].dump() << '\n';
   for (int ch = 0; ch < 6; ++ch) {
     ASSERT_FALSE(settled["pulse_us"][ch].is_null()) << "channel " << ch;
@@ -187,7 +206,12 @@ TEST(RealFirmwareInAvrsim, CommandedTargetsAppearAsMeasuredPulsesAndAreHeldOnLin
 
   // The host goes silent: after the 250 ms watchdog the device reports LINK_LOST and keeps
   // emitting the same pulses (hold, not limp, not a jump).
-  const auto frames = link.collect(600ms);
+  const auto frames = link.collect_until(
+      [](const std::vector<proto::Frame>& fs) {
+        const auto t = last_telemetry(fs);
+        return t && t->state == proto::DeviceState::kLinkLost;
+      },
+      5s);
   const auto telemetry = last_telemetry(frames);
   ASSERT_TRUE(telemetry);
   EXPECT_EQ(telemetry->state, proto::DeviceState::kLinkLost);
@@ -218,7 +242,15 @@ ConfigRun run_with_eeprom(const std::string& eeprom, const proto::DeviceConfig* 
   const std::uint8_t get_seq = link.send(proto::ConfigGet{});
   std::uint8_t set_seq = 0;
   bool got_reply = false;
-  for (const auto& f : link.collect(200ms)) {
+  const auto has = [](const std::vector<proto::Frame>& fs, proto::MsgType type) {
+    return std::any_of(fs.begin(), fs.end(), [&](const proto::Frame& f) { return f.type == static_cast<uint8_t>(type); });
+  };
+  const auto first_frames = link.collect_until(
+      [&](const std::vector<proto::Frame>& fs) {
+        return has(fs, proto::MsgType::kConfigReply) && has(fs, proto::MsgType::kTelemetry);
+      },
+      3s);
+  for (const auto& f : first_frames) {
     proto::ConfigReply r;
     if (f.type == static_cast<uint8_t>(proto::MsgType::kConfigReply) && proto::decode(f, r) == proto::DecodeStatus::kOk &&
         r.req_seq == get_seq) {
@@ -234,7 +266,10 @@ ConfigRun run_with_eeprom(const std::string& eeprom, const proto::DeviceConfig* 
     proto::ConfigSet set;
     set.config = *to_store;
     set_seq = link.send(set);
-    for (const auto& f : link.collect(200ms)) {
+    const auto set_frames = link.collect_until(
+        [&](const std::vector<proto::Frame>& fs) { return has(fs, proto::MsgType::kAck) || has(fs, proto::MsgType::kNack); },
+        3s);
+    for (const auto& f : set_frames) {
       proto::Ack ack;
       if (f.type == static_cast<uint8_t>(proto::MsgType::kAck) && proto::decode(f, ack) == proto::DecodeStatus::kOk &&
           ack.acked_seq == set_seq)
