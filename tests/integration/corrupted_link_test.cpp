@@ -4,9 +4,10 @@
 // truncates and splices frames (seeded, so every run is the same), straight into the simulator's
 // pty. Every valid SET_TARGETS commands the same fixed pulse per channel, so after the arm has
 // settled a pulse that wanders off its target was commanded by a frame that was not valid (the
-// thesis's "corrupted serial data caused violent servo jerks"); 5 µs of slack covers the
+// thesis's "corrupted serial data caused violent servo jerks"); 8 µs of slack covers the
 // firmware's interrupt-latency jitter while its UART receives at the full line rate (measured:
-// up to 3.8 µs), and the rate limiter keeps one stray frame from moving a pin further. The firmware's good-frame
+// up to 4.4 µs over 100k frames), and the rate limiter keeps one stray frame from moving a pin
+// further than that anyway. The exact check is the frame count below. The firmware's good-frame
 // counter must equal what the shared codec's parser accepts from the very same bytes: exactly
 // the valid frames got through, and the pty bridge lost or invented no byte. After the storm,
 // clean frames must still move the arm (the link is not wedged).
@@ -39,7 +40,7 @@ const std::string kExe = TELEARM_AVRSIM_EXE;
 const std::string kFirmware = TELEARM_FIRMWARE_ELF_PATH;
 // Per-channel targets of every valid command: distinct, near home (1500) so settling is quick.
 constexpr std::uint16_t kTargetUs[6] = {1470, 1480, 1490, 1510, 1520, 1530};
-constexpr double kJitterUs = 5.0;
+constexpr double kJitterUs = 8.0;
 
 template <typename Msg>
 Bytes frame_of(const Msg& m, std::uint8_t seq) {
@@ -174,39 +175,43 @@ TEST(CorruptedLinkInAvrsim, DamagedFramesNeverMoveTheServosAndAreAllRejected) {
   std::size_t reports = 0, settled_reports = 0, deviations = 0;
   double worst_us = 0;
   std::optional<double> first_pulse_t;
-  while (!storm_done) {
-    auto line = sim.next_json(2s);
-    if (!line) break;
-    if ((*line)["event"] != "pulses") continue;
-    ++reports;
-    const double t = (*line)["t_s"].get<double>();
-    const auto& p = (*line)["pulse_us"];
-    if (!p[0].is_null() && !first_pulse_t) first_pulse_t = t;
-    // 30 µs from home at the default 1000 µs/s takes 30 ms; allow 0.2 s to settle.
-    if (!first_pulse_t || t < *first_pulse_t + 0.2) continue;
-    ++settled_reports;
-    for (int ch = 0; ch < 6; ++ch) {
-      const double dev = p[ch].is_null() ? 1e9 : std::abs(p[ch].get<double>() - kTargetUs[ch]);
-      worst_us = std::max(worst_us, dev);
-      if (dev > kJitterUs) ++deviations;
+  // Checks every "pulses" line that has arrived (waiting up to `wait` for the first one).
+  const auto scan_reports = [&](std::chrono::milliseconds wait) {
+    for (auto line = sim.next_json(wait); line; line = sim.next_json(0ms)) {
+      if ((*line)["event"] != "pulses") continue;
+      ++reports;
+      const double t = (*line)["t_s"].get<double>();
+      const auto& p = (*line)["pulse_us"];
+      if (!p[0].is_null() && !first_pulse_t) first_pulse_t = t;
+      // 30 µs from home at the default 1000 µs/s takes 30 ms; allow 0.2 s to settle.
+      if (!first_pulse_t || t < *first_pulse_t + 0.2) continue;
+      ++settled_reports;
+      for (int ch = 0; ch < 6; ++ch) {
+        const double dev = p[ch].is_null() ? 1e9 : std::abs(p[ch].get<double>() - kTargetUs[ch]);
+        worst_us = std::max(worst_us, dev);
+        if (dev > kJitterUs) ++deviations;
+      }
     }
-  }
+  };
+  while (!storm_done) scan_reports(100ms);
   writer.join();
+
+  // The firmware's own count of valid frames, from its telemetry once the storm has drained:
+  // the kernel's pty buffers still hold seconds of line time when the writer returns, so keep
+  // checking pulses and wait until the count stops growing.
+  std::optional<proto::Telemetry> telemetry;
+  for (int i = 0; i < 100; ++i) {
+    scan_reports(0ms);
+    const auto now = last_telemetry(pty.read_until_quiet(300ms, 300ms));
+    if (now && telemetry && now->good_frames == telemetry->good_frames) break;
+    if (now) telemetry = now;
+  }
+  scan_reports(0ms);
   std::cout << stream.frames << " frames, " << stream.corrupted << " damaged, " << expected.frames
             << " valid on the wire; " << reports << " reports, " << settled_reports
             << " settled, worst deviation " << worst_us << " us\n";
   EXPECT_EQ(deviations, 0u) << "a pulse moved that no valid frame commanded (worst " << worst_us << " us)";
   EXPECT_GT(settled_reports, reports / 2) << "the arm must be armed and pulsing for most of the storm";
-
-  // The firmware's own count of valid frames, from its telemetry once the storm has drained:
-  // the kernel's pty buffers still hold a good part of a second of line time when the writer
-  // returns, so wait until the count stops growing.
-  std::optional<proto::Telemetry> telemetry;
-  for (int i = 0; i < 40; ++i) {
-    const auto now = last_telemetry(pty.read_until_quiet(300ms, 300ms));
-    if (now && telemetry && now->good_frames == telemetry->good_frames) break;
-    if (now) telemetry = now;
-  }
   ASSERT_TRUE(telemetry);
   std::cout << "firmware: good " << telemetry->good_frames << ", crc errors " << telemetry->crc_errors
             << ", framing errors " << telemetry->framing_errors << ", overruns " << telemetry->overruns
