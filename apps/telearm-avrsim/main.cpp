@@ -5,7 +5,7 @@
 //   line 1: {"event":"ready","pty":"/dev/pts/N",...}          (the host opens "pty")
 //   then  : {"event":"pulses","t_s":..,"pulse_us":[6],"period_us":[6][,"measured_deg":[6]]}
 //   last  : {"event":"stop","reason":..,...}
-// Diagnostics go to stderr; stdout carries only JSON lines. See docs in --help.
+// Diagnostics go to stderr; stdout carries only JSON lines. Reference: docs/avrsim.md.
 #include <poll.h>
 #include <signal.h>
 #include <unistd.h>
@@ -16,13 +16,16 @@
 #include <csignal>
 #include <cstdio>
 #include <cstring>
-#include <iostream>
+#include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "eeprom_image.hpp"
+#include "json_line_writer.hpp"
+#include "pty_link.hpp"
 #include "servo_pin_monitor.hpp"
 #include "simulated_mcu.hpp"
 #include "uart_pty_bridge.hpp"
@@ -54,51 +57,16 @@ struct Options {
   double duration_s = 0.0;
   bool exit_on_stdin_eof = false;
   std::string vcd_path;
+  std::string pty_link;
+  std::string eeprom_path;
   int simavr_log_level = 2;  // LOG_ERROR
   bool servo_model = false;
   telearm::avrsim::ServoResponseParams servo;
 };
 
-// Writes whole JSON lines to stdout. Reports must never stall the simulated firmware: when the
-// reader falls behind (pipe full) a report is dropped and counted instead of blocking. A pipe
-// that polls writable has room for PIPE_BUF bytes, so a shorter line goes in whole.
-class JsonLineWriter {
- public:
-  // Always written (ready, stop): blocking is right for those.
-  bool write_required(const std::string& line) { return write_all(line + "\n"); }
-
-  void write_report(const std::string& line) {
-    pollfd pfd{STDOUT_FILENO, POLLOUT, 0};
-    if (line.size() + 1 > PIPE_BUF || poll(&pfd, 1, 0) != 1 || (pfd.revents & POLLOUT) == 0) {
-      ++dropped_;
-      return;
-    }
-    write_all(line + "\n");
-  }
-
-  [[nodiscard]] std::uint64_t dropped() const { return dropped_; }
-  [[nodiscard]] bool broken() const { return broken_; }
-
- private:
-  bool write_all(const std::string& text) {
-    std::size_t done = 0;
-    while (done < text.size() && !broken_) {
-      const ssize_t n = ::write(STDOUT_FILENO, text.data() + done, text.size() - done);
-      if (n > 0) {
-        done += static_cast<std::size_t>(n);
-      } else if (n < 0 && errno != EINTR && errno != EAGAIN) {
-        broken_ = true;  // EPIPE: whoever read our reports is gone
-      }
-    }
-    return !broken_;
-  }
-  std::uint64_t dropped_ = 0;
-  bool broken_ = false;
-};
-
 struct ReportTimer {
   telearm::avrsim::ServoPinMonitor* monitor = nullptr;
-  JsonLineWriter* out = nullptr;
+  telearm::avrsim::JsonLineWriter* out = nullptr;
   avr_cycle_count_t period_cycles = 0;
 };
 
@@ -134,6 +102,10 @@ void add_options(CLI::App& app, Options& o) {
   app.add_flag("--exit-on-stdin-eof", o.exit_on_stdin_eof,
                "Stop when stdin reaches end of file (so the simulator dies with its parent)");
   app.add_option("--vcd", o.vcd_path, "Write a VCD trace of the six servo pins to this file");
+  app.add_option("--eeprom", o.eeprom_path,
+                 "Raw EEPROM image: loaded at start if it exists, written back at exit (like a real board)");
+  app.add_option("--pty-link", o.pty_link,
+                 "Also make this path a symlink to the pty (for humans and tools; removed at exit)");
   app.add_option("--simavr-log", o.simavr_log_level, "simavr log level to stderr (0 none, 2 errors, 3 warnings, 4 trace, 5 debug)")
       ->capture_default_str()
       ->check(CLI::Range(0, 5));
@@ -163,16 +135,23 @@ nlohmann::ordered_json channels_json() {
 }
 
 int run(const Options& o) {
-  JsonLineWriter out;
+  telearm::avrsim::JsonLineWriter out;
   telearm::avrsim::SimulatedMcu mcu({o.elf, o.mcu, o.f_cpu_hz, o.simavr_log_level});
   if (!mcu.notes().empty()) std::fprintf(stderr, "telearm-avrsim: %s\n", mcu.notes().c_str());
 
+  // Before the first instruction: the firmware reads its stored CONFIG at boot.
+  const bool eeprom_loaded =
+      !o.eeprom_path.empty() && telearm::avrsim::load_eeprom_image(o.eeprom_path, mcu.eeprom());
   telearm::avrsim::UartPtyBridge bridge(mcu, '0');
+  // The stable name is optional sugar: the pty path in the ready line is the contract, and a
+  // per-instance path (not a fixed one like uart_pty's /tmp/simavr-uart0) keeps instances apart.
+  telearm::avrsim::PtyLink link(o.pty_link, bridge.pty_path());
   std::optional<telearm::avrsim::ServoResponseParams> model;
   if (o.servo_model) model = o.servo;
   telearm::avrsim::ServoPinMonitor monitor(mcu, model);
 
-  // VCD first so it sees the pins from reset; simavr flushes it from its own cycle timer.
+  // Set up before the first instruction so the trace starts at reset; simavr flushes it from its
+  // own cycle timer.
   std::unique_ptr<avr_vcd_t> vcd;
   if (!o.vcd_path.empty()) {
     vcd = std::make_unique<avr_vcd_t>();
@@ -190,10 +169,18 @@ int run(const Options& o) {
     avr_cycle_timer_register(mcu.avr(), report.period_cycles, on_report_timer, &report);
   }
 
-  const nlohmann::ordered_json ready = {{"event", "ready"},     {"pty", bridge.pty_path()}, {"elf", o.elf},
-                                {"mcu", mcu.mcu_name()}, {"f_cpu", mcu.f_cpu_hz()}, {"speed", o.speed},
-                                {"report_hz", o.report_hz}, {"servo_model", o.servo_model},
-                                {"pid", getpid()},      {"channels", channels_json()}};
+  nlohmann::ordered_json ready = {{"event", "ready"},
+                                  {"pty", bridge.pty_path()},
+                                  {"elf", std::filesystem::absolute(o.elf).string()},
+                                  {"mcu", mcu.mcu_name()},
+                                  {"f_cpu", mcu.f_cpu_hz()},
+                                  {"speed", o.speed},
+                                  {"report_hz", o.report_hz},
+                                  {"servo_model", o.servo_model},
+                                  {"pid", getpid()},
+                                  {"channels", channels_json()}};
+  if (!o.pty_link.empty()) ready["pty_link"] = o.pty_link;
+  if (!o.eeprom_path.empty()) ready["eeprom"] = {{"path", o.eeprom_path}, {"loaded", eeprom_loaded}};
   if (!out.write_required(ready.dump())) return 1;
 
   // Run in slices of 0.5 ms simulated time: between slices the pty is serviced (so a byte waits
@@ -205,6 +192,7 @@ int run(const Options& o) {
   const auto wall_start = telearm::avrsim::WallClockPacer::Clock::now();
   pacer.start(mcu.time_s(), wall_start);
   bool stdin_open = o.exit_on_stdin_eof;
+  bool warned_lag = false;
   std::string reason;
   int exit_code = 0;
 
@@ -235,6 +223,14 @@ int run(const Options& o) {
       if (out.broken()) reason = "stdout_closed";
       if (!reason.empty()) break;
       wait_s = pacer.wait_s(mcu.time_s(), telearm::avrsim::WallClockPacer::Clock::now());
+      if (pacer.rebase_count() == 1 && !warned_lag) {
+        // Once: a host too slow for --speed makes every timeout in the firmware run slow too.
+        warned_lag = true;
+        std::fprintf(stderr,
+                     "telearm-avrsim: simulation fell more than 0.25 s behind the wall clock at t=%.3f s "
+                     "(host too slow for --speed %g?); continuing from there, counted in pacer_rebases\n",
+                     mcu.time_s(), o.speed);
+      }
       std::vector<pollfd> fds;
       if (bridge.wait_fd() >= 0) fds.push_back({bridge.wait_fd(), bridge.wait_events(), 0});
       if (stdin_open) fds.push_back({STDIN_FILENO, POLLIN, 0});
@@ -257,18 +253,32 @@ int run(const Options& o) {
   }
 
   if (vcd) avr_vcd_close(vcd.get());
+  if (!o.eeprom_path.empty()) {
+    try {
+      telearm::avrsim::save_eeprom_image(o.eeprom_path, mcu.eeprom());
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "telearm-avrsim: error: %s\n", e.what());
+      exit_code = 2;
+    }
+  }
   const auto wall_s = std::chrono::duration<double>(telearm::avrsim::WallClockPacer::Clock::now() - wall_start).count();
   const auto& st = bridge.stats();
+  const auto cycle_time = [&](std::uint64_t cycle) -> nlohmann::ordered_json {
+    if (cycle == 0) return nullptr;
+    return std::round(static_cast<double>(cycle) / mcu.f_cpu_hz() * 1e7) / 1e7;
+  };
   const nlohmann::ordered_json stop = {{"event", "stop"},
-                               {"reason", reason},
-                               {"t_s", std::round(mcu.time_s() * 1e6) / 1e6},
-                               {"wall_s", std::round(wall_s * 1e6) / 1e6},
-                               {"bytes_to_mcu", st.bytes_to_mcu},
-                               {"bytes_from_mcu", st.bytes_from_mcu},
-                               {"bytes_dropped_no_host", st.bytes_dropped_no_host},
-                               {"bytes_dropped_overflow", st.bytes_dropped_overflow},
-                               {"reports_dropped", out.dropped()},
-                               {"pacer_rebases", pacer.rebase_count()}};
+                                       {"reason", reason},
+                                       {"t_s", std::round(mcu.time_s() * 1e6) / 1e6},
+                                       {"wall_s", std::round(wall_s * 1e6) / 1e6},
+                                       {"bytes_to_mcu", st.bytes_to_mcu},
+                                       {"bytes_from_mcu", st.bytes_from_mcu},
+                                       {"bytes_dropped_no_host", st.bytes_dropped_no_host},
+                                       {"bytes_dropped_overflow", st.bytes_dropped_overflow},
+                                       {"first_byte_to_mcu_t_s", cycle_time(st.first_to_mcu_cycle)},
+                                       {"last_byte_from_mcu_t_s", cycle_time(st.last_from_mcu_cycle)},
+                                       {"reports_dropped", out.dropped()},
+                                       {"pacer_rebases", pacer.rebase_count()}};
   out.write_required(stop.dump());
   return exit_code;
 }

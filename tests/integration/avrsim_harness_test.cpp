@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <fstream>
+#include <iostream>
 #include <gtest/gtest.h>
 #include <sstream>
 #include <string>
@@ -124,6 +125,34 @@ TEST(AvrsimHarness, BytesWrittenToThePtyComeBackTransformed) {
   PtyClient pty(ready.value("pty", ""));
   // 1000 bytes: far more than simavr's 64-byte RX FIFO, so flow control must hold bytes back.
   expect_echo(pty, 1000, 1);
+}
+
+TEST(AvrsimHarness, BytesFlowAtTheFirmwaresBaudRate) {
+  // The fixture runs 115200 8N1 with U2X (UBRR 16): 117647 baud, 10 bits per byte = 85.0 µs.
+  // The stop line's simulated times of the first byte in and the last byte out bracket the echo
+  // of N bytes: N + 1 byte times on the wire, plus the fixture's few cycles per byte between
+  // "transmit complete" and its next UDR write. (simavr alone would charge 11 bits per byte.)
+  AvrsimProcess sim(kExe, fixture_args({"--report-hz", "0"}));
+  const auto ready = expect_ready(sim);
+  PtyClient pty(ready.value("pty", ""));
+  constexpr std::size_t kBytes = 1500;  // stays inside the fixture's 64-byte ring (TX ~ RX rate)
+  constexpr double kByteTime_s = 10.0 / 117647.0;
+  const auto sent = test_pattern(kBytes, 11);
+  const auto start = Clock::now();
+  pty.write_all(sent);
+  const auto got = pty.read_exactly(kBytes, 5s);
+  const double wall = std::chrono::duration<double>(Clock::now() - start).count();
+  EXPECT_EQ(got, plus_one(sent));
+  sim.send_signal(SIGTERM);
+  const auto stop = sim.next_event("stop", 5s);
+  ASSERT_TRUE(stop);
+  const double link_s = (*stop)["last_byte_from_mcu_t_s"].get<double>() - (*stop)["first_byte_to_mcu_t_s"].get<double>();
+  EXPECT_GE(link_s, (kBytes + 1) * kByteTime_s * 0.999);
+  EXPECT_LE(link_s, (kBytes + 1) * kByteTime_s * 1.03);
+  // Paced at --speed 1, so the wall clock agrees (loosely: pacing may catch up a short lag).
+  EXPECT_GE(wall, 0.8 * kBytes * kByteTime_s);
+  std::cout << "echo of " << kBytes << " bytes: " << link_s * 1e3 << " ms simulated, " << wall * 1e3
+            << " ms wall; wire time " << (kBytes + 1) * kByteTime_s * 1e3 << " ms\n";
 }
 
 TEST(AvrsimHarness, HostCanCloseAndReopenThePty) {
@@ -273,6 +302,56 @@ TEST(AvrsimHarness, RejectsMissingOrForeignElfAndBadArguments) {
     EXPECT_NE(*rc, 0);
     EXPECT_NE(sim.stderr_text().find("--speed"), std::string::npos) << sim.stderr_text();
   }
+  {
+    // The ready line names the ELF by absolute path, whatever the caller passed.
+    AvrsimProcess sim(kExe, fixture_args({"--speed", "0", "--duration-s", "0.01"}));
+    const auto ready = expect_ready(sim);
+    EXPECT_EQ(ready.value("elf", "").front(), '/');
+    EXPECT_EQ(sim.wait_exit(5s), 0);
+  }
+}
+
+TEST(AvrsimHarness, PtyLinkPointsAtThePtyWhileRunning) {
+  const std::string link = ::testing::TempDir() + "avrsim_pty_link_" + std::to_string(getpid());
+  AvrsimProcess sim(kExe, fixture_args({"--report-hz", "0", "--pty-link", link}));
+  const auto ready = expect_ready(sim);
+  EXPECT_EQ(ready.value("pty_link", ""), link);
+  char target[256] = {};
+  const ssize_t n = readlink(link.c_str(), target, sizeof target - 1);
+  ASSERT_GT(n, 0) << link;
+  EXPECT_EQ(std::string(target, static_cast<std::size_t>(n)), ready.value("pty", ""));
+  {
+    PtyClient pty(link);
+    expect_echo(pty, 20, 5);
+  }
+  sim.send_signal(SIGINT);
+  EXPECT_EQ(sim.wait_exit(5s), 0);
+  struct stat st {};
+  EXPECT_NE(lstat(link.c_str(), &st), 0) << "the link is removed at exit";
+}
+
+TEST(AvrsimHarness, EepromImageIsLoadedAndWrittenBackAndCheckedForSize) {
+  const std::string path = ::testing::TempDir() + "avrsim_eeprom_image_" + std::to_string(getpid()) + ".bin";
+  std::vector<char> image(1024);
+  for (std::size_t i = 0; i < image.size(); ++i) image[i] = static_cast<char>((i * 7u + 3u) & 0xffu);
+  std::ofstream(path, std::ios::binary).write(image.data(), static_cast<std::streamsize>(image.size()));
+  {
+    AvrsimProcess sim(kExe, fixture_args({"--speed", "0", "--duration-s", "0.01", "--eeprom", path}));
+    const auto ready = expect_ready(sim);
+    EXPECT_TRUE(ready["eeprom"]["loaded"].get<bool>());
+    EXPECT_EQ(sim.wait_exit(5s), 0) << sim.stderr_text();
+  }
+  std::ifstream in(path, std::ios::binary);
+  const std::vector<char> back((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(back, image) << "the fixture never writes EEPROM, so the image must come back unchanged";
+
+  std::ofstream(path, std::ios::binary | std::ios::trunc).write(image.data(), 100);
+  AvrsimProcess bad(kExe, fixture_args({"--speed", "0", "--duration-s", "0.01", "--eeprom", path}));
+  const auto rc = bad.wait_exit(5s);
+  ASSERT_TRUE(rc);
+  EXPECT_NE(*rc, 0);
+  EXPECT_NE(bad.stderr_text().find("expected 1024"), std::string::npos) << bad.stderr_text();
+  std::remove(path.c_str());
 }
 
 TEST(AvrsimHarness, WritesAVcdTraceOfTheServoPins) {
