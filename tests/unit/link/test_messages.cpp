@@ -329,3 +329,17 @@ TEST(Messages, EverySampleDecodesAsItsOwnTypeOnly) {
     EXPECT_EQ(ok, 1) << s.name;
   }
 }
+
+TEST(Messages, EveryEnumValueHasAName) {
+  for (const auto& s : sample_frames(7)) {
+    EXPECT_STRNE(proto::msg_type_name(s.bytes[3]), "unknown") << s.name;
+  }
+  EXPECT_STREQ(proto::msg_type_name(0x7F), "unknown");
+  for (uint8_t r = 1; r <= 7; ++r) EXPECT_STRNE(proto::nack_reason_name(static_cast<proto::NackReason>(r)), "unknown");
+  for (uint8_t st = 0; st < proto::kDeviceStateCount; ++st) {
+    EXPECT_STRNE(proto::device_state_name(static_cast<proto::DeviceState>(st)), "unknown");
+  }
+  EXPECT_STREQ(proto::device_state_name(proto::DeviceState::kLinkLost), "LINK_LOST");
+  EXPECT_STREQ(proto::parse_status_name(proto::ParseStatus::kCrcError), "crc error");
+  EXPECT_STREQ(proto::decode_status_name(proto::DecodeStatus::kBadLength), "bad length");
+}

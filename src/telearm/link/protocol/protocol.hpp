@@ -7,6 +7,7 @@
 #include "telearm/link/protocol/frame.hpp"
 #include "telearm/link/protocol/frame_parser.hpp"
 #include "telearm/link/protocol/messages.hpp"
+#include "telearm/link/protocol/protocol_names.hpp"
 #include "telearm/link/protocol/protocol_v1.hpp"
 
 #endif
