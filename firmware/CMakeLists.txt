@@ -18,11 +18,12 @@ set(TELEARM_FW_HEADERS
   ${CMAKE_CURRENT_SOURCE_DIR}/core/firmware_info.hpp
   ${CMAKE_CURRENT_SOURCE_DIR}/core/hal.hpp
   ${CMAKE_CURRENT_SOURCE_DIR}/core/rate_limiter.hpp
-  ${PROJECT_SOURCE_DIR}/src/telearm/link/protocol/crc16.hpp
+  ${PROJECT_SOURCE_DIR}/src/telearm/link/protocol/crc32c.hpp
   ${PROJECT_SOURCE_DIR}/src/telearm/link/protocol/frame.hpp
   ${PROJECT_SOURCE_DIR}/src/telearm/link/protocol/frame_parser.hpp
   ${PROJECT_SOURCE_DIR}/src/telearm/link/protocol/messages.hpp
   ${PROJECT_SOURCE_DIR}/src/telearm/link/protocol/protocol.hpp
+  ${PROJECT_SOURCE_DIR}/src/telearm/link/protocol/protocol_names.hpp
   ${PROJECT_SOURCE_DIR}/src/telearm/link/protocol/protocol_v1.hpp)
 
 # Budgets with margin below the ATmega328P's 32 KB flash (minus a 0.5 KB Optiboot bootloader)

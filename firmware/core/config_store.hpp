@@ -1,6 +1,6 @@
 // Persistent device configuration: the safe defaults, and the EEPROM image that holds the
 // operator's settings. The image is a magic, a layout version, then a complete protocol v1
-// CONFIG_SET frame, so its CRC-16 and its validation are exactly the codec's; an image that
+// CONFIG_SET frame, so its CRC-32C and its validation are exactly the codec's; an image that
 // fails any check (fresh chip, torn write, other firmware) yields the defaults.
 #ifndef TELEARM_FIRMWARE_CORE_CONFIG_STORE_HPP
 #define TELEARM_FIRMWARE_CORE_CONFIG_STORE_HPP
@@ -57,9 +57,7 @@ inline bool parse_config_image(const uint8_t* image, proto::DeviceConfig& out) {
   }
   const uint8_t* f = image + kConfigImageHeader;
   if (f[0] != proto::kStartByte || f[1] != proto::kDeviceConfigWireSize) return false;
-  const uint16_t crc = proto::crc16_ccitt(f + 1, proto::kHeaderSize - 1 + proto::kDeviceConfigWireSize);
-  const uint8_t* c = f + proto::kHeaderSize + proto::kDeviceConfigWireSize;
-  if (crc != static_cast<uint16_t>(c[0] | (c[1] << 8))) return false;
+  if (!proto::frame_crc_ok(f)) return false;
   proto::Frame frame;
   frame.seq = f[2];
   frame.type = f[3];

@@ -18,7 +18,7 @@
 namespace telearm {
 namespace fw {
 
-// A partial frame older than this is abandoned (a maximal 70-byte frame takes 6 ms at 115200).
+// A partial frame older than this is abandoned (a maximal 72-byte frame takes 6.3 ms at 115200).
 constexpr uint8_t kInterByteTimeoutMs = 10;
 // Bytes taken from the RX ring per loop iteration: bounds the loop time under a byte flood so
 // motion, the watchdog and telemetry keep running (the ring holds the rest).
@@ -157,7 +157,8 @@ class Controller {
         if (check(f, proto::decode(f, m))) send_ack(f, 0);
         return;
       }
-      case proto::MsgType::kSetTargets: {
+      case proto::MsgType::kSetTargets:
+      case proto::MsgType::kSetTargetsSpeed: {
         proto::SetTargets m;
         if (check(f, proto::decode(f, m))) on_set_targets(f, m);
         return;

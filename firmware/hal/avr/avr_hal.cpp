@@ -22,7 +22,7 @@ constexpr uint8_t kServoChannels = telearm::protocol::kServoCount;
 constexpr uint16_t kTicksPerUs = 2;          // Timer1 prescaler 8 at 16 MHz: 0.5 µs per tick
 constexpr uint16_t kFrameTicks = 20000 * kTicksPerUs;  // 50 Hz servo frame
 constexpr uint8_t kRxSize = 64;   // powers of two: index masking instead of a modulo
-constexpr uint8_t kTxSize = 128;  // the largest frame (70 bytes) plus ACKs queued behind it
+constexpr uint8_t kTxSize = 128;  // the largest frame (72 bytes) plus ACKs queued behind it
 
 volatile uint8_t g_rx_buf[kRxSize];
 volatile uint8_t g_rx_head = 0;  // written by the ISR

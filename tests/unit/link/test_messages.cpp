@@ -59,24 +59,24 @@ void expect_config_eq(const proto::DeviceConfig& a, const proto::DeviceConfig& b
 }  // namespace
 
 TEST(Messages, KnownAnswerSetTargetsFrame) {
-  // The worked example of docs/protocol.md, CRC computed independently (Python, bitwise).
+  // The worked examples of docs/protocol.md, CRC-32C computed independently (Python, bitwise).
   proto::SetTargets m;
   const uint16_t t[] = {1500, 1000, 2000, 1250, 1750, 1500};
   for (int i = 0; i < 6; ++i) m.target_us[i] = t[i];
-  const std::vector<uint8_t> expected = {0xA5, 0x0D, 0x10, 0x03, 0x06, 0xDC, 0x05, 0xE8, 0x03, 0xD0,
-                                         0x07, 0xE2, 0x04, 0xD6, 0x06, 0xDC, 0x05, 0xDE, 0x93};
+  const std::vector<uint8_t> expected = {0xA5, 0x0C, 0x10, 0x03, 0xDC, 0x05, 0xE8, 0x03, 0xD0, 0x07,
+                                         0xE2, 0x04, 0xD6, 0x06, 0xDC, 0x05, 0x21, 0xF5, 0x66, 0x02};
   EXPECT_EQ(encode_to_vector(m, 0x10), expected);
   EXPECT_EQ(encode_to_vector(proto::Heartbeat{}, 0x05),
-            (std::vector<uint8_t>{0xA5, 0x00, 0x05, 0x02, 0x2B, 0x13}));
+            (std::vector<uint8_t>{0xA5, 0x00, 0x05, 0x02, 0x26, 0x2A, 0x77, 0xDC}));
   EXPECT_EQ(encode_to_vector(proto::Arm{}, 0x2A),
-            (std::vector<uint8_t>{0xA5, 0x01, 0x2A, 0x04, 0x01, 0x96, 0x6F}));
+            (std::vector<uint8_t>{0xA5, 0x01, 0x2A, 0x04, 0x01, 0x7C, 0x94, 0xB9, 0xBF}));
 }
 
 TEST(Messages, SixServoSetTargetsFitsTwentyBytes) {
   proto::SetTargets m;
-  EXPECT_EQ(encode_to_vector(m, 0).size(), 19u);
+  EXPECT_EQ(encode_to_vector(m, 0).size(), 20u);
   m.has_speed = true;
-  EXPECT_EQ(encode_to_vector(m, 0).size(), 31u);
+  EXPECT_EQ(encode_to_vector(m, 0).size(), 32u);
 }
 
 TEST(Messages, EmptyMessagesRoundTrip) {
@@ -112,7 +112,7 @@ TEST(Messages, SetTargetsRoundTripEveryCountWithAndWithoutSpeed) {
         EXPECT_EQ(out.target_us[i], m.target_us[i]);
         EXPECT_EQ(out.speed_us_per_s[i], speed ? m.speed_us_per_s[i] : 0);
       }
-      EXPECT_EQ(encode_to_vector(m, 0).size(), 6u + 1u + count * (speed ? 4u : 2u));
+      EXPECT_EQ(encode_to_vector(m, 0).size(), proto::kFrameOverhead + count * (speed ? 4u : 2u));
     }
   }
 }
@@ -217,7 +217,7 @@ TEST(Messages, EncodeReturnsZeroWhenCapacityIsShort) {
     }
   }
   proto::SetTargets m;
-  uint8_t small[18];
+  uint8_t small[19];
   EXPECT_EQ(proto::encode(m, 0, small, sizeof small), 0u);
   EXPECT_EQ(proto::encode(m, 0, nullptr, 100), 0u);
   m.count = 0;
@@ -247,14 +247,18 @@ proto::Frame raw_frame(uint8_t type, std::vector<uint8_t> payload) {
 TEST(Messages, DecodeRejectsWrongTypeLengthAndValues) {
   proto::SetTargets st;
   EXPECT_EQ(proto::decode(raw_frame(0x02, {}), st), proto::DecodeStatus::kWrongType);
-  EXPECT_EQ(proto::decode(raw_frame(0x03, {}), st), proto::DecodeStatus::kBadLength);
-  EXPECT_EQ(proto::decode(raw_frame(0x03, {0x00}), st), proto::DecodeStatus::kBadValue);  // count 0
-  EXPECT_EQ(proto::decode(raw_frame(0x03, {0x07}), st), proto::DecodeStatus::kBadValue);  // count 7
-  EXPECT_EQ(proto::decode(raw_frame(0x03, {0x41, 1, 2}), st), proto::DecodeStatus::kBadValue);  // reserved bit
-  EXPECT_EQ(proto::decode(raw_frame(0x03, {0x01, 1}), st), proto::DecodeStatus::kBadLength);
-  EXPECT_EQ(proto::decode(raw_frame(0x03, {0x01, 1, 2, 3}), st), proto::DecodeStatus::kBadLength);
-  EXPECT_EQ(proto::decode(raw_frame(0x03, {0x81, 1, 2}), st), proto::DecodeStatus::kBadLength);
-  EXPECT_EQ(proto::decode(raw_frame(0x03, {0x81, 0xDC, 0x05, 0x10, 0x00}), st), proto::DecodeStatus::kOk);
+  EXPECT_EQ(proto::decode(raw_frame(0x03, {}), st), proto::DecodeStatus::kBadLength);  // no servo
+  EXPECT_EQ(proto::decode(raw_frame(0x03, {1}), st), proto::DecodeStatus::kBadLength);  // odd
+  EXPECT_EQ(proto::decode(raw_frame(0x03, std::vector<uint8_t>(14)), st), proto::DecodeStatus::kBadLength);  // 7
+  EXPECT_EQ(proto::decode(raw_frame(0x0A, {1, 2}), st), proto::DecodeStatus::kBadLength);  // half a servo
+  EXPECT_EQ(proto::decode(raw_frame(0x0A, std::vector<uint8_t>(28)), st), proto::DecodeStatus::kBadLength);
+  EXPECT_EQ(proto::decode(raw_frame(0x03, {0xDC, 0x05, 0x10, 0x00}), st), proto::DecodeStatus::kOk);
+  EXPECT_EQ(st.count, 2);
+  EXPECT_FALSE(st.has_speed);
+  EXPECT_EQ(st.target_us[1], 16);
+  EXPECT_EQ(proto::decode(raw_frame(0x0A, {0xDC, 0x05, 0x10, 0x00}), st), proto::DecodeStatus::kOk);
+  EXPECT_EQ(st.count, 1);
+  EXPECT_TRUE(st.has_speed);
   EXPECT_EQ(st.target_us[0], 1500);
   EXPECT_EQ(st.speed_us_per_s[0], 16);
   proto::Heartbeat hb;
@@ -276,7 +280,7 @@ TEST(Messages, DecodeRejectsWrongTypeLengthAndValues) {
 TEST(Messages, DecodeLeavesOutputUntouchedOnFailure) {
   proto::SetTargets st;
   st.target_us[0] = 1234;
-  EXPECT_NE(proto::decode(raw_frame(0x03, {0x02, 1, 2}), st), proto::DecodeStatus::kOk);
+  EXPECT_NE(proto::decode(raw_frame(0x03, {0x02, 1, 2}), st), proto::DecodeStatus::kOk);  // odd
   EXPECT_EQ(st.target_us[0], 1234);
 }
 

@@ -7,11 +7,25 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "telearm/link/protocol/crc16.hpp"
+#include "telearm/link/protocol/crc32c.hpp"
 #include "telearm/link/protocol/protocol_v1.hpp"
 
 namespace telearm {
 namespace protocol {
+
+// CRC of a frame laid out at f (f[1] = LEN): over LEN, SEQ, TYPE and the payload.
+inline uint32_t frame_crc(const uint8_t* f) {
+  return crc32c(f + 1, static_cast<size_t>(kHeaderSize - 1 + f[1]));
+}
+
+// True when the kCrcSize little-endian bytes after the payload match. f[1] must already be
+// known to be <= kMaxPayload and the whole frame present.
+inline bool frame_crc_ok(const uint8_t* f) {
+  const uint8_t* wire = f + kHeaderSize + f[1];
+  uint32_t stored = 0;
+  for (uint8_t i = 0; i < kCrcSize; ++i) stored |= static_cast<uint32_t>(wire[i]) << (8 * i);
+  return stored == frame_crc(f);
+}
 
 // One frame whose CRC checked. `type` is kept raw so a frame of an unknown type can still be
 // NACKed with its own sequence number.
@@ -60,9 +74,10 @@ class FrameWriter {
   TELEARM_NODISCARD size_t finish() {
     if (!ok_) return 0;
     out_[1] = length_;
-    const uint16_t crc = crc16_ccitt(out_ + 1, static_cast<size_t>(kHeaderSize - 1 + length_));
-    out_[kHeaderSize + length_] = static_cast<uint8_t>(crc & 0xFFu);
-    out_[kHeaderSize + length_ + 1] = static_cast<uint8_t>(crc >> 8);
+    const uint32_t crc = frame_crc(out_);
+    for (uint8_t i = 0; i < kCrcSize; ++i) {
+      out_[kHeaderSize + length_ + i] = static_cast<uint8_t>(crc >> (8 * i));
+    }
     return static_cast<size_t>(kFrameOverhead + length_);
   }
 

@@ -10,7 +10,6 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "telearm/link/protocol/crc16.hpp"
 #include "telearm/link/protocol/frame.hpp"
 #include "telearm/link/protocol/protocol_v1.hpp"
 
@@ -150,10 +149,7 @@ class FrameParser {
           scanned_ == static_cast<uint8_t>(kFrameOverhead + buf_[start_ + 1])) {
         const uint8_t* f = buf_ + start_;
         const uint8_t length = f[1];
-        const uint16_t crc = crc16_ccitt(f + 1, static_cast<size_t>(kHeaderSize - 1 + length));
-        const uint16_t wire = static_cast<uint16_t>(f[kHeaderSize + length] |
-                                                    (f[kHeaderSize + length + 1] << 8));
-        if (crc != wire) {
+        if (!frame_crc_ok(f)) {
           ++stats_.crc_errors;
           drop_candidate_start();
           result = merge(result, ParseStatus::kCrcError);

@@ -36,7 +36,8 @@ struct Arm {
 
 // Targets for servos 0..count-1. Pulses are clamped by the device to its configured limits
 // (the ACK's detail byte says which were clamped). speed_us_per_s[i] = 0 means "the configured
-// max speed"; a non-zero value can only lower it.
+// max speed"; a non-zero value can only lower it. Sent as SET_TARGETS (no speeds; 6 servos =
+// 20 bytes) or SET_TARGETS_SPEED (has_speed); the count is LEN / 2 or LEN / 4.
 struct SetTargets {
   uint8_t count = kServoCount;  // 1..kServoCount
   bool has_speed = false;
@@ -210,11 +211,10 @@ inline size_t encode(const Arm& m, uint8_t seq, uint8_t* out, size_t capacity) {
   return w.finish();
 }
 
-// 6 servos without speeds: 6 + 1 + 12 = 19 bytes on the wire (with speeds: 31).
+// 6 servos without speeds: 8 + 12 = 20 bytes on the wire (with speeds: 32).
 inline size_t encode(const SetTargets& m, uint8_t seq, uint8_t* out, size_t capacity) {
   if (m.count == 0 || m.count > kServoCount) return 0;
-  FrameWriter w(out, capacity, seq, MsgType::kSetTargets);
-  w.u8(static_cast<uint8_t>(m.count | (m.has_speed ? kSetTargetsHasSpeed : 0)));
+  FrameWriter w(out, capacity, seq, m.has_speed ? MsgType::kSetTargetsSpeed : MsgType::kSetTargets);
   for (uint8_t i = 0; i < m.count; ++i) w.u16(m.target_us[i]);
   if (m.has_speed) {
     for (uint8_t i = 0; i < m.count; ++i) w.u16(m.speed_us_per_s[i]);
@@ -316,19 +316,21 @@ inline DecodeStatus decode(const Frame& f, Arm& m) {
 }
 
 inline DecodeStatus decode(const Frame& f, SetTargets& m) {
-  if (f.type != static_cast<uint8_t>(MsgType::kSetTargets)) return DecodeStatus::kWrongType;
-  if (f.length < 1) return DecodeStatus::kBadLength;
-  const uint8_t head = f.payload[0];
-  const uint8_t count = head & kSetTargetsCountMask;
-  const bool has_speed = (head & kSetTargetsHasSpeed) != 0;
-  if ((head & ~(kSetTargetsCountMask | kSetTargetsHasSpeed)) != 0 || count == 0 ||
-      count > kServoCount) {
-    return DecodeStatus::kBadValue;
+  bool has_speed;
+  if (f.type == static_cast<uint8_t>(MsgType::kSetTargets)) {
+    has_speed = false;
+  } else if (f.type == static_cast<uint8_t>(MsgType::kSetTargetsSpeed)) {
+    has_speed = true;
+  } else {
+    return DecodeStatus::kWrongType;
   }
-  const uint8_t expected = static_cast<uint8_t>(1 + count * (has_speed ? 4 : 2));
-  if (f.length != expected) return DecodeStatus::kBadLength;
+  const uint8_t bytes_per_servo = has_speed ? 4 : 2;
+  if (f.length == 0 || f.length % bytes_per_servo != 0 ||
+      f.length / bytes_per_servo > kServoCount) {
+    return DecodeStatus::kBadLength;
+  }
+  const uint8_t count = static_cast<uint8_t>(f.length / bytes_per_servo);
   PayloadReader r(f);
-  r.u8();
   SetTargets out;
   out.count = count;
   out.has_speed = has_speed;

@@ -3,7 +3,7 @@
 #ifndef TELEARM_LINK_PROTOCOL_PROTOCOL_HPP
 #define TELEARM_LINK_PROTOCOL_PROTOCOL_HPP
 
-#include "telearm/link/protocol/crc16.hpp"
+#include "telearm/link/protocol/crc32c.hpp"
 #include "telearm/link/protocol/frame.hpp"
 #include "telearm/link/protocol/frame_parser.hpp"
 #include "telearm/link/protocol/messages.hpp"

@@ -25,6 +25,7 @@ inline const char* msg_type_name(uint8_t type) {
     case MsgType::kReset: return "RESET";
     case MsgType::kConfigGet: return "CONFIG_GET";
     case MsgType::kConfigSet: return "CONFIG_SET";
+    case MsgType::kSetTargetsSpeed: return "SET_TARGETS_SPEED";
     case MsgType::kIdentifyReply: return "IDENTIFY_REPLY";
     case MsgType::kAck: return "ACK";
     case MsgType::kNack: return "NACK";

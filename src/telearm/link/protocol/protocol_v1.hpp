@@ -21,10 +21,10 @@ namespace protocol {
 // version can identify the device but never move it.
 constexpr uint8_t kProtocolVersion = 1;
 
-// Frame: SOF | LEN | SEQ | TYPE | PAYLOAD[LEN] | CRC16 (LE) over LEN..PAYLOAD.
+// Frame: SOF | LEN | SEQ | TYPE | PAYLOAD[LEN] | CRC-32C (LE) over LEN..PAYLOAD.
 constexpr uint8_t kStartByte = 0xA5;
 constexpr uint8_t kHeaderSize = 4;   // SOF, LEN, SEQ, TYPE
-constexpr uint8_t kCrcSize = 2;
+constexpr uint8_t kCrcSize = 4;
 constexpr uint8_t kFrameOverhead = kHeaderSize + kCrcSize;
 constexpr uint8_t kMaxPayload = 64;  // bounds every buffer; LEN > kMaxPayload is a framing error
 constexpr uint8_t kMaxFrameSize = kMaxPayload + kFrameOverhead;
@@ -49,13 +49,14 @@ enum class MsgType : uint8_t {
   // host -> device
   kIdentify = 0x01,
   kHeartbeat = 0x02,
-  kSetTargets = 0x03,
+  kSetTargets = 0x03,       // payload: target_us u16 x N (N = LEN / 2)
   kArm = 0x04,
   kDisarm = 0x05,
   kEstop = 0x06,
   kReset = 0x07,
   kConfigGet = 0x08,
   kConfigSet = 0x09,
+  kSetTargetsSpeed = 0x0A,  // payload: target_us u16 x N, then speed_us_per_s u16 x N (N = LEN / 4)
   // device -> host
   kIdentifyReply = 0x81,
   kAck = 0x82,
@@ -91,9 +92,6 @@ constexpr uint8_t kTelemetryFlagWatchdogReset = 0x04;   // last reset came from 
 constexpr uint8_t kConfigFlagHoldHomeAtBoot = 0x01;  // emit home pulses at boot (else outputs off)
 constexpr uint8_t kConfigFlagsKnown = kConfigFlagHoldHomeAtBoot;
 
-// SET_TARGETS header byte: bits 0..3 servo count (1..6), bit 7 speed limits follow.
-constexpr uint8_t kSetTargetsCountMask = 0x0F;
-constexpr uint8_t kSetTargetsHasSpeed = 0x80;
 
 }  // namespace protocol
 }  // namespace telearm
