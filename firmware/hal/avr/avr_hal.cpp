@@ -1,7 +1,10 @@
-// ATmega328P register-level HAL (see avr_hal.hpp). The interrupt handlers are kept short, and
-// the USART RX handler lets the servo handler preempt it, because a delayed Timer1 compare
-// handler is a wrong pulse width: the servo edges are set in software, like the Arduino Servo
-// library does, so simavr's pin-change IRQs can measure them.
+// ATmega328P register-level HAL (see avr_hal.hpp). The servo edges are set in software, like the
+// Arduino Servo library does, so that simavr's pin-change IRQs can measure them; a Timer1 compare
+// handler that starts late is then a wrong pulse width. So: a guard interrupt (compare B) masks
+// the USART interrupts 20 µs before every edge and the edge handler (compare A) unmasks them, so
+// nothing but the 1 kHz tick (which re-enables interrupts at once) can stand in its way; and the
+// USART handlers re-enable interrupts as soon as their state is updated. The USART loses nothing
+// meanwhile: 20 µs is a quarter of a byte time and the receiver buffers two bytes.
 #include "firmware/hal/avr/avr_hal.hpp"
 
 #include <avr/eeprom.h>
@@ -21,6 +24,7 @@ namespace {
 constexpr uint8_t kServoChannels = telearm::protocol::kServoCount;
 constexpr uint16_t kTicksPerUs = 2;          // Timer1 prescaler 8 at 16 MHz: 0.5 µs per tick
 constexpr uint16_t kFrameTicks = 20000 * kTicksPerUs;  // 50 Hz servo frame
+constexpr uint16_t kGuardTicks = 20 * kTicksPerUs;     // USART interrupts masked before an edge
 constexpr uint8_t kRxSize = 64;   // powers of two: index masking instead of a modulo
 constexpr uint8_t kTxSize = 128;  // the largest frame (72 bytes) plus ACKs queued behind it
 
@@ -43,6 +47,7 @@ uint8_t g_next_portd = 0;         // pin state the next compare writes, prepared
 uint8_t g_next_portb = 0;
 uint16_t g_next_compare = 0;
 uint16_t g_frame_start = 0;
+volatile bool g_guard = false;  // between the guard compare and the edge: USART IRQs masked
 
 // PD3, PD5, PD6 (Arduino 3, 5, 6) and PB1, PB2, PB3 (Arduino 9, 10, 11), in servo order.
 constexpr uint8_t kPortDMask = _BV(PD3) | _BV(PD5) | _BV(PD6);
@@ -90,6 +95,18 @@ ISR(TIMER1_COMPA_vect) {
   g_next_portd = next < kServoChannels ? kChannelPortD[next] : 0;
   g_next_portb = next < kServoChannels ? kChannelPortB[next] : 0;
   OCR1A = g_next_compare;
+  OCR1B = static_cast<uint16_t>(g_next_compare - kGuardTicks);
+  // The edges are out: give the USART its interrupts back (TX only if there is something to send).
+  g_guard = false;
+  uint8_t ucsr = static_cast<uint8_t>(UCSR0B | _BV(RXCIE0));
+  if (g_tx_head != g_tx_tail) ucsr = static_cast<uint8_t>(ucsr | _BV(UDRIE0));
+  UCSR0B = ucsr;
+}
+
+// Guard: shortly before each edge, keep the USART handlers from starting (they would delay it).
+ISR(TIMER1_COMPB_vect) {
+  g_guard = true;
+  UCSR0B &= static_cast<uint8_t>(~(_BV(RXCIE0) | _BV(UDRIE0)));
 }
 
 ISR(TIMER0_COMPA_vect, ISR_NOBLOCK) { g_millis = g_millis + 1; }
@@ -110,16 +127,20 @@ ISR(USART_RX_vect) {
     g_rx_head = next;
   }
   cli();
-  UCSR0B |= _BV(RXCIE0);
+  if (!g_guard) UCSR0B |= _BV(RXCIE0);  // else the edge handler re-enables it
 }
 
 ISR(USART_UDRE_vect) {
-  if (g_tx_head == g_tx_tail) {
+  const uint8_t tail = g_tx_tail;
+  if (g_tx_head == tail) {
     UCSR0B &= static_cast<uint8_t>(~_BV(UDRIE0));
     return;
   }
-  UDR0 = g_tx_buf[g_tx_tail];
-  g_tx_tail = static_cast<uint8_t>((g_tx_tail + 1) & (kTxSize - 1));
+  UDR0 = g_tx_buf[tail];
+  g_tx_tail = static_cast<uint8_t>((tail + 1) & (kTxSize - 1));
+  // All state is updated: let Timer1 in for the epilogue. Should UDRE be set again at once (the
+  // byte went straight into an idle shift register) this handler nests once, harmlessly.
+  sei();
 }
 
 namespace telearm {
@@ -156,8 +177,9 @@ void AvrHal::init() {
   g_frame_start = 2000;
   g_next_compare = 2000;  // first frame 1 ms after start-up
   OCR1A = g_next_compare;
-  TIFR1 = _BV(OCF1A);
-  TIMSK1 = _BV(OCIE1A);
+  OCR1B = static_cast<uint16_t>(g_next_compare - kGuardTicks);
+  TIFR1 = _BV(OCF1A) | _BV(OCF1B);
+  TIMSK1 = _BV(OCIE1A) | _BV(OCIE1B);
 
   // Last line of defence against a hung main loop; the loop kicks it every iteration and the
   // EEPROM writer between bytes.
@@ -195,7 +217,9 @@ bool AvrHal::uart_write(const uint8_t* data, uint8_t length) {
     head = static_cast<uint8_t>((head + 1) & (kTxSize - 1));
   }
   g_tx_head = head;
-  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { UCSR0B |= _BV(UDRIE0); }
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+    if (!g_guard) UCSR0B |= _BV(UDRIE0);  // else the edge handler enables it in a few µs
+  }
   return true;
 }
 

@@ -39,14 +39,15 @@ constexpr Crc32cTable make_crc32c_table() {
   return t;
 }
 
-// Internal linkage: one copy per translation unit that uses it (the firmware has one).
-static const Crc32cTable kCrc32cTable TELEARM_CRC_TABLE_STORAGE = make_crc32c_table();
-
+// A function-local static, so every translation unit shares the one table (a namespace-scope
+// static would give each its own copy and make the inline functions below refer to different
+// objects). Constant-initialised: no guard variable, no start-up cost.
 inline uint32_t crc32c_table_entry(uint8_t index) {
+  static const Crc32cTable table TELEARM_CRC_TABLE_STORAGE = make_crc32c_table();
 #if defined(__AVR__)
-  return pgm_read_dword(&kCrc32cTable.entry[index]);
+  return pgm_read_dword(&table.entry[index]);
 #else
-  return kCrc32cTable.entry[index];
+  return table.entry[index];
 #endif
 }
 
