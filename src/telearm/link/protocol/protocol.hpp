@@ -3,10 +3,11 @@
 #ifndef TELEARM_LINK_PROTOCOL_PROTOCOL_HPP
 #define TELEARM_LINK_PROTOCOL_PROTOCOL_HPP
 
-#include "telearm/link/protocol/crc16.hpp"
+#include "telearm/link/protocol/crc32c.hpp"
 #include "telearm/link/protocol/frame.hpp"
 #include "telearm/link/protocol/frame_parser.hpp"
 #include "telearm/link/protocol/messages.hpp"
+#include "telearm/link/protocol/protocol_names.hpp"
 #include "telearm/link/protocol/protocol_v1.hpp"
 
 #endif
