@@ -1,0 +1,244 @@
+// The teleoperation servo step (see teleop_servo.hpp).
+#include "telearm/motion/teleop_servo.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace telearm::motion {
+
+const char* to_string(StepStatus s) noexcept {
+  switch (s) {
+    case StepStatus::moving: return "moving";
+    case StepStatus::holding: return "holding";
+    case StepStatus::stale_stopping: return "stale_stopping";
+    case StepStatus::blocked_by_fixture: return "blocked_by_fixture";
+    case StepStatus::singularity_slowed: return "singularity_slowed";
+    case StepStatus::singularity_stopped: return "singularity_stopped";
+    case StepStatus::limit_reached: return "limit_reached";
+    case StepStatus::unreachable: return "unreachable";
+  }
+  return "holding";
+}
+
+TeleopServo::TeleopServo(const RobotModel& model, const ServoLimits& limits, const Eigen::VectorXd& q0)
+    : model_(model), limits_(limits), ik_(model), dof_(model.dof()), fk_(model), fk_trial_(model), J_(6, model.dof()) {
+  if (q0.size() != dof_) throw std::invalid_argument(fmt::format("teleop servo: expected {} initial joint values, got {}", dof_, q0.size()));
+  for (int i = 0; i < dof_; ++i) {
+    const Joint& j = model.actuated_joint(i);
+    const size_t u = static_cast<size_t>(i);
+    lo_[u] = j.min + limits.joint_margin_rad;
+    hi_[u] = j.max - limits.joint_margin_rad;
+    if (lo_[u] > hi_[u]) lo_[u] = hi_[u] = 0.5 * (j.min + j.max);
+    if (!(q0[i] >= lo_[u] && q0[i] <= hi_[u]))
+      throw std::invalid_argument(fmt::format("teleop servo: initial {} = {} rad is outside [{}, {}] (limits with margin)", j.name, q0[i], lo_[u], hi_[u]));
+    q_[u] = target_[u] = q0[i];
+    vmax_[u] = limits.max_velocity_rad_s[u] > 0 ? limits.max_velocity_rad_s[u] : (j.max_velocity > 0 ? j.max_velocity : 1.0);
+    amax_[u] = limits.max_acceleration_rad_s2[u] > 0 ? limits.max_acceleration_rad_s2[u] : 4.0;
+  }
+  forward_kinematics(model_, q_commanded(), fk_);
+}
+
+void TeleopServo::set_fixtures(std::vector<Fixture> fixtures) {
+  for (const Fixture& f : fixtures) validate(f);
+  fixtures_ = std::move(fixtures);
+  // The tool point is the end of a capsule: keep it a link radius further out.
+  tool_fixtures_ = fixtures_;
+  const double r = limits_.link_radius_mm;
+  for (Fixture& f : tool_fixtures_) {
+    if (auto* s = std::get_if<KeepOutSphere>(&f)) s->radius += r;
+    else if (auto* b = std::get_if<KeepOutBox>(&f)) {
+      b->min.array() -= r;
+      b->max.array() += r;
+    }
+  }
+}
+
+double TeleopServo::singularity_scale(double w_now, double w_next) const noexcept {
+  if (!(w_next < w_now) || w_now >= limits_.slow_below) return 1.0;  // moving away, or far from it
+  const double s = (w_now - limits_.stop_below) / (limits_.slow_below - limits_.stop_below);
+  return s < 0.05 ? 0.0 : std::min(s, 1.0);
+}
+
+double TeleopServo::manipulability_of(const FkWorkspace& fk) noexcept {
+  geometric_jacobian(model_, fk, J_);
+  J_.topRows<3>() /= limits_.characteristic_length_mm;  // dimensionless
+  // Fixed maximum sizes: no heap in the loop.
+  using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxDof, kMaxDof>;
+  if (dof_ >= 6) {
+    const Eigen::Matrix<double, 6, 6> JJt = J_ * J_.transpose();
+    return std::sqrt(std::max(0.0, JJt.determinant()));
+  }
+  const Small JtJ = J_.transpose() * J_;
+  return std::sqrt(std::max(0.0, JtJ.determinant()));
+}
+
+double TeleopServo::clearance(const FkWorkspace& fk) const noexcept {
+  double best = INFINITY;
+  auto segment = [&](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+    if ((b - a).norm() < 1e-9) return;
+    for (const Fixture& f : fixtures_) {
+      if (const auto* s = std::get_if<KeepOutSphere>(&f)) best = std::min(best, capsule_sphere_clearance(a, b, limits_.link_radius_mm, *s));
+      else if (const auto* bx = std::get_if<KeepOutBox>(&f)) best = std::min(best, capsule_box_clearance(a, b, limits_.link_radius_mm, *bx));
+    }
+  };
+  for (size_t i = 1; i + 1 < fk.T_base_link.size(); ++i) segment(fk.T_base_link[i].translation(), fk.T_base_link[i + 1].translation());
+  segment(fk.T_base_link.back().translation(), fk.T_base_tool.translation());
+  return best;
+}
+
+StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s) noexcept {
+  StepResult r;
+  if (!(dt > 0)) return r;
+  if (input.kind != InputKind::none) {
+    held_ = input;
+    last_input_t_ = input.t_s;
+  }
+  const bool stale = now_s - last_input_t_ > limits_.stale_after_s;
+  const size_t n = static_cast<size_t>(dof_);
+  const double w_now = manipulability_of(fk_);
+  std::array<double, kMaxDof> v{};  // this cycle's joint velocity
+  bool tool_input = false;
+
+  if (stale || held_.kind == InputKind::none) {
+    if (stale) r.status = StepStatus::stale_stopping;
+    // Decelerate to rest under the acceleration limit.
+    for (size_t i = 0; i < n; ++i) {
+      const double dv = std::min(std::abs(qd_[i]), amax_[i] * dt);
+      v[i] = qd_[i] - std::copysign(dv, qd_[i]);
+    }
+  } else if (held_.kind == InputKind::joint_target || held_.kind == InputKind::joint_jog) {
+    // Desired velocity: toward the target with room to stop there (targets), or the jog
+    // velocity with room to stop before the limit (jogs); one common scale keeps the direction.
+    std::array<double, kMaxDof> vd{};
+    double scale = 1;
+    for (size_t i = 0; i < n; ++i) {
+      double cap = vmax_[i];
+      if (held_.kind == InputKind::joint_target) {
+        const double err = std::clamp(held_.joints[i], lo_[i], hi_[i]) - q_[i];
+        vd[i] = err / dt;
+        cap = std::min(cap, std::sqrt(2 * amax_[i] * std::abs(err)));
+      } else {
+        vd[i] = held_.joints[i];
+        const double room = vd[i] > 0 ? hi_[i] - q_[i] : q_[i] - lo_[i];
+        cap = std::min(cap, std::sqrt(2 * amax_[i] * std::max(0.0, room)));
+        cap = std::min(cap, std::max(0.0, room) / dt);
+      }
+      if (std::abs(vd[i]) > cap) scale = std::min(scale, cap / std::abs(vd[i]));
+    }
+    for (size_t i = 0; i < n; ++i) vd[i] *= scale;
+    // No singularity scaling here: joint-space motion is well defined through singular
+    // configurations; it is task-space motion whose joint rates blow up there.
+    const double sg = 1.0;
+    // Acceleration: one common factor on the change of velocity.
+    double accel_scale = 1;
+    for (size_t i = 0; i < n; ++i) {
+      const double dv = vd[i] * sg - qd_[i];
+      if (std::abs(dv) > amax_[i] * dt) accel_scale = std::min(accel_scale, amax_[i] * dt / std::abs(dv));
+    }
+    for (size_t i = 0; i < n; ++i) v[i] = qd_[i] + (vd[i] * sg - qd_[i]) * accel_scale;
+  } else {
+    tool_input = true;
+    Eigen::Isometry3d T = held_.T_base_tool;
+    const Eigen::Isometry3d& T_now = fk_.T_base_tool;
+    if (held_.kind == InputKind::tool_twist) {
+      T = T_now;
+      const Eigen::Matrix3d& R = T.linear();
+      const Eigen::Vector3d lin = held_.twist_in_tool_frame ? Eigen::Vector3d(R * held_.linear_mm_s) : held_.linear_mm_s;
+      const Eigen::Vector3d ang = held_.twist_in_tool_frame ? Eigen::Vector3d(R * held_.angular_rad_s) : held_.angular_rad_s;
+      T.translation() += lin * dt;
+      const double angle = ang.norm() * dt;
+      if (angle > 0) T.linear() = Eigen::AngleAxisd(angle, ang.normalized()).toRotationMatrix() * R;
+    }
+    // Shrink the task-space step (not the joint step) until every joint can make it this
+    // cycle: intermediate tool points then stay on plane and line fixtures exactly, and
+    // fixtures are re-applied to each shrunk target.
+    const Eigen::Quaterniond q_now(T_now.linear()), q_goal(T.linear());
+    double f = 1, f_cap = 1;
+    bool found = false, singular_checked = false;
+    for (int attempt = 0; attempt < 40 && !found; ++attempt) {
+      Eigen::Isometry3d Tf = T;
+      if (f < 1) {
+        Tf.translation() = T_now.translation() + f * (T.translation() - T_now.translation());
+        Tf.linear() = q_now.slerp(f, q_goal).toRotationMatrix();
+      }
+      if (!tool_fixtures_.empty()) {
+        const FixtureResult fr = apply_fixtures(tool_fixtures_, T_now.translation(), Tf.translation());
+        Tf.translation() = fr.position;
+        if (fr.blocked) r.status = StepStatus::blocked_by_fixture;
+      }
+      ik_.solve(Tf, q_commanded(), ik_result_);
+      r.reachability = ik_result_.reachability;
+      if (ik_result_.nearest < 0) break;
+      const JointArray& b = ik_result_.q[static_cast<size_t>(ik_result_.nearest)];
+      double worst = 0;  // largest step / allowed step over the joints
+      for (size_t i = 0; i < n; ++i) {
+        const double allowed = std::min(vmax_[i], std::abs(qd_[i]) + amax_[i] * dt) * dt;
+        worst = std::max(worst, std::abs(std::clamp(b[i], lo_[i], hi_[i]) - q_[i]) / allowed);
+      }
+      if (worst > 1.0 + 1e-9) {
+        f *= std::min(0.9, 0.98 / worst);
+        continue;
+      }
+      for (size_t i = 0; i < n; ++i) v[i] = (std::clamp(b[i], lo_[i], hi_[i]) - q_[i]) / dt;
+      if (!singular_checked) {  // slow down in task space too near a singularity
+        singular_checked = true;
+        std::array<double, kMaxDof> q_try{};
+        for (size_t i = 0; i < n; ++i) q_try[i] = q_[i] + v[i] * dt;
+        forward_kinematics(model_, std::span<const double>(q_try.data(), n), fk_trial_);
+        const double sg = singularity_scale(w_now, manipulability_of(fk_trial_));
+        r.speed_scale = sg;
+        if (sg < 1) {
+          r.status = sg > 0 ? StepStatus::singularity_slowed : StepStatus::singularity_stopped;
+          f_cap = f * sg;
+          f = f_cap;
+          if (sg == 0) break;
+          continue;
+        }
+      }
+      found = true;
+    }
+    (void)f_cap;
+    if (ik_result_.nearest < 0) r.status = StepStatus::unreachable;
+    if (!found) v.fill(0);  // hold this cycle
+  }
+
+  // Trial step; joint limits; keep-out regions on every link (a step that brings any link
+  // closer to an overlap is refused).
+  std::array<double, kMaxDof> q_next{};
+  bool clamped = false;
+  for (size_t i = 0; i < n; ++i) {
+    q_next[i] = q_[i] + v[i] * dt;
+    if (q_next[i] < lo_[i] || q_next[i] > hi_[i]) {
+      q_next[i] = std::clamp(q_next[i], lo_[i], hi_[i]);
+      clamped = true;
+    }
+  }
+  forward_kinematics(model_, std::span<const double>(q_next.data(), n), fk_trial_);
+  if (!fixtures_.empty()) {
+    const double c_now = clearance(fk_), c_next = clearance(fk_trial_);
+    if (c_next < 0 && c_next < c_now - 1e-12) {
+      r.status = StepStatus::blocked_by_fixture;
+      q_next = q_;
+      forward_kinematics(model_, std::span<const double>(q_next.data(), n), fk_trial_);
+    }
+  }
+  double moved = 0;
+  for (size_t i = 0; i < n; ++i) {
+    qd_[i] = (q_next[i] - q_[i]) / dt;
+    moved = std::max(moved, std::abs(q_next[i] - q_[i]));
+    q_[i] = q_next[i];
+  }
+  std::swap(fk_, fk_trial_);
+  r.manipulability = manipulability_of(fk_);
+  if (r.status == StepStatus::holding) {
+    if (clamped) r.status = StepStatus::limit_reached;
+    else if (moved > 0) r.status = StepStatus::moving;
+  }
+  (void)tool_input;
+  return r;
+}
+
+}  // namespace telearm::motion

@@ -1,0 +1,110 @@
+// The teleoperation servo step: one control cycle from operator input to the next commanded
+// joint configuration, with every safety rule in the loop and nothing that blocks or allocates
+// (the Station's control thread calls it at a fixed rate; docs/kinematics.md and SPEC §1, §3).
+//
+//   input (joint target / joint jog / tool pose / tool twist)
+//     -> virtual fixtures on the tool point (slide, never jump)
+//     -> IK (closed form, nearest the current command; restricted workspace)
+//     -> joint limits with margins, velocity and acceleration limits
+//     -> singularity scaling for tool inputs (slow down as manipulability drops, stop before
+//        singular, moving away is always allowed) and keep-out checks on every link (capsules)
+//     -> staleness: no fresh input for `stale_after_s` -> decelerate to a stop
+//
+// Joint inputs are limited in joint space (speed, acceleration, stopping distance). Tool inputs
+// are limited by shrinking the task-space step until every joint can make it, so plane and line
+// fixtures hold exactly along the way; their speed-up is acceleration-limited, but a stop or
+// reversal the operator commands in task space may brake harder than the joint limit (the
+// firmware's own rate limit still applies).
+#pragma once
+
+#include "telearm/kinematics/forward_kinematics.hpp"
+#include "telearm/kinematics/ik_analytic.hpp"
+#include "telearm/kinematics/jacobian.hpp"
+#include "telearm/motion/fixtures.hpp"
+
+#include <Eigen/Geometry>
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+namespace telearm::motion {
+
+enum class InputKind : std::uint8_t {
+  none,         // nothing new: keep the last target (until stale)
+  joint_target, // absolute joint configuration (rad)
+  joint_jog,    // joint velocities (rad/s)
+  tool_pose,    // absolute tool pose in the base frame
+  tool_twist,   // tool velocity: linear mm/s, angular rad/s, in the base or the tool frame
+};
+
+struct OperatorInput {
+  InputKind kind = InputKind::none;
+  double t_s = 0;  // when the operator produced it (the staleness clock)
+  std::array<double, kMaxDof> joints{};  // joint_target (rad) or joint_jog (rad/s)
+  Eigen::Isometry3d T_base_tool = Eigen::Isometry3d::Identity();
+  Eigen::Vector3d linear_mm_s = Eigen::Vector3d::Zero(), angular_rad_s = Eigen::Vector3d::Zero();
+  bool twist_in_tool_frame = false;
+};
+
+struct ServoLimits {
+  double joint_margin_rad = 2.0 * M_PI / 180;  // stay this far inside the model's limits
+  std::array<double, kMaxDof> max_velocity_rad_s{};     // 0 -> the model's, else 1 rad/s
+  std::array<double, kMaxDof> max_acceleration_rad_s2{};  // 0 -> 4 rad/s^2
+  double stale_after_s = 0.1;
+  // Manipulability of J with its position rows divided by `characteristic_length_mm`:
+  // full speed above slow_below, zero at stop_below (unless the step raises it).
+  double characteristic_length_mm = 400;
+  double slow_below = 0.02, stop_below = 0.002;  // below ~5 % of the slow zone counts as stopped
+  double link_radius_mm = 15;  // capsule radius of every link for keep-out checks
+};
+
+enum class StepStatus : std::uint8_t {
+  moving, holding, stale_stopping, blocked_by_fixture, singularity_slowed, singularity_stopped, limit_reached, unreachable,
+};
+const char* to_string(StepStatus s) noexcept;
+
+struct StepResult {
+  StepStatus status = StepStatus::holding;
+  Reachability reachability = Reachability::exact;  // for tool inputs
+  double speed_scale = 1;                           // singularity scaling applied (0..1)
+  double manipulability = 0;
+};
+
+class TeleopServo {
+ public:
+  /// Throws std::invalid_argument when the model is not in the closed-form family (numeric IK
+  /// for other chains comes with URDF import) or q0 is outside the limits.
+  TeleopServo(const RobotModel& model, const ServoLimits& limits, const Eigen::VectorXd& q0);
+
+  void set_fixtures(std::vector<Fixture> fixtures);  // validated; not for the control thread
+  /// One control cycle of length dt_s at time now_s. Never allocates.
+  StepResult step(const OperatorInput& input, double dt_s, double now_s) noexcept;
+
+  std::span<const double> q_commanded() const noexcept { return {q_.data(), static_cast<size_t>(dof_)}; }
+  std::span<const double> qd_commanded() const noexcept { return {qd_.data(), static_cast<size_t>(dof_)}; }
+  const Eigen::Isometry3d& T_base_tool_commanded() const noexcept { return fk_.T_base_tool; }
+  const FkWorkspace& frames() const noexcept { return fk_; }
+
+ private:
+  double clearance(const FkWorkspace& fk) const noexcept;  // min link/tool clearance to keep-outs
+  double manipulability_of(const FkWorkspace& fk) noexcept;
+  double singularity_scale(double w_now, double w_next) const noexcept;
+
+  const RobotModel& model_;
+  ServoLimits limits_;
+  AnalyticIk ik_;
+  int dof_;
+  std::vector<Fixture> fixtures_;
+  std::vector<Fixture> tool_fixtures_;  // keep-outs grown by the link radius, for the tool point
+  std::array<double, kMaxDof> q_{}, qd_{}, target_{}, lo_{}, hi_{}, vmax_{}, amax_{};
+  double last_input_t_ = -1e300;
+  bool have_target_ = false;
+  InputKind last_kind_ = InputKind::none;
+  OperatorInput held_;  // the last input (velocity inputs repeat until stale)
+  FkWorkspace fk_, fk_trial_;
+  Jacobian J_;
+  IkResult ik_result_;
+};
+
+}  // namespace telearm::motion
