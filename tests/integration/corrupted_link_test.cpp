@@ -4,10 +4,11 @@
 // truncates and splices frames (seeded, so every run is the same), straight into the simulator's
 // pty. Every valid SET_TARGETS commands the same fixed pulse per channel, so after the arm has
 // settled a pulse that wanders off its target was commanded by a frame that was not valid (the
-// thesis's "corrupted serial data caused violent servo jerks"); 8 µs of slack covers the
-// firmware's interrupt-latency jitter while its UART receives at the full line rate (measured:
-// up to 4.4 µs over 100k frames), and the rate limiter keeps one stray frame from moving a pin
-// further than that anyway. The exact check is the frame count below. The firmware's good-frame
+// thesis's "corrupted serial data caused violent servo jerks"); the slack is the ±2 µs pulse
+// accuracy the firmware promises even while its UART receives at the full line rate (measured:
+// 0.94 µs worst; before the firmware masked USART interrupts around servo edges it was 4.4 µs).
+// The rate limiter keeps one stray frame from moving a pin much, so the exact check is the frame
+// count below. The firmware's good-frame
 // counter must equal what the shared codec's parser accepts from the very same bytes: exactly
 // the valid frames got through, and the pty bridge lost or invented no byte. After the storm,
 // clean frames must still move the arm (the link is not wedged).
@@ -40,7 +41,7 @@ const std::string kExe = TELEARM_AVRSIM_EXE;
 const std::string kFirmware = TELEARM_FIRMWARE_ELF_PATH;
 // Per-channel targets of every valid command: distinct, near home (1500) so settling is quick.
 constexpr std::uint16_t kTargetUs[6] = {1470, 1480, 1490, 1510, 1520, 1530};
-constexpr double kJitterUs = 8.0;
+constexpr double kJitterUs = 2.0;
 
 template <typename Msg>
 Bytes frame_of(const Msg& m, std::uint8_t seq) {
