@@ -34,7 +34,7 @@ TeleopServo::TeleopServo(const RobotModel& model, const ServoLimits& limits, con
     if (lo_[u] > hi_[u]) lo_[u] = hi_[u] = 0.5 * (j.min + j.max);
     if (!(q0[i] >= lo_[u] && q0[i] <= hi_[u]))
       throw std::invalid_argument(fmt::format("teleop servo: initial {} = {} rad is outside [{}, {}] (limits with margin)", j.name, q0[i], lo_[u], hi_[u]));
-    q_[u] = target_[u] = q0[i];
+    q_[u] = q0[i];
     vmax_[u] = limits.max_velocity_rad_s[u] > 0 ? limits.max_velocity_rad_s[u] : (j.max_velocity > 0 ? j.max_velocity : 1.0);
     amax_[u] = limits.max_acceleration_rad_s2[u] > 0 ? limits.max_acceleration_rad_s2[u] : 4.0;
   }
@@ -100,7 +100,6 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
   const size_t n = static_cast<size_t>(dof_);
   const double w_now = manipulability_of(fk_);
   std::array<double, kMaxDof> v{};  // this cycle's joint velocity
-  bool tool_input = false;
 
   if (stale || held_.kind == InputKind::none) {
     if (stale) r.status = StepStatus::stale_stopping;
@@ -140,7 +139,6 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
     }
     for (size_t i = 0; i < n; ++i) v[i] = qd_[i] + (vd[i] * sg - qd_[i]) * accel_scale;
   } else {
-    tool_input = true;
     Eigen::Isometry3d T = held_.T_base_tool;
     const Eigen::Isometry3d& T_now = fk_.T_base_tool;
     if (held_.kind == InputKind::tool_twist) {
@@ -156,7 +154,7 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
     // cycle: intermediate tool points then stay on plane and line fixtures exactly, and
     // fixtures are re-applied to each shrunk target.
     const Eigen::Quaterniond q_now(T_now.linear()), q_goal(T.linear());
-    double f = 1, f_cap = 1;
+    double f = 1;
     bool found = false, singular_checked = false;
     for (int attempt = 0; attempt < 40 && !found; ++attempt) {
       Eigen::Isometry3d Tf = T;
@@ -192,15 +190,13 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
         r.speed_scale = sg;
         if (sg < 1) {
           r.status = sg > 0 ? StepStatus::singularity_slowed : StepStatus::singularity_stopped;
-          f_cap = f * sg;
-          f = f_cap;
+          f *= sg;
           if (sg == 0) break;
           continue;
         }
       }
       found = true;
     }
-    (void)f_cap;
     if (ik_result_.nearest < 0) r.status = StepStatus::unreachable;
     if (!found) v.fill(0);  // hold this cycle
   }
@@ -237,7 +233,6 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
     if (clamped) r.status = StepStatus::limit_reached;
     else if (moved > 0) r.status = StepStatus::moving;
   }
-  (void)tool_input;
   return r;
 }
 

@@ -97,10 +97,8 @@ class TeleopServo {
   int dof_;
   std::vector<Fixture> fixtures_;
   std::vector<Fixture> tool_fixtures_;  // keep-outs grown by the link radius, for the tool point
-  std::array<double, kMaxDof> q_{}, qd_{}, target_{}, lo_{}, hi_{}, vmax_{}, amax_{};
+  std::array<double, kMaxDof> q_{}, qd_{}, lo_{}, hi_{}, vmax_{}, amax_{};
   double last_input_t_ = -1e300;
-  bool have_target_ = false;
-  InputKind last_kind_ = InputKind::none;
   OperatorInput held_;  // the last input (velocity inputs repeat until stale)
   FkWorkspace fk_, fk_trial_;
   Jacobian J_;
