@@ -20,9 +20,7 @@ namespace {
 // Re-serialises a parsed frame, so delivered frames compare as byte vectors.
 std::vector<uint8_t> bytes_of(const proto::Frame& f) {
   std::vector<uint8_t> out(proto::kMaxFrameSize);
-  proto::FrameWriter w(out.data(), out.size(), f.seq, static_cast<proto::MsgType>(f.type));
-  for (uint8_t i = 0; i < f.length; ++i) w.u8(f.payload[i]);
-  out.resize(w.finish());
+  out.resize(proto::encode_frame(f, out.data(), out.size()));
   return out;
 }
 
@@ -151,7 +149,7 @@ TEST(FrameParser, FalseStartBytesInNoiseDoNotSwallowFollowingFrames) {
     stream.insert(stream.end(), hb.begin(), hb.end());
     expect.push_back(hb);
   }
-  while (stream.size() < 4u + 20u + 2u) stream.push_back(0x00);  // complete the false candidate
+  while (stream.size() < proto::kFrameOverhead + 20u) stream.push_back(0x00);  // complete the false candidate
   proto::FrameParser p;
   EXPECT_EQ(parse_all(p, stream), expect);
   EXPECT_EQ(p.stats().crc_errors, 1u);

@@ -227,6 +227,21 @@ TEST(Messages, EncodeReturnsZeroWhenCapacityIsShort) {
   EXPECT_EQ(proto::encode(m, 0, big, sizeof big), 0u);
 }
 
+TEST(Messages, EncodeFrameReproducesEveryReceivedFrame) {
+  for (const auto& s : sample_frames(8)) {
+    const proto::Frame f = parse_one(s.bytes);
+    std::vector<uint8_t> out(proto::kMaxFrameSize);
+    out.resize(proto::encode_frame(f, out.data(), out.size()));
+    EXPECT_EQ(out, s.bytes) << s.name;
+    std::vector<uint8_t> small(s.bytes.size() - 1);
+    EXPECT_EQ(proto::encode_frame(f, small.data(), small.size()), 0u) << s.name;
+  }
+  proto::Frame bad;
+  bad.length = proto::kMaxPayload + 1;
+  uint8_t out[proto::kMaxFrameSize + 8];
+  EXPECT_EQ(proto::encode_frame(bad, out, sizeof out), 0u);
+}
+
 TEST(Messages, WriterRefusesPayloadBeyondMaximum) {
   std::vector<uint8_t> out(200);
   proto::FrameWriter w(out.data(), out.size(), 0, proto::MsgType::kTelemetry);

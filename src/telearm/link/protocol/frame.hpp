@@ -88,6 +88,15 @@ class FrameWriter {
   bool ok_;
 };
 
+// Serialises a Frame (e.g. one received, to forward or re-inject it) with its CRC; the frame
+// length, or 0 if it does not fit or f.length > kMaxPayload.
+inline size_t encode_frame(const Frame& f, uint8_t* out, size_t capacity) {
+  if (f.length > kMaxPayload) return 0;
+  FrameWriter w(out, capacity, f.seq, static_cast<MsgType>(f.type));
+  for (uint8_t i = 0; i < f.length; ++i) w.u8(f.payload[i]);
+  return w.finish();
+}
+
 // Reads little-endian fields from a frame's payload. Reading past LEN yields 0 and marks the
 // reader failed; decoders check ok() and at_end() once, after reading every field.
 class PayloadReader {
