@@ -242,6 +242,15 @@ TEST(Messages, EncodeFrameReproducesEveryReceivedFrame) {
   EXPECT_EQ(proto::encode_frame(bad, out, sizeof out), 0u);
 }
 
+TEST(Messages, WriteFrameCrcRepairsAnEditedFrame) {
+  auto bytes = encode_to_vector(proto::Heartbeat{}, 1);
+  bytes[2] = 2;  // edit the sequence number in place
+  proto::FrameParser p;
+  for (uint8_t b : bytes) EXPECT_NE(p.feed(b), proto::ParseStatus::kFrame);
+  proto::write_frame_crc(bytes.data());
+  EXPECT_EQ(bytes, encode_to_vector(proto::Heartbeat{}, 2));
+}
+
 TEST(Messages, WriterRefusesPayloadBeyondMaximum) {
   std::vector<uint8_t> out(200);
   proto::FrameWriter w(out.data(), out.size(), 0, proto::MsgType::kTelemetry);

@@ -18,6 +18,14 @@ inline uint32_t frame_crc(const uint8_t* f) {
   return crc32c(f + 1, static_cast<size_t>(kHeaderSize - 1 + f[1]));
 }
 
+// Writes the CRC after the payload of the frame at f (f[1] = LEN <= kMaxPayload, room for it):
+// for code that edits a frame's bytes in place (test proxies) and for FrameWriter.
+inline void write_frame_crc(uint8_t* f) {
+  const uint32_t crc = frame_crc(f);
+  uint8_t* wire = f + kHeaderSize + f[1];
+  for (uint8_t i = 0; i < kCrcSize; ++i) wire[i] = static_cast<uint8_t>(crc >> (8 * i));
+}
+
 // True when the kCrcSize little-endian bytes after the payload match. f[1] must already be
 // known to be <= kMaxPayload and the whole frame present.
 inline bool frame_crc_ok(const uint8_t* f) {
@@ -74,10 +82,7 @@ class FrameWriter {
   TELEARM_NODISCARD size_t finish() {
     if (!ok_) return 0;
     out_[1] = length_;
-    const uint32_t crc = frame_crc(out_);
-    for (uint8_t i = 0; i < kCrcSize; ++i) {
-      out_[kHeaderSize + length_ + i] = static_cast<uint8_t>(crc >> (8 * i));
-    }
+    write_frame_crc(out_);
     return static_cast<size_t>(kFrameOverhead + length_);
   }
 
