@@ -227,6 +227,30 @@ TEST(Messages, EncodeReturnsZeroWhenCapacityIsShort) {
   EXPECT_EQ(proto::encode(m, 0, big, sizeof big), 0u);
 }
 
+TEST(Messages, EncodeFrameReproducesEveryReceivedFrame) {
+  for (const auto& s : sample_frames(8)) {
+    const proto::Frame f = parse_one(s.bytes);
+    std::vector<uint8_t> out(proto::kMaxFrameSize);
+    out.resize(proto::encode_frame(f, out.data(), out.size()));
+    EXPECT_EQ(out, s.bytes) << s.name;
+    std::vector<uint8_t> small(s.bytes.size() - 1);
+    EXPECT_EQ(proto::encode_frame(f, small.data(), small.size()), 0u) << s.name;
+  }
+  proto::Frame bad;
+  bad.length = proto::kMaxPayload + 1;
+  uint8_t out[proto::kMaxFrameSize + 8];
+  EXPECT_EQ(proto::encode_frame(bad, out, sizeof out), 0u);
+}
+
+TEST(Messages, WriteFrameCrcRepairsAnEditedFrame) {
+  auto bytes = encode_to_vector(proto::Heartbeat{}, 1);
+  bytes[2] = 2;  // edit the sequence number in place
+  proto::FrameParser p;
+  for (uint8_t b : bytes) EXPECT_NE(p.feed(b), proto::ParseStatus::kFrame);
+  proto::write_frame_crc(bytes.data());
+  EXPECT_EQ(bytes, encode_to_vector(proto::Heartbeat{}, 2));
+}
+
 TEST(Messages, WriterRefusesPayloadBeyondMaximum) {
   std::vector<uint8_t> out(200);
   proto::FrameWriter w(out.data(), out.size(), 0, proto::MsgType::kTelemetry);
