@@ -3,8 +3,9 @@
 # fk/kdl. bench_kinematics.cpp provides main(). Run with --benchmark_format=json.
 find_package(benchmark REQUIRED)
 find_package(orocos_kdl REQUIRED)
-add_executable(telearm_bench bench_kinematics.cpp bench_protocol.cpp)
+add_executable(telearm_bench bench_kinematics.cpp bench_protocol.cpp bench_ik_numeric.cpp)
 target_include_directories(telearm_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/support ${orocos_kdl_INCLUDE_DIRS})
 target_link_libraries(telearm_bench PRIVATE telearm_kinematics telearm_protocol ${orocos_kdl_LIBRARIES}
                                             benchmark::benchmark fmt::fmt)
 telearm_warnings(telearm_bench)
+target_compile_definitions(telearm_bench PRIVATE TELEARM_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")

@@ -230,11 +230,16 @@ void print_success_table() {
 
 }  // namespace
 
+namespace telearm::bench {
+void print_ik_numeric_table();  // bench_ik_numeric.cpp
+}
+
 int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();
   print_success_table();
+  telearm::bench::print_ik_numeric_table();
   return 0;
 }

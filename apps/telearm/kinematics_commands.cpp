@@ -1,11 +1,16 @@
-// `telearm fk` and `telearm ik`: one-shot and --batch (JSON lines in, one result a line out).
-// A bad batch line yields {"line":N,"error":"..."} and the run goes on; a bad argument exits 2.
+// `telearm fk`, `telearm ik` and `telearm export-urdf`: one-shot and --batch (JSON lines in, one
+// result a line out). Models are built-in names, model files (.json) or URDF files (.urdf, with
+// --base/--tip choosing the chain). A bad batch line yields {"line":N,"error":"..."} and the run
+// goes on; a bad argument exits 2.
 #include "commands.hpp"
 
 #include "telearm/kinematics/forward_kinematics.hpp"
 #include "telearm/kinematics/ik_analytic.hpp"
+#include "telearm/kinematics/ik_solver.hpp"
 #include "telearm/kinematics/rotation.hpp"
 #include "telearm/model/model_file.hpp"
+#include "telearm/model/urdf_export.hpp"
+#include "telearm/model/urdf_import.hpp"
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -29,6 +34,9 @@ struct KinematicsOptions {
   std::vector<double> deg;
   std::vector<double> pose;
   std::vector<double> seed_deg;
+  std::string base_link, tip_link;  // URDF chain selection
+  std::string mode;                 // IK mode name; empty = the model's default
+  std::string out_path;             // export-urdf
   bool json = false;
   bool all = false;
   bool batch = false;
@@ -90,8 +98,19 @@ Eigen::Isometry3d pose_from(const std::vector<double>& p) {
   return T;
 }
 
-void append_ik_json(std::string& out, const IkResult& r, bool all) {
-  out += "{\"reachability\":\"";
+RobotModel load_cli_model(const KinematicsOptions& o) {
+  if (is_urdf_path(o.model)) return load_urdf_model(o.model, {o.base_link, o.tip_link});
+  if (!o.base_link.empty() || !o.tip_link.empty())
+    throw std::invalid_argument(fmt::format("--base/--tip choose a chain in a URDF model; '{}' is not a .urdf file", o.model));
+  return load_model(o.model);
+}
+
+void append_ik_json(std::string& out, const IkResult& r, bool all, const IkSolver& solver) {
+  out += "{\"solver\":\"";
+  out += to_string(solver.method());
+  out += "\",\"mode\":\"";
+  out += to_string(solver.mode());
+  out += "\",\"reachability\":\"";
   out += to_string(r.reachability);
   out += "\",\"solutions\":[";
   bool first = true;
@@ -147,12 +166,15 @@ std::string error_line(size_t line, const std::string& what) {
   return json{{"line", line}, {"error", what}}.dump();
 }
 
-std::unique_ptr<AnalyticIk> make_ik(const RobotModel& model) {
-  if (!spherical_wrist_arm_of(model))
-    throw std::invalid_argument(fmt::format(
-        "model '{}' is not of the closed-form family (thesis structure with a spherical wrist); "
-        "numeric IK for general chains comes with URDF import", model.name()));
-  return std::make_unique<AnalyticIk>(model);
+std::unique_ptr<IkSolver> make_ik(const RobotModel& model, const KinematicsOptions& o) {
+  IkSolverOptions opts;
+  if (!o.mode.empty()) {
+    opts.mode = ik_mode_from_string(o.mode);
+    if (!opts.mode)
+      throw std::invalid_argument(fmt::format("--mode: expected full, position or approach, got '{}'", o.mode));
+  }
+  if (o.all) opts.numeric.max_solutions = kMaxIkBranches;
+  return std::make_unique<IkSolver>(model, opts);
 }
 
 template <typename LineFn>
@@ -182,7 +204,7 @@ void run_batch(LineFn&& per_line) {
 }
 
 void run_fk(const KinematicsOptions& o) {
-  const RobotModel model = load_model(o.model);
+  const RobotModel model = load_cli_model(o);
   const size_t dof = static_cast<size_t>(model.dof());
   const std::string hint = fmt::format("model '{}' has {} joints; give joint angles in degrees", model.name(), dof);
   if (o.batch) {
@@ -212,8 +234,8 @@ void run_fk(const KinematicsOptions& o) {
 }
 
 void run_ik(const KinematicsOptions& o) {
-  const RobotModel model = load_model(o.model);
-  const auto ik = make_ik(model);
+  const RobotModel model = load_cli_model(o);
+  const auto ik = make_ik(model, o);
   const size_t dof = static_cast<size_t>(model.dof());
   const std::vector<double> home = [&] {
     const Eigen::VectorXd h = model.home();
@@ -237,7 +259,7 @@ void run_ik(const KinematicsOptions& o) {
         all = j["all"].get<bool>();
       }
       ik->solve(pose_from(p), seed, result);
-      append_ik_json(out, result, all);
+      append_ik_json(out, result, all, *ik);
     });
     return;
   }
@@ -251,9 +273,10 @@ void run_ik(const KinematicsOptions& o) {
   ik->solve(pose_from(o.pose), seed, result);
   if (o.json) {
     std::string out;
-    append_ik_json(out, result, o.all);
+    append_ik_json(out, result, o.all, *ik);
     std::puts(out.c_str());
   } else {
+    fmt::print("solver       {}\n", ik->description());
     fmt::print("reachability {}  (position residual {:.6f} mm, orientation residual {:.6f} deg)\n",
                to_string(result.reachability), result.position_residual_mm, result.orientation_residual_rad / kDeg);
     for (int s = 0; s < result.branch_count; ++s) {
@@ -267,6 +290,15 @@ void run_ik(const KinematicsOptions& o) {
   if (result.reachability == Reachability::unreachable) throw std::runtime_error("no solution within the joint limits");
 }
 
+void run_export_urdf(const KinematicsOptions& o) {
+  const RobotModel model = load_cli_model(o);
+  if (o.out_path.empty() || o.out_path == "-") {
+    std::fputs(urdf_from_model(model).c_str(), stdout);
+    return;
+  }
+  save_urdf(model, o.out_path);
+}
+
 }  // namespace
 
 void add_kinematics_commands(CLI::App& app) {
@@ -274,6 +306,8 @@ void add_kinematics_commands(CLI::App& app) {
 
   CLI::App* fk = app.add_subcommand("fk", "Forward kinematics: joint angles (deg) -> tool pose");
   fk->add_option("--model", opts->model, "Built-in model name or model file")->capture_default_str();
+  fk->add_option("--base", opts->base_link, "URDF models: the chain's base link (default: the root)");
+  fk->add_option("--tip", opts->tip_link, "URDF models: the chain's tip link (default: the single leaf)");
   fk->add_option("--deg", opts->deg, "Joint angles in degrees, one per joint");
   fk->add_flag("--json", opts->json, "Print JSON");
   fk->add_flag("--batch", opts->batch, "Read {\"deg\":[...]} lines on stdin, write one JSON result a line");
@@ -281,12 +315,22 @@ void add_kinematics_commands(CLI::App& app) {
 
   CLI::App* ik = app.add_subcommand("ik", "Inverse kinematics: tool pose -> joint angles (deg)");
   ik->add_option("--model", opts->model, "Built-in model name or model file")->capture_default_str();
+  ik->add_option("--base", opts->base_link, "URDF models: the chain's base link (default: the root)");
+  ik->add_option("--tip", opts->tip_link, "URDF models: the chain's tip link (default: the single leaf)");
+  ik->add_option("--mode", opts->mode, "full | position | approach (default: full for 6+ joints, approach for 5)");
   ik->add_option("--pose", opts->pose, "x_mm y_mm z_mm yaw_deg pitch_deg roll_deg (R = Rz(yaw) Ry(pitch) Rx(roll))");
   ik->add_option("--seed-deg", opts->seed_deg, "Joint angles to stay near (default: the model's home)");
   ik->add_flag("--all", opts->all, "List every valid branch, not just the one nearest the seed");
   ik->add_flag("--json", opts->json, "Print JSON");
   ik->add_flag("--batch", opts->batch, "Read {\"pose\":[...],\"seed_deg\":[...]} lines on stdin");
   ik->callback([opts] { run_ik(*opts); });
+
+  CLI::App* ex = app.add_subcommand("export-urdf", "Write a model as URDF (simple geometry) to --out or stdout");
+  ex->add_option("--model", opts->model, "Built-in model name or model file")->capture_default_str();
+  ex->add_option("--base", opts->base_link, "URDF models: the chain's base link");
+  ex->add_option("--tip", opts->tip_link, "URDF models: the chain's tip link");
+  ex->add_option("--out", opts->out_path, "Output file (default: stdout)");
+  ex->callback([opts] { run_export_urdf(*opts); });
 }
 
 }  // namespace telearm::cli

@@ -1,5 +1,7 @@
-# model/: RobotModel (const after construction), built-in arms, model files.
-add_library(telearm_model robot_model.cpp builtin_models.cpp model_file.cpp)
+# model/: RobotModel (const after construction), built-in arms, model files, URDF import/export.
+find_package(urdfdom REQUIRED)
+add_library(telearm_model robot_model.cpp builtin_models.cpp model_file.cpp urdf_import.cpp urdf_export.cpp)
 target_include_directories(telearm_model PUBLIC ${PROJECT_SOURCE_DIR}/src)
-target_link_libraries(telearm_model PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json PRIVATE fmt::fmt)
+target_link_libraries(telearm_model PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json PRIVATE fmt::fmt ${urdfdom_LIBRARIES})
+target_include_directories(telearm_model SYSTEM PRIVATE ${urdfdom_INCLUDE_DIRS})
 telearm_warnings(telearm_model)

@@ -44,7 +44,7 @@ std::vector<std::string> builtin_model_names() { return {"thesis-6dof", "thesis-
 RobotModel builtin_model(const std::string& name) {
   if (name == "thesis-6dof") return thesis_6dof_model();
   if (name == "thesis-5dof") return thesis_5dof_model();
-  throw std::invalid_argument(fmt::format("unknown model '{}': expected one of {} or a model file path (.json)",
+  throw std::invalid_argument(fmt::format("unknown model '{}': expected one of {} or a model file path (.json or .urdf)",
                                           name, builtin_model_names()));
 }
 

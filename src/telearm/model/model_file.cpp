@@ -3,6 +3,7 @@
 #include "telearm/model/model_file.hpp"
 
 #include "telearm/model/builtin_models.hpp"
+#include "telearm/model/urdf_import.hpp"
 
 #include <cmath>
 #include <fstream>
@@ -220,6 +221,7 @@ RobotModel load_model(const std::string& name_or_path) {
     if (n == name_or_path) return builtin_model(n);
   if (name_or_path.find('/') == std::string::npos && name_or_path.find('.') == std::string::npos)
     return builtin_model(name_or_path);  // throws with the list of known names
+  if (is_urdf_path(name_or_path)) return load_urdf_model(name_or_path);
   return load_model_file(name_or_path);
 }
 

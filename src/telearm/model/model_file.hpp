@@ -18,7 +18,8 @@ nlohmann::json model_to_json(const RobotModel& model);
 RobotModel load_model_file(const std::string& path);
 void save_model_file(const RobotModel& model, const std::string& path);
 
-/// A built-in name (see builtin_model_names()) or a path to a model file.
+/// A built-in name (see builtin_model_names()), a path to a model file (.json), or a URDF file
+/// (.urdf; the default chain, see load_urdf_model for choosing base and tip links).
 RobotModel load_model(const std::string& name_or_path);
 
 }  // namespace telearm

@@ -1,4 +1,4 @@
-// RobotModel construction and validation from DH rows.
+// RobotModel construction and validation from DH rows or from general uniform-form joints.
 #include "telearm/model/robot_model.hpp"
 
 #include <cmath>
@@ -126,6 +126,78 @@ RobotModel RobotModel::from_dh(std::string name, DhConvention convention,
   if (m.dof_ == 0) throw std::invalid_argument(fmt::format("model '{}': expected at least one non-fixed joint", m.name_));
   m.T_flange_tool_ = T_flange_tool;
   m.tool_is_identity_ = T_flange_tool.matrix().isIdentity(0.0);
+  return m;
+}
+
+namespace {
+
+void check_rigid(const Eigen::Isometry3d& T, const std::string& where, const char* field) {
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c)
+      if (!std::isfinite(T.matrix()(r, c)))
+        throw std::invalid_argument(fmt::format("{}: transform '{}' must hold finite numbers", where, field));
+  const Eigen::Matrix3d R = T.linear();
+  if (!(R.transpose() * R).isIdentity(1e-9) || R.determinant() < 0)
+    throw std::invalid_argument(fmt::format("{}: transform '{}' must be a rotation (orthonormal, det +1) and a translation", where, field));
+}
+
+}  // namespace
+
+RobotModel RobotModel::from_joints(std::string name, const std::vector<JointSpec>& specs,
+                                   const Eigen::Isometry3d& T_flange_tool, std::vector<LinkGeometry> geometry) {
+  if (specs.empty()) throw std::invalid_argument(fmt::format("model '{}': expected at least one joint, got none", name));
+  if (specs.size() > 16) throw std::invalid_argument(fmt::format("model '{}': at most 16 joints are supported, got {}", name, specs.size()));
+  RobotModel m;
+  m.name_ = std::move(name);
+  for (size_t i = 0; i < specs.size(); ++i) {
+    const JointSpec& r = specs[i];
+    const std::string where = fmt::format("model '{}', joint {} ('{}')", m.name_, i + 1, r.name);
+    check_rigid(r.T_before, where, "T_before");
+    check_rigid(r.T_after, where, "T_after");
+    check_finite(r.offset, where, "offset");
+    check_finite(r.min, where, "min");
+    check_finite(r.max, where, "max");
+    check_finite(r.home, where, "home");
+    check_finite(r.max_velocity, where, "max_velocity");
+    check_finite(r.fixed_value, where, "value");
+    if (r.type != JointType::fixed) {
+      if (r.min > r.max)
+        throw std::invalid_argument(fmt::format("{}: limits must satisfy min <= max, got min {} > max {}", where, r.min, r.max));
+      if (r.home < r.min || r.home > r.max)
+        throw std::invalid_argument(fmt::format("{}: home {} lies outside the limits [{}, {}]", where, r.home, r.min, r.max));
+    }
+    if (r.max_velocity < 0)
+      throw std::invalid_argument(fmt::format("{}: max_velocity must be >= 0, got {}", where, r.max_velocity));
+    if (r.name.empty()) throw std::invalid_argument(fmt::format("{}: every joint needs a non-empty name", where));
+    for (const Joint& prev : m.joints_)
+      if (prev.name == r.name) throw std::invalid_argument(fmt::format("{}: joint name '{}' is used twice", where, r.name));
+    Joint j;
+    j.name = r.name;
+    j.type = r.type;
+    j.T_before = r.T_before;
+    j.T_after = r.T_after;
+    j.before_is_identity = r.T_before.matrix().isIdentity(0.0);
+    j.offset = r.offset;
+    j.min = r.min;
+    j.max = r.max;
+    j.max_velocity = r.max_velocity;
+    j.home = r.home;
+    j.fixed_value = r.fixed_value;
+    j.before_3x4 = Pose3x4::from(j.T_before);
+    j.after_3x4 = Pose3x4::from(j.T_after);
+    if (r.type != JointType::fixed) m.actuated_.push_back(static_cast<int>(i));
+    m.joints_.push_back(std::move(j));
+  }
+  m.dof_ = static_cast<int>(m.actuated_.size());
+  if (m.dof_ == 0) throw std::invalid_argument(fmt::format("model '{}': expected at least one non-fixed joint", m.name_));
+  check_rigid(T_flange_tool, fmt::format("model '{}'", m.name_), "T_flange_tool");
+  m.T_flange_tool_ = T_flange_tool;
+  m.tool_is_identity_ = T_flange_tool.matrix().isIdentity(0.0);
+  for (const LinkGeometry& g : geometry)
+    if (g.frame < 0 || g.frame > static_cast<int>(specs.size()))
+      throw std::invalid_argument(fmt::format("model '{}', link '{}': geometry frame {} outside 0..{}", m.name_,
+                                              g.link_name, g.frame, specs.size()));
+  m.geometry_ = std::move(geometry);
   return m;
 }
 

@@ -1,5 +1,5 @@
 // RobotModel: the const description of a serial arm (joints, fixed transforms, limits, home).
-// Built once (from DH rows, a model file, or later a URDF) and never changed; every algorithm
+// Built once (from DH rows, a model file, or a URDF chain) and never changed; every algorithm
 // takes it by const reference and writes into a caller-owned workspace.
 #pragma once
 
@@ -77,6 +77,29 @@ struct Joint {
   std::optional<DhRow> dh;         // present when the joint came from a DH row
 };
 
+/// A primitive or mesh shape attached to a link (URDF <visual>/<collision>), in mm.
+enum class ShapeKind { box, cylinder, sphere, mesh };
+struct Shape {
+  ShapeKind kind = ShapeKind::box;
+  Eigen::Vector3d box_size_mm = Eigen::Vector3d::Zero();  // box: full edge lengths x, y, z
+  double radius_mm = 0;                                    // cylinder, sphere
+  double length_mm = 0;                                    // cylinder, along the shape's z
+  std::string mesh_path;                                   // mesh: the filename as written
+  Eigen::Vector3d mesh_scale = Eigen::Vector3d::Ones();    // mesh: per-axis scale
+  std::string material;                                    // visual material name, may be empty
+  Eigen::Isometry3d T_link_shape = Eigen::Isometry3d::Identity();  // shape origin in the link frame
+};
+
+/// The shapes of one link and where that link sits: its frame is
+///   T_base_link[frame] * T_frame_link   (FkWorkspace indexing; frame = joints().size() is the
+/// flange, and links past the tip are folded onto it).
+struct LinkGeometry {
+  std::string link_name;
+  int frame = 0;
+  Eigen::Isometry3d T_frame_link = Eigen::Isometry3d::Identity();
+  std::vector<Shape> visuals, collisions;
+};
+
 class RobotModel {
  public:
   /// Builds from DH rows; validates (finite numbers, min <= max, home within limits).
@@ -94,6 +117,26 @@ class RobotModel {
                             const std::vector<DhJointSpec>& rows,
                             const Eigen::Isometry3d& T_flange_tool = Eigen::Isometry3d::Identity());
 
+  /// A joint in the uniform form (see Joint): motion about/along local z of T_prev * T_before,
+  /// then T_after. Used by URDF import; translations in mm.
+  struct JointSpec {
+    std::string name;
+    JointType type = JointType::revolute;
+    Eigen::Isometry3d T_before = Eigen::Isometry3d::Identity();
+    Eigen::Isometry3d T_after = Eigen::Isometry3d::Identity();
+    double offset = 0;
+    double min = -M_PI, max = M_PI;
+    double max_velocity = 0;
+    double home = 0;
+    double fixed_value = 0;
+  };
+  /// Builds from general joints; the same validation as from_dh plus rigid-transform checks.
+  /// `geometry` frames must index 0..specs.size(). Throws std::invalid_argument naming the
+  /// joint and field on bad input.
+  static RobotModel from_joints(std::string name, const std::vector<JointSpec>& specs,
+                                const Eigen::Isometry3d& T_flange_tool = Eigen::Isometry3d::Identity(),
+                                std::vector<LinkGeometry> geometry = {});
+
   const std::string& name() const { return name_; }
   /// Number of actuated joints (length of q).
   int dof() const { return dof_; }
@@ -106,6 +149,9 @@ class RobotModel {
   /// Extra transform from the last link frame (flange) to the tool point.
   const Eigen::Isometry3d& T_flange_tool() const { return T_flange_tool_; }
   bool tool_is_identity() const { return tool_is_identity_; }
+
+  /// Link shapes (empty for DH models; kept from URDF import).
+  const std::vector<LinkGeometry>& link_geometry() const { return geometry_; }
 
   Eigen::VectorXd home() const;
   Eigen::VectorXd lower_limits() const;
@@ -120,6 +166,7 @@ class RobotModel {
   std::optional<DhConvention> convention_;
   Eigen::Isometry3d T_flange_tool_ = Eigen::Isometry3d::Identity();
   bool tool_is_identity_ = true;
+  std::vector<LinkGeometry> geometry_;
 };
 
 /// Transform helpers in the DH vocabulary (lengths mm, angles rad).

@@ -1,0 +1,318 @@
+// URDF import. urdfdom parses the XML and builds the tree; this file picks the chain, checks
+// what urdfdom accepts but a kinematic model must not (zero axes, lower > upper, mimic joints),
+// and maps every joint to the uniform form
+//   T_child = T_parent * T_origin * Motion_axis(q) = T_parent * (T_origin A) * Motion_z(q) * A^T
+// where A is a rotation taking z onto the joint axis. Fixed joints are folded into the next
+// moving joint's T_before (or into T_flange_tool past the last one), so FK does no work for them.
+#include "telearm/model/urdf_import.hpp"
+
+#include <console_bridge/console.h>
+#include <fmt/format.h>
+#include <urdf_parser/urdf_parser.h>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <mutex>
+#include <sstream>
+#include <stdexcept>
+
+namespace telearm {
+namespace {
+
+constexpr double kMmPerM = 1000.0;
+
+[[noreturn]] void fail(const std::string& source, const std::string& what) {
+  throw std::invalid_argument(fmt::format("{}: {}", source, what));
+}
+
+// urdfdom reports why it rejected a document only through console_bridge; collect those lines
+// so the exception carries them (and nothing is printed behind the caller's back).
+class CapturingOutput : public console_bridge::OutputHandler {
+ public:
+  void log(const std::string& text, console_bridge::LogLevel level, const char*, int) override {
+    if (level >= console_bridge::CONSOLE_BRIDGE_LOG_WARN) {
+      if (!text_.empty()) text_ += "; ";
+      text_ += text;
+    }
+  }
+  const std::string& text() const { return text_; }
+
+ private:
+  std::string text_;
+};
+
+std::mutex g_console_mutex;  // console_bridge's handler is process-global
+
+urdf::ModelInterfaceSharedPtr parse(const std::string& xml, const std::string& source) {
+  CapturingOutput out;
+  urdf::ModelInterfaceSharedPtr model;
+  {
+    std::lock_guard lock(g_console_mutex);
+    console_bridge::useOutputHandler(&out);
+    try {
+      model = urdf::parseURDF(xml);
+    } catch (const std::exception& e) {
+      console_bridge::restorePreviousOutputHandler();
+      fail(source, fmt::format("urdfdom rejected the document: {}", e.what()));
+    }
+    console_bridge::restorePreviousOutputHandler();
+  }
+  if (!model) {
+    std::string why = out.text().empty() ? "not a valid URDF document" : out.text();
+    if (why.find("root link") != std::string::npos)
+      why += " (a link with two parents or a loop of joints: closed kinematic loops are not supported)";
+    fail(source, fmt::format("urdfdom rejected the document: {} (expected <robot> with <link>s joined "
+                             "into a tree by <joint>s)", why));
+  }
+  return model;
+}
+
+void check_finite(double v, const std::string& source, const std::string& where, const char* field) {
+  if (!std::isfinite(v)) fail(source, fmt::format("{}: {} must be a finite number, got {}", where, field, v));
+}
+
+Eigen::Isometry3d pose_of(const urdf::Pose& p, const std::string& source, const std::string& where) {
+  check_finite(p.position.x, source, where, "<origin xyz> x");
+  check_finite(p.position.y, source, where, "<origin xyz> y");
+  check_finite(p.position.z, source, where, "<origin xyz> z");
+  double x, y, z, w;
+  p.rotation.getQuaternion(x, y, z, w);
+  for (double v : {x, y, z, w}) check_finite(v, source, where, "<origin rpy>");
+  Eigen::Quaterniond q(w, x, y, z);
+  if (q.norm() < 1e-9) fail(source, fmt::format("{}: <origin rpy> gives no rotation", where));
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = q.normalized().toRotationMatrix();
+  T.translation() << p.position.x * kMmPerM, p.position.y * kMmPerM, p.position.z * kMmPerM;
+  return T;
+}
+
+// A rotation with A * z = axis. Exact for the axes URDFs mostly use (±x, ±y, ±z), so the frames
+// stay clean; the shortest-arc rotation otherwise.
+Eigen::Matrix3d alignment_of(const Eigen::Vector3d& axis) {
+  Eigen::Matrix3d A;
+  const Eigen::Vector3d& a = axis;
+  if (a.isApprox(Eigen::Vector3d::UnitZ(), 1e-15)) return Eigen::Matrix3d::Identity();
+  if (a.isApprox(-Eigen::Vector3d::UnitZ(), 1e-15)) return Eigen::Vector3d(1, -1, -1).asDiagonal();
+  if (a.isApprox(Eigen::Vector3d::UnitX(), 1e-15)) {
+    A << 0, 0, 1, 0, 1, 0, -1, 0, 0;  // Ry(+90)
+    return A;
+  }
+  if (a.isApprox(-Eigen::Vector3d::UnitX(), 1e-15)) {
+    A << 0, 0, -1, 0, 1, 0, 1, 0, 0;  // Ry(-90)
+    return A;
+  }
+  if (a.isApprox(Eigen::Vector3d::UnitY(), 1e-15)) {
+    A << 1, 0, 0, 0, 0, 1, 0, -1, 0;  // Rx(-90)
+    return A;
+  }
+  if (a.isApprox(-Eigen::Vector3d::UnitY(), 1e-15)) {
+    A << 1, 0, 0, 0, 0, -1, 0, 1, 0;  // Rx(+90)
+    return A;
+  }
+  return Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), a).toRotationMatrix();
+}
+
+Shape shape_of(const urdf::GeometrySharedPtr& g, const urdf::Pose& origin, const std::string& material,
+               const std::string& source, const std::string& where) {
+  if (!g) fail(source, fmt::format("{}: <geometry> is missing or empty (expected box, cylinder, sphere or mesh)", where));
+  Shape s;
+  s.T_link_shape = pose_of(origin, source, where);
+  s.material = material;
+  switch (g->type) {
+    case urdf::Geometry::BOX: {
+      const auto& b = dynamic_cast<const urdf::Box&>(*g);
+      s.kind = ShapeKind::box;
+      s.box_size_mm << b.dim.x * kMmPerM, b.dim.y * kMmPerM, b.dim.z * kMmPerM;
+      for (int i = 0; i < 3; ++i) check_finite(s.box_size_mm[i], source, where, "<box size>");
+      break;
+    }
+    case urdf::Geometry::CYLINDER: {
+      const auto& c = dynamic_cast<const urdf::Cylinder&>(*g);
+      s.kind = ShapeKind::cylinder;
+      s.radius_mm = c.radius * kMmPerM;
+      s.length_mm = c.length * kMmPerM;
+      check_finite(s.radius_mm, source, where, "<cylinder radius>");
+      check_finite(s.length_mm, source, where, "<cylinder length>");
+      break;
+    }
+    case urdf::Geometry::SPHERE: {
+      const auto& sp = dynamic_cast<const urdf::Sphere&>(*g);
+      s.kind = ShapeKind::sphere;
+      s.radius_mm = sp.radius * kMmPerM;
+      check_finite(s.radius_mm, source, where, "<sphere radius>");
+      break;
+    }
+    case urdf::Geometry::MESH: {
+      const auto& m = dynamic_cast<const urdf::Mesh&>(*g);
+      s.kind = ShapeKind::mesh;
+      s.mesh_path = m.filename;
+      s.mesh_scale << m.scale.x, m.scale.y, m.scale.z;
+      for (int i = 0; i < 3; ++i) check_finite(s.mesh_scale[i], source, where, "<mesh scale>");
+      break;
+    }
+  }
+  return s;
+}
+
+LinkGeometry geometry_of(const urdf::Link& link, int frame, const Eigen::Isometry3d& T_frame_link,
+                         const std::string& source) {
+  LinkGeometry g;
+  g.link_name = link.name;
+  g.frame = frame;
+  g.T_frame_link = T_frame_link;
+  for (size_t i = 0; i < link.visual_array.size(); ++i) {
+    const auto& v = link.visual_array[i];
+    if (!v) continue;
+    g.visuals.push_back(shape_of(v->geometry, v->origin, v->material_name, source,
+                                 fmt::format("link '{}', <visual> {}", link.name, i + 1)));
+  }
+  for (size_t i = 0; i < link.collision_array.size(); ++i) {
+    const auto& c = link.collision_array[i];
+    if (!c) continue;
+    g.collisions.push_back(shape_of(c->geometry, c->origin, "", source,
+                                    fmt::format("link '{}', <collision> {}", link.name, i + 1)));
+  }
+  return g;
+}
+
+std::string link_list(const urdf::ModelInterface& model) {
+  std::string s;
+  for (const auto& [name, link] : model.links_) s += (s.empty() ? "" : ", ") + name;
+  return s;
+}
+
+urdf::LinkConstSharedPtr find_link(const urdf::ModelInterface& model, const std::string& name, const char* role,
+                                   const std::string& source) {
+  const urdf::LinkConstSharedPtr link = model.getLink(name);
+  if (!link) fail(source, fmt::format("unknown {} link '{}' (links in the document: {})", role, name, link_list(model)));
+  return link;
+}
+
+void collect_leaves(const urdf::Link& link, std::vector<std::string>& leaves) {
+  if (link.child_links.empty()) leaves.push_back(link.name);
+  for (const auto& c : link.child_links) collect_leaves(*c, leaves);
+}
+
+}  // namespace
+
+bool is_urdf_path(const std::string& path) {
+  return path.size() > 5 && path.compare(path.size() - 5, 5, ".urdf") == 0;
+}
+
+RobotModel model_from_urdf_string(const std::string& xml, const UrdfChainSelection& chain, const std::string& source) {
+  const urdf::ModelInterfaceSharedPtr model = parse(xml, source);
+  const urdf::LinkConstSharedPtr base =
+      chain.base_link.empty() ? model->getRoot() : find_link(*model, chain.base_link, "base", source);
+  if (!base) fail(source, "the document has no root link");
+
+  urdf::LinkConstSharedPtr tip;
+  if (chain.tip_link.empty()) {
+    std::vector<std::string> leaves;
+    collect_leaves(*base, leaves);
+    if (leaves.size() != 1) {
+      std::string list;
+      for (const auto& l : leaves) list += (list.empty() ? "" : ", ") + l;
+      fail(source, fmt::format("the tree below link '{}' is not a single chain: it ends in {} leaf links ({}); "
+                               "choose one with a tip link (--tip NAME)", base->name, leaves.size(), list));
+    }
+    tip = model->getLink(leaves.front());
+  } else {
+    tip = find_link(*model, chain.tip_link, "tip", source);
+  }
+
+  // Walk up from the tip to the base: the joints of the chain, tip first.
+  std::vector<urdf::JointConstSharedPtr> path;
+  std::vector<urdf::LinkConstSharedPtr> links{tip};
+  for (urdf::LinkConstSharedPtr l = tip; l != base;) {
+    const urdf::LinkConstSharedPtr parent = l->getParent();
+    if (!parent || !l->parent_joint)
+      fail(source, fmt::format("tip link '{}' is not below base link '{}' (expected the base to be an ancestor of the tip)",
+                               tip->name, base->name));
+    path.push_back(l->parent_joint);
+    links.push_back(parent);
+    l = parent;
+  }
+  std::reverse(path.begin(), path.end());
+  std::reverse(links.begin(), links.end());  // links[k] is the parent of path[k]
+
+  std::vector<RobotModel::JointSpec> specs;
+  std::vector<LinkGeometry> geometry;
+  Eigen::Isometry3d pending = Eigen::Isometry3d::Identity();  // fixed transforms not yet applied
+  geometry.push_back(geometry_of(*base, 0, pending, source));
+  for (size_t k = 0; k < path.size(); ++k) {
+    const urdf::Joint& uj = *path[k];
+    const std::string where = fmt::format("joint '{}'", uj.name);
+    if (uj.mimic)
+      fail(source, fmt::format("{}: <mimic joint=\"{}\"> is not supported in the chain (a coupled joint is not an "
+                               "independent DOF); remove the mimic or choose a tip link before it", where, uj.mimic->joint_name));
+    const Eigen::Isometry3d T_origin = pose_of(uj.parent_to_joint_origin_transform, source, where);
+    if (uj.type == urdf::Joint::FIXED) {
+      pending = pending * T_origin;
+      geometry.push_back(geometry_of(*links[k + 1], static_cast<int>(specs.size()), pending, source));
+      continue;
+    }
+    if (uj.type != urdf::Joint::REVOLUTE && uj.type != urdf::Joint::CONTINUOUS && uj.type != urdf::Joint::PRISMATIC)
+      fail(source, fmt::format("{}: type {} is not supported (expected revolute, continuous, prismatic or fixed)", where,
+                               uj.type == urdf::Joint::FLOATING ? "floating" : uj.type == urdf::Joint::PLANAR ? "planar" : "unknown"));
+    Eigen::Vector3d axis(uj.axis.x, uj.axis.y, uj.axis.z);
+    for (int i = 0; i < 3; ++i) check_finite(axis[i], source, where, "<axis xyz>");
+    if (axis.norm() < 1e-9)
+      fail(source, fmt::format("{}: <axis xyz=\"{} {} {}\"> has zero length (expected a direction such as \"0 0 1\")",
+                               where, axis.x(), axis.y(), axis.z()));
+    axis.normalize();
+
+    RobotModel::JointSpec s;
+    s.name = uj.name;
+    const bool prismatic = uj.type == urdf::Joint::PRISMATIC;
+    s.type = prismatic ? JointType::prismatic : JointType::revolute;
+    const double scale = prismatic ? kMmPerM : 1.0;
+    if (uj.type == urdf::Joint::CONTINUOUS) {
+      s.min = -kContinuousJointLimitRad;
+      s.max = kContinuousJointLimitRad;
+    } else {
+      if (!uj.limits)
+        fail(source, fmt::format("{}: a {} joint needs <limit lower=.. upper=..>", where, prismatic ? "prismatic" : "revolute"));
+      check_finite(uj.limits->lower, source, where, "<limit lower>");
+      check_finite(uj.limits->upper, source, where, "<limit upper>");
+      if (uj.limits->lower > uj.limits->upper)
+        fail(source, fmt::format("{}: <limit lower=\"{}\" upper=\"{}\">: lower must not exceed upper", where,
+                                 uj.limits->lower, uj.limits->upper));
+      s.min = uj.limits->lower * scale;
+      s.max = uj.limits->upper * scale;
+    }
+    if (uj.limits) {
+      check_finite(uj.limits->velocity, source, where, "<limit velocity>");
+      if (uj.limits->velocity < 0)
+        fail(source, fmt::format("{}: <limit velocity=\"{}\"> must be >= 0", where, uj.limits->velocity));
+      s.max_velocity = uj.limits->velocity * scale;
+    }
+    s.home = std::clamp(0.0, s.min, s.max);
+    const Eigen::Matrix3d A = alignment_of(axis);
+    s.T_before = pending * T_origin;
+    s.T_before.linear() = s.T_before.linear() * A;
+    s.T_after.linear() = A.transpose();
+    pending.setIdentity();
+    specs.push_back(s);
+    geometry.push_back(geometry_of(*links[k + 1], static_cast<int>(specs.size()), pending, source));
+  }
+  if (specs.empty())
+    fail(source, fmt::format("the chain from '{}' to '{}' has no moving joint (expected revolute, continuous or prismatic joints)",
+                             base->name, tip->name));
+  const std::string name = model->getName().empty() ? std::string("urdf") : model->getName();
+  try {
+    return RobotModel::from_joints(name, specs, pending, std::move(geometry));
+  } catch (const std::invalid_argument& e) {
+    fail(source, e.what());
+  }
+}
+
+RobotModel load_urdf_model(const std::string& path, const UrdfChainSelection& chain) {
+  std::ifstream in(path);
+  if (!in) throw std::invalid_argument(fmt::format("cannot open URDF file '{}': expected a readable .urdf file", path));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return model_from_urdf_string(ss.str(), chain, path);
+}
+
+}  // namespace telearm
