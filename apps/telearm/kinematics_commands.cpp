@@ -37,6 +37,8 @@ struct KinematicsOptions {
   std::string base_link, tip_link;  // URDF chain selection
   std::string mode;                 // IK mode name; empty = the model's default
   std::string out_path;             // export-urdf
+  double budget_us = 5000;          // numeric IK time budget; 0 = none (max_attempts only)
+  int max_attempts = 2000;          // numeric IK attempt cap
   bool json = false;
   bool all = false;
   bool batch = false;
@@ -174,6 +176,8 @@ std::unique_ptr<IkSolver> make_ik(const RobotModel& model, const KinematicsOptio
       throw std::invalid_argument(fmt::format("--mode: expected full, position or approach, got '{}'", o.mode));
   }
   if (o.all) opts.numeric.max_solutions = kMaxIkBranches;
+  opts.numeric.time_budget_us = o.budget_us;
+  opts.numeric.max_attempts = o.max_attempts;
   return std::make_unique<IkSolver>(model, opts);
 }
 
@@ -305,7 +309,7 @@ void add_kinematics_commands(CLI::App& app) {
   auto opts = std::make_shared<KinematicsOptions>();
 
   CLI::App* fk = app.add_subcommand("fk", "Forward kinematics: joint angles (deg) -> tool pose");
-  fk->add_option("--model", opts->model, "Built-in model name or model file")->capture_default_str();
+  fk->add_option("--model", opts->model, "Built-in model name, model file (.json) or URDF file (.urdf)")->capture_default_str();
   fk->add_option("--base", opts->base_link, "URDF models: the chain's base link (default: the root)");
   fk->add_option("--tip", opts->tip_link, "URDF models: the chain's tip link (default: the single leaf)");
   fk->add_option("--deg", opts->deg, "Joint angles in degrees, one per joint");
@@ -314,10 +318,13 @@ void add_kinematics_commands(CLI::App& app) {
   fk->callback([opts] { run_fk(*opts); });
 
   CLI::App* ik = app.add_subcommand("ik", "Inverse kinematics: tool pose -> joint angles (deg)");
-  ik->add_option("--model", opts->model, "Built-in model name or model file")->capture_default_str();
+  ik->add_option("--model", opts->model, "Built-in model name, model file (.json) or URDF file (.urdf)")->capture_default_str();
   ik->add_option("--base", opts->base_link, "URDF models: the chain's base link (default: the root)");
   ik->add_option("--tip", opts->tip_link, "URDF models: the chain's tip link (default: the single leaf)");
   ik->add_option("--mode", opts->mode, "full | position | approach (default: full for 6+ joints, approach for 5)");
+  ik->add_option("--budget-us", opts->budget_us, "Numeric IK: time budget per solve in us (0: none, only --max-attempts)")
+      ->capture_default_str();
+  ik->add_option("--max-attempts", opts->max_attempts, "Numeric IK: the seed plus random restarts, at most")->capture_default_str();
   ik->add_option("--pose", opts->pose, "x_mm y_mm z_mm yaw_deg pitch_deg roll_deg (R = Rz(yaw) Ry(pitch) Rx(roll))");
   ik->add_option("--seed-deg", opts->seed_deg, "Joint angles to stay near (default: the model's home)");
   ik->add_flag("--all", opts->all, "List every valid branch, not just the one nearest the seed");
@@ -326,7 +333,7 @@ void add_kinematics_commands(CLI::App& app) {
   ik->callback([opts] { run_ik(*opts); });
 
   CLI::App* ex = app.add_subcommand("export-urdf", "Write a model as URDF (simple geometry) to --out or stdout");
-  ex->add_option("--model", opts->model, "Built-in model name or model file")->capture_default_str();
+  ex->add_option("--model", opts->model, "Built-in model name, model file (.json) or URDF file (.urdf)")->capture_default_str();
   ex->add_option("--base", opts->base_link, "URDF models: the chain's base link");
   ex->add_option("--tip", opts->tip_link, "URDF models: the chain's tip link");
   ex->add_option("--out", opts->out_path, "Output file (default: stdout)");

@@ -56,7 +56,7 @@ TEST(UrdfCli, IkOnTheUr5UrdfSolvesNumericallyAndSaysSo) {
   std::vector<double> pose;
   for (int i = 0; i < 3; ++i) pose.push_back(f["position_mm"][static_cast<size_t>(i)].get<double>());
   for (int i = 0; i < 3; ++i) pose.push_back(f["zyx_deg"][static_cast<size_t>(i)].get<double>());
-  const std::string args = fmt::format("ik --model {} --pose {} {} {} {} {} {} --json", data("ur5.urdf"), pose[0], pose[1],
+  const std::string args = fmt::format("ik --budget-us 0 --max-attempts 300 --model {} --pose {} {} {} {} {} {} --json", data("ur5.urdf"), pose[0], pose[1],
                                        pose[2], pose[3], pose[4], pose[5]);
   const auto r = run_command(args);
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -99,7 +99,8 @@ TEST(UrdfCli, BatchIkOnThePandaUrdf) {
     in += line.dump() + "\n";
   }
   in += "{\"pose\": [1, 2]}\n";  // a bad line yields an error line, the run goes on
-  const auto r = run_command("ik --batch --model " + data("panda.urdf"), in);
+  // No wall-clock budget (deterministic, and sanitizer builds are ~20x slower): the attempt cap.
+  const auto r = run_command("ik --batch --budget-us 0 --max-attempts 300 --model " + data("panda.urdf"), in);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   std::istringstream lines(r.out);
   std::string line;
@@ -129,7 +130,7 @@ TEST(UrdfCli, BaseAndTipChooseTheChain) {
   const auto wrong = run_command("fk --model " + data("so101_class.urdf") + " --tip wrist_link --deg 0 0 0 0 0");
   EXPECT_NE(wrong.exit_code, 0);
   EXPECT_NE(wrong.err.find("expected 4 numbers"), std::string::npos) << wrong.err;
-  const auto ik = run_command("ik --model " + data("so101_class.urdf") + " --pose 250 0 150 0 90 0 --json");
+  const auto ik = run_command("ik --budget-us 0 --model " + data("so101_class.urdf") + " --pose 250 0 150 0 90 0 --json");
   ASSERT_EQ(ik.exit_code, 0) << ik.err;
   EXPECT_EQ(json::parse(ik.out)["mode"], "position_approach");
 }

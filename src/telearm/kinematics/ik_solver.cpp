@@ -12,7 +12,7 @@ IkMode default_ik_mode(const RobotModel& model) noexcept {
 }
 
 IkSolver::IkSolver(const RobotModel& model, IkSolverOptions options)
-    : model_(model), mode_(options.mode.value_or(default_ik_mode(model))) {
+    : mode_(options.mode.value_or(default_ik_mode(model))) {
   // The closed form solves the full pose (six joints) or its own nearest-orientation rule (five);
   // an explicitly requested other mode goes to the numeric solver.
   const bool mode_fits = !options.mode || *options.mode == IkMode::full_pose;

@@ -41,7 +41,6 @@ class IkSolver {
              NumericIkStats* stats = nullptr) noexcept;
 
  private:
-  const RobotModel& model_;
   IkMode mode_;
   std::optional<AnalyticIk> closed_form_;
   std::optional<NumericIk> numeric_;
