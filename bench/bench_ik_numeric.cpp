@@ -14,6 +14,7 @@
 #include <kdl/chainiksolverpos_nr_jl.hpp>
 #include <kdl/chainiksolvervel_pinv.hpp>
 
+#include <ctime>
 #include <algorithm>
 #include <chrono>
 #include <memory>
@@ -188,11 +189,19 @@ bool reaches(const RobotModel& m, IkMode mode, const Eigen::Isometry3d& target, 
 struct Row {
   std::string solver;
   int ok = 0, n = 0;
-  double mean_us = 0, p99_us = 0, max_us = 0;
+  double mean_us = 0, p99_us = 0, max_us = 0, cpu_mean_us = 0;
 };
 
-Row summarise(std::string solver, int ok, std::vector<double>& times) {
+// This thread's CPU time (us): on a shared, loaded machine wall-clock means include waiting.
+double thread_cpu_us() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) * 1e6 + static_cast<double>(t.tv_nsec) * 1e-3;
+}
+
+Row summarise(std::string solver, int ok, std::vector<double>& times, double cpu_total_us) {
   Row r;
+  r.cpu_mean_us = cpu_total_us / static_cast<double>(times.size());
   r.solver = std::move(solver);
   r.ok = ok;
   r.n = static_cast<int>(times.size());
@@ -213,7 +222,8 @@ void print_ik_numeric_table() {
   constexpr int n = 10000;
   fmt::print(stderr, "\nNumeric IK over {} seeded random reachable poses per arm (seed = home; success = FK of the "
                      "answer within 1e-3 mm / 1e-5 rad, inside the limits)\n", n);
-  fmt::print(stderr, "| arm | dof | mode | solver | success | mean | p99 | max |\n|---|---|---|---|---|---|---|---|\n");
+  fmt::print(stderr, "| arm | dof | mode | solver | success | mean (wall) | mean (CPU) | p99 (wall) | max (wall) |\n"
+                     "|---|---|---|---|---|---|---|---|---|\n");
   for (const Arm& a : arms()) {
     const RobotModel& m = model_of(a);
     const Problem p = problem(m, n, 20261213);
@@ -226,28 +236,34 @@ void print_ik_numeric_table() {
       IkResult r;
       std::vector<double> times;
       int ok = 0;
+      double cpu = 0;
       for (const auto& T : p.targets) {
+        const double c0 = thread_cpu_us();
         const auto t0 = Clock::now();
         solver.solve(T, as_span(home), r);
         times.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+        cpu += thread_cpu_us() - c0;
         ok += r.reachability == Reachability::exact &&
               reaches(m, a.mode, T, std::span<const double>(r.q[static_cast<size_t>(r.nearest)].data(), static_cast<size_t>(m.dof())));
       }
-      rows.push_back(summarise("telearm LM + restarts (5 ms budget)", ok, times));
+      rows.push_back(summarise("telearm LM + restarts (5 ms budget)", ok, times, cpu));
     }
     auto kdl_rows = [&](const char* label, auto&& solve) {
       std::vector<double> times;
       int ok = 0;
       KDL::JntArray out(static_cast<unsigned>(m.dof()));
       std::vector<double> q(static_cast<size_t>(m.dof()));
+      double cpu = 0;
       for (size_t k = 0; k < p.targets.size(); ++k) {
+        const double c0 = thread_cpu_us();
         const auto t0 = Clock::now();
         const int rc = solve(p.kdl_targets[k], out);
         times.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+        cpu += thread_cpu_us() - c0;
         for (int i = 0; i < m.dof(); ++i) q[static_cast<size_t>(i)] = out(static_cast<unsigned>(i));
         ok += rc >= 0 && reaches(m, a.mode == IkMode::full_pose ? IkMode::full_pose : IkMode::position_only, p.targets[k], q);
       }
-      rows.push_back(summarise(label, ok, times));
+      rows.push_back(summarise(label, ok, times, cpu));
     };
     const KDL::JntArray seed = kdl_home(m);
     const KDL::Chain chain = kdl_chain_of(m);
@@ -259,8 +275,8 @@ void print_ik_numeric_table() {
       kdl_rows("KDL ChainIkSolverPos_NR_JL", [&](const KDL::Frame& F, KDL::JntArray& out) { return s.ik->CartToJnt(seed, F, out); });
     }
     for (const Row& r : rows)
-      fmt::print(stderr, "| {} | {} | {} | {} | {:.2f} % | {:.1f} us | {:.1f} us | {:.1f} us |\n", a.name, m.dof(), to_string(a.mode),
-                 r.solver, 100.0 * r.ok / r.n, r.mean_us, r.p99_us, r.max_us);
+      fmt::print(stderr, "| {} | {} | {} | {} | {:.2f} % | {:.1f} us | {:.1f} us | {:.1f} us | {:.1f} us |\n", a.name, m.dof(),
+                 to_string(a.mode), r.solver, 100.0 * r.ok / r.n, r.mean_us, r.cpu_mean_us, r.p99_us, r.max_us);
   }
 }
 

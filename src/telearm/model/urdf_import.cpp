@@ -2,8 +2,11 @@
 // what urdfdom accepts but a kinematic model must not (zero axes, lower > upper, mimic joints),
 // and maps every joint to the uniform form
 //   T_child = T_parent * T_origin * Motion_axis(q) = T_parent * (T_origin A) * Motion_z(q) * A^T
-// where A is a rotation taking z onto the joint axis. Fixed joints are folded into the next
-// moving joint's T_before (or into T_flange_tool past the last one), so FK does no work for them.
+// where A is a rotation taking z onto the joint axis. Each joint's fixed part (its origin, the
+// fixed joints before it, A) is folded into the previous joint's T_after, so T_before is the
+// identity after the first joint and FK does one 3x4 product a joint; fixed joints past the
+// last moving one become T_flange_tool. Link frames are then recovered for the geometry as
+// T_base_link[i] * T_frame_link.
 #include "telearm/model/urdf_import.hpp"
 
 #include <console_bridge/console.h>
@@ -238,8 +241,24 @@ RobotModel model_from_urdf_string(const std::string& xml, const UrdfChainSelecti
 
   std::vector<RobotModel::JointSpec> specs;
   std::vector<LinkGeometry> geometry;
-  Eigen::Isometry3d pending = Eigen::Isometry3d::Identity();  // fixed transforms not yet applied
-  geometry.push_back(geometry_of(*base, 0, pending, source));
+  // Fixed transforms not yet applied, measured from the last moving joint's child link frame
+  // (or from the base link).
+  Eigen::Isometry3d pending = Eigen::Isometry3d::Identity();
+  // Links hang off frame specs.size(); X_link_frame maps that frame back to the last moving
+  // joint's child link (identity until the next joint's fixed part is folded into it).
+  struct PendingLink {
+    const urdf::Link* link;
+    Eigen::Isometry3d T_child_link;  // link frame in the last moving joint's child link frame
+  };
+  std::vector<PendingLink> hanging{{base.get(), Eigen::Isometry3d::Identity()}};
+  auto flush = [&](const Eigen::Isometry3d& T_child_frame) {
+    // T_base_link[specs.size()] = T_child * T_child_frame; a link at T_child * L sits at
+    // T_base_link[...] * T_child_frame^-1 * L.
+    const Eigen::Isometry3d inv = T_child_frame.inverse();
+    for (const PendingLink& h : hanging)
+      geometry.push_back(geometry_of(*h.link, static_cast<int>(specs.size()), inv * h.T_child_link, source));
+    hanging.clear();
+  };
   for (size_t k = 0; k < path.size(); ++k) {
     const urdf::Joint& uj = *path[k];
     const std::string where = fmt::format("joint '{}'", uj.name);
@@ -249,7 +268,7 @@ RobotModel model_from_urdf_string(const std::string& xml, const UrdfChainSelecti
     const Eigen::Isometry3d T_origin = pose_of(uj.parent_to_joint_origin_transform, source, where);
     if (uj.type == urdf::Joint::FIXED) {
       pending = pending * T_origin;
-      geometry.push_back(geometry_of(*links[k + 1], static_cast<int>(specs.size()), pending, source));
+      hanging.push_back({links[k + 1].get(), pending});
       continue;
     }
     if (uj.type != urdf::Joint::REVOLUTE && uj.type != urdf::Joint::CONTINUOUS && uj.type != urdf::Joint::PRISMATIC)
@@ -289,13 +308,26 @@ RobotModel model_from_urdf_string(const std::string& xml, const UrdfChainSelecti
     }
     s.home = std::clamp(0.0, s.min, s.max);
     const Eigen::Matrix3d A = alignment_of(axis);
-    s.T_before = pending * T_origin;
-    s.T_before.linear() = s.T_before.linear() * A;
-    s.T_after.linear() = A.transpose();
+    // Joint frame (motion about its z) in the previous moving joint's child link frame.
+    Eigen::Isometry3d X = pending * T_origin;
+    X.linear() = X.linear() * A;
+    if (specs.empty()) {
+      s.T_before = X;  // from the base link
+      flush(Eigen::Isometry3d::Identity());
+    } else {
+      // Fold into the previous joint's T_after (which already holds its A^T), so this joint's
+      // T_before is the identity and FK skips it: one 3x4 product a joint instead of two.
+      specs.back().T_after = specs.back().T_after * X;
+      flush(X);
+    }
+    Eigen::Isometry3d T_after = Eigen::Isometry3d::Identity();
+    T_after.linear() = A.transpose();
+    s.T_after = T_after;
     pending.setIdentity();
     specs.push_back(s);
-    geometry.push_back(geometry_of(*links[k + 1], static_cast<int>(specs.size()), pending, source));
+    hanging.push_back({links[k + 1].get(), Eigen::Isometry3d::Identity()});
   }
+  flush(Eigen::Isometry3d::Identity());
   if (specs.empty())
     fail(source, fmt::format("the chain from '{}' to '{}' has no moving joint (expected revolute, continuous or prismatic joints)",
                              base->name, tip->name));
