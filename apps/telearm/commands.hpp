@@ -8,4 +8,7 @@ namespace telearm::cli {
 /// `fk` and `ik` (contracts in DESIGN.md and docs/kinematics.md).
 void add_kinematics_commands(CLI::App& app);
 
+/// `move` and `link-stats` (apps/telearm/link_commands.cpp, docs/link.md).
+void add_link_commands(CLI::App& app);
+
 }  // namespace telearm::cli

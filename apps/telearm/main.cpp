@@ -9,6 +9,7 @@ int main(int argc, char** argv) {
   CLI::App app{"telearm: supervisory teleoperation station for low-cost serial robot arms"};
   app.require_subcommand(1);
   telearm::cli::add_kinematics_commands(app);
+  telearm::cli::add_link_commands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

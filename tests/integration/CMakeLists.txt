@@ -32,3 +32,35 @@ target_compile_definitions(avrsim_harness_test PRIVATE
   TELEARM_AVRSIM_EXE="$<TARGET_FILE:telearm-avrsim>"
   PULSE_FIXTURE_ELF="${PULSE_FIXTURE_ELF}")
 add_dependencies(avrsim_harness_test telearm-avrsim telearm_pulse_fixture)
+
+# ---- link: host session, CLI and legacy backend against firmware in simavr ---------------------
+# The thesis controller re-created in avr-libc (9600 baud, 0xFA + six bytes, blocking sweeps).
+set(THESIS_FIRMWARE_ELF ${CMAKE_CURRENT_BINARY_DIR}/fixtures/thesis_firmware.elf)
+add_custom_command(
+  OUTPUT ${THESIS_FIRMWARE_ELF}
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${CMAKE_CURRENT_BINARY_DIR}/fixtures
+  COMMAND ${TELEARM_AVR_GCC} -mmcu=atmega328p -DF_CPU=16000000UL -Os -std=gnu11
+          -Wall -Wextra -Werror -o ${THESIS_FIRMWARE_ELF} ${CMAKE_CURRENT_SOURCE_DIR}/fixtures/thesis_firmware.c -lm
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fixtures/thesis_firmware.c
+  COMMENT "avr-gcc: integration test fixture thesis_firmware.elf"
+  VERBATIM)
+add_custom_target(telearm_thesis_fixture ALL DEPENDS ${THESIS_FIRMWARE_ELF})
+
+if(TELEARM_FIRMWARE_ELF)
+  set(link_defs TELEARM_AVRSIM_EXE="$<TARGET_FILE:telearm-avrsim>" TELEARM_FIRMWARE_ELF="${TELEARM_FIRMWARE_ELF}"
+                THESIS_FIRMWARE_ELF="${THESIS_FIRMWARE_ELF}" TELEARM_CLI="$<TARGET_FILE:telearm>")
+  telearm_test(link_session_avrsim_test LABELS integration
+    SOURCES link_session_avrsim_test.cpp
+    LIBS telearm_avrsim_testkit telearm_link)
+  telearm_test(link_cli_avrsim_test LABELS integration
+    SOURCES link_cli_avrsim_test.cpp
+    LIBS telearm_avrsim_testkit)
+  telearm_test(link_corruption_avrsim_test LABELS integration
+    SOURCES link_corruption_avrsim_test.cpp
+    LIBS telearm_avrsim_testkit telearm_link)
+  target_include_directories(link_cli_avrsim_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/cli)
+  foreach(t link_session_avrsim_test link_cli_avrsim_test link_corruption_avrsim_test)
+    target_compile_definitions(${t} PRIVATE ${link_defs})
+    add_dependencies(${t} telearm-avrsim telearm_firmware telearm_thesis_fixture telearm)
+  endforeach()
+endif()

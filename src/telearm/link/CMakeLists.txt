@@ -1,3 +1,13 @@
-# link/: the protocol codec (header-only, shared with the firmware), transports and session.
+# link/: the protocol codec (header-only, shared with the firmware), transports, the protocol v1
+# session, the legacy thesis-protocol backend, and the launcher of the simulated arm.
 add_library(telearm_protocol INTERFACE)
 target_include_directories(telearm_protocol INTERFACE ${PROJECT_SOURCE_DIR}/src)
+
+add_library(telearm_link STATIC
+  fd_transport.cpp
+  serial_transport.cpp
+  session.cpp
+  legacy_thesis_link.cpp
+  simulated_arm.cpp)
+target_link_libraries(telearm_link PUBLIC telearm_protocol Threads::Threads PRIVATE Boost::boost)
+telearm_warnings(telearm_link)

@@ -3,3 +3,8 @@ telearm_test(telearm_protocol_tests LABELS unit
   SOURCES test_crc16.cpp test_messages.cpp test_frame_parser.cpp
   LIBS telearm_protocol)
 target_include_directories(telearm_protocol_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+
+# Session against the real firmware core (firmware/core on the host HAL) over a socketpair.
+telearm_test(telearm_session_tests LABELS unit
+  SOURCES session_test.cpp
+  LIBS telearm_link telearm_firmware_host)

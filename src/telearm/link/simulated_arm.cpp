@@ -1,0 +1,164 @@
+// simulated_arm.cpp — fork/exec of telearm-avrsim, its ready line, stdout draining, shutdown.
+#include "telearm/link/simulated_arm.hpp"
+
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+namespace telearm::link {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string read_file(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// The "pty" member of {"event":"ready","pty":"/dev/pts/N",...}; a full JSON parser is not needed
+// for one string field that the simulator always writes the same way.
+std::string pty_from_ready(const std::string& line) {
+  if (line.find("\"event\":\"ready\"") == std::string::npos) return {};
+  const std::string key = "\"pty\":\"";
+  const auto at = line.find(key);
+  if (at == std::string::npos) return {};
+  const auto end = line.find('"', at + key.size());
+  return end == std::string::npos ? std::string() : line.substr(at + key.size(), end - at - key.size());
+}
+
+std::string first_existing(const std::vector<fs::path>& candidates) {
+  for (const auto& p : candidates) {
+    std::error_code ec;
+    if (!p.empty() && fs::is_regular_file(p, ec)) return fs::weakly_canonical(p, ec).string();
+  }
+  return {};
+}
+
+}  // namespace
+
+SimulatedArm::SimulatedArm(const SimulatedArmOptions& o) : log_path_(o.log_path) {
+  if (o.avrsim_exe.empty()) throw std::runtime_error("telearm-avrsim not found; build it or set TELEARM_AVRSIM");
+  int in_pipe[2], out_pipe[2];
+  if (pipe2(in_pipe, O_CLOEXEC) != 0 || pipe2(out_pipe, O_CLOEXEC) != 0)
+    throw std::runtime_error(std::string("pipe: ") + std::strerror(errno));
+  char tmpl[] = "/tmp/telearm-sim-stderr-XXXXXX";
+  const int err_fd = mkstemp(tmpl);
+  if (err_fd < 0) throw std::runtime_error(std::string("mkstemp: ") + std::strerror(errno));
+  stderr_path_ = tmpl;
+
+  std::vector<std::string> args{o.avrsim_exe, "--speed", std::to_string(o.speed), "--report-hz",
+                                std::to_string(o.report_hz), "--exit-on-stdin-eof"};
+  if (!o.firmware_elf.empty()) {
+    args.push_back("--elf");
+    args.push_back(o.firmware_elf);
+  }
+  args.insert(args.end(), o.extra_args.begin(), o.extra_args.end());
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+
+  pid_ = fork();
+  if (pid_ < 0) throw std::runtime_error(std::string("fork: ") + std::strerror(errno));
+  if (pid_ == 0) {
+    dup2(in_pipe[0], STDIN_FILENO);
+    dup2(out_pipe[1], STDOUT_FILENO);
+    dup2(err_fd, STDERR_FILENO);
+    execv(argv[0], argv.data());
+    _exit(127);
+  }
+  close(in_pipe[0]);
+  close(out_pipe[1]);
+  close(err_fd);
+  // stdin stays open: the simulator exits on its EOF, so it dies with us even on a crash.
+  stdin_fd_ = in_pipe[1];
+  stdout_fd_ = out_pipe[0];
+
+  const auto deadline = std::chrono::steady_clock::now() + o.ready_timeout;
+  std::string buf;
+  while (pty_.empty()) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    pollfd pfd{stdout_fd_, POLLIN, 0};
+    if (left.count() <= 0 || poll(&pfd, 1, static_cast<int>(left.count())) <= 0) break;
+    char chunk[4096];
+    const ssize_t n = read(stdout_fd_, chunk, sizeof chunk);
+    if (n <= 0) break;
+    buf.append(chunk, static_cast<std::size_t>(n));
+    const auto nl = buf.find('\n');
+    if (nl != std::string::npos) {
+      pty_ = pty_from_ready(buf.substr(0, nl));
+      pending_ = buf.substr(nl + 1);
+      if (!log_path_.empty()) std::ofstream(log_path_, std::ios::app) << buf.substr(0, nl + 1);
+      if (pty_.empty()) break;
+    }
+  }
+  if (pty_.empty()) {
+    const std::string err = read_file(stderr_path_);
+    kill(pid_, SIGKILL);
+    waitpid(pid_, nullptr, 0);
+    pid_ = -1;
+    throw std::runtime_error("telearm-avrsim (" + o.avrsim_exe + ") did not report a pty" +
+                             (err.empty() ? std::string() : ": " + err));
+  }
+  drainer_ = std::thread([this] { drain(); });
+}
+
+void SimulatedArm::drain() {
+  std::ofstream log;
+  if (!log_path_.empty()) log.open(log_path_, std::ios::app);
+  if (log && !pending_.empty()) log << pending_ << std::flush;
+  while (!stop_) {
+    pollfd pfd{stdout_fd_, POLLIN, 0};
+    if (poll(&pfd, 1, 50) <= 0) continue;
+    char chunk[4096];
+    const ssize_t n = read(stdout_fd_, chunk, sizeof chunk);
+    if (n <= 0) break;
+    if (log) log.write(chunk, n).flush();
+  }
+}
+
+SimulatedArm::~SimulatedArm() {
+  if (pid_ > 0) {
+    kill(pid_, SIGTERM);
+    int status = 0;
+    bool reaped = false;
+    for (int i = 0; i < 200 && !reaped; ++i) {
+      if (waitpid(pid_, &status, WNOHANG) == pid_) reaped = true;
+      else usleep(10000);
+    }
+    if (!reaped) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, &status, 0);
+    }
+  }
+  stop_ = true;
+  if (drainer_.joinable()) drainer_.join();
+  if (stdin_fd_ >= 0) close(stdin_fd_);
+  if (stdout_fd_ >= 0) close(stdout_fd_);
+  if (!stderr_path_.empty()) unlink(stderr_path_.c_str());
+}
+
+std::string find_avrsim_exe(const std::string& self_exe, const std::string& fallback) {
+  if (const char* env = std::getenv("TELEARM_AVRSIM")) return env;
+  const fs::path dir = fs::path(self_exe).parent_path();
+  return first_existing({dir / "telearm-avrsim", dir / ".." / "telearm-avrsim" / "telearm-avrsim", fallback});
+}
+
+std::string find_firmware_elf(const std::string& self_exe, const std::string& fallback) {
+  if (const char* env = std::getenv("TELEARM_FIRMWARE_ELF")) return env;
+  const fs::path dir = fs::path(self_exe).parent_path();
+  return first_existing({dir / "telearm_fw.elf", dir / ".." / ".." / "firmware" / "telearm_fw.elf", fallback});
+}
+
+}  // namespace telearm::link
