@@ -102,7 +102,11 @@ V1Link open_v1(const RobotSpec& spec, const LinkOptions& o) {
     l.sim = std::make_unique<link::SimulatedArm>(so);
     device = l.sim->pty();
   }
-  l.session = std::make_unique<link::Session>(link::serial_factory(device, o.baud ? o.baud : 115200));
+  const unsigned baud = o.baud ? o.baud : 115200;
+  // One synchronous open first: a wrong path is reported at once instead of after the session's
+  // reconnect loop has retried it for the whole handshake timeout.
+  link::SerialTransport(device, baud).close();
+  l.session = std::make_unique<link::Session>(link::serial_factory(device, baud));
   return l;
 }
 
@@ -311,19 +315,17 @@ void run_link_stats(const StatsOptions& o) {
     std::printf("%s\n", j.dump().c_str());
     return;
   }
-  std::printf("device %s (firmware %s, protocol v%u) over %.1f s\n", info.name.c_str(),
-              j["firmware"].get<std::string>().c_str(), info.protocol_version, o.seconds);
-  std::printf("  host:   sent %llu, received %llu, acks %llu, nacks %llu, retransmits %llu, timeouts %llu, "
-              "crc errors %llu, framing errors %llu, device frames missed %llu, link losses %llu\n",
-              (unsigned long long)s.frames_sent, (unsigned long long)s.frames_received, (unsigned long long)s.acks,
-              (unsigned long long)s.nacks, (unsigned long long)s.retransmits, (unsigned long long)s.timeouts,
-              (unsigned long long)s.host_crc_errors, (unsigned long long)s.host_framing_errors,
-              (unsigned long long)s.device_frames_missed, (unsigned long long)s.link_losses);
-  std::printf("  rtt:    %llu samples, min %.2f ms, p50 %.2f ms, p99 %.2f ms, max %.2f ms\n",
-              (unsigned long long)s.rtt.samples, s.rtt.min_ms, s.rtt.p50_ms, s.rtt.p99_ms, s.rtt.max_ms);
-  std::printf("  device: good frames %u, crc errors %u, framing errors %u, overruns %u, loop max %u us, uptime %u ms\n",
-              s.device_good_frames, s.device_crc_errors, s.device_framing_errors, s.device_overruns,
-              s.device_loop_time_max_us, s.device_uptime_ms);
+  fmt::print("device {} (firmware {}, protocol v{}) over {:.1f} s\n", info.name, j["firmware"].get<std::string>(),
+             info.protocol_version, o.seconds);
+  fmt::print("  host:   sent {}, received {}, acks {}, nacks {}, retransmits {}, timeouts {}, crc errors {}, "
+             "framing errors {}, device frames missed {}, link losses {}\n",
+             s.frames_sent, s.frames_received, s.acks, s.nacks, s.retransmits, s.timeouts, s.host_crc_errors,
+             s.host_framing_errors, s.device_frames_missed, s.link_losses);
+  fmt::print("  rtt:    {} samples, min {:.2f} ms, p50 {:.2f} ms, p99 {:.2f} ms, max {:.2f} ms\n", s.rtt.samples,
+             s.rtt.min_ms, s.rtt.p50_ms, s.rtt.p99_ms, s.rtt.max_ms);
+  fmt::print("  device: good frames {}, crc errors {}, framing errors {}, overruns {}, loop max {} us, uptime {} ms\n",
+             s.device_good_frames, s.device_crc_errors, s.device_framing_errors, s.device_overruns,
+             s.device_loop_time_max_us, s.device_uptime_ms);
 }
 
 }  // namespace

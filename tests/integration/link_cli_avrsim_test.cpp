@@ -81,9 +81,6 @@ TEST(LinkCli, MoveLegacyDrivesTheThesisControllerAt9600Baud) {
   AvrsimProcess sim(TELEARM_AVRSIM_EXE, {"--elf", THESIS_FIRMWARE_ELF, "--speed", "1", "--report-hz", "50"});
   const std::string pty = start_sim(sim);
   const int deg[6] = {100, 80, 60, 120, 30, 10};
-  auto cli = std::async(std::launch::async, [&] {
-    return run_command("move --robot legacy:" + pty + " --servo-deg 100 80 60 120 30 10");
-  });
   std::vector<PulseSample> samples;
   // Its own boot behaviour first: vertical {80,80,38,105,68,0}, then the sweep to 0 degrees.
   const bool zero = collect_until(sim, samples, [](const PulseSample& p) {
@@ -91,6 +88,9 @@ TEST(LinkCli, MoveLegacyDrivesTheThesisControllerAt9600Baud) {
     return true;
   }, 10s);
   EXPECT_TRUE(zero) << "the thesis controller sweeps to 0 deg at boot";
+  auto cli = std::async(std::launch::async, [&] {
+    return run_command("move --robot legacy:" + pty + " --servo-deg 100 80 60 120 30 10");
+  });
   bool saw_vertical = false;
   for (const auto& p : samples)
     if (p.us[3] && std::abs(*p.us[3] - thesis_pulse_for_deg(105)) <= 3) saw_vertical = true;
