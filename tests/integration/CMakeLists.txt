@@ -56,8 +56,8 @@ if(TELEARM_FIRMWARE_ELF)
     SOURCES link_cli_avrsim_test.cpp
     LIBS telearm_avrsim_testkit)
   telearm_test(link_corruption_avrsim_test LABELS integration
-    SOURCES link_corruption_avrsim_test.cpp
-    LIBS telearm_avrsim_testkit telearm_link)
+    SOURCES link_corruption_avrsim_test.cpp link_corrupting_proxy.cpp
+    LIBS telearm_avrsim_testkit telearm_link util)
   target_include_directories(link_cli_avrsim_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/cli)
   foreach(t link_session_avrsim_test link_cli_avrsim_test link_corruption_avrsim_test)
     target_compile_definitions(${t} PRIVATE ${link_defs})

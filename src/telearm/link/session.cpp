@@ -615,7 +615,9 @@ void Session::service_timers(Clock::time_point now, std::unique_lock<std::mutex>
       return;
     }
   }
-  if (state_ == LinkState::kConnected && now - last_tx_ >= opt_.heartbeat_period && in_flight_.empty()) {
+  // Keyed to the transmitter being idle, not to nothing being in flight: a request waiting for
+  // its retransmission must not starve the device's watchdog.
+  if (state_ == LinkState::kConnected && now - last_tx_ >= opt_.heartbeat_period) {
     auto fut = enqueue(proto::MsgType::kHeartbeat,
                        [](std::uint8_t seq, std::uint8_t* out) { return proto::encode(proto::Heartbeat{}, seq, out, proto::kMaxFrameSize); },
                        true, lock);
