@@ -110,7 +110,7 @@ bool harmful(const proto::Frame& f) {
 void CorruptingPtyProxy::host_to_device() {
   proto::FrameParser parser;
   proto::FrameParser shadow;
-  std::deque<std::vector<std::uint8_t>> recent_intact;
+  std::deque<std::vector<std::uint8_t>> recent_intact;  // the host's last frames, as sent
   std::vector<std::uint8_t> previous;
   std::uniform_real_distribution<double> u(0.0, 1.0);
   auto handle = [&](const proto::Frame& f) {
@@ -175,17 +175,23 @@ void CorruptingPtyProxy::host_to_device() {
     if (intact) ++counts_.host_intact_delivered;
     else ++counts_.host_corrupted;
     previous = frame_bytes(f);
-    if (intact) {
+    {
+      // Every frame the host sent, corrupted or not: a corrupted attempt can still hand the
+      // device the original (a truncation that drops a final 0xA5 is completed by the next
+      // frame's start byte), and that is the host's frame, not a collision.
       recent_intact.push_back(previous);
       // A corrupted LEN makes the parser hold up to a maximal frame of following bytes before
       // its rescan releases the intact frames inside: they surface several frames late.
-      if (recent_intact.size() > 32) recent_intact.pop_front();
+      if (recent_intact.size() > 64) recent_intact.pop_front();
     }
     auto shadow_frame = [&](const proto::Frame& g) {
       ++counts_.shadow_frames;
       const auto gb = frame_bytes(g);
       for (const auto& known : recent_intact)
-        if (known == gb) return;
+        if (known == gb) {
+          ++counts_.shadow_host_frames;
+          return;
+        }
       ++counts_.collisions;
       if (harmful(g)) ++counts_.harmful_collisions;
       if (counts_.collisions <= 5) {

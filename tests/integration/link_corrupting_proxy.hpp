@@ -30,7 +30,8 @@ struct ProxyCounts {
   // A copy of the device's parser run over exactly the bytes sent to the device: frames it finds
   // that are not one of the intact frames are CRC-16 collisions of corrupted bytes.
   std::uint64_t shadow_frames = 0;
-  std::uint64_t collisions = 0;
+  std::uint64_t shadow_host_frames = 0;  // byte-identical to a frame the host sent
+  std::uint64_t collisions = 0;          // anything else: corrupted bytes that passed the CRC
   std::uint64_t harmful_collisions = 0;  // collisions that decode as a command that could move
   std::string collision_log;             // type and bytes of the first few collisions
 };

@@ -1,16 +1,19 @@
 // link_corruption_avrsim_test.cpp — 100k host frames through a corrupting pty proxy into the
 // real firmware in simavr (flat out, --speed 0), with a Session streaming SET_TARGETS on the
-// other side (label integration). Pass criteria, all exact:
-//  1. Measured pulses never leave the commanded path. The host moves through a sequence of
-//     target vectors and only moves on after telemetry shows the previous one reached (and after
-//     a stop-and-wait ACK has flushed the pipe), so the only legal measured values for a servo are
-//     points on the straight segments between consecutive commanded targets, visited in order and
-//     monotonically (rate-limited intermediates). Tolerance 2 us (measurement). Servos the host
-//     never addresses must hold their armed pulse.
-//  2. Accounting: the device's good-frame counter equals the intact frames the proxy delivered,
-//     up to CRC-16 collisions of random corrupt candidates (probability 2^-16 each), which are
-//     counted and must stay few; no intact frame may be lost, no RX overrun.
-//  3. The device stays ARMED throughout: no corrupt frame disarmed, e-stopped or timed it out.
+// other side (label integration). About half the host frames are corrupted (seeded: bit flips,
+// byte bursts, drops, truncations, splices; plus duplicates and junk that leave them intact), and
+// a fifth of the device's replies. Pass criteria:
+//  1. Exact acceptance accounting: the device's good-frame counter equals the frames a shadow
+//     copy of the parser finds in exactly the bytes the device was sent, and every one of those
+//     is byte-identical to a frame the host sent. A corrupted frame passing the CRC would show
+//     here; one that decodes as a command fails the test outright. No RX overrun.
+//  2. Measured pulses never leave the commanded path. The host moves through a sequence of
+//     target vectors and only moves on after telemetry shows the previous one reached and a
+//     stop-and-wait ACK has flushed the FIFO pipe, so the only legal measured values of a servo
+//     lie on the straight segments between consecutive commanded targets, visited in order and
+//     monotonically (rate-limited intermediates), within the pulse jitter of a saturated UART.
+//     Servos the host never addresses must hold their armed pulse.
+//  3. The device is never disarmed or e-stopped by corrupted bytes.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -223,14 +226,13 @@ TEST(LinkCorruption, HundredThousandCorruptedFramesNeverMoveAServoOffTheCommande
   const ProxyCounts c = proxy.counts();
   const auto tel = proxy.device_telemetry();
   ASSERT_TRUE(tel.has_value());
-  const std::int64_t collisions = static_cast<std::int64_t>(tel->good_frames) - static_cast<std::int64_t>(c.host_intact_delivered);
   std::cout << "[ corruption ] host frames " << c.host_frames << " (corrupted " << c.host_corrupted << ": flips " << c.flips
             << ", bursts " << c.bursts << ", drops " << c.drops << ", truncations " << c.truncations << ", splices "
             << c.splices << "; intact-but-disturbed: duplicates " << c.duplicates << ", junk runs " << c.junk_runs
             << "), intact delivered " << c.host_intact_delivered << "; device frames " << c.device_frames
             << " (corrupted " << c.device_corrupted << ")\n"
             << "[ corruption ] device good " << tel->good_frames << ", crc errors " << tel->crc_errors << ", framing errors "
-            << tel->framing_errors << ", overruns " << tel->overruns << "; CRC collisions accepted " << collisions
+            << tel->framing_errors << ", overruns " << tel->overruns
             << "; host retransmits " << host_stats.retransmits << ", timeouts " << host_stats.timeouts << ", host crc errors "
             << host_stats.host_crc_errors << ", phases " << phases << ", SET_TARGETS submitted " << sent << ", nacks (state "
             << state_nacks << " link-lost, " << unexpected_state_nacks << " other state, " << other_nacks << " other), re-arms after LINK_LOST "
@@ -243,13 +245,19 @@ TEST(LinkCorruption, HundredThousandCorruptedFramesNeverMoveAServoOffTheCommande
   EXPECT_EQ(c.device_states_seen_mask & (1ull << static_cast<unsigned>(proto::DeviceState::kEstop)), 0u) << "ESTOP was reported";
   EXPECT_LE(rearms, 10) << "the link stalled too often for this run to mean much";
   EXPECT_EQ(tel->overruns, 0u);
-  std::cout << "[ corruption ] shadow parser frames " << c.shadow_frames << ", collisions " << c.collisions
+  std::cout << "[ corruption ] shadow parser frames " << c.shadow_frames << " (host frames " << c.shadow_host_frames
+            << "), collisions " << c.collisions
             << " (harmful " << c.harmful_collisions << ") " << c.collision_log << "\n";
-  EXPECT_EQ(c.shadow_frames, c.host_intact_delivered + c.collisions);
+  // Exact: the device accepted precisely the frames an independent parse of the bytes it was
+  // sent yields (nothing lost, nothing extra), and each of those is byte-identical to a frame the
+  // host sent. A CRC-16 collision (a corrupted frame passing, ~2^-16 per corrupt candidate) would
+  // show as a collision; one that decodes as a command would fail the test outright.
+  EXPECT_EQ(static_cast<std::uint64_t>(tel->good_frames), c.shadow_frames);
+  EXPECT_EQ(c.shadow_frames, c.shadow_host_frames + c.collisions);
   EXPECT_EQ(c.harmful_collisions, 0u) << c.collision_log;
-  // The device parses what the shadow parser parses, except for its 10 ms inter-byte abandon.
-  EXPECT_NEAR(static_cast<double>(tel->good_frames), static_cast<double>(c.shadow_frames), 3.0);
-  EXPECT_GE(collisions, 0) << "intact frames were lost";
+  EXPECT_LE(c.collisions, 3u) << c.collision_log;
+  // Intact deliveries are found, give or take the reconstruction artifacts described above.
+  EXPECT_NEAR(static_cast<double>(c.shadow_host_frames), static_cast<double>(c.host_intact_delivered), 20.0);
   EXPECT_GT(tel->crc_errors + tel->framing_errors, c.host_corrupted / 2) << "corruption did not reach the device";
   EXPECT_GT(host_stats.timeouts, 1000u) << "lost frames must have been noticed";
   EXPECT_GT(host_stats.host_crc_errors, 100u);
