@@ -55,9 +55,14 @@ if(TELEARM_FIRMWARE_ELF)
   telearm_test(link_cli_avrsim_test LABELS integration
     SOURCES link_cli_avrsim_test.cpp
     LIBS telearm_avrsim_testkit)
-  telearm_test(link_corruption_avrsim_test LABELS integration
-    SOURCES link_corruption_avrsim_test.cpp link_corrupting_proxy.cpp
-    LIBS telearm_avrsim_testkit telearm_link util)
+  # Saturates the simulated UART for ~90 s: run it alone, so other suites neither slow the flat-out
+  # simulator nor starve its host threads.
+  add_executable(link_corruption_avrsim_test link_corruption_avrsim_test.cpp link_corrupting_proxy.cpp)
+  target_link_libraries(link_corruption_avrsim_test PRIVATE telearm_avrsim_testkit telearm_link util
+                        GTest::gtest GTest::gtest_main)
+  telearm_warnings(link_corruption_avrsim_test)
+  gtest_discover_tests(link_corruption_avrsim_test
+    PROPERTIES LABELS integration RUN_SERIAL TRUE TIMEOUT 300 DISCOVERY_TIMEOUT 60)
   target_include_directories(link_cli_avrsim_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/cli)
   foreach(t link_session_avrsim_test link_cli_avrsim_test link_corruption_avrsim_test)
     target_compile_definitions(${t} PRIVATE ${link_defs})

@@ -210,7 +210,17 @@ TEST(LinkCorruption, HundredThousandCorruptedFramesNeverMoveAServoOffTheCommande
                 << " losses " << s.stats().link_losses << "\n";
     }
     if (!flush.ok()) {
-      ADD_FAILURE() << "phase " << phases << ": " << flush.message;
+      // Diagnostics for a stalled link: which direction stopped (see docs/link.md, open issues).
+      const auto hs = s.stats();
+      const auto dc = proxy.counts();
+      const auto dt = proxy.device_telemetry();
+      const auto ht = s.telemetry();
+      ADD_FAILURE() << "phase " << phases << ": " << flush.message << "; host received " << hs.frames_received
+                    << " frames, last telemetry "
+                    << (ht ? std::chrono::duration<double>(link::Clock::now() - ht->received).count() : -1.0)
+                    << " s ago; proxy saw " << dc.device_frames << " device frames; device uptime "
+                    << (dt ? dt->uptime_ms : 0) << " ms, rx_age " << (dt ? dt->rx_age_ms : 0) << " ms, good "
+                    << (dt ? dt->good_frames : 0) << ", state " << (dt ? link::to_string(dt->state) : "?");
       break;
     }
   }

@@ -1,4 +1,5 @@
-# tests/unit/link: protocol v1 codec (CRC, frame parser, typed messages). Label: unit.
+# tests/unit/link: protocol v1 codec (CRC, frame parser, typed messages) and the host Session against
+# the real firmware core over a socketpair. Label: unit.
 telearm_test(telearm_protocol_tests LABELS unit
   SOURCES test_crc16.cpp test_messages.cpp test_frame_parser.cpp
   LIBS telearm_protocol)
