@@ -164,7 +164,8 @@ void move_legacy(const RobotSpec& spec, const MoveOptions& o, const std::array<d
   legacy.wait_until_idle();  // the controller blocks while sweeping; "arrived" = sweep time elapsed
   if (o.json) {
     std::printf("%s\n", nlohmann::json{{"robot", o.link.robot}, {"protocol", "thesis"}, {"servo_deg", r.sent},
-                                      {"tries", r.tries}, {"sweep_s", r.sweep_s}, {"verified", false}}.dump().c_str());
+                                      {"tries", r.tries}, {"resend_requested", r.resend_requested}, {"clamped_mask", r.clamped_mask},
+                                      {"sweep_s", r.sweep_s}, {"verified", false}}.dump().c_str());
   } else {
     std::printf("moved (thesis protocol, unverified: it has no telemetry): servo_deg %s, sweep %.2f s, %d tr%s\n",
                 fmt::format("{}", r.sent).c_str(), r.sweep_s, r.tries, r.tries == 1 ? "y" : "ies");

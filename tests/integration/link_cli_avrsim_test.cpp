@@ -110,5 +110,34 @@ TEST(LinkCli, MoveLegacyDrivesTheThesisControllerAt9600Baud) {
     for (std::size_t i = 0; i < 6; ++i) EXPECT_NEAR(p.us[i].value_or(-1), thesis_pulse_for_deg(deg[i]), 3) << "servo " << i;
 }
 
+TEST(LinkCli, MoveLegacyCopesWithTheSingleResendRequest) {
+  AvrsimProcess sim(TELEARM_AVRSIM_EXE, {"--elf", THESIS_FIRMWARE_ELF, "--speed", "1", "--report-hz", "50"});
+  const std::string pty = start_sim(sim);
+  std::vector<PulseSample> samples;
+  ASSERT_TRUE(collect_until(sim, samples, [](const PulseSample& p) {
+    for (const auto& v : p.us) if (!v || std::abs(*v - 544) > 3) return false;
+    return true;
+  }, 10s));
+  {
+    // Line noise ahead of the packet: the controller reads it first and asks once for a resend.
+    PtyClient noise(pty);
+    noise.write_all({0x00});
+  }
+  auto cli = std::async(std::launch::async, [&] {
+    return run_command("move --robot legacy:" + pty + " --servo-deg 10 20 30 40 50 170 --json");
+  });
+  const int deg[6] = {10, 20, 30, 40, 50, 170};
+  const bool arrived = collect_until(sim, samples, [&](const PulseSample& p) {
+    for (std::size_t i = 0; i < 6; ++i) if (!p.us[i] || std::abs(*p.us[i] - thesis_pulse_for_deg(deg[i])) > 3) return false;
+    return true;
+  }, 15s);
+  const auto r = cli.get();
+  ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_TRUE(j["resend_requested"].get<bool>()) << r.out;
+  EXPECT_EQ(j["clamped_mask"].get<int>(), 0) << r.out;
+  EXPECT_TRUE(arrived);
+}
+
 }  // namespace
 }  // namespace telearm::test

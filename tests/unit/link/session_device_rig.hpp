@@ -65,8 +65,6 @@ class FirmwareOnSocket {
   void run() {
     using namespace std::chrono;
     const auto t0 = steady_clock::now();
-    proto::FrameParser out_parser;
-    std::vector<std::uint8_t> carry;
     while (!stop_) {
       std::uint8_t buf[256];
       const ssize_t n = ::recv(dev_fd_, buf, sizeof buf, MSG_DONTWAIT);
