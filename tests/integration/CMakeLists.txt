@@ -62,7 +62,7 @@ if(TELEARM_FIRMWARE_ELF)
                         GTest::gtest GTest::gtest_main)
   telearm_warnings(link_corruption_avrsim_test)
   gtest_discover_tests(link_corruption_avrsim_test
-    PROPERTIES LABELS integration RUN_SERIAL TRUE TIMEOUT 300 DISCOVERY_TIMEOUT 60)
+    PROPERTIES LABELS integration RUN_SERIAL TRUE TIMEOUT 480 DISCOVERY_TIMEOUT 60)
   target_include_directories(link_cli_avrsim_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/cli)
   foreach(t link_session_avrsim_test link_cli_avrsim_test link_corruption_avrsim_test)
     target_compile_definitions(${t} PRIVATE ${link_defs})

@@ -15,6 +15,7 @@
 //     Servos the host never addresses must hold their armed pulse.
 //  3. The device is never disarmed or e-stopped by corrupted bytes.
 #include <gtest/gtest.h>
+#include <signal.h>
 
 #include <algorithm>
 #include <deque>
@@ -97,10 +98,15 @@ TEST(LinkCorruption, HundredThousandCorruptedFramesNeverMoveAServoOffTheCommande
   std::mutex samples_mu;
   std::vector<PulseSample> samples;
   std::atomic<bool> stop_reader{false};
+  std::optional<nlohmann::json> stop_event;
   std::thread reader([&] {
     while (!stop_reader) {
       auto j = sim.next_json(200ms);
       if (!j) continue;
+      if (j->value("event", "") == "stop") {
+        stop_event = *j;
+        break;
+      }
       if (auto s = to_sample(*j)) {
         std::lock_guard lock(samples_mu);
         samples.push_back(*s);
@@ -195,7 +201,7 @@ TEST(LinkCorruption, HundredThousandCorruptedFramesNeverMoveAServoOffTheCommande
     // Flush: one acknowledged frame after everything else of this phase. The pipe is FIFO, so
     // once it is ACKed no older frame of this phase can still reach the device.
     CommandResult flush;
-    const auto flush_deadline = link::Clock::now() + 30s;
+    const auto flush_deadline = link::Clock::now() + 60s;  // rides out a simulator stall (docs/link.md)
     while (!(flush = s.set_targets(t)).ok() && link::Clock::now() < flush_deadline) {
       if (flush.status == CommandResult::Status::kNack &&
           flush.nack_detail == static_cast<std::uint8_t>(proto::DeviceState::kLinkLost))
@@ -230,8 +236,15 @@ TEST(LinkCorruption, HundredThousandCorruptedFramesNeverMoveAServoOffTheCommande
   const auto host_stats = s.stats();
   session.reset();                      // the host is silent from here on
   std::this_thread::sleep_for(300ms);   // several telemetry periods of simulated time
+  sim.send_signal(SIGINT);              // its "stop" line has the bridge's byte counters
+  for (int i = 0; i < 100 && !stop_event; ++i) std::this_thread::sleep_for(20ms);
   stop_reader = true;
   reader.join();
+  // The proxy holds the simulator's pty open from start to end, so the simulator must never
+  // have dropped device output for want of a host.
+  const std::uint64_t dropped_no_host = stop_event ? stop_event->value("bytes_dropped_no_host", 0ull) : 0;
+  const std::uint64_t dropped_overflow = stop_event ? stop_event->value("bytes_dropped_overflow", 0ull) : 0;
+  std::cout << "[ corruption ] simulator stop: " << (stop_event ? stop_event->dump() : std::string("none")) << "\n";
 
   const ProxyCounts c = proxy.counts();
   const auto tel = proxy.device_telemetry();
@@ -249,6 +262,8 @@ TEST(LinkCorruption, HundredThousandCorruptedFramesNeverMoveAServoOffTheCommande
             << rearms << ", failed " << failed << ", sim time " << tel->uptime_ms / 1000.0
             << " s\n";
 
+  EXPECT_EQ(dropped_no_host, 0u) << "telearm-avrsim dropped device output for want of a host, yet the proxy held its pty open";
+  EXPECT_EQ(dropped_overflow, 0u) << "telearm-avrsim dropped device output because its reader fell behind";
   EXPECT_GE(c.host_frames, kHostFrames);
   EXPECT_GE(c.host_corrupted, kHostFrames / 3);
   EXPECT_EQ(unexpected_state_nacks, 0) << "the device was DISARMED or in ESTOP during the run";
