@@ -26,7 +26,7 @@ struct LinkStats {
   std::uint64_t device_frames_missed = 0;  // gaps in the device's own SEQ
   std::uint64_t telemetry_frames = 0;
   std::uint64_t connects = 0;          // successful IDENTIFY handshakes (1 + reconnects)
-  std::uint64_t link_losses = 0;       // transport failures or device silence
+  std::uint64_t link_losses = 0;       // transports dropped: failures, silence, and handshakes that got no reply
   RttStats rtt;
   // Device side, from the latest TELEMETRY (absent before the first one).
   bool have_device = false;
