@@ -10,6 +10,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   telearm::cli::add_kinematics_commands(app);
   telearm::cli::add_recording_commands(app);
+  telearm::cli::add_link_commands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
