@@ -52,6 +52,8 @@ if(TELEARM_FIRMWARE_ELF AND TARGET telearm_firmware)
     TELEARM_AVRSIM_EXE="$<TARGET_FILE:telearm-avrsim>"
     TELEARM_FIRMWARE_ELF_PATH="${TELEARM_FIRMWARE_ELF}")
   add_dependencies(corrupted_link_test telearm-avrsim telearm_firmware)
+endif()
+
 # ---- link: host session, CLI and legacy backend against firmware in simavr ---------------------
 # The thesis controller re-created in avr-libc (9600 baud, 0xFA + six bytes, blocking sweeps).
 set(THESIS_FIRMWARE_ELF ${CMAKE_CURRENT_BINARY_DIR}/fixtures/thesis_firmware.elf)

@@ -94,7 +94,7 @@ struct PathChecker {
   }
 };
 
-TEST(LinkCorruption, HundredThousandCorruptedFramesNeverMoveAServoOffTheCommandedPath) {
+TEST(LinkCorruption, CorruptedFramesNeverMoveAServoOffTheCommandedPath) {
   AvrsimProcess sim(TELEARM_AVRSIM_EXE, {"--elf", TELEARM_FIRMWARE_ELF, "--speed", "0", "--report-hz", "100"});
   const std::string pty = start_sim(sim);
   const double host_rate = std::getenv("TELEARM_LINK_HOST_RATE") ? std::atof(std::getenv("TELEARM_LINK_HOST_RATE")) : 0.5;
