@@ -101,11 +101,13 @@ void TrapezoidProfile::sample(double t, double& s, double& v, double& a) const n
 
 JointMove::JointMove(const Eigen::VectorXd& q0, const Eigen::VectorXd& q1, const Eigen::VectorXd& v_max,
                      const Eigen::VectorXd& a_max, Profile profile)
-    : q0_(q0), delta_(q1 - q0), profile_(profile) {
+    : q0_(q0), profile_(profile) {
   const Eigen::Index n = q0.size();
+  // Sizes first: q1 - q0 of different sizes would read past the shorter one.
   if (q1.size() != n || v_max.size() != n || a_max.size() != n)
     throw std::invalid_argument(fmt::format("joint move: expected q0, q1, v_max, a_max of one size, got {}, {}, {}, {}",
                                             n, q1.size(), v_max.size(), a_max.size()));
+  delta_ = q1 - q0;
   for (Eigen::Index i = 0; i < n; ++i) {
     if (!std::isfinite(q0[i]) || !std::isfinite(q1[i]))
       throw std::invalid_argument(fmt::format("joint move: joint {} start/end must be finite, got {} -> {}", i + 1, q0[i], q1[i]));
