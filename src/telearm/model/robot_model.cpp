@@ -38,6 +38,27 @@ void check_finite(double v, const std::string& where, const char* field) {
     throw std::invalid_argument(fmt::format("{}: field '{}' must be a finite number, got {}", where, field, v));
 }
 
+// The checks every joint spec shares, whatever its source (DH row or general transforms).
+template <typename Spec>
+void check_joint_fields(const Spec& r, const std::string& where, const std::vector<Joint>& earlier) {
+  check_finite(r.min, where, "min");
+  check_finite(r.max, where, "max");
+  check_finite(r.home, where, "home");
+  check_finite(r.max_velocity, where, "max_velocity");
+  check_finite(r.fixed_value, where, "value");
+  if (r.type != JointType::fixed) {
+    if (r.min > r.max)
+      throw std::invalid_argument(fmt::format("{}: limits must satisfy min <= max, got min {} > max {}", where, r.min, r.max));
+    if (r.home < r.min || r.home > r.max)
+      throw std::invalid_argument(fmt::format("{}: home {} lies outside the limits [{}, {}]", where, r.home, r.min, r.max));
+  }
+  if (r.max_velocity < 0)
+    throw std::invalid_argument(fmt::format("{}: max_velocity must be >= 0, got {}", where, r.max_velocity));
+  if (r.name.empty()) throw std::invalid_argument(fmt::format("{}: every joint needs a non-empty name", where));
+  for (const Joint& prev : earlier)
+    if (prev.name == r.name) throw std::invalid_argument(fmt::format("{}: joint name '{}' is used twice", where, r.name));
+}
+
 }  // namespace
 
 RobotModel RobotModel::from_dh(std::string name, DhConvention convention,
@@ -55,22 +76,7 @@ RobotModel RobotModel::from_dh(std::string name, DhConvention convention,
     check_finite(r.dh.alpha_rad, where, "alpha");
     check_finite(r.dh.d_mm, where, "d_mm");
     check_finite(r.dh.theta_offset_rad, where, "theta_offset");
-    check_finite(r.min, where, "min");
-    check_finite(r.max, where, "max");
-    check_finite(r.home, where, "home");
-    check_finite(r.max_velocity, where, "max_velocity");
-    check_finite(r.fixed_value, where, "value");
-    if (r.type != JointType::fixed) {
-      if (r.min > r.max)
-        throw std::invalid_argument(fmt::format("{}: limits must satisfy min <= max, got min {} > max {}", where, r.min, r.max));
-      if (r.home < r.min || r.home > r.max)
-        throw std::invalid_argument(fmt::format("{}: home {} lies outside the limits [{}, {}]", where, r.home, r.min, r.max));
-    }
-    if (r.max_velocity < 0)
-      throw std::invalid_argument(fmt::format("{}: max_velocity must be >= 0, got {}", where, r.max_velocity));
-    if (r.name.empty()) throw std::invalid_argument(fmt::format("{}: every joint needs a non-empty name", where));
-    for (const Joint& prev : m.joints_)
-      if (prev.name == r.name) throw std::invalid_argument(fmt::format("{}: joint name '{}' is used twice", where, r.name));
+    check_joint_fields(r, where, m.joints_);
 
     Joint j;
     j.name = r.name;
@@ -155,22 +161,7 @@ RobotModel RobotModel::from_joints(std::string name, const std::vector<JointSpec
     check_rigid(r.T_before, where, "T_before");
     check_rigid(r.T_after, where, "T_after");
     check_finite(r.offset, where, "offset");
-    check_finite(r.min, where, "min");
-    check_finite(r.max, where, "max");
-    check_finite(r.home, where, "home");
-    check_finite(r.max_velocity, where, "max_velocity");
-    check_finite(r.fixed_value, where, "value");
-    if (r.type != JointType::fixed) {
-      if (r.min > r.max)
-        throw std::invalid_argument(fmt::format("{}: limits must satisfy min <= max, got min {} > max {}", where, r.min, r.max));
-      if (r.home < r.min || r.home > r.max)
-        throw std::invalid_argument(fmt::format("{}: home {} lies outside the limits [{}, {}]", where, r.home, r.min, r.max));
-    }
-    if (r.max_velocity < 0)
-      throw std::invalid_argument(fmt::format("{}: max_velocity must be >= 0, got {}", where, r.max_velocity));
-    if (r.name.empty()) throw std::invalid_argument(fmt::format("{}: every joint needs a non-empty name", where));
-    for (const Joint& prev : m.joints_)
-      if (prev.name == r.name) throw std::invalid_argument(fmt::format("{}: joint name '{}' is used twice", where, r.name));
+    check_joint_fields(r, where, m.joints_);
     Joint j;
     j.name = r.name;
     j.type = r.type;
