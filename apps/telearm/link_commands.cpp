@@ -172,21 +172,28 @@ void move_legacy(const RobotSpec& spec, const MoveOptions& o, const std::array<d
   }
 }
 
-void move_v1(const RobotSpec& spec, const MoveOptions& o, const std::array<double, 6>& deg) {
-  proto::SetTargets st;
-  st.count = 6;
-  for (std::size_t i = 0; i < 6; ++i) st.target_us[i] = pulse_for_degrees(deg[i]);
-
-  V1Link l;
-  link::DeviceInfo info;
+// Opens the v1 link and waits for the handshake; bad arguments propagate as they are, link and
+// device failures become the CLI's exit-1 message.
+template <typename LinkOptions>
+V1Link connect_v1(const RobotSpec& spec, const LinkOptions& link_options, link::DeviceInfo& info) {
   try {
-    l = open_v1(spec, o.link);
+    V1Link l = open_v1(spec, link_options);
     info = l.session->wait_connected(5s);
+    return l;
   } catch (const std::invalid_argument&) {
     throw;
   } catch (const std::exception& e) {
     fail(e.what());
   }
+}
+
+void move_v1(const RobotSpec& spec, const MoveOptions& o, const std::array<double, 6>& deg) {
+  proto::SetTargets st;
+  st.count = 6;
+  for (std::size_t i = 0; i < 6; ++i) st.target_us[i] = pulse_for_degrees(deg[i]);
+
+  link::DeviceInfo info;
+  V1Link l = connect_v1(spec, o.link, info);
   link::Session& s = *l.session;
   proto::DeviceConfig cfg;
   try {
@@ -291,16 +298,8 @@ void run_link_stats(const StatsOptions& o) {
                                 "use serial:DEV or avrsim");
   if (!(o.seconds > 0 && o.seconds <= 3600)) throw std::invalid_argument(fmt::format("--seconds: expected 0 < N <= 3600, got {}", o.seconds));
   if (!(o.probe_hz > 0 && o.probe_hz <= 1000)) throw std::invalid_argument(fmt::format("--probe-hz: expected 0 < f <= 1000, got {}", o.probe_hz));
-  V1Link l;
   link::DeviceInfo info;
-  try {
-    l = open_v1(spec, o.link);
-    info = l.session->wait_connected(5s);
-  } catch (const std::invalid_argument&) {
-    throw;
-  } catch (const std::exception& e) {
-    fail(e.what());
-  }
+  V1Link l = connect_v1(spec, o.link, info);
   // Acknowledged HEARTBEATs at probe_hz: each is an RTT sample and never moves anything.
   const auto period = std::chrono::duration<double>(1.0 / o.probe_hz);
   const auto t0 = link::Clock::now();

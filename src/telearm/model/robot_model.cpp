@@ -38,6 +38,20 @@ void check_finite(double v, const std::string& where, const char* field) {
     throw std::invalid_argument(fmt::format("{}: field '{}' must be a finite number, got {}", where, field, v));
 }
 
+// The fields every joint spec carries, whatever its source.
+template <typename Spec>
+Joint joint_with_common_fields(const Spec& r) {
+  Joint j;
+  j.name = r.name;
+  j.type = r.type;
+  j.min = r.min;
+  j.max = r.max;
+  j.max_velocity = r.max_velocity;
+  j.home = r.home;
+  j.fixed_value = r.fixed_value;
+  return j;
+}
+
 // The checks every joint spec shares, whatever its source (DH row or general transforms).
 template <typename Spec>
 void check_joint_fields(const Spec& r, const std::string& where, const std::vector<Joint>& earlier) {
@@ -78,15 +92,8 @@ RobotModel RobotModel::from_dh(std::string name, DhConvention convention,
     check_finite(r.dh.theta_offset_rad, where, "theta_offset");
     check_joint_fields(r, where, m.joints_);
 
-    Joint j;
-    j.name = r.name;
-    j.type = r.type;
+    Joint j = joint_with_common_fields(r);
     j.dh = r.dh;
-    j.min = r.min;
-    j.max = r.max;
-    j.max_velocity = r.max_velocity;
-    j.home = r.home;
-    j.fixed_value = r.fixed_value;
     // A revolute row moves theta (offset theta_offset); a prismatic row moves d (offset d_mm)
     // and keeps theta fixed; a fixed row is a revolute row locked at fixed_value.
     const bool prismatic = r.type == JointType::prismatic;
@@ -162,18 +169,11 @@ RobotModel RobotModel::from_joints(std::string name, const std::vector<JointSpec
     check_rigid(r.T_after, where, "T_after");
     check_finite(r.offset, where, "offset");
     check_joint_fields(r, where, m.joints_);
-    Joint j;
-    j.name = r.name;
-    j.type = r.type;
+    Joint j = joint_with_common_fields(r);
     j.T_before = r.T_before;
     j.T_after = r.T_after;
     j.before_is_identity = r.T_before.matrix().isIdentity(0.0);
     j.offset = r.offset;
-    j.min = r.min;
-    j.max = r.max;
-    j.max_velocity = r.max_velocity;
-    j.home = r.home;
-    j.fixed_value = r.fixed_value;
     j.before_3x4 = Pose3x4::from(j.T_before);
     j.after_3x4 = Pose3x4::from(j.T_after);
     if (r.type != JointType::fixed) m.actuated_.push_back(static_cast<int>(i));
