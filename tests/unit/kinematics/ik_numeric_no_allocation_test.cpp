@@ -7,21 +7,12 @@
 
 #include <gtest/gtest.h>
 
+#include "allocation_counter.hpp"
+
 #include <atomic>
 #include <cstdlib>
 #include <new>
 
-namespace {
-std::atomic<long> g_allocations{0};
-}
-
-void* operator new(std::size_t n) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 namespace telearm {
 namespace {
@@ -40,7 +31,7 @@ TEST(NumericIkNoAllocation, SolvesDoNotAllocate) {
     const Eigen::Isometry3d T = tool_pose(m, q);
     Eigen::Isometry3d far = T;
     far.translation().x() += 5000;  // unreachable: every attempt fails
-    const long before = g_allocations.load();
+    const long before = testing::allocation_count();
     double sink = 0;
     for (int k = 0; k < 20; ++k) {
       solver.solve(T, seed, r);
@@ -48,13 +39,13 @@ TEST(NumericIkNoAllocation, SolvesDoNotAllocate) {
       solver.solve(far, seed, r);
       sink += r.position_residual_mm;
     }
-    EXPECT_EQ(g_allocations.load() - before, 0) << file;
+    EXPECT_EQ(testing::allocation_count() - before, 0) << file;
     EXPECT_TRUE(std::isfinite(sink));
   }
-  const long probe = g_allocations.load();
+  const long probe = testing::allocation_count();
   auto* v = new std::vector<int>(100);
   delete v;
-  EXPECT_GT(g_allocations.load(), probe);  // the counter sees allocations
+  EXPECT_GT(testing::allocation_count(), probe);  // the counter sees allocations
 }
 
 }  // namespace

@@ -7,21 +7,12 @@
 
 #include <gtest/gtest.h>
 
+#include "allocation_counter.hpp"
+
 #include <atomic>
 #include <cstdlib>
 #include <new>
 
-namespace {
-std::atomic<long> g_allocations{0};
-}
-
-void* operator new(std::size_t n) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 namespace telearm {
 namespace {
@@ -34,7 +25,7 @@ TEST(NoAllocation, HotPathsDoNotAllocate) {
     IkResult r;
     std::array<double, 6> q{0.1, 0.5, -0.7, 0.2, 0.9, 0.3};
     const std::span<const double> qs(q.data(), static_cast<size_t>(m.dof()));
-    const long before = g_allocations.load();
+    const long before = testing::allocation_count();
     double sink = 0;
     for (int k = 0; k < 1000; ++k) {
       q[0] = 0.001 * k;
@@ -44,13 +35,13 @@ TEST(NoAllocation, HotPathsDoNotAllocate) {
       ik.solve(T, qs, r);
       sink += T.translation().x() + J(0, 0) + r.q[0][0];
     }
-    EXPECT_EQ(g_allocations.load() - before, 0) << m.name();
+    EXPECT_EQ(testing::allocation_count() - before, 0) << m.name();
     EXPECT_TRUE(std::isfinite(sink));
     // The counter does see allocations (the test can fail).
-    const long probe = g_allocations.load();
+    const long probe = testing::allocation_count();
     auto* v = new std::vector<int>(100);
     delete v;
-    EXPECT_GT(g_allocations.load(), probe);
+    EXPECT_GT(testing::allocation_count(), probe);
   }
 }
 

@@ -1,0 +1,7 @@
+// Counts every global operator new in the test binary that links allocation_counter.cpp, so a
+// test can prove a hot path does not allocate.
+#pragma once
+
+namespace telearm::testing {
+long allocation_count() noexcept;
+}  // namespace telearm::testing
