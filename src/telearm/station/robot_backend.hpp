@@ -1,0 +1,113 @@
+// Robot backends: the one interface the Station drives every arm through, whatever carries the
+// bytes — `sim` (the firmware's own control logic running in-process), `avrsim` (the real
+// firmware ELF in simavr behind a pty), `serial:DEV` (a real board), `legacy:DEV` (an unmodified
+// thesis controller, SPEC §4). One contract test suite (tests/unit/station/robot_backend_contract)
+// runs against every backend that can run here.
+//
+// Threading: send_pulses() is for the Station's control thread — it never blocks and never
+// allocates: it stores the latest targets and a sender thread inside the backend forwards them
+// (latest-value: a slow link skips intermediate targets, nothing queues). status() is cheap and
+// thread-safe (a mutex and a copy of plain data). Everything else blocks for a bounded time and
+// is called from the Station's command thread, never from the control thread.
+//
+// Safety: no backend ever arms by itself, also not after a reconnection; arm() is the only way
+// to motion. estop() goes out ahead of any queued targets.
+#pragma once
+
+#include "telearm/link/link_stats.hpp"
+
+#include <array>
+#include <chrono>
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <span>
+#include <stdexcept>
+#include <string>
+
+namespace telearm::station {
+
+constexpr int kBackendChannels = 6;  // firmware servo channels (the thesis arm: 5 joints + gripper)
+
+/// The device's own state as it last reported it (or, for `legacy`, as the host assumes it).
+enum class DeviceStatus : std::uint8_t {
+  disconnected,  // no handshake yet, or the link is down and reconnecting
+  disarmed,      // connected, holding (or outputs off after boot); targets are refused
+  armed,         // following targets under the device's own rate limit
+  link_lost,     // the device's watchdog fired: holding; only arm() moves it again
+  estop,         // outputs off, latched until reset()
+  incompatible,  // handshake found another protocol version: nothing will be sent
+};
+const char* to_string(DeviceStatus s) noexcept;
+
+struct BackendCapabilities {
+  bool telemetry = true;   // current_us are measured by the device (legacy: assumed)
+  bool estop = true;       // a device-side latched e-stop exists (legacy: none, host stops sending)
+  bool disarm = true;
+};
+
+/// Plain data, copied out under a mutex: no strings, no allocation.
+struct BackendStatus {
+  DeviceStatus device = DeviceStatus::disconnected;
+  bool outputs_on = false;
+  std::array<double, kBackendChannels> commanded_us{};  // the device's target after its clamping
+  std::array<double, kBackendChannels> current_us{};    // the pulse it is emitting (or holding)
+  double telemetry_age_s = std::numeric_limits<double>::infinity();
+  std::uint64_t generation = 0;  // +1 per (re)connection
+  std::uint64_t targets_sent = 0, targets_skipped = 0;  // latest-value: skipped = overwritten before sending
+  std::uint64_t targets_refused = 0;  // NACKed or timed out
+  std::uint8_t last_clamp_mask = 0;   // bit i: the device clamped channel i's last target
+  link::LinkStats link;               // RTT, retransmits, CRC errors (zeros where not applicable)
+};
+
+/// The outcome of a blocking command.
+struct BackendResult {
+  bool ok = false;
+  std::string message;  // on failure: what was refused and why (device state, timeout, link down)
+};
+
+class BackendError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+class RobotBackend {
+ public:
+  virtual ~RobotBackend() = default;
+
+  /// "sim (firmware core in-process)", "avrsim /dev/pts/7 (telearm_fw.elf)", "serial /dev/ttyACM0".
+  [[nodiscard]] virtual std::string describe() const = 0;
+  [[nodiscard]] virtual BackendCapabilities capabilities() const = 0;
+
+  /// Opens and handshakes, bounded by `timeout`. Throws BackendError with the reason.
+  virtual void connect(std::chrono::milliseconds timeout) = 0;
+
+  /// Control thread: latest-value target pulses (µs) for all channels. Never blocks or allocates.
+  /// Ignored (counted as skipped) while the device is not armed.
+  virtual void send_pulses(std::span<const double, kBackendChannels> pulses_us) noexcept = 0;
+
+  /// Command thread, each bounded (≤ ~2 s).
+  virtual BackendResult arm() = 0;
+  virtual BackendResult disarm() = 0;
+  virtual BackendResult estop() = 0;
+  virtual BackendResult reset() = 0;  // leaves estop / link_lost for disarmed, never armed
+
+  [[nodiscard]] virtual BackendStatus status() const = 0;
+  /// Why the link is not up (empty when it is). Allocates: not for the control thread.
+  [[nodiscard]] virtual std::string last_error() const = 0;
+  /// Firmware name and version as the device reported it ("telearm-fw 1.0.0"), empty if unknown.
+  [[nodiscard]] virtual std::string firmware() const = 0;
+};
+
+struct BackendOptions {
+  std::string self_exe;             // argv[0]'s resolved path, to find telearm-avrsim and the ELF
+  std::string avrsim_log_path;      // avrsim: where the simulator's JSON lines go (empty: dropped)
+  double avrsim_report_hz = 0;      // avrsim: measured-pulse report rate (0: none)
+  unsigned serial_baud = 115200;
+};
+
+/// "sim" | "avrsim" | "serial:DEV" | "legacy:DEV". Throws BackendError naming the accepted forms
+/// for anything else. Does not connect.
+std::unique_ptr<RobotBackend> make_backend(const std::string& spec, const BackendOptions& options);
+
+}  // namespace telearm::station
