@@ -1,0 +1,164 @@
+// The WebSocket link to the station: connect with the page's token, reconnect with backoff,
+// heartbeat every 500 ms, request/reply matching by id. Only the latest state is kept.
+import type { Msg, Reply, SceneDoc, StateMsg, Welcome } from './types';
+
+export type ConnStatus = 'connecting' | 'open' | 'disconnected' | 'no-token';
+
+export interface LogEntry { t: number; sent: Msg; reply?: Reply; t_reply?: number }
+
+export class Connection {
+  status: ConnStatus = 'connecting';
+  welcome: Welcome | null = null;
+  lastState: StateMsg | null = null;
+  stateCount = 0;
+  lastStateAt = 0;
+  leaseHolder: number | null = null;
+  readonly log: LogEntry[] = [];
+  onWelcome: (w: Welcome) => void = () => {};
+  onScene: (s: SceneDoc) => void = () => {};
+  onStatus: (s: ConnStatus) => void = () => {};
+  onLease: (holder: number | null) => void = () => {};
+  onReply: (msg: Msg, r: Reply) => void = () => {};
+  onState: (s: StateMsg) => void = () => {};
+
+  private ws: WebSocket | null = null;
+  private nextId = 1;
+  private pending = new Map<number, { msg: Msg; entry: LogEntry; resolve: (r: Reply) => void; timer: number }>();
+  private backoffMs = 250;
+  private heartbeatTimer = 0;
+  private reconnectTimer = 0;
+
+  constructor(private readonly url: string | null) {}
+
+  start(): void {
+    if (!this.url) { this.setStatus('no-token'); return; }
+    this.open();
+  }
+
+  private setStatus(s: ConnStatus): void {
+    if (this.status === s) return;
+    this.status = s;
+    this.onStatus(s);
+  }
+
+  private open(): void {
+    this.setStatus('connecting');
+    let ws: WebSocket;
+    try { ws = new WebSocket(this.url!); } catch { this.scheduleReconnect(); return; }
+    this.ws = ws;
+    ws.onopen = () => {
+      this.backoffMs = 250;
+      this.setStatus('open');
+      this.send({ type: 'hello', api: 1 }, false);
+      window.clearInterval(this.heartbeatTimer);
+      this.heartbeatTimer = window.setInterval(() => this.send({ type: 'heartbeat' }, false), 500);
+    };
+    ws.onmessage = (ev) => this.receive(ev.data);
+    ws.onclose = () => {
+      if (this.ws !== ws) return;
+      this.ws = null;
+      window.clearInterval(this.heartbeatTimer);
+      this.failPending('disconnected');
+      this.setStatus('disconnected');
+      this.scheduleReconnect();
+    };
+    ws.onerror = () => { /* onclose follows */ };
+  }
+
+  private scheduleReconnect(): void {
+    window.clearTimeout(this.reconnectTimer);
+    const delay = this.backoffMs * (0.8 + 0.4 * Math.random());
+    this.backoffMs = Math.min(this.backoffMs * 2, 5000);
+    this.reconnectTimer = window.setTimeout(() => this.open(), delay);
+  }
+
+  private failPending(why: string): void {
+    for (const [id, p] of this.pending) {
+      window.clearTimeout(p.timer);
+      const r: Reply = { type: 'reply', id, ok: false, code: 'disconnected', error: why };
+      p.entry.reply = r; p.entry.t_reply = performance.now();
+      p.resolve(r);
+    }
+    this.pending.clear();
+  }
+
+  private receive(data: unknown): void {
+    if (typeof data !== 'string') return;
+    let m: any;
+    try { m = JSON.parse(data); } catch { return; }
+    switch (m.type) {
+      case 'state':
+        this.lastState = m as StateMsg;
+        this.stateCount++;
+        this.lastStateAt = performance.now();
+        this.onState(this.lastState);
+        if (m.lease && m.lease.holder !== this.leaseHolder) { this.leaseHolder = m.lease.holder ?? null; this.onLease(this.leaseHolder); }
+        break;
+      case 'welcome':
+        this.welcome = m as Welcome;
+        this.onWelcome(this.welcome);
+        if (m.scene) this.onScene(m.scene);
+        break;
+      case 'scene':
+        if (m.scene) this.onScene(m.scene);
+        break;
+      case 'lease':
+        this.leaseHolder = m.holder ?? null;
+        this.onLease(this.leaseHolder);
+        break;
+      case 'reply': {
+        const p = typeof m.id === 'number' ? this.pending.get(m.id) : undefined;
+        if (p) {
+          this.pending.delete(m.id);
+          window.clearTimeout(p.timer);
+          p.entry.reply = m; p.entry.t_reply = performance.now();
+          this.onReply(p.msg, m);
+          p.resolve(m);
+        }
+        break;
+      }
+    }
+  }
+
+  get connected(): boolean { return this.ws !== null && this.ws.readyState === WebSocket.OPEN; }
+
+  /** Sends a message; resolves with its reply (or a synthetic failed reply on timeout/disconnect). */
+  send(msg: Msg, logIt = true): Promise<Reply> {
+    const id = this.nextId++;
+    const full = { ...msg, id };
+    return new Promise((resolve) => {
+      const entry: LogEntry = { t: performance.now(), sent: full };
+      if (!this.connected) {
+        const r: Reply = { type: 'reply', id, ok: false, code: 'disconnected', error: 'not connected to the station' };
+        entry.reply = r; entry.t_reply = entry.t;
+        if (logIt) this.pushLog(entry);
+        this.onReply(full, r);
+        resolve(r);
+        return;
+      }
+      if (logIt) this.pushLog(entry);
+      const timer = window.setTimeout(() => {
+        this.pending.delete(id);
+        const r: Reply = { type: 'reply', id, ok: false, code: 'timeout', error: 'no reply within 5 s' };
+        entry.reply = r; entry.t_reply = performance.now();
+        this.onReply(full, r);
+        resolve(r);
+      }, 5000);
+      this.pending.set(id, { msg: full, entry, resolve, timer });
+      this.ws!.send(JSON.stringify(full));
+    });
+  }
+
+  private pushLog(e: LogEntry): void {
+    this.log.push(e);
+    if (this.log.length > 200) this.log.splice(0, this.log.length - 200);
+  }
+}
+
+/** ws(s)://HOST/ws?token=TOKEN from the page's own address, or null without a token. */
+export function stationUrl(loc: Location = window.location): string | null {
+  const token = new URLSearchParams(loc.search).get('token');
+  if (!token) return null;
+  const scheme = loc.protocol === 'https:' ? 'wss' : 'ws';
+  return `${scheme}://${loc.host}/ws?token=${encodeURIComponent(token)}`;
+}

@@ -1,0 +1,626 @@
+// telearm UI: wires the connection, the 3D view, the controls and the plots. Rendering runs on
+// requestAnimationFrame from the latest state only; inputs are throttled (~30 Hz) and jog inputs
+// repeat at 25 Hz while held (the station treats inputs older than 100 ms as stale).
+import './style.css';
+import * as THREE from 'three';
+import { Connection, stationUrl, type ConnStatus } from './conn';
+import { View3D, itemPosition, quatFromZyxDeg } from './view3d';
+import { Plots } from './plots';
+import type { Msg, Reply, SceneDoc, SceneItem, StateMsg, Welcome } from './types';
+
+const $ = <T extends HTMLElement = HTMLElement>(id: string) => document.getElementById(id) as T;
+const fmt = (v: number | undefined | null, d = 1) => (v === undefined || v === null || !Number.isFinite(v) ? '–' : v.toFixed(d));
+const vec = (a: number[] | undefined, d = 1) => (a ? a.map((x) => fmt(x, d)).join(', ') : '–');
+
+// ---------------------------------------------------------------- connection and globals
+const conn = new Connection(stationUrl());
+const view = new View3D($('view'));
+const plots = new Plots($('plots'));
+let scene: SceneDoc = { version: 1, items: [] };
+let fps = 0;
+let statesPerS = 0;
+let modelFrames = -1;
+let autoTakeDone = false;
+let userReleased = false;
+let selectedJoint = 0;
+let selectedItem: string | null = null;
+
+interface TelearmGlobal { readonly lastState: StateMsg | null; readonly welcome: Welcome | null; readonly fps: number;
+  readonly scene: SceneDoc; readonly log: unknown[]; readonly connected: boolean; send(msg: Msg): Promise<Reply> }
+const api: TelearmGlobal = {
+  get lastState() { return conn.lastState; },
+  get welcome() { return conn.welcome; },
+  get fps() { return fps; },
+  get scene() { return scene; },
+  get log() { return conn.log; },
+  get connected() { return conn.connected; },
+  send: (msg: Msg) => conn.send(msg),
+};
+(window as unknown as { telearm: TelearmGlobal }).telearm = api;
+
+// ---------------------------------------------------------------- messages (replies, errors)
+function note(text: string, kind: 'info' | 'error' = 'info'): void {
+  const box = $('messages');
+  const el = document.createElement('div');
+  el.className = `msg ${kind}`;
+  el.textContent = `${new Date().toLocaleTimeString()} ${text}`;
+  box.prepend(el);
+  while (box.childElementCount > 8) box.lastElementChild!.remove();
+}
+conn.onReply = (msg, r) => {
+  if (!r.ok && msg.type !== 'heartbeat') note(`${msg.type}: ${r.code ?? 'error'}${r.error ? ' — ' + r.error : ''}`, 'error');
+};
+
+/** Sends and reports failures; resolves with the reply. */
+const send = (msg: Msg) => conn.send(msg);
+
+class Throttle {
+  private last = 0;
+  private pending: Msg | null = null;
+  private timer = 0;
+  constructor(private readonly ms: number, private readonly out: (m: Msg) => void) {}
+  push(m: Msg): void {
+    const now = performance.now();
+    if (now - this.last >= this.ms) { this.last = now; this.pending = null; this.out(m); return; }
+    this.pending = m;
+    if (!this.timer) this.timer = window.setTimeout(() => this.flush(), this.ms - (now - this.last));
+  }
+  flush(): void {
+    window.clearTimeout(this.timer); this.timer = 0;
+    if (this.pending) { const m = this.pending; this.pending = null; this.last = performance.now(); this.out(m); }
+  }
+}
+const motionThrottle = new Throttle(33, (m) => void send(m));
+const sceneThrottle = new Throttle(50, (m) => void send(m));
+
+// Mode switching for inputs: joint inputs need `direct`; tool inputs from `direct` go to `inverse`.
+let modeRequest: { mode: string; at: number } | null = null;
+function currentMode(): string { return conn.lastState?.mode ?? ''; }
+function ensureMode(kind: 'joint' | 'tool'): void {
+  const m = currentMode();
+  const want = kind === 'joint' ? (m !== 'direct' ? 'direct' : null) : (m === 'direct' || m === '' ? 'inverse' : null);
+  if (!want) return;
+  if (modeRequest && modeRequest.mode === want && performance.now() - modeRequest.at < 500) return;
+  modeRequest = { mode: want, at: performance.now() };
+  note(`mode → ${want} (for ${kind} input)`);
+  void send({ type: 'mode', mode: want });
+}
+
+// ---------------------------------------------------------------- status bar
+function setConnStatus(s: ConnStatus): void {
+  const el = $('conn');
+  const text = { connecting: 'connecting…', open: 'connected', disconnected: 'DISCONNECTED', 'no-token': 'no token' }[s];
+  el.textContent = text;
+  el.className = `pill conn-${s}`;
+  const banner = $('banner');
+  if (s === 'open') { banner.hidden = true; autoTakeDone = false; }
+  else {
+    banner.hidden = false;
+    banner.textContent = s === 'no-token'
+      ? 'No token in this address: open the exact URL that `telearm run` printed (…/?token=…).'
+      : s === 'disconnected' ? 'Disconnected from the station — reconnecting…' : 'Connecting to the station…';
+    banner.className = `banner-${s}`;
+  }
+}
+conn.onStatus = setConnStatus;
+setConnStatus(conn.status);
+
+function leaseText(): string {
+  const h = conn.lastState?.lease?.holder ?? conn.leaseHolder;
+  const you = conn.welcome && h === conn.welcome.client;
+  return h === null || h === undefined ? 'nobody' : you ? 'you' : `someone else (client ${h})`;
+}
+function updateLease(): void {
+  const el = $('lease-status');
+  const t = leaseText();
+  el.textContent = t;
+  el.className = t === 'you' ? 'lease-you' : t === 'nobody' ? 'lease-nobody' : 'lease-other';
+  $('lease-take').toggleAttribute('disabled', t === 'you');
+  $('lease-release').toggleAttribute('disabled', t !== 'you');
+}
+conn.onLease = () => updateLease();
+$('lease-take').onclick = async () => {
+  userReleased = false;
+  const r = await send({ type: 'lease', action: 'take' });
+  if (!r.ok) note('someone else holds the control lease', 'error');
+};
+$('lease-release').onclick = () => { userReleased = true; void send({ type: 'lease', action: 'release' }); };
+
+$('record-toggle').onclick = () => {
+  const active = !!conn.lastState?.recording?.active;
+  void send({ type: 'record', action: active ? 'stop' : 'start', note: 'ui' });
+};
+
+// E-STOP (button, Space, Esc) and the deliberate reset.
+function estop(): void { void send({ type: 'estop' }); }
+$('estop').onclick = estop;
+$('reset').onclick = () => { $('reset-confirm').hidden = false; $('reset-cancel').hidden = false; $('reset').hidden = true; };
+$('reset-cancel').onclick = () => { $('reset-confirm').hidden = true; $('reset-cancel').hidden = true; };
+$('reset-confirm').onclick = async () => {
+  $('reset-confirm').hidden = true; $('reset-cancel').hidden = true;
+  const r = await send({ type: 'reset' });
+  if (r.ok) note('reset: station is IDLE (arm again to move)');
+};
+
+// ---------------------------------------------------------------- mode and arming
+document.querySelectorAll<HTMLButtonElement>('#mode-buttons button').forEach((b) => {
+  b.onclick = () => void send({ type: 'mode', mode: b.dataset.mode! });
+});
+$('arm').onclick = () => void send({ type: 'arm' });
+$('disarm').onclick = () => void send({ type: 'disarm' });
+$('stop').onclick = () => void send({ type: 'stop' });
+
+// ---------------------------------------------------------------- joints
+let sliders: HTMLInputElement[] = [];
+let sliderActive = -1;
+function buildJoints(w: Welcome): void {
+  const box = $('joints');
+  box.innerHTML = '';
+  sliders = [];
+  w.model.joints.forEach((j, i) => {
+    const row = document.createElement('div');
+    row.className = 'joint';
+    row.dataset.testid = `joint-row-${i}`;
+    row.title = `${j.name}: ${j.min_deg}° … ${j.max_deg}° (key ${i + 1} selects it in direct mode, arrows jog it)`;
+    const label = document.createElement('span');
+    label.className = 'jname';
+    label.textContent = `${i + 1} ${j.name}`;
+    const s = document.createElement('input');
+    s.type = 'range'; s.min = String(j.min_deg); s.max = String(j.max_deg); s.step = '0.5';
+    s.value = String(j.home_deg);
+    s.dataset.testid = `joint-slider-${i}`;
+    s.id = `joint-slider-${i}`;
+    const val = document.createElement('span');
+    val.className = 'jval';
+    val.dataset.testid = `joint-value-${i}`;
+    s.addEventListener('pointerdown', () => { sliderActive = i; });
+    s.addEventListener('focus', () => { sliderActive = i; });
+    s.addEventListener('blur', () => { if (sliderActive === i) sliderActive = -1; });
+    s.addEventListener('pointerup', () => { motionThrottle.flush(); });
+    s.addEventListener('input', () => {
+      sliderActive = i;
+      selectedJoint = i;
+      ensureMode('joint');
+      const deg = sliders.map((x, k) => (k === i ? Number(s.value) : conn.lastState?.q_commanded_deg?.[k] ?? Number(x.value)));
+      motionThrottle.push({ type: 'joint_target', deg });
+    });
+    s.addEventListener('change', () => { motionThrottle.flush(); });
+    row.append(label, s, val);
+    row.onclick = () => { selectedJoint = i; };
+    box.appendChild(row);
+    sliders.push(s);
+  });
+  $('gripper-row').hidden = !w.model.gripper;
+}
+$<HTMLInputElement>('gripper').addEventListener('input', (e) => {
+  motionThrottle.push({ type: 'gripper', open: Number((e.target as HTMLInputElement).value) });
+});
+
+// ---------------------------------------------------------------- tool pose
+const poseIds = ['pose-x', 'pose-y', 'pose-z', 'pose-yaw', 'pose-pitch', 'pose-roll'];
+function fillPose(): void {
+  const t = conn.lastState?.tool;
+  if (!t) return;
+  const v = [...t.position_mm, ...t.zyx_deg];
+  poseIds.forEach((id, i) => { $<HTMLInputElement>(id).value = v[i].toFixed(1); });
+}
+$('pose-fill').onclick = fillPose;
+$('pose-apply').onclick = () => {
+  const v = poseIds.map((id) => Number($<HTMLInputElement>(id).value));
+  if (v.some((x) => !Number.isFinite(x)) || poseIds.some((id) => $<HTMLInputElement>(id).value.trim() === '')) {
+    note('pose: fill all six fields (or press "From current")', 'error');
+    return;
+  }
+  ensureMode('tool');
+  void send({ type: 'tool_pose', position_mm: v.slice(0, 3), zyx_deg: v.slice(3) });
+};
+for (const id of poseIds) $(id).addEventListener('keydown', (e) => { if ((e as KeyboardEvent).key === 'Enter') $('pose-apply').click(); });
+
+view.onToolDrag = (p, zyx) => {
+  ensureMode('tool');
+  motionThrottle.push({ type: 'tool_pose', position_mm: p.map((x) => Math.round(x * 10) / 10), zyx_deg: zyx.map((x) => Math.round(x * 100) / 100) });
+};
+view.onToolDragEnd = () => motionThrottle.flush();
+$('gizmo-tool').onclick = () => { selectedItem = null; view.attachTool(conn.lastState); renderSceneList(); };
+$('gizmo-translate').onclick = () => view.setGizmoMode('translate');
+$('gizmo-rotate').onclick = () => { if (view.attachedTo !== 'tool') view.attachTool(conn.lastState); view.setGizmoMode('rotate'); };
+$('gizmo-off').onclick = () => { selectedItem = null; view.detach(); renderSceneList(); };
+
+// ---------------------------------------------------------------- overlays
+const ov = (id: string, f: (on: boolean) => void) => {
+  const el = $<HTMLInputElement>(id);
+  el.addEventListener('change', () => { f(el.checked); view.dirty = true; });
+  f(el.checked);
+};
+ov('ov-frames', (on) => { view.overlays.frames = on; });
+ov('ov-vectors', (on) => { view.overlays.toolVectors = on; });
+ov('ov-sectors', (on) => { view.overlays.sectors = on; if (!on) $('labels').innerHTML = ''; });
+ov('ov-ghost', (on) => { view.overlays.ghost = on; });
+ov('ov-readout', (on) => { $('readout').hidden = !on; });
+
+// ---------------------------------------------------------------- scene (keep-out, fixtures, objects)
+function toolPos(): number[] { return conn.lastState?.tool?.position_mm?.slice() ?? [200, 0, 150]; }
+async function addItem(item: SceneItem): Promise<void> {
+  const r = await send({ type: 'scene_add', item });
+  if (r.ok && typeof r.id === 'string') { selectedItem = r.id; pendingSelect = r.id; }
+}
+let pendingSelect: string | null = null;
+$('add-sphere').onclick = () => { const p = toolPos(); void addItem({ kind: 'keep_out_sphere', center_mm: [p[0], p[1] + 120, p[2]], radius_mm: 40 }); };
+$('add-box').onclick = () => { const p = toolPos(); void addItem({ kind: 'keep_out_box', min_mm: [p[0] - 30, p[1] - 150, p[2] - 30], max_mm: [p[0] + 30, p[1] - 90, p[2] + 30] }); };
+$('add-plane').onclick = () => { const p = toolPos(); void addItem({ kind: 'plane', point_mm: p, normal: [0, 0, 1] }); };
+const addObj = (shape: 'box' | 'sphere' | 'cylinder') => () => {
+  const p = toolPos();
+  const base = { kind: 'object' as const, shape, position_mm: p, zyx_deg: [0, 0, 0] };
+  void addItem(shape === 'box' ? { ...base, size_mm: [40, 40, 40] } : shape === 'sphere' ? { ...base, radius_mm: 20 } : { ...base, radius_mm: 15, height_mm: 60 });
+};
+$('add-obj-box').onclick = addObj('box');
+$('add-obj-sphere').onclick = addObj('sphere');
+$('add-obj-cylinder').onclick = addObj('cylinder');
+$('grasp').onclick = () => void send({ type: 'grasp' });
+$('release').onclick = () => void send({ type: 'release' });
+
+view.onItemDrag = (id, item) => {
+  const { id: _omit, ...body } = item as SceneItem & { id?: string };
+  void _omit;
+  sceneThrottle.push({ type: 'scene_update', id, item: body });
+  updateItemFields(id, item);
+};
+view.onPick = (id) => { if (id) selectItem(id); };
+
+function selectItem(id: string): void {
+  selectedItem = id;
+  view.attachItem(id);
+  renderSceneList();
+}
+
+function itemLabel(it: SceneItem): string {
+  switch (it.kind) {
+    case 'keep_out_sphere': return `keep-out sphere r ${fmt(it.radius_mm, 0)}`;
+    case 'keep_out_box': return 'keep-out box';
+    case 'keep_in_box': return 'keep-in box';
+    case 'plane': return `plane n (${vec(it.normal, 2)})`;
+    case 'line': return 'line';
+    case 'object': return `object ${it.shape}`;
+  }
+}
+
+function numberInput(testid: string, value: number, title: string, onChange: (v: number) => void): HTMLInputElement {
+  const el = document.createElement('input');
+  el.type = 'number'; el.step = '1'; el.value = value.toFixed(1); el.title = title;
+  el.dataset.testid = testid;
+  el.addEventListener('change', () => { const v = Number(el.value); if (Number.isFinite(v)) onChange(v); });
+  return el;
+}
+
+function updateItem(id: string, item: SceneItem): void {
+  const { id: _omit, ...body } = item as SceneItem & { id?: string };
+  void _omit;
+  void send({ type: 'scene_update', id, item: body });
+}
+
+function updateItemFields(id: string, item: SceneItem): void {
+  const p = itemPosition(item);
+  if (!p) return;
+  ['x', 'y', 'z'].forEach((a, i) => {
+    const el = document.querySelector<HTMLInputElement>(`[data-testid="scene-${a}-${id}"]`);
+    if (el && document.activeElement !== el) el.value = p[i].toFixed(1);
+  });
+}
+
+function renderSceneList(): void {
+  const box = $('scene-list');
+  box.innerHTML = '';
+  for (const it of scene.items) {
+    const id = it.id ?? '?';
+    const row = document.createElement('div');
+    row.className = 'scene-item' + (id === selectedItem ? ' selected' : '');
+    row.dataset.testid = `scene-item-${id}`;
+    const head = document.createElement('div');
+    head.className = 'row';
+    const name = document.createElement('span');
+    name.textContent = `${id}: ${itemLabel(it)}`;
+    name.className = 'grow';
+    const sel = document.createElement('button');
+    sel.textContent = id === selectedItem ? 'dragging' : 'drag';
+    sel.title = 'Attach the 3D gizmo to this item';
+    sel.dataset.testid = `scene-select-${id}`;
+    sel.onclick = () => selectItem(id);
+    const del = document.createElement('button');
+    del.textContent = '✕';
+    del.title = 'Delete this item';
+    del.dataset.testid = `scene-delete-${id}`;
+    del.onclick = () => void send({ type: 'scene_remove', id });
+    head.append(name, sel, del);
+    row.appendChild(head);
+    const p = itemPosition(it);
+    if (p && it.kind !== 'keep_out_box' && it.kind !== 'keep_in_box') {
+      const fields = document.createElement('div');
+      fields.className = 'row';
+      ['x', 'y', 'z'].forEach((a, i) => {
+        fields.append(numberInput(`scene-${a}-${id}`, p[i], `${a} (mm)`, (v) => {
+          const q = itemPosition(it)!; q[i] = v;
+          if (it.kind === 'keep_out_sphere') updateItem(id, { ...it, center_mm: q });
+          else if (it.kind === 'plane' || it.kind === 'line') updateItem(id, { ...it, point_mm: q });
+          else if (it.kind === 'object') updateItem(id, { ...it, position_mm: q });
+        }));
+      });
+      if (it.kind === 'keep_out_sphere') {
+        const r = numberInput(`scene-radius-${id}`, it.radius_mm, 'radius (mm)', (v) => { if (v > 0) updateItem(id, { ...it, radius_mm: v }); });
+        r.classList.add('radius');
+        fields.append(r);
+      }
+      row.appendChild(fields);
+    }
+    box.appendChild(row);
+  }
+  if (!scene.items.length) box.innerHTML = '<div class="small">no items — “+ sphere” puts one beside the tool; drag it with the gizmo</div>';
+}
+
+conn.onScene = (doc) => {
+  scene = { version: doc.version ?? 1, items: doc.items ?? [] };
+  view.setScene(scene);
+  if (pendingSelect && scene.items.some((i) => i.id === pendingSelect)) { const id = pendingSelect; pendingSelect = null; selectItem(id); return; }
+  if (selectedItem && !scene.items.some((i) => i.id === selectedItem)) selectedItem = null;
+  // Don't rebuild the list under the user's cursor while they type in it.
+  const active = document.activeElement;
+  if (active && $('scene-list').contains(active) && active.tagName === 'INPUT') {
+    for (const it of scene.items) if (it.id) updateItemFields(it.id, it);
+    return;
+  }
+  renderSceneList();
+};
+
+// ---------------------------------------------------------------- waypoints
+const waypoints: string[] = [];
+function renderWaypoints(): void {
+  const ol = $('wp-list');
+  ol.innerHTML = '';
+  waypoints.forEach((w, i) => { const li = document.createElement('li'); li.textContent = w; li.dataset.testid = `wp-${i}`; ol.appendChild(li); });
+}
+$('wp-add').onclick = async () => {
+  const st = conn.lastState;
+  const space = $<HTMLSelectElement>('wp-space').value;
+  const r = await send({ type: 'waypoint_add', space });
+  if (r.ok && st) {
+    waypoints.push(space === 'joint' ? `q (${vec(st.q_commanded_deg, 0)})°` : `p (${vec(st.tool?.position_mm, 0)}) mm, zyx (${vec(st.tool?.zyx_deg, 0)})°`);
+    renderWaypoints();
+  }
+};
+$('wp-clear').onclick = async () => { const r = await send({ type: 'waypoints_clear' }); if (r.ok) { waypoints.length = 0; renderWaypoints(); } };
+$('wp-play').onclick = () => void send({ type: 'play', speed: Number($<HTMLInputElement>('wp-speed').value), space: $<HTMLSelectElement>('wp-space').value });
+$('wp-pause').onclick = () => void send({ type: 'pause' });
+$('wp-resume').onclick = () => void send({ type: 'resume' });
+$('wp-stop').onclick = () => void send({ type: 'stop' });
+$('wp-speed').addEventListener('input', () => { $('wp-speed-val').textContent = Number($<HTMLInputElement>('wp-speed').value).toFixed(2); });
+
+// ---------------------------------------------------------------- calibration and recordings
+$('calib-get').onclick = async () => {
+  const r = await send({ type: 'calibration_get' });
+  $('calib').textContent = r.ok ? JSON.stringify(r.calibration, null, 1) : `error: ${r.error ?? r.code}`;
+};
+$('calib-record').onclick = async () => {
+  const r = await send({ type: 'calibration_record_offset', joint: Number($<HTMLInputElement>('calib-joint').value),
+    ref_deg: Number($<HTMLInputElement>('calib-ref').value), servo_deg: Number($<HTMLInputElement>('calib-servo').value) });
+  if (r.ok) { note('calibration offset recorded'); $('calib-get').click(); }
+};
+$('sessions').onclick = async () => {
+  const r = await send({ type: 'sessions' });
+  const ul = $('session-list');
+  ul.innerHTML = '';
+  const list = (r.sessions as { id: number | string; started_utc?: string; samples?: number; duration_s?: number; note?: string }[] | undefined) ?? [];
+  for (const s of list) {
+    const li = document.createElement('li');
+    li.textContent = `#${s.id} ${s.started_utc ?? ''} ${fmt(s.duration_s, 1)} s ${s.samples ?? ''} samples ${s.note ?? ''} `;
+    const b = document.createElement('button');
+    b.textContent = 'replay';
+    b.dataset.testid = `session-replay-${s.id}`;
+    b.onclick = () => void send({ type: 'replay', id: s.id, speed: 1 });
+    li.appendChild(b);
+    ul.appendChild(li);
+  }
+  if (!list.length) ul.innerHTML = `<li class="small">${r.ok ? 'no sessions yet' : 'error: ' + (r.error ?? r.code)}</li>`;
+};
+
+// ---------------------------------------------------------------- keyboard and gamepad jog
+const TOOL_KEYS: Record<string, [number, number]> = { // key → [axis 0..5 (x,y,z,yaw-rate about z, …), sign]
+  w: [0, 1], s: [0, -1], a: [1, 1], d: [1, -1], r: [2, 1], f: [2, -1], q: [5, 1], e: [5, -1], i: [4, 1], k: [4, -1], j: [3, 1], l: [3, -1],
+};
+const held = new Set<string>();
+let jogWasActive = false;
+function isTyping(t: EventTarget | null): boolean {
+  const el = t as HTMLElement | null;
+  if (!el || !el.tagName) return false;
+  if (el.tagName === 'TEXTAREA' || el.tagName === 'SELECT') return true;
+  if (el.tagName === 'INPUT') { const ty = (el as HTMLInputElement).type; return ty !== 'checkbox' && ty !== 'button' && ty !== 'range'; }
+  return el.isContentEditable;
+}
+window.addEventListener('keydown', (e) => {
+  if (e.key === 'Escape') { e.preventDefault(); estop(); return; }
+  if (isTyping(e.target)) return;
+  if (e.key === ' ' || e.code === 'Space') { e.preventDefault(); estop(); return; }
+  const k = e.key.toLowerCase();
+  if (/^[1-9]$/.test(k) && Number(k) <= sliders.length) { selectedJoint = Number(k) - 1; return; }
+  if (k in TOOL_KEYS || ['arrowup', 'arrowdown', 'arrowleft', 'arrowright'].includes(k)) {
+    if ((e.target as HTMLElement)?.tagName === 'INPUT') (e.target as HTMLElement).blur();
+    e.preventDefault();
+    held.add(k);
+  }
+});
+window.addEventListener('keyup', (e) => { held.delete(e.key.toLowerCase()); });
+window.addEventListener('blur', () => held.clear());
+
+function gamepadAxes(): number[] | null {
+  const pads = navigator.getGamepads ? navigator.getGamepads() : [];
+  for (const p of pads) {
+    if (!p || !p.connected) continue;
+    const dz = (v: number) => (Math.abs(v) < 0.15 ? 0 : v);
+    const a = p.axes.map(dz);
+    $('gamepad').textContent = `gamepad: ${p.id.slice(0, 40)}`;
+    // left stick x/y → tool y/x, right stick y → z, right stick x → yaw; in direct mode the left stick jogs the selected joint.
+    return [-(a[1] ?? 0), -(a[0] ?? 0), -(a[3] ?? 0), 0, 0, -(a[2] ?? 0)];
+  }
+  return null;
+}
+
+function jogTick(): void {
+  if (!conn.lastState) return;
+  const lin = Number($<HTMLInputElement>('jog-lin').value), ang = Number($<HTMLInputElement>('jog-ang').value);
+  const direct = currentMode() === 'direct';
+  const pad = gamepadAxes();
+  const arrows = ['arrowup', 'arrowright'].filter((k) => held.has(k)).length - ['arrowdown', 'arrowleft'].filter((k) => held.has(k)).length;
+  if (direct) {
+    const padJ = pad ? pad[0] : 0;
+    const v = arrows !== 0 ? arrows : padJ;
+    if (v !== 0) {
+      const deg_s = sliders.map((_, i) => (i === selectedJoint ? v * ang : 0));
+      void send({ type: 'joint_jog', deg_s });
+      jogWasActive = true;
+      return;
+    }
+  }
+  const t = [0, 0, 0, 0, 0, 0];
+  for (const k of held) { const m = TOOL_KEYS[k]; if (m) t[m[0]] += m[1]; }
+  if (pad && !direct) pad.forEach((v, i) => { t[i] += v; });
+  const active = t.some((x) => x !== 0);
+  if (active) {
+    ensureMode('tool');
+    void send({ type: 'tool_twist', linear_mm_s: t.slice(0, 3).map((x) => x * lin), angular_deg_s: t.slice(3).map((x) => x * ang), frame: 'base' });
+    jogWasActive = true;
+  } else if (jogWasActive) {
+    jogWasActive = false;
+    void send(direct ? { type: 'joint_jog', deg_s: sliders.map(() => 0) } : { type: 'tool_twist', linear_mm_s: [0, 0, 0], angular_deg_s: [0, 0, 0], frame: 'base' });
+  }
+}
+window.setInterval(jogTick, 40); // 25 Hz: inputs go stale after 100 ms
+$('jog-lin').addEventListener('input', () => { $('jog-lin-val').textContent = $<HTMLInputElement>('jog-lin').value; });
+$('jog-ang').addEventListener('input', () => { $('jog-ang-val').textContent = $<HTMLInputElement>('jog-ang').value; });
+
+$('keys').innerHTML = `<b>Keys</b>
+<div><kbd>Space</kbd>/<kbd>Esc</kbd> E-STOP</div>
+<div><kbd>W</kbd>/<kbd>S</kbd> x± · <kbd>A</kbd>/<kbd>D</kbd> y± · <kbd>R</kbd>/<kbd>F</kbd> z±</div>
+<div><kbd>Q</kbd>/<kbd>E</kbd> yaw± · <kbd>I</kbd>/<kbd>K</kbd> pitch± · <kbd>J</kbd>/<kbd>L</kbd> roll±</div>
+<div>direct: <kbd>1</kbd>–<kbd>6</kbd> joint · <kbd>↑</kbd>/<kbd>↓</kbd> jog it</div>
+<div>mouse: drag orbit · right-drag pan · wheel zoom</div>`;
+
+// ---------------------------------------------------------------- welcome and state → DOM
+conn.onWelcome = (w) => {
+  $('firmware').textContent = w.firmware ?? '–';
+  $('firmware').title = w.robot ?? '';
+  document.title = `telearm — ${w.model?.name ?? ''}`;
+  buildJoints(w);
+  plots.setJoints(w.model.joints.map((j) => j.name));
+  modelFrames = -1;
+  updateLease();
+};
+conn.onState = (st) => { plots.add(st); };
+
+function stateClass(s: string): string { return `pill st-${s.replace(/[^A-Z_]/gi, '')}`; }
+
+const labelPool: HTMLDivElement[] = [];
+function placeLabels(): void {
+  const box = $('labels');
+  const labels = view.overlays.sectors ? view.jointLabels : [];
+  while (labelPool.length < labels.length) { const d = document.createElement('div'); d.className = 'jlabel'; box.appendChild(d); labelPool.push(d); }
+  const w = view.renderer.domElement.clientWidth, h = view.renderer.domElement.clientHeight;
+  labelPool.forEach((d, i) => {
+    const l = labels[i];
+    if (!l) { d.style.display = 'none'; return; }
+    const p = view.root.localToWorld(l.pos.clone()).project(view.camera);
+    d.style.display = p.z < 1 ? '' : 'none';
+    d.style.transform = `translate(${((p.x + 1) / 2) * w + 8}px, ${((1 - p.y) / 2) * h - 8}px)`;
+    if (d.textContent !== l.text) d.textContent = l.text;
+  });
+}
+
+let lastDomUpdate = 0;
+function updateDom(st: StateMsg): void {
+  const ss = $('station-state');
+  if (ss.textContent !== st.state) { ss.textContent = st.state; ss.className = stateClass(st.state); }
+  $('device-status').textContent = st.device?.status ?? '–';
+  $('mode').textContent = st.mode;
+  $('step').textContent = st.step ?? '–';
+  document.querySelectorAll<HTMLButtonElement>('#mode-buttons button').forEach((b) => b.classList.toggle('active', b.dataset.mode === st.mode));
+  const inEstop = st.state === 'ESTOP' || st.state === 'LINK_LOST';
+  const confirming = !$('reset-confirm').hidden;
+  $('reset').hidden = !inEstop || confirming;
+  if (!inEstop) { $('reset-confirm').hidden = true; $('reset-cancel').hidden = true; }
+  document.body.classList.toggle('estopped', st.state === 'ESTOP');
+  updateLease();
+  const rec = !!st.recording?.active;
+  $('record-toggle').textContent = rec ? `■ Stop rec (${st.recording?.session ?? ''})` : '● Record';
+  $('record-toggle').classList.toggle('recording', rec);
+  sliders.forEach((s, i) => {
+    const qc = st.q_commanded_deg?.[i], qm = st.q_measured_deg?.[i];
+    if (i !== sliderActive && qc !== undefined) s.value = String(qc);
+    const row = s.parentElement!;
+    row.classList.toggle('selected', i === selectedJoint && st.mode === 'direct');
+    (row.lastElementChild as HTMLElement).textContent = `${fmt(qc)} / ${fmt(qm)}`;
+  });
+  if (st.gripper_open !== undefined) $('gripper-val').textContent = st.gripper_open.toFixed(2);
+  const t = st.tool;
+  const reach = st.reachability ?? '–';
+  $('readout').innerHTML = t ? `
+    <div><b>tool from frame 0</b> p (${vec(t.position_mm)}) mm</div>
+    <div>Z-Y'-X'' (${vec(t.zyx_deg)})°</div>
+    <div>approach yaw, pitch (${vec(t.approach_deg)})°</div>
+    <div><b>tool from frame 3</b> p (${vec(t.frame3?.position_mm)}) mm</div>
+    <div>Z-Y'-X'' (${vec(t.frame3?.zyx_deg)})°</div>
+    <div>reach <b class="reach-${reach}" data-testid="reachability">${reach}</b> residual ${fmt(st.residual_mm, 2)} mm, ${fmt(st.residual_deg, 2)}°</div>
+    <div>manipulability ${fmt(st.manipulability, 3)} · speed ×${fmt(st.speed_scale, 2)}</div>` : 'no tool pose yet';
+  const tr = st.trajectory;
+  $('wp-state').textContent = tr ? `player ${tr.state} · ${tr.index}/${tr.count} · ×${fmt(tr.speed, 2)}` : '–';
+  $('grasped').textContent = st.grasped ?? 'none';
+  const l = st.link ?? {}, c = st.control ?? {};
+  const rows: [string, string][] = [
+    ['link RTT p50 / p99', `${fmt(l.rtt_p50_ms, 1)} / ${fmt(l.rtt_p99_ms, 1)} ms`],
+    ['frames sent / received', `${l.frames_sent ?? '–'} / ${l.frames_received ?? '–'}`],
+    ['retransmits · timeouts', `${l.retransmits ?? '–'} · ${l.timeouts ?? '–'}`],
+    ['CRC errors host / device', `${l.crc_errors ?? '–'} / ${l.device_crc_errors ?? '–'}`],
+    ['telemetry age', `${fmt((st.device?.telemetry_age_s ?? NaN) * 1000, 0)} ms`],
+    ['control', `${c.rate_hz ?? '–'} Hz · overruns ${c.overruns ?? '–'} · p99 ${c.cycle_p99_us ?? '–'} µs`],
+    ['pulses µs', vec(st.device?.pulses_us, 0)],
+    ['states/s · seq', `${statesPerS} · ${st.seq}`],
+  ];
+  $('counters').innerHTML = rows.map(([k, v]) => `<tr><td>${k}</td><td>${v}</td></tr>`).join('');
+}
+
+// ---------------------------------------------------------------- render loop (latest state only)
+let rendered = -1;
+let frames = 0, fpsT0 = performance.now(), states0 = 0;
+function frame(now: number): void {
+  requestAnimationFrame(frame);
+  frames++;
+  if (now - fpsT0 >= 1000) {
+    fps = Math.round((frames * 1000) / (now - fpsT0));
+    statesPerS = Math.round(((conn.stateCount - states0) * 1000) / (now - fpsT0));
+    frames = 0; fpsT0 = now; states0 = conn.stateCount;
+    $('fps').textContent = `${fps} fps · ${statesPerS} st/s`;
+  }
+  const st = conn.lastState;
+  if (st && conn.welcome && conn.stateCount !== rendered) {
+    rendered = conn.stateCount;
+    const n = st.frames_measured?.length ?? st.frames_commanded?.length ?? 0;
+    if (n !== modelFrames) {
+      modelFrames = n;
+      view.setModel(conn.welcome.model, n);
+      if (!view.attachedTo) view.attachTool(st);
+    }
+    view.update(st, conn.welcome.model.joints.map((j) => j.name));
+    view.setGrasped(st.grasped ?? null);
+    if (!autoTakeDone && conn.connected) {
+      autoTakeDone = true;
+      if ((st.lease?.holder ?? null) === null && !userReleased) {
+        void send({ type: 'lease', action: 'take' }).then((r) => { if (r.ok) note('took the control lease (nobody held it)'); });
+      }
+    }
+    if (now - lastDomUpdate > 50) { lastDomUpdate = now; updateDom(st); }
+  }
+  if (view.overlays.sectors) placeLabels();
+  plots.draw(now, 100);
+  view.orbit.update();
+  view.renderer.render(view.scene, view.camera);
+}
+requestAnimationFrame(frame);
+window.addEventListener('resize', () => plots.resize());
+void THREE; void quatFromZyxDeg;
+conn.start();

@@ -1,0 +1,44 @@
+// Message shapes of the station API v1 (docs/api.md). Only the fields the UI reads are typed;
+// everything is optional-tolerant because a station may omit parts (e.g. legacy devices).
+
+export interface JointInfo { name: string; min_deg: number; max_deg: number; home_deg: number }
+export interface LinkInfo { from: number; to: number; radius_mm: number }
+export interface ModelInfo { name: string; dof: number; joints: JointInfo[]; gripper: boolean; links: LinkInfo[] }
+
+export type SceneItem =
+  | { id?: string; kind: 'keep_out_sphere'; center_mm: number[]; radius_mm: number }
+  | { id?: string; kind: 'keep_out_box' | 'keep_in_box'; min_mm: number[]; max_mm: number[] }
+  | { id?: string; kind: 'plane'; point_mm: number[]; normal: number[] }
+  | { id?: string; kind: 'line'; point_mm: number[]; direction: number[] }
+  | { id?: string; kind: 'object'; shape: 'box' | 'sphere' | 'cylinder'; size_mm?: number[]; radius_mm?: number;
+      height_mm?: number; position_mm: number[]; zyx_deg: number[] };
+
+export interface SceneDoc { version: number; items: SceneItem[] }
+
+export interface Welcome {
+  type: 'welcome'; api: number; client: number; model: ModelInfo; scene: SceneDoc;
+  robot: string; firmware: string; telemetry_hz: number;
+}
+
+export interface ToolPose { position_mm: number[]; zyx_deg: number[] }
+
+export interface StateMsg {
+  type: 'state'; seq: number; t_s: number; state: string; mode: string; step?: string;
+  q_commanded_deg: number[]; q_measured_deg: number[]; gripper_open?: number;
+  tool?: ToolPose & { approach_deg?: number[]; frame3?: ToolPose; n?: number[]; s?: number[]; a?: number[] };
+  frames_commanded?: number[][]; frames_measured?: number[][];
+  reachability?: string; residual_mm?: number; residual_deg?: number;
+  speed_scale?: number; manipulability?: number;
+  device?: { status?: string; pulses_us?: number[]; commanded_us?: number[]; outputs_on?: boolean; telemetry_age_s?: number };
+  link?: { rtt_p50_ms?: number; rtt_p99_ms?: number; frames_sent?: number; frames_received?: number; retransmits?: number;
+           crc_errors?: number; timeouts?: number; device_crc_errors?: number };
+  lease?: { holder: number | null; you: boolean };
+  recording?: { active: boolean; session: number | string | null };
+  trajectory?: { state: string; index: number; count: number; speed: number };
+  grasped?: string | null;
+  control?: { rate_hz?: number; overruns?: number; cycle_p99_us?: number };
+}
+
+export interface Reply { type: 'reply'; id?: number | string; ok: boolean; code?: string; error?: string; [k: string]: unknown }
+
+export type Msg = Record<string, unknown> & { type: string };

@@ -1,0 +1,518 @@
+// The 3D view: the arm from the state's frames (measured solid, commanded as a ghost), floor grid,
+// base axes, overlays (DH frames, tool vectors n/s/a and node lines, joint-angle sectors), the
+// scene (keep-out volumes, planes, lines, objects) and a TransformControls gizmo on the tool or on
+// a scene item. The model is z-up in mm; one root group turns it into three.js's y-up.
+import * as THREE from 'three';
+import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
+import { TransformControls } from 'three/examples/jsm/controls/TransformControls.js';
+import type { ModelInfo, SceneDoc, SceneItem, StateMsg } from './types';
+
+export const LINK_COLORS = [0x8d99ae, 0xef476f, 0xffb703, 0x06d6a0, 0x118ab2, 0x9b5de5, 0xf15bb5, 0x3a86ff];
+
+export interface Overlays { frames: boolean; toolVectors: boolean; sectors: boolean; ghost: boolean }
+
+/** A 3×4 row-major frame (mm) as a Matrix4. */
+export function frameMatrix(f: number[], m = new THREE.Matrix4()): THREE.Matrix4 {
+  return m.set(f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7], f[8], f[9], f[10], f[11], 0, 0, 0, 1);
+}
+
+/** Intrinsic Z-Y'-X'' angles [yaw, pitch, roll] in degrees from a rotation. */
+export function zyxDeg(q: THREE.Quaternion): number[] {
+  const e = new THREE.Euler().setFromQuaternion(q, 'ZYX');
+  return [THREE.MathUtils.radToDeg(e.z), THREE.MathUtils.radToDeg(e.y), THREE.MathUtils.radToDeg(e.x)];
+}
+
+export function quatFromZyxDeg(zyx: number[]): THREE.Quaternion {
+  const d = THREE.MathUtils.degToRad;
+  return new THREE.Quaternion().setFromEuler(new THREE.Euler(d(zyx[2]), d(zyx[1]), d(zyx[0]), 'ZYX'));
+}
+
+const Y_UP = new THREE.Vector3(0, 1, 0);
+const Z_AXIS = new THREE.Vector3(0, 0, 1);
+const SECTOR_SEGMENTS = 32;
+
+class ArmDrawing {
+  readonly group = new THREE.Group();
+  private links: { mesh: THREE.Mesh; from: number; to: number }[] = [];
+  private joints: THREE.Mesh[] = [];
+  private tmpA = new THREE.Vector3();
+  private tmpB = new THREE.Vector3();
+
+  constructor(model: ModelInfo, frameCount: number, ghost: boolean) {
+    const cyl = new THREE.CylinderGeometry(1, 1, 1, 20, 1);
+    const sph = new THREE.SphereGeometry(1, 20, 14);
+    const mat = (c: number) => ghost
+      ? new THREE.MeshBasicMaterial({ color: c, transparent: true, opacity: 0.22, depthWrite: false })
+      : new THREE.MeshStandardMaterial({ color: c, roughness: 0.55, metalness: 0.15 });
+    model.links.forEach((l, i) => {
+      const mesh = new THREE.Mesh(cyl, mat(LINK_COLORS[i % LINK_COLORS.length]));
+      mesh.scale.set(l.radius_mm, 1, l.radius_mm);
+      mesh.userData.radius = l.radius_mm;
+      this.group.add(mesh);
+      this.links.push({ mesh, from: l.from, to: l.to });
+    });
+    const maxR = Math.max(8, ...model.links.map((l) => l.radius_mm));
+    const jmat = ghost ? mat(0xcccccc) : new THREE.MeshStandardMaterial({ color: 0x2b2d42, roughness: 0.4 });
+    for (let i = 0; i < frameCount; i++) {
+      const s = new THREE.Mesh(sph, jmat);
+      const r = i === frameCount - 1 ? maxR * 0.6 : maxR * 1.25;
+      s.scale.setScalar(r);
+      this.group.add(s);
+      this.joints.push(s);
+    }
+    if (ghost) this.group.renderOrder = 2;
+  }
+
+  update(frames: number[][]): void {
+    for (const l of this.links) {
+      const fa = frames[l.from], fb = frames[l.to];
+      if (!fa || !fb) { l.mesh.visible = false; continue; }
+      this.tmpA.set(fa[3], fa[7], fa[11]);
+      this.tmpB.set(fb[3], fb[7], fb[11]);
+      const len = this.tmpA.distanceTo(this.tmpB);
+      if (len < 1e-3) { l.mesh.visible = false; continue; }
+      l.mesh.visible = true;
+      l.mesh.position.copy(this.tmpA).add(this.tmpB).multiplyScalar(0.5);
+      this.tmpB.sub(this.tmpA).divideScalar(len);
+      l.mesh.quaternion.setFromUnitVectors(Y_UP, this.tmpB);
+      l.mesh.scale.y = len;
+    }
+    this.joints.forEach((j, i) => {
+      const f = frames[i];
+      j.visible = !!f;
+      if (f) j.position.set(f[3], f[7], f[11]);
+    });
+  }
+}
+
+function axesLines(size: number): THREE.LineSegments {
+  const g = new THREE.BufferGeometry();
+  g.setAttribute('position', new THREE.Float32BufferAttribute([0, 0, 0, size, 0, 0, 0, 0, 0, 0, size, 0, 0, 0, 0, 0, 0, size], 3));
+  g.setAttribute('color', new THREE.Float32BufferAttribute([1, 0.2, 0.2, 1, 0.2, 0.2, 0.2, 0.8, 0.2, 0.2, 0.8, 0.2, 0.3, 0.5, 1, 0.3, 0.5, 1], 3));
+  const l = new THREE.LineSegments(g, new THREE.LineBasicMaterial({ vertexColors: true, depthTest: false, transparent: true }));
+  l.renderOrder = 5;
+  l.matrixAutoUpdate = false;
+  return l;
+}
+
+function sectorMesh(color: number): THREE.Mesh {
+  const g = new THREE.BufferGeometry();
+  g.setAttribute('position', new THREE.BufferAttribute(new Float32Array((SECTOR_SEGMENTS + 2) * 3), 3));
+  const idx: number[] = [];
+  for (let k = 1; k <= SECTOR_SEGMENTS; k++) idx.push(0, k, k + 1);
+  g.setIndex(idx);
+  const m = new THREE.Mesh(g, new THREE.MeshBasicMaterial({ color, transparent: true, opacity: 0.4, side: THREE.DoubleSide, depthWrite: false }));
+  m.matrixAutoUpdate = false;
+  m.frustumCulled = false;
+  m.renderOrder = 4;
+  return m;
+}
+
+function setSector(m: THREE.Mesh, angle: number, r: number): void {
+  const p = (m.geometry.getAttribute('position') as THREE.BufferAttribute);
+  const a = p.array as Float32Array;
+  a[0] = a[1] = a[2] = 0;
+  for (let k = 0; k <= SECTOR_SEGMENTS; k++) {
+    const t = (angle * k) / SECTOR_SEGMENTS;
+    a[(k + 1) * 3] = r * Math.cos(t); a[(k + 1) * 3 + 1] = r * Math.sin(t); a[(k + 1) * 3 + 2] = 0;
+  }
+  p.needsUpdate = true;
+}
+
+export interface JointLabel { text: string; pos: THREE.Vector3 }
+
+export class View3D {
+  readonly renderer: THREE.WebGLRenderer;
+  readonly scene = new THREE.Scene();
+  readonly camera: THREE.PerspectiveCamera;
+  readonly orbit: OrbitControls;
+  readonly gizmo: TransformControls;
+  readonly root = new THREE.Group();
+  overlays: Overlays = { frames: true, toolVectors: true, sectors: false, ghost: true };
+  /** Called while the tool gizmo is dragged: model-frame position (mm) and Z-Y'-X'' (deg). */
+  onToolDrag: (position_mm: number[], zyx_deg: number[]) => void = () => {};
+  onToolDragEnd: () => void = () => {};
+  onItemDrag: (id: string, item: SceneItem) => void = () => {};
+  onPick: (id: string | null) => void = () => {};
+
+  private measured: ArmDrawing | null = null;
+  private commanded: ArmDrawing | null = null;
+  private frameAxes: THREE.LineSegments[] = [];
+  private sectors: THREE.Mesh[] = [];
+  private toolArrows: THREE.ArrowHelper[] = [];
+  private nodeLines: THREE.LineSegments;
+  private toolTarget = new THREE.Object3D();
+  private itemProxy = new THREE.Object3D();
+  private sceneGroup = new THREE.Group();
+  private items = new Map<string, { item: SceneItem; obj: THREE.Object3D }>();
+  private attached: 'tool' | string | null = null;
+  private dragging = false;
+  private labels: JointLabel[] = [];
+  private tmpM = new THREE.Matrix4();
+  private grasped: string | null = null;
+  dirty = true;
+
+  constructor(private readonly host: HTMLElement) {
+    this.renderer = new THREE.WebGLRenderer({ antialias: true, powerPreference: 'high-performance', preserveDrawingBuffer: true });
+    this.renderer.setPixelRatio(Math.min(window.devicePixelRatio, 1.5));
+    this.renderer.setClearColor(0x1b1e27);
+    host.appendChild(this.renderer.domElement);
+    this.renderer.domElement.dataset.testid = 'view3d';
+
+    this.camera = new THREE.PerspectiveCamera(45, 1, 5, 20000);
+    this.camera.position.set(620, 480, 620);
+    this.orbit = new OrbitControls(this.camera, this.renderer.domElement);
+    this.orbit.target.set(0, 180, 0);
+    this.orbit.update();
+    this.orbit.addEventListener('change', () => { this.dirty = true; });
+
+    this.scene.add(new THREE.HemisphereLight(0xffffff, 0x404050, 1.6));
+    const sun = new THREE.DirectionalLight(0xffffff, 1.6);
+    sun.position.set(400, 900, 300);
+    this.scene.add(sun);
+
+    const grid = new THREE.GridHelper(1000, 20, 0x5a6072, 0x343947);
+    this.scene.add(grid);
+    this.root.rotation.x = -Math.PI / 2; // model z up → three.js y up
+    this.scene.add(this.root);
+    const baseAxes = new THREE.AxesHelper(150);
+    this.root.add(baseAxes);
+    this.root.add(this.sceneGroup);
+
+    const ng = new THREE.BufferGeometry();
+    ng.setAttribute('position', new THREE.BufferAttribute(new Float32Array(12), 3));
+    ng.setAttribute('color', new THREE.Float32BufferAttribute([1, 0.3, 1, 1, 0.3, 1, 1, 0.65, 0.1, 1, 0.65, 0.1], 3));
+    this.nodeLines = new THREE.LineSegments(ng, new THREE.LineBasicMaterial({ vertexColors: true, depthTest: false, transparent: true }));
+    this.nodeLines.frustumCulled = false;
+    this.nodeLines.renderOrder = 6;
+    this.root.add(this.nodeLines);
+    const colors = [0xff4444, 0x44dd44, 0x4488ff];
+    for (const c of colors) {
+      const a = new THREE.ArrowHelper(new THREE.Vector3(1, 0, 0), new THREE.Vector3(), 90, c, 16, 9);
+      (a.line.material as THREE.Material).depthTest = false;
+      (a.cone.material as THREE.Material).depthTest = false;
+      a.renderOrder = 6;
+      this.toolArrows.push(a);
+      this.root.add(a);
+    }
+
+    this.root.add(this.toolTarget);
+    this.root.add(this.itemProxy);
+    this.gizmo = new TransformControls(this.camera, this.renderer.domElement);
+    this.gizmo.setSpace('local');
+    this.gizmo.setSize(0.8);
+    this.scene.add(this.gizmo.getHelper());
+    this.gizmo.addEventListener('dragging-changed', (e) => {
+      this.dragging = !!(e as unknown as { value: boolean }).value;
+      this.orbit.enabled = !this.dragging;
+      if (!this.dragging && this.attached === 'tool') this.onToolDragEnd();
+    });
+    this.gizmo.addEventListener('objectChange', () => this.gizmoMoved());
+    this.gizmo.addEventListener('change', () => { this.dirty = true; });
+
+    this.renderer.domElement.addEventListener('pointerdown', (e) => this.pointerDown(e));
+    this.renderer.domElement.addEventListener('pointerup', (e) => this.pointerUp(e));
+    new ResizeObserver(() => this.resize()).observe(host);
+    this.resize();
+  }
+
+  get isDragging(): boolean { return this.dragging; }
+  get attachedTo(): string | null { return this.attached; }
+
+  resize(): void {
+    const w = Math.max(1, this.host.clientWidth), h = Math.max(1, this.host.clientHeight);
+    this.renderer.setSize(w, h, false);
+    this.renderer.domElement.style.width = '100%';
+    this.renderer.domElement.style.height = '100%';
+    this.camera.aspect = w / h;
+    this.camera.updateProjectionMatrix();
+    this.dirty = true;
+  }
+
+  setModel(model: ModelInfo, frameCount: number): void {
+    for (const a of [this.measured, this.commanded]) if (a) this.root.remove(a.group);
+    for (const f of this.frameAxes) this.root.remove(f);
+    for (const s of this.sectors) this.root.remove(s);
+    this.measured = new ArmDrawing(model, frameCount, false);
+    this.commanded = new ArmDrawing(model, frameCount, true);
+    this.root.add(this.measured.group, this.commanded.group);
+    this.frameAxes = [];
+    this.sectors = [];
+    for (let i = 0; i < frameCount; i++) {
+      const ax = axesLines(i === 0 ? 0 : 55);
+      this.frameAxes.push(ax);
+      this.root.add(ax);
+    }
+    for (let i = 1; i < frameCount; i++) {
+      const s = sectorMesh(LINK_COLORS[(i - 1) % LINK_COLORS.length]);
+      this.sectors.push(s);
+      this.root.add(s);
+    }
+    this.dirty = true;
+  }
+
+  get frameCount(): number { return this.frameAxes.length; }
+
+  /** Joint-angle labels (model frame positions) for the DOM overlay, valid after update(). */
+  get jointLabels(): JointLabel[] { return this.labels; }
+
+  update(st: StateMsg, jointNames: string[]): void {
+    const fm = st.frames_measured, fc = st.frames_commanded;
+    if (this.measured && fm) this.measured.update(fm);
+    if (this.commanded && fc) { this.commanded.group.visible = this.overlays.ghost; this.commanded.update(fc); }
+    const frames = fm ?? fc;
+    this.labels = [];
+    if (frames) {
+      this.frameAxes.forEach((ax, i) => {
+        ax.visible = this.overlays.frames && i > 0 && !!frames[i];
+        if (frames[i]) frameMatrix(frames[i], ax.matrix);
+        ax.matrixWorldNeedsUpdate = true;
+      });
+      this.sectors.forEach((s, k) => {
+        const prev = frames[k], cur = frames[k + 1];
+        s.visible = this.overlays.sectors && !!prev && !!cur;
+        if (!s.visible) return;
+        // θ about z_{k}: angle from x_k to x_{k+1} projected on the x_k-y_k plane.
+        const cx = cur[0] * prev[0] + cur[4] * prev[4] + cur[8] * prev[8];
+        const cy = cur[0] * prev[1] + cur[4] * prev[5] + cur[8] * prev[9];
+        const ang = Math.atan2(cy, cx);
+        setSector(s, ang, 45 + 6 * k);
+        frameMatrix(prev, s.matrix);
+        s.matrixWorldNeedsUpdate = true;
+        const q = jointNames.length === this.sectors.length ? st.q_measured_deg?.[k] : undefined;
+        const name = jointNames.length === this.sectors.length ? jointNames[k] : `θ${k + 1}`;
+        const val = q ?? THREE.MathUtils.radToDeg(ang);
+        this.labels.push({ text: `${name} ${val.toFixed(1)}°`, pos: new THREE.Vector3(prev[3], prev[7], prev[11]) });
+      });
+    }
+    this.updateToolVectors(st);
+    if (this.attached === 'tool' && !this.dragging) this.placeToolTarget(st);
+    this.dirty = true;
+  }
+
+  private updateToolVectors(st: StateMsg): void {
+    const t = st.tool;
+    const show = this.overlays.toolVectors && !!t && !!t.n && !!t.s && !!t.a;
+    for (const a of this.toolArrows) a.visible = show;
+    this.nodeLines.visible = show;
+    if (!show || !t) return;
+    const p = new THREE.Vector3().fromArray(t.position_mm);
+    const vecs = [t.n!, t.s!, t.a!].map((v) => new THREE.Vector3().fromArray(v).normalize());
+    this.toolArrows.forEach((a, i) => { a.position.copy(p); a.setDirection(vecs[i]); });
+    // Node line N = z0 × a (the thesis treats a as the homologue of x), L = a × N.
+    const N = new THREE.Vector3().crossVectors(Z_AXIS, vecs[2]);
+    const L = new THREE.Vector3();
+    if (N.lengthSq() > 1e-9) { N.normalize(); L.crossVectors(vecs[2], N).normalize(); }
+    const pa = this.nodeLines.geometry.getAttribute('position') as THREE.BufferAttribute;
+    const arr = pa.array as Float32Array;
+    const put = (i: number, v: THREE.Vector3, s: number) => { arr[i * 3] = p.x + v.x * s; arr[i * 3 + 1] = p.y + v.y * s; arr[i * 3 + 2] = p.z + v.z * s; };
+    put(0, N, -70); put(1, N, 70); put(2, L, 0); put(3, L, 70);
+    pa.needsUpdate = true;
+  }
+
+  private placeToolTarget(st: StateMsg): void {
+    const fc = st.frames_commanded;
+    const last = fc && fc.length ? fc[fc.length - 1] : null;
+    if (last) {
+      frameMatrix(last, this.tmpM);
+      this.tmpM.decompose(this.toolTarget.position, this.toolTarget.quaternion, this.toolTarget.scale);
+      this.toolTarget.scale.set(1, 1, 1);
+    } else if (st.tool) {
+      this.toolTarget.position.fromArray(st.tool.position_mm);
+      this.toolTarget.quaternion.copy(quatFromZyxDeg(st.tool.zyx_deg));
+    }
+  }
+
+  attachTool(st: StateMsg | null, mode: 'translate' | 'rotate' = 'translate'): void {
+    if (st) this.placeToolTarget(st);
+    this.attached = 'tool';
+    this.gizmo.setMode(mode);
+    this.gizmo.attach(this.toolTarget);
+    this.dirty = true;
+  }
+
+  attachItem(id: string): void {
+    const e = this.items.get(id);
+    if (!e) return;
+    const pos = itemPosition(e.item);
+    if (!pos) return;
+    this.itemProxy.position.fromArray(pos);
+    this.itemProxy.quaternion.identity();
+    this.attached = id;
+    this.gizmo.setMode('translate');
+    this.gizmo.attach(this.itemProxy);
+    this.dirty = true;
+  }
+
+  setGizmoMode(mode: 'translate' | 'rotate'): void { this.gizmo.setMode(mode); this.dirty = true; }
+
+  detach(): void { this.gizmo.detach(); this.attached = null; this.dirty = true; }
+
+  private gizmoMoved(): void {
+    if (this.attached === 'tool') {
+      this.onToolDrag(this.toolTarget.position.toArray(), zyxDeg(this.toolTarget.quaternion));
+    } else if (this.attached) {
+      const e = this.items.get(this.attached);
+      if (!e) return;
+      const moved = moveItem(e.item, this.itemProxy.position.toArray());
+      e.item = moved;
+      this.applyItem(e.obj, moved);
+      this.onItemDrag(this.attached, moved);
+    }
+  }
+
+  private downAt: { x: number; y: number } | null = null;
+  private pointerDown(e: PointerEvent): void { this.downAt = { x: e.clientX, y: e.clientY }; }
+  private pointerUp(e: PointerEvent): void {
+    if (!this.downAt || this.dragging) return;
+    const moved = Math.hypot(e.clientX - this.downAt.x, e.clientY - this.downAt.y);
+    this.downAt = null;
+    if (moved > 4) return;
+    const r = this.renderer.domElement.getBoundingClientRect();
+    const ndc = new THREE.Vector2(((e.clientX - r.left) / r.width) * 2 - 1, -((e.clientY - r.top) / r.height) * 2 + 1);
+    const ray = new THREE.Raycaster();
+    ray.setFromCamera(ndc, this.camera);
+    const hits = ray.intersectObjects(this.sceneGroup.children, true);
+    const hit = hits.find((h) => findItemId(h.object) !== null);
+    this.onPick(hit ? findItemId(hit.object) : null);
+  }
+
+  setGrasped(id: string | null): void {
+    if (id === this.grasped) return;
+    this.grasped = id;
+    for (const [iid, e] of this.items) this.applyItem(e.obj, e.item, iid === id);
+    this.dirty = true;
+  }
+
+  setScene(doc: SceneDoc): void {
+    const seen = new Set<string>();
+    for (const item of doc.items ?? []) {
+      const id = item.id ?? '';
+      seen.add(id);
+      const cur = this.items.get(id);
+      const same = cur && cur.item.kind === item.kind && (item.kind !== 'object' || (cur.item as { shape?: string }).shape === item.shape);
+      if (cur && same) {
+        if (this.dragging && this.attached === id) continue; // the drag owns it until release
+        cur.item = item;
+        this.applyItem(cur.obj, item, id === this.grasped);
+        if (this.attached === id) { const p = itemPosition(item); if (p) this.itemProxy.position.fromArray(p); }
+      } else {
+        if (cur) this.sceneGroup.remove(cur.obj);
+        const obj = makeItemObject(item);
+        obj.userData.itemId = id;
+        this.applyItem(obj, item, id === this.grasped);
+        this.sceneGroup.add(obj);
+        this.items.set(id, { item, obj });
+      }
+    }
+    for (const [id, e] of this.items) {
+      if (!seen.has(id)) {
+        this.sceneGroup.remove(e.obj);
+        this.items.delete(id);
+        if (this.attached === id) this.detach();
+      }
+    }
+    this.dirty = true;
+  }
+
+  private applyItem(obj: THREE.Object3D, item: SceneItem, grasped = false): void {
+    const v = (a: number[] | undefined, i: number, d = 0) => (a && Number.isFinite(a[i]) ? a[i] : d);
+    switch (item.kind) {
+      case 'keep_out_sphere':
+        obj.position.fromArray(item.center_mm);
+        obj.scale.setScalar(Math.max(1e-3, item.radius_mm));
+        break;
+      case 'keep_out_box': case 'keep_in_box':
+        obj.position.set((v(item.min_mm, 0) + v(item.max_mm, 0)) / 2, (v(item.min_mm, 1) + v(item.max_mm, 1)) / 2, (v(item.min_mm, 2) + v(item.max_mm, 2)) / 2);
+        obj.scale.set(Math.max(1e-3, v(item.max_mm, 0) - v(item.min_mm, 0)), Math.max(1e-3, v(item.max_mm, 1) - v(item.min_mm, 1)), Math.max(1e-3, v(item.max_mm, 2) - v(item.min_mm, 2)));
+        break;
+      case 'plane':
+        obj.position.fromArray(item.point_mm);
+        obj.quaternion.setFromUnitVectors(Z_AXIS, new THREE.Vector3().fromArray(item.normal).normalize());
+        break;
+      case 'line':
+        obj.position.fromArray(item.point_mm);
+        obj.quaternion.setFromUnitVectors(new THREE.Vector3(1, 0, 0), new THREE.Vector3().fromArray(item.direction).normalize());
+        break;
+      case 'object': {
+        obj.position.fromArray(item.position_mm);
+        obj.quaternion.copy(quatFromZyxDeg(item.zyx_deg ?? [0, 0, 0]));
+        if (item.shape === 'box') obj.scale.set(v(item.size_mm, 0, 40), v(item.size_mm, 1, 40), v(item.size_mm, 2, 40));
+        else if (item.shape === 'sphere') obj.scale.setScalar(item.radius_mm ?? 20);
+        else obj.scale.set(item.radius_mm ?? 15, item.radius_mm ?? 15, item.height_mm ?? 60);
+        const m = (obj as THREE.Mesh).material as THREE.MeshStandardMaterial;
+        if (m && m.emissive) m.emissive.setHex(grasped ? 0x335500 : 0x000000);
+        break;
+      }
+    }
+    obj.updateMatrix();
+  }
+}
+
+function findItemId(o: THREE.Object3D | null): string | null {
+  while (o) { if (typeof o.userData.itemId === 'string') return o.userData.itemId; o = o.parent; }
+  return null;
+}
+
+export function itemPosition(item: SceneItem): number[] | null {
+  switch (item.kind) {
+    case 'keep_out_sphere': return item.center_mm.slice();
+    case 'keep_out_box': case 'keep_in_box': return item.min_mm.map((m, i) => (m + item.max_mm[i]) / 2);
+    case 'plane': case 'line': return item.point_mm.slice();
+    case 'object': return item.position_mm.slice();
+  }
+}
+
+export function moveItem(item: SceneItem, p: number[]): SceneItem {
+  const r = (x: number) => Math.round(x * 10) / 10;
+  const q = p.map(r);
+  switch (item.kind) {
+    case 'keep_out_sphere': return { ...item, center_mm: q };
+    case 'keep_out_box': case 'keep_in_box': {
+      const c = itemPosition(item)!;
+      return { ...item, min_mm: item.min_mm.map((m, i) => r(m + q[i] - c[i])), max_mm: item.max_mm.map((m, i) => r(m + q[i] - c[i])) };
+    }
+    case 'plane': case 'line': return { ...item, point_mm: q };
+    case 'object': return { ...item, position_mm: q };
+  }
+}
+
+function makeItemObject(item: SceneItem): THREE.Object3D {
+  const keepOut = new THREE.MeshStandardMaterial({ color: 0xff3b30, transparent: true, opacity: 0.28, depthWrite: false, roughness: 0.8 });
+  switch (item.kind) {
+    case 'keep_out_sphere': {
+      const g = new THREE.Group();
+      g.add(new THREE.Mesh(new THREE.SphereGeometry(1, 28, 18), keepOut));
+      g.add(new THREE.LineSegments(new THREE.WireframeGeometry(new THREE.SphereGeometry(1, 12, 8)), new THREE.LineBasicMaterial({ color: 0xff6b60, transparent: true, opacity: 0.5 })));
+      return g;
+    }
+    case 'keep_out_box': {
+      const g = new THREE.Group();
+      g.add(new THREE.Mesh(new THREE.BoxGeometry(1, 1, 1), keepOut));
+      g.add(new THREE.LineSegments(new THREE.EdgesGeometry(new THREE.BoxGeometry(1, 1, 1)), new THREE.LineBasicMaterial({ color: 0xff6b60 })));
+      return g;
+    }
+    case 'keep_in_box':
+      return new THREE.LineSegments(new THREE.EdgesGeometry(new THREE.BoxGeometry(1, 1, 1)), new THREE.LineBasicMaterial({ color: 0x34c759 }));
+    case 'plane': {
+      const g = new THREE.Group();
+      g.add(new THREE.Mesh(new THREE.PlaneGeometry(500, 500), new THREE.MeshBasicMaterial({ color: 0x5ac8fa, transparent: true, opacity: 0.15, side: THREE.DoubleSide, depthWrite: false })));
+      g.add(new THREE.LineSegments(new THREE.EdgesGeometry(new THREE.PlaneGeometry(500, 500)), new THREE.LineBasicMaterial({ color: 0x5ac8fa })));
+      const n = new THREE.ArrowHelper(new THREE.Vector3(0, 0, 1), new THREE.Vector3(), 60, 0x5ac8fa);
+      g.add(n);
+      return g;
+    }
+    case 'line': {
+      const geo = new THREE.BufferGeometry().setFromPoints([new THREE.Vector3(-600, 0, 0), new THREE.Vector3(600, 0, 0)]);
+      return new THREE.Line(geo, new THREE.LineBasicMaterial({ color: 0x5ac8fa }));
+    }
+    case 'object': {
+      const mat = new THREE.MeshStandardMaterial({ color: 0xe9c46a, roughness: 0.6 });
+      if (item.shape === 'box') return new THREE.Mesh(new THREE.BoxGeometry(1, 1, 1), mat);
+      if (item.shape === 'sphere') return new THREE.Mesh(new THREE.SphereGeometry(1, 24, 16), mat);
+      const cyl = new THREE.CylinderGeometry(1, 1, 1, 24);
+      cyl.rotateX(Math.PI / 2); // axis along the object's z
+      return new THREE.Mesh(cyl, mat);
+    }
+  }
+}
