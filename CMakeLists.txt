@@ -39,6 +39,13 @@ add_subdirectory(src/telearm)
 # cross-build inside it is guarded by TELEARM_BUILD_FIRMWARE and avr-gcc being present.
 add_subdirectory(firmware)
 add_subdirectory(apps)
+# The browser UI (web/, npm + Vite), when its npm packages are installed (scripts/bootstrap).
+find_program(TELEARM_NPM npm)
+if(TELEARM_NPM AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/web/node_modules)
+  add_subdirectory(web)
+else()
+  message(STATUS "telearm: web UI not built (needs npm and web/node_modules: run scripts/bootstrap)")
+endif()
 add_subdirectory(tests)
 if(TELEARM_BUILD_BENCH)
   add_subdirectory(bench)

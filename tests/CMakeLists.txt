@@ -1,4 +1,5 @@
-# Test suites, labelled for ctest -L: unit, cli, integration (real firmware in simavr), fuzz.
+# Test suites, labelled for ctest -L: unit, cli, integration (real firmware in simavr), fuzz,
+# e2e (the browser UI in headless chromium against telearm run).
 add_subdirectory(unit/kinematics)
 add_subdirectory(unit/motion)
 add_subdirectory(unit/station)
@@ -8,3 +9,4 @@ add_subdirectory(unit/avrsim)
 add_subdirectory(cli)
 add_subdirectory(integration)
 add_subdirectory(fuzz)
+add_subdirectory(e2e)

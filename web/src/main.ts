@@ -2,9 +2,8 @@
 // requestAnimationFrame from the latest state only; inputs are throttled (~30 Hz) and jog inputs
 // repeat at 25 Hz while held (the station treats inputs older than 100 ms as stale).
 import './style.css';
-import * as THREE from 'three';
 import { Connection, stationUrl, type ConnStatus } from './conn';
-import { View3D, itemPosition, quatFromZyxDeg } from './view3d';
+import { View3D, itemPosition } from './view3d';
 import { Plots } from './plots';
 import type { Msg, Reply, SceneDoc, SceneItem, StateMsg, Welcome } from './types';
 
@@ -25,12 +24,15 @@ let userReleased = false;
 let selectedJoint = 0;
 let selectedItem: string | null = null;
 
-interface TelearmGlobal { readonly lastState: StateMsg | null; readonly welcome: Welcome | null; readonly fps: number;
+interface TelearmGlobal { readonly lastState: StateMsg | null; readonly welcome: Welcome | null; readonly fps: number; readonly drawsPerS: number; readonly frameMs: number; readonly statesPerS: number;
   readonly scene: SceneDoc; readonly log: unknown[]; readonly connected: boolean; send(msg: Msg): Promise<Reply> }
 const api: TelearmGlobal = {
   get lastState() { return conn.lastState; },
   get welcome() { return conn.welcome; },
   get fps() { return fps; },
+  get drawsPerS() { return drawsPerS; },
+  get frameMs() { return frameMs; },
+  get statesPerS() { return statesPerS; },
   get scene() { return scene; },
   get log() { return conn.log; },
   get connected() { return conn.connected; },
@@ -292,9 +294,16 @@ function numberInput(testid: string, value: number, title: string, onChange: (v:
   return el;
 }
 
+/** The item as the station last pushed it (edits build on that, not on a stale copy). */
+function latestItem(id: string, fallback: SceneItem): SceneItem {
+  return scene.items.find((i) => i.id === id) ?? fallback;
+}
+
 function updateItem(id: string, item: SceneItem): void {
   const { id: _omit, ...body } = item as SceneItem & { id?: string };
   void _omit;
+  const k = scene.items.findIndex((i) => i.id === id);
+  if (k >= 0) scene.items[k] = { ...item, id } as SceneItem;
   void send({ type: 'scene_update', id, item: body });
 }
 
@@ -305,6 +314,8 @@ function updateItemFields(id: string, item: SceneItem): void {
     const el = document.querySelector<HTMLInputElement>(`[data-testid="scene-${a}-${id}"]`);
     if (el && document.activeElement !== el) el.value = p[i].toFixed(1);
   });
+  const r = document.querySelector<HTMLInputElement>(`[data-testid="scene-radius-${id}"]`);
+  if (r && item.kind === 'keep_out_sphere' && document.activeElement !== r) r.value = item.radius_mm.toFixed(1);
 }
 
 function renderSceneList(): void {
@@ -338,14 +349,15 @@ function renderSceneList(): void {
       fields.className = 'row';
       ['x', 'y', 'z'].forEach((a, i) => {
         fields.append(numberInput(`scene-${a}-${id}`, p[i], `${a} (mm)`, (v) => {
-          const q = itemPosition(it)!; q[i] = v;
-          if (it.kind === 'keep_out_sphere') updateItem(id, { ...it, center_mm: q });
-          else if (it.kind === 'plane' || it.kind === 'line') updateItem(id, { ...it, point_mm: q });
-          else if (it.kind === 'object') updateItem(id, { ...it, position_mm: q });
+          const cur = latestItem(id, it);
+          const q = itemPosition(cur)!; q[i] = v;
+          if (cur.kind === 'keep_out_sphere') updateItem(id, { ...cur, center_mm: q });
+          else if (cur.kind === 'plane' || cur.kind === 'line') updateItem(id, { ...cur, point_mm: q });
+          else if (cur.kind === 'object') updateItem(id, { ...cur, position_mm: q });
         }));
       });
       if (it.kind === 'keep_out_sphere') {
-        const r = numberInput(`scene-radius-${id}`, it.radius_mm, 'radius (mm)', (v) => { if (v > 0) updateItem(id, { ...it, radius_mm: v }); });
+        const r = numberInput(`scene-radius-${id}`, it.radius_mm, 'radius (mm)', (v) => { const cur = latestItem(id, it); if (v > 0 && cur.kind === 'keep_out_sphere') updateItem(id, { ...cur, radius_mm: v }); });
         r.classList.add('radius');
         fields.append(r);
       }
@@ -533,6 +545,13 @@ function placeLabels(): void {
 }
 
 let lastDomUpdate = 0;
+const htmlCache = new Map<string, string>();
+/** Sets innerHTML only when it changed (no layout work for identical read-outs). */
+function setHtml(id: string, html: string): void {
+  if (htmlCache.get(id) === html) return;
+  htmlCache.set(id, html);
+  $(id).innerHTML = html;
+}
 function updateDom(st: StateMsg): void {
   const ss = $('station-state');
   if (ss.textContent !== st.state) { ss.textContent = st.state; ss.className = stateClass(st.state); }
@@ -559,14 +578,14 @@ function updateDom(st: StateMsg): void {
   if (st.gripper_open !== undefined) $('gripper-val').textContent = st.gripper_open.toFixed(2);
   const t = st.tool;
   const reach = st.reachability ?? '–';
-  $('readout').innerHTML = t ? `
+  setHtml('readout', t ? `
     <div><b>tool from frame 0</b> p (${vec(t.position_mm)}) mm</div>
     <div>Z-Y'-X'' (${vec(t.zyx_deg)})°</div>
     <div>approach yaw, pitch (${vec(t.approach_deg)})°</div>
     <div><b>tool from frame 3</b> p (${vec(t.frame3?.position_mm)}) mm</div>
     <div>Z-Y'-X'' (${vec(t.frame3?.zyx_deg)})°</div>
     <div>reach <b class="reach-${reach}" data-testid="reachability">${reach}</b> residual ${fmt(st.residual_mm, 2)} mm, ${fmt(st.residual_deg, 2)}°</div>
-    <div>manipulability ${fmt(st.manipulability, 3)} · speed ×${fmt(st.speed_scale, 2)}</div>` : 'no tool pose yet';
+    <div>manipulability ${fmt(st.manipulability, 3)} · speed ×${fmt(st.speed_scale, 2)}</div>` : 'no tool pose yet');
   const tr = st.trajectory;
   $('wp-state').textContent = tr ? `player ${tr.state} · ${tr.index}/${tr.count} · ×${fmt(tr.speed, 2)}` : '–';
   $('grasped').textContent = st.grasped ?? 'none';
@@ -581,20 +600,25 @@ function updateDom(st: StateMsg): void {
     ['pulses µs', vec(st.device?.pulses_us, 0)],
     ['states/s · seq', `${statesPerS} · ${st.seq}`],
   ];
-  $('counters').innerHTML = rows.map(([k, v]) => `<tr><td>${k}</td><td>${v}</td></tr>`).join('');
+  setHtml('counters', rows.map(([k, v]) => `<tr><td>${k}</td><td>${v}</td></tr>`).join(''));
 }
 
 // ---------------------------------------------------------------- render loop (latest state only)
 let rendered = -1;
-let frames = 0, fpsT0 = performance.now(), states0 = 0;
+let frames = 0, fpsT0 = performance.now(), states0 = 0, draws = 0, drawsPerS = 0;
+let jsMs = 0, jsN = 0, frameMs = 0;
 function frame(now: number): void {
   requestAnimationFrame(frame);
+  const tJs = performance.now();
   frames++;
   if (now - fpsT0 >= 1000) {
     fps = Math.round((frames * 1000) / (now - fpsT0));
     statesPerS = Math.round(((conn.stateCount - states0) * 1000) / (now - fpsT0));
-    frames = 0; fpsT0 = now; states0 = conn.stateCount;
+    drawsPerS = Math.round((draws * 1000) / (now - fpsT0));
+    frames = 0; fpsT0 = now; states0 = conn.stateCount; draws = 0;
     $('fps').textContent = `${fps} fps · ${statesPerS} st/s`;
+    view.adaptResolution(fps, drawsPerS);
+    $('fps').title = `${fps} frames/s, ${drawsPerS} 3D draws/s, ${statesPerS} states/s; 3D pixel ratio ${view.renderer.getPixelRatio().toFixed(2)}`;
   }
   const st = conn.lastState;
   if (st && conn.welcome && conn.stateCount !== rendered) {
@@ -613,14 +637,18 @@ function frame(now: number): void {
         void send({ type: 'lease', action: 'take' }).then((r) => { if (r.ok) note('took the control lease (nobody held it)'); });
       }
     }
-    if (now - lastDomUpdate > 50) { lastDomUpdate = now; updateDom(st); }
+    if (now - lastDomUpdate > 100) { lastDomUpdate = now; updateDom(st); }
   }
   if (view.overlays.sectors) placeLabels();
-  plots.draw(now, 100);
-  view.orbit.update();
-  view.renderer.render(view.scene, view.camera);
+  plots.draw(now, 200);
+  if (view.dirty) {
+    view.dirty = false;
+    draws++;
+    view.renderer.render(view.scene, view.camera);
+  }
+  jsMs += performance.now() - tJs; jsN++;
+  if (jsN >= 60) { frameMs = jsMs / jsN; jsMs = 0; jsN = 0; }
 }
 requestAnimationFrame(frame);
 window.addEventListener('resize', () => plots.resize());
-void THREE; void quatFromZyxDeg;
 conn.start();

@@ -39,8 +39,8 @@ class ArmDrawing {
   private tmpB = new THREE.Vector3();
 
   constructor(model: ModelInfo, frameCount: number, ghost: boolean) {
-    const cyl = new THREE.CylinderGeometry(1, 1, 1, 20, 1);
-    const sph = new THREE.SphereGeometry(1, 20, 14);
+    const cyl = new THREE.CylinderGeometry(1, 1, 1, 16, 1);
+    const sph = new THREE.SphereGeometry(1, 16, 10);
     const mat = (c: number) => ghost
       ? new THREE.MeshBasicMaterial({ color: c, transparent: true, opacity: 0.22, depthWrite: false })
       : new THREE.MeshStandardMaterial({ color: c, roughness: 0.55, metalness: 0.15 });
@@ -153,8 +153,11 @@ export class View3D {
   dirty = true;
 
   constructor(private readonly host: HTMLElement) {
-    this.renderer = new THREE.WebGLRenderer({ antialias: true, powerPreference: 'high-performance', preserveDrawingBuffer: true });
-    this.renderer.setPixelRatio(Math.min(window.devicePixelRatio, 1.5));
+    const qp = new URLSearchParams(location.search);
+    this.renderer = new THREE.WebGLRenderer({ antialias: qp.get('aa') === '1', powerPreference: 'high-performance', preserveDrawingBuffer: true });
+    this.maxPixelRatio = Math.min(window.devicePixelRatio || 1, 2);
+    this.fixedPixelRatio = qp.has('pr') ? Number(qp.get('pr')) : null;
+    this.renderer.setPixelRatio(this.fixedPixelRatio ?? this.maxPixelRatio);
     this.renderer.setClearColor(0x1b1e27);
     host.appendChild(this.renderer.domElement);
     this.renderer.domElement.dataset.testid = 'view3d';
@@ -214,6 +217,34 @@ export class View3D {
     this.renderer.domElement.addEventListener('pointerup', (e) => this.pointerUp(e));
     new ResizeObserver(() => this.resize()).observe(host);
     this.resize();
+  }
+
+  readonly maxPixelRatio: number;
+  readonly fixedPixelRatio: number | null;
+  private ceilingRatio = Infinity;
+  private goodSeconds = 0;
+
+  /**
+   * Dynamic resolution, once a second: a software-rendered WebGL (headless, no GPU) is fill-rate
+   * bound, so below 50 fps the canvas renders at a lower pixel ratio (down to 0.4, CSS-scaled);
+   * after 5 s at >= 58 fps it steps back up, never above a ratio that was too slow.
+   */
+  adaptResolution(fps: number, drawsPerS: number): void {
+    if (this.fixedPixelRatio !== null) return;
+    const pr = this.renderer.getPixelRatio();
+    if (fps < 50 && drawsPerS > 5 && pr > 0.4) {
+      this.ceilingRatio = pr - 0.05;
+      this.renderer.setPixelRatio(Math.max(0.4, pr * 0.75));
+      this.goodSeconds = 0;
+      this.resize();
+    } else if (fps >= 58) {
+      if (++this.goodSeconds >= 5 && pr < Math.min(this.maxPixelRatio, this.ceilingRatio)) {
+        this.renderer.setPixelRatio(Math.min(this.maxPixelRatio, this.ceilingRatio, pr + 0.1));
+        this.goodSeconds = 0;
+        this.resize();
+      }
+      if (this.goodSeconds >= 30) { this.ceilingRatio = Infinity; this.goodSeconds = 0; }
+    } else this.goodSeconds = 0;
   }
 
   get isDragging(): boolean { return this.dragging; }

@@ -1,0 +1,15 @@
+# Browser tests (label e2e): tests/e2e/run.mjs drives Debian's chromium through playwright-core
+# against `telearm run --robot avrsim`, one station per case. Registered only when chromium and
+# web/node_modules are there; not under the sanitizer preset (the latency budgets are for Release).
+find_program(TELEARM_NODE node)
+if(TELEARM_NODE AND EXISTS /usr/bin/chromium AND EXISTS ${PROJECT_SOURCE_DIR}/web/node_modules AND TARGET telearm
+   AND TARGET telearm_web AND NOT TELEARM_SANITIZE)
+  add_test(NAME e2e_browser COMMAND ${TELEARM_NODE} tests/e2e/run.mjs WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(e2e_browser PROPERTIES
+    LABELS e2e
+    TIMEOUT 420
+    RUN_SERIAL TRUE
+    ENVIRONMENT "TELEARM_EXE=$<TARGET_FILE:telearm>;TELEARM_E2E_ARTIFACTS=${CMAKE_BINARY_DIR}/e2e-artifacts;TELEARM_WEB_DIR=${PROJECT_SOURCE_DIR}/web/dist")
+else()
+  message(STATUS "telearm: e2e browser tests not registered (need node, /usr/bin/chromium, web/node_modules, the telearm_web target, no sanitizers)")
+endif()

@@ -1,0 +1,106 @@
+// Helpers for the browser tests and the UI benchmark: start `telearm run`, launch Debian's
+// chromium through playwright-core (from web/node_modules), open the UI and wait for it.
+import { spawn } from 'node:child_process';
+import { createRequire } from 'node:module';
+import fs from 'node:fs';
+import path from 'node:path';
+import readline from 'node:readline';
+import { fileURLToPath, pathToFileURL } from 'node:url';
+
+export const repoRoot = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '../..');
+export const webDir = process.env.TELEARM_WEB_DIR ?? path.join(repoRoot, 'web', 'dist');
+export const chromiumPath = process.env.TELEARM_CHROMIUM ?? '/usr/bin/chromium';
+export const chromiumArgs = ['--no-sandbox', '--disable-background-networking', '--disable-component-update', '--disable-sync',
+  '--no-first-run', '--disable-default-apps'];
+
+export async function loadPlaywright() {
+  const req = createRequire(path.join(repoRoot, 'web', 'package.json'));
+  const mod = await import(pathToFileURL(req.resolve('playwright-core')).href);
+  return mod.default ?? mod;
+}
+
+export function telearmExe() {
+  const exe = process.env.TELEARM_EXE ?? path.join(repoRoot, 'build', 'release', 'apps', 'telearm', 'telearm');
+  if (!fs.existsSync(exe)) throw new Error(`telearm executable not found at ${exe} (set TELEARM_EXE)`);
+  return exe;
+}
+
+export const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+
+/**
+ * Starts `telearm run --robot avrsim --port 0` (plus `extra` arguments) and resolves once it has
+ * printed its URL. Returns { url, base, token, logFile, stop() }. Its stdout/stderr go to
+ * `${artifacts}/${name}.station.log`; the simulator's JSON lines to `${artifacts}/${name}.avrsim.jsonl`.
+ */
+export async function startStation({ name, artifacts, extra = [], timeoutMs = 30000 }) {
+  fs.mkdirSync(artifacts, { recursive: true });
+  const logFile = path.join(artifacts, `${name}.avrsim.jsonl`);
+  fs.rmSync(logFile, { force: true });
+  const args = ['run', '--robot', 'avrsim', '--port', '0', '--web-dir', webDir, '--avrsim-log', logFile, ...extra];
+  const out = fs.createWriteStream(path.join(artifacts, `${name}.station.log`));
+  out.write(`$ ${telearmExe()} ${args.join(' ')}\n`);
+  const child = spawn(telearmExe(), args, { stdio: ['pipe', 'pipe', 'pipe'] });
+  child.stderr.on('data', (d) => out.write(d));
+  let exited = null;
+  const exitP = new Promise((r) => child.on('exit', (code, sig) => { exited = { code, sig }; out.write(`\n[exit code=${code} signal=${sig}]\n`); r(); }));
+  const rl = readline.createInterface({ input: child.stdout });
+  const url = await new Promise((resolve, reject) => {
+    const timer = setTimeout(() => reject(new Error(`telearm run printed no URL within ${timeoutMs} ms (see ${name}.station.log)`)), timeoutMs);
+    let first = true;
+    rl.on('line', (line) => {
+      out.write(`[stdout] ${line}\n`);
+      if (first) { first = false; clearTimeout(timer); resolve(line.trim()); }
+    });
+    child.on('exit', (code) => { clearTimeout(timer); reject(new Error(`telearm run exited (code ${code}) before printing its URL (see ${name}.station.log)`)); });
+    child.on('error', (e) => { clearTimeout(timer); reject(e); });
+  });
+  const m = /^http:\/\/127\.0\.0\.1:(\d+)\/\?token=(\S+)$/.exec(url);
+  if (!m) { child.kill('SIGKILL'); throw new Error(`first stdout line is not http://127.0.0.1:PORT/?token=TOKEN: ${JSON.stringify(url)}`); }
+  const base = `http://127.0.0.1:${m[1]}`;
+  return {
+    url, base, token: m[2], logFile,
+    get exited() { return exited; },
+    async stop() {
+      if (exited) return;
+      child.kill('SIGTERM');
+      const t = setTimeout(() => child.kill('SIGKILL'), 5000);
+      await exitP;
+      clearTimeout(t);
+      out.end();
+    },
+  };
+}
+
+/** The simulator's latest `pulses` line (pulse_us per channel), or null. */
+export function lastPulses(logFile) {
+  let text;
+  try { text = fs.readFileSync(logFile, 'utf8'); } catch { return null; }
+  const lines = text.trimEnd().split('\n');
+  for (let i = lines.length - 1; i >= 0 && i >= lines.length - 50; i--) {
+    try {
+      const j = JSON.parse(lines[i]);
+      if (j.event === 'pulses') return { t_s: j.t_s, us: j.pulse_us ?? j.us };
+    } catch { /* a partial last line */ }
+  }
+  return null;
+}
+
+export async function launchBrowser() {
+  const pw = await loadPlaywright();
+  if (!fs.existsSync(chromiumPath)) throw new Error(`no chromium at ${chromiumPath}`);
+  return pw.chromium.launch({ executablePath: chromiumPath, headless: true, args: chromiumArgs });
+}
+
+/** Opens the UI in a fresh context and waits for welcome + state. */
+export async function openUi(browser, url, { viewport = { width: 1400, height: 900 }, consoleLog = null } = {}) {
+  const context = await browser.newContext({ viewport });
+  const page = await context.newPage();
+  if (consoleLog) {
+    page.on('console', (m) => { if (m.type() === 'error') consoleLog.push(`console.${m.type()}: ${m.text()}`); });
+    page.on('pageerror', (e) => consoleLog.push(`pageerror: ${e.message}`));
+  }
+  const resp = await page.goto(url);
+  if (!resp || resp.status() !== 200) throw new Error(`GET ${url} → ${resp && resp.status()}`);
+  await page.waitForFunction(() => window.telearm && window.telearm.welcome && window.telearm.lastState, null, { timeout: 15000 });
+  return { context, page };
+}

@@ -1,0 +1,328 @@
+// Browser tests of the telearm UI against the real `telearm run --robot avrsim` (ctest label e2e).
+// Each case starts its own station on a free port and kills it afterwards. Needs web/dist (the
+// telearm_web build target), web/node_modules (playwright-core) and /usr/bin/chromium.
+// Env: TELEARM_EXE (the telearm binary), TELEARM_E2E_ARTIFACTS (screenshots and logs),
+// TELEARM_E2E_ONLY (a substring: run only the cases whose name contains it).
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import fs from 'node:fs';
+import http from 'node:http';
+import path from 'node:path';
+import { startStation, launchBrowser, openUi, lastPulses, sleep, repoRoot, webDir } from './lib.mjs';
+
+const artifacts = process.env.TELEARM_E2E_ARTIFACTS ?? path.join(repoRoot, 'build', 'e2e-artifacts');
+fs.mkdirSync(artifacts, { recursive: true });
+const only = process.env.TELEARM_E2E_ONLY ?? '';
+let browser;
+
+before(async () => {
+  assert.ok(fs.existsSync(path.join(webDir, 'index.html')), `${webDir}/index.html missing: build the UI first (cmake target telearm_web, or npm run build in web/)`);
+  browser = await launchBrowser();
+});
+after(async () => { await browser?.close(); });
+
+/** A test case with its own station; screenshots and console errors go to the artifacts folder. */
+function e2e(name, fn, { timeout = 60000 } = {}) {
+  const slug = name.replace(/[^a-z0-9]+/gi, '-').replace(/^-|-$/g, '').toLowerCase();
+  test(name, { timeout, skip: only && !name.includes(only) ? `TELEARM_E2E_ONLY=${only}` : false }, async () => {
+    const station = await startStation({ name: slug, artifacts });
+    const pages = [];
+    const consoleLog = [];
+    const open = async (url = station.url) => { const r = await openUi(browser, url, { consoleLog }); pages.push(r.page); return r; };
+    try {
+      await fn({ station, open, shot: (page, tag) => page.screenshot({ path: path.join(artifacts, `${slug}${tag ? '-' + tag : ''}.png`) }) });
+    } catch (e) {
+      for (const [i, p] of pages.entries()) await p.screenshot({ path: path.join(artifacts, `${slug}-failure-${i}.png`) }).catch(() => {});
+      if (consoleLog.length) fs.writeFileSync(path.join(artifacts, `${slug}.console.txt`), consoleLog.join('\n') + '\n');
+      throw e;
+    } finally {
+      for (const p of pages) await p.context().close().catch(() => {});
+      await station.stop();
+    }
+  });
+}
+
+// ------------------------------------------------------------------ page helpers
+const tid = (page, id) => page.locator(`[data-testid="${id}"]`);
+const state = (page) => page.evaluate(() => window.telearm.lastState);
+
+async function waitFor(page, fn, arg, timeout = 10000, what = 'condition') {
+  try {
+    await page.waitForFunction(fn, arg, { timeout, polling: 10 });
+  } catch (e) {
+    const st = await state(page).catch(() => null);
+    throw new Error(`timed out after ${timeout} ms waiting for ${what}; station state ${st?.state}, mode ${st?.mode}, step ${st?.step}, device ${st?.device?.status}\n${e.message}`);
+  }
+}
+const waitStationState = (page, s, timeout = 10000) =>
+  waitFor(page, (s) => window.telearm.lastState?.state === s, s, timeout, `station state ${s}`);
+const waitLeaseYou = (page) => waitFor(page, () => window.telearm.lastState?.lease?.you === true, null, 5000, 'the lease (auto-take on load)');
+
+async function arm(page) {
+  await waitLeaseYou(page);
+  await tid(page, 'arm').click();
+  await waitFor(page, () => ['ARMED', 'MOVING', 'HOLD'].includes(window.telearm.lastState?.state), null, 10000, 'ARMED after the Arm button');
+}
+
+async function setMode(page, mode) {
+  await tid(page, `mode-${mode}`).click();
+  await waitFor(page, (m) => window.telearm.lastState?.mode === m, mode, 5000, `mode ${mode}`);
+}
+
+/** Commanded and measured agree within 1° and the commanded q holds still for 200 ms. */
+async function waitSettled(page, timeout = 10000) {
+  await page.waitForFunction(() => {
+    const st = window.telearm.lastState;
+    if (!st) return false;
+    const ok = st.q_commanded_deg.every((q, i) => Math.abs(q - st.q_measured_deg[i]) < 1);
+    const w = (window.__settle ??= { q: null, since: 0 });
+    const same = w.q && w.q.every((q, i) => Math.abs(q - st.q_commanded_deg[i]) < 0.05);
+    if (!ok || !same) { w.q = st.q_commanded_deg.slice(); w.since = performance.now(); return false; }
+    return performance.now() - w.since > 200;
+  }, null, { timeout, polling: 20 });
+}
+
+async function jointTarget(page, deg) {
+  const r = await page.evaluate((deg) => window.telearm.send({ type: 'joint_target', deg }), deg);
+  assert.ok(r.ok, `joint_target ${JSON.stringify(deg)}: ${r.code} ${r.error}`);
+  await waitSettled(page);
+}
+
+/** Home plus small per-joint offsets (keeps every servo of the thesis calibration in 0..180). */
+function nearHome(welcome, offsets) {
+  return welcome.model.joints.map((j) => {
+    const o = offsets[j.name] ?? 0;
+    return Math.min(j.max_deg, Math.max(j.min_deg, j.home_deg + o));
+  });
+}
+const OFFSETS_A = { base: 10, shoulder: -20, elbow: 25, wrist_pitch: -20, tool_roll: 0 };
+const OFFSETS_B = { base: -15, shoulder: -30, elbow: 40, wrist_pitch: -25, tool_roll: 10 };
+const dist = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+const toolPoint = (st) => { const f = st.frames_measured?.at(-1); return f ? [f[3], f[7], f[11]] : st.tool.position_mm; };
+
+async function enterPose(page, p, zyx) {
+  const ids = ['pose-x', 'pose-y', 'pose-z', 'pose-yaw', 'pose-pitch', 'pose-roll'];
+  const v = [...p, ...zyx];
+  for (let i = 0; i < 6; i++) await tid(page, ids[i]).fill(v[i].toFixed(2));
+  await tid(page, 'pose-apply').click();
+}
+
+// ------------------------------------------------------------------ cases
+
+e2e('token: no token or a wrong token gets 401 and no UI', async ({ station, shot }) => {
+  const context = await browser.newContext();
+  try {
+    const page = await context.newPage();
+    for (const url of [`${station.base}/`, `${station.base}/?token=wrong${station.token}`, `${station.base}/index.html?token=x`]) {
+      const resp = await page.goto(url);
+      assert.equal(resp.status(), 401, `${url} → ${resp.status()}`);
+      assert.equal(await page.locator('[data-testid="estop"]').count(), 0, `${url}: the UI must not load`);
+      assert.equal(await page.evaluate(() => typeof window.telearm), 'undefined');
+    }
+    await shot(page, '401');
+    const wsStatus = await new Promise((resolve) => {
+      const req = http.get(`${station.base}/ws?token=wrong`, { headers: { Connection: 'Upgrade', Upgrade: 'websocket', 'Sec-WebSocket-Version': '13',
+        'Sec-WebSocket-Key': 'dGhlIHNhbXBsZSBub25jZQ==', Origin: station.base } }, (res) => { res.resume(); resolve(res.statusCode); });
+      req.on('upgrade', (res, sock) => { sock.destroy(); resolve(res.statusCode); });
+      req.on('error', (e) => resolve(String(e)));
+    });
+    assert.equal(wsStatus, 401, `/ws with a wrong token → ${wsStatus}`);
+    // and the right token loads it
+    const ok = await page.goto(station.url);
+    assert.equal(ok.status(), 200);
+  } finally { await context.close(); }
+});
+
+e2e('canvas renders the arm (screenshot is not one colour)', async ({ open, shot }) => {
+  const { page } = await open();
+  await waitFor(page, () => window.telearm.fps > 0, null, 5000, 'a first fps figure');
+  await sleep(500);
+  await shot(page, 'page');
+  await tid(page, 'view3d').screenshot({ path: path.join(artifacts, 'canvas-renders-the-arm-canvas.png') });
+  const stats = await page.evaluate(() => {
+    const src = document.querySelector('[data-testid="view3d"]');
+    const c = document.createElement('canvas');
+    c.width = 200; c.height = 150;
+    const g = c.getContext('2d');
+    g.drawImage(src, 0, 0, c.width, c.height);
+    const d = g.getImageData(0, 0, c.width, c.height).data;
+    const colours = new Set();
+    for (let i = 0; i < d.length; i += 4) colours.add((d[i] >> 3) << 10 | (d[i + 1] >> 3) << 5 | (d[i + 2] >> 3));
+    return { colours: colours.size, w: src.width, h: src.height };
+  });
+  assert.ok(stats.w > 100 && stats.h > 100, `canvas ${stats.w}×${stats.h}`);
+  assert.ok(stats.colours > 20, `the canvas shows ${stats.colours} distinct colours (blank?)`);
+});
+
+e2e('joint slider i changes servo i\'s measured pulse within 1 s', async ({ station, open, shot }) => {
+  const { page } = await open();
+  const welcome = await page.evaluate(() => window.telearm.welcome);
+  const cal = await page.evaluate(() => window.telearm.send({ type: 'calibration_get' }));
+  assert.ok(cal.ok, `calibration_get: ${cal.error}`);
+  await arm(page);
+  await setMode(page, 'direct');
+  await waitSettled(page);
+  const results = [];
+  for (let i = 0; i < welcome.model.joints.length; i++) {
+    const cj = cal.calibration?.joints?.[i];
+    const channel = cj ? cj.servo_channel : i;
+    if (channel === null || channel === undefined || channel < 0) continue; // a virtual joint without a servo
+    const st = await state(page);
+    const before = lastPulses(station.logFile);
+    assert.ok(before && Number.isFinite(before.us[channel]), `no pulses for channel ${channel} in ${station.logFile}`);
+    const q = st.q_commanded_deg[i];
+    const delta = q + 12 <= welcome.model.joints[i].max_deg ? 12 : -12;
+    // Drag: a few input events like a hand on the slider, then the final value.
+    const slider = tid(page, `joint-slider-${i}`);
+    const t0 = Date.now();
+    for (const f of [0.25, 0.5, 0.75, 1]) {
+      await slider.evaluate((el, v) => { el.value = String(v); el.dispatchEvent(new Event('input', { bubbles: true })); }, q + delta * f);
+      await sleep(15);
+    }
+    await slider.evaluate((el) => el.dispatchEvent(new Event('change', { bubbles: true })));
+    let moved = null;
+    while (Date.now() - t0 < 1000) {
+      const now = lastPulses(station.logFile);
+      if (now && Math.abs(now.us[channel] - before.us[channel]) > 5) { moved = { dt: Date.now() - t0, from: before.us[channel], to: now.us[channel] }; break; }
+      await sleep(10);
+    }
+    assert.ok(moved, `joint ${i} (${welcome.model.joints[i].name}) slider ${q.toFixed(1)} → ${(q + delta).toFixed(1)}°: servo channel ${channel} pulse stayed at ${before.us[channel]} µs for 1 s`);
+    results.push(`joint ${i} → ch ${channel}: ${moved.from.toFixed(0)} → ${moved.to.toFixed(0)} µs after ${moved.dt} ms`);
+    await waitSettled(page);
+  }
+  fs.writeFileSync(path.join(artifacts, 'joint-slider-pulses.txt'), results.join('\n') + '\n');
+  assert.ok(results.length >= 4, `only ${results.length} joints have servos`);
+  await shot(page, 'after');
+});
+
+e2e('numeric pose entry moves the tool there (within 2 mm)', async ({ open, shot }) => {
+  const { page } = await open();
+  const welcome = await page.evaluate(() => window.telearm.welcome);
+  await arm(page);
+  await setMode(page, 'direct');
+  // A reachable target: the tool pose at configuration B; then start from A.
+  await jointTarget(page, nearHome(welcome, OFFSETS_B));
+  const target = (await state(page)).tool;
+  await jointTarget(page, nearHome(welcome, OFFSETS_A));
+  const start = toolPoint(await state(page));
+  assert.ok(dist(start, target.position_mm) > 20, 'A and B should be apart');
+  await setMode(page, 'inverse');
+  await enterPose(page, target.position_mm, target.zyx_deg);
+  await waitFor(page, (p) => {
+    const f = window.telearm.lastState.frames_measured?.at(-1);
+    const x = f ? [f[3], f[7], f[11]] : window.telearm.lastState.tool.position_mm;
+    return Math.hypot(x[0] - p[0], x[1] - p[1], x[2] - p[2]) < 2 && Math.hypot(...window.telearm.lastState.tool.position_mm.map((v, i) => v - p[i])) < 2;
+  }, target.position_mm, 10000, `tool within 2 mm of ${target.position_mm.map((v) => v.toFixed(1))}`);
+  await shot(page, 'arrived');
+});
+
+e2e('a keep-out sphere across the path keeps the tool outside', async ({ open, shot }) => {
+  const { page } = await open();
+  const welcome = await page.evaluate(() => window.telearm.welcome);
+  await arm(page);
+  await setMode(page, 'direct');
+  await jointTarget(page, nearHome(welcome, OFFSETS_B));
+  const B = (await state(page)).tool;
+  await jointTarget(page, nearHome(welcome, OFFSETS_A));
+  const A = (await state(page)).tool;
+  const mid = A.position_mm.map((v, i) => (v + B.position_mm[i]) / 2);
+  const radius = Math.max(10, Math.min(30, dist(A.position_mm, B.position_mm) / 4));
+  // Place the sphere with the UI: "+ sphere", then its fields.
+  await tid(page, 'add-sphere').click();
+  await waitFor(page, () => window.telearm.scene.items.some((i) => i.kind === 'keep_out_sphere'), null, 5000, 'the sphere in a scene push');
+  const id = await page.evaluate(() => window.telearm.scene.items.find((i) => i.kind === 'keep_out_sphere').id);
+  for (const [k, v] of [['x', mid[0]], ['y', mid[1]], ['z', mid[2]], ['radius', radius]]) {
+    await tid(page, `scene-${k}-${id}`).fill(v.toFixed(1));
+    await tid(page, `scene-${k}-${id}`).press('Enter');
+    await tid(page, `scene-${k}-${id}`).blur();
+    await sleep(80);
+  }
+  await waitFor(page, ([id, c, r]) => {
+    const s = window.telearm.scene.items.find((i) => i.id === id);
+    return s && Math.hypot(...s.center_mm.map((v, i) => v - c[i])) < 0.2 && Math.abs(s.radius_mm - r) < 0.2;
+  }, [id, mid, Number(radius.toFixed(1))], 5000, 'the sphere at the midpoint');
+  await shot(page, 'sphere');
+  // Sample the measured tool point during the whole crossing.
+  await page.evaluate(() => {
+    window.__samples = [];
+    window.__sampler = setInterval(() => { const st = window.telearm.lastState; const f = st.frames_measured?.at(-1); window.__samples.push(f ? [f[3], f[7], f[11]] : st.tool.position_mm); }, 10);
+  });
+  await setMode(page, 'restricted');
+  const steps = 12;
+  for (let k = 1; k <= steps; k++) {
+    const p = A.position_mm.map((v, i) => v + ((B.position_mm[i] - v) * k) / steps);
+    await enterPose(page, p, B.zyx_deg);
+    await sleep(120);
+  }
+  await sleep(2500);
+  const samples = await page.evaluate(() => { clearInterval(window.__sampler); return window.__samples; });
+  await shot(page, 'after');
+  const c = mid;
+  const minD = Math.min(...samples.map((p) => dist(p, c)));
+  const end = samples.at(-1);
+  fs.writeFileSync(path.join(artifacts, 'keep-out-sphere.json'), JSON.stringify({ A: A.position_mm, B: B.position_mm, centre: c, radius, minD, end, n: samples.length }, null, 1));
+  assert.ok(samples.length > 100, `only ${samples.length} samples`);
+  assert.ok(minD >= radius - 0.5, `the tool came within ${minD.toFixed(2)} mm of the sphere's centre (radius ${radius.toFixed(1)} mm)`);
+  // It did go somewhere: past the sphere, closer to B than to A.
+  assert.ok(dist(end, B.position_mm) < dist(end, A.position_mm), `the tool did not cross: it ended at ${end.map((v) => v.toFixed(1))}, A ${A.position_mm.map((v) => v.toFixed(1))}, B ${B.position_mm.map((v) => v.toFixed(1))}`);
+}, { timeout: 90000 });
+
+e2e('E-STOP reaches the firmware within 100 ms p99 over 20 clicks', async ({ open, shot }) => {
+  const { page } = await open();
+  await waitLeaseYou(page);
+  const lat = [];
+  for (let k = 0; k < 20; k++) {
+    const st = await state(page);
+    if (st.state === 'ESTOP' || st.state === 'LINK_LOST') {
+      await tid(page, 'reset').click();
+      await tid(page, 'reset-confirm').click();
+      await waitStationState(page, 'IDLE');
+    }
+    await arm(page);
+    const ms = await page.evaluate(() => new Promise((resolve, reject) => {
+      const t0 = performance.now();
+      const n0 = window.telearm.log.length;
+      document.querySelector('[data-testid="estop"]').click();
+      const check = () => {
+        const e = window.telearm.log.slice(n0).find((x) => x.sent.type === 'estop');
+        const replied = e && e.reply;
+        if (replied && !e.reply.ok) return reject(new Error(`estop reply: ${JSON.stringify(e.reply)}`));
+        if (replied && window.telearm.lastState?.device?.status === 'estop') return resolve(performance.now() - t0);
+        if (performance.now() - t0 > 3000) return reject(new Error(`no estop within 3 s: reply ${JSON.stringify(e?.reply)}, device ${window.telearm.lastState?.device?.status}`));
+        setTimeout(check, 1);
+      };
+      check();
+    }));
+    lat.push(ms);
+    await waitStationState(page, 'ESTOP', 2000);
+    if (k === 0) await shot(page, 'estopped');
+  }
+  lat.sort((a, b) => a - b);
+  const p = (q) => lat[Math.min(lat.length - 1, Math.ceil(q * lat.length) - 1)];
+  const summary = { n: lat.length, p50_ms: p(0.5), p99_ms: p(0.99), max_ms: lat.at(-1), all_ms: lat.map((v) => Math.round(v * 10) / 10) };
+  fs.writeFileSync(path.join(artifacts, 'estop-latency.json'), JSON.stringify(summary, null, 1) + '\n');
+  console.log(`# estop latency: p50 ${summary.p50_ms.toFixed(1)} ms, p99 ${summary.p99_ms.toFixed(1)} ms`);
+  assert.ok(summary.p99_ms <= 100, `E-STOP p99 ${summary.p99_ms.toFixed(1)} ms > 100 ms: ${summary.all_ms.join(', ')}`);
+}, { timeout: 120000 });
+
+e2e('a second browser context cannot take control while the lease is held', async ({ open, shot }) => {
+  const a = await open();
+  await waitLeaseYou(a.page);
+  const b = await open();
+  await waitFor(b.page, () => window.telearm.lastState?.lease?.holder !== null && window.telearm.lastState?.lease?.you === false, null, 5000, 'B sees another holder');
+  await sleep(700); // B's auto-take must not have happened
+  assert.match(await tid(b.page, 'lease-status').innerText(), /someone else/);
+  await tid(b.page, 'lease-take').click();
+  await sleep(300);
+  const bTake = await b.page.evaluate(() => window.telearm.log.filter((e) => e.sent.type === 'lease').map((e) => e.reply));
+  assert.ok(bTake.length >= 1 && bTake.every((r) => r && r.ok === false && r.code === 'no_lease'), `B's take: ${JSON.stringify(bTake)}`);
+  const bArm = await b.page.evaluate(() => window.telearm.send({ type: 'arm' }));
+  assert.equal(bArm.code, 'no_lease', `B's arm: ${JSON.stringify(bArm)}`);
+  assert.match(await tid(b.page, 'lease-status').innerText(), /someone else/);
+  assert.equal(await tid(a.page, 'lease-status').innerText(), 'you');
+  assert.equal((await state(a.page)).lease.you, true);
+  await shot(b.page, 'b');
+  // ...but B's E-STOP is accepted (estop needs no lease).
+  const bStop = await b.page.evaluate(() => window.telearm.send({ type: 'estop' }));
+  assert.ok(bStop.ok, `B's estop: ${JSON.stringify(bStop)}`);
+});
