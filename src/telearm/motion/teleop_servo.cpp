@@ -29,8 +29,8 @@ TeleopServo::TeleopServo(const RobotModel& model, const ServoLimits& limits, con
   for (int i = 0; i < dof_; ++i) {
     const Joint& j = model.actuated_joint(i);
     const size_t u = static_cast<size_t>(i);
-    lo_[u] = j.min + limits.joint_margin_rad;
-    hi_[u] = j.max - limits.joint_margin_rad;
+    lo_[u] = std::max(j.min, limits.joint_min_rad[u]) + limits.joint_margin_rad;
+    hi_[u] = std::min(j.max, limits.joint_max_rad[u]) - limits.joint_margin_rad;
     if (lo_[u] > hi_[u]) lo_[u] = hi_[u] = 0.5 * (j.min + j.max);
     if (!(q0[i] >= lo_[u] && q0[i] <= hi_[u]))
       throw std::invalid_argument(fmt::format("teleop servo: initial {} = {} rad is outside [{}, {}] (limits with margin)", j.name, q0[i], lo_[u], hi_[u]));
@@ -38,6 +38,17 @@ TeleopServo::TeleopServo(const RobotModel& model, const ServoLimits& limits, con
     vmax_[u] = limits.max_velocity_rad_s[u] > 0 ? limits.max_velocity_rad_s[u] : (j.max_velocity > 0 ? j.max_velocity : 1.0);
     amax_[u] = limits.max_acceleration_rad_s2[u] > 0 ? limits.max_acceleration_rad_s2[u] : 4.0;
   }
+  forward_kinematics(model_, q_commanded(), fk_);
+}
+
+void TeleopServo::reset(std::span<const double> q) noexcept {
+  const size_t n = std::min(q.size(), static_cast<size_t>(dof_));
+  for (size_t i = 0; i < n; ++i) {
+    q_[i] = std::isfinite(q[i]) ? std::clamp(q[i], lo_[i], hi_[i]) : q_[i];
+    qd_[i] = 0;
+  }
+  held_ = OperatorInput{};
+  last_input_t_ = -1e300;
   forward_kinematics(model_, q_commanded(), fk_);
 }
 
@@ -168,7 +179,14 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
         if (fr.blocked) r.status = StepStatus::blocked_by_fixture;
       }
       ik_.solve(Tf, q_commanded(), ik_result_);
-      r.reachability = ik_result_.reachability;
+      if (attempt == 0) {  // the operator's target itself (later attempts are shrunk steps toward it)
+        r.reachability = ik_result_.reachability;
+        r.position_residual_mm = ik_result_.position_residual_mm;
+        r.orientation_residual_rad = ik_result_.orientation_residual_rad;
+        if (held_.refuse_out_of_reach && (ik_result_.reachability == Reachability::position_clamped ||
+                                           ik_result_.reachability == Reachability::unreachable))
+          ik_result_.nearest = -1;
+      }
       if (ik_result_.nearest < 0) break;
       const JointArray& b = ik_result_.q[static_cast<size_t>(ik_result_.nearest)];
       double worst = 0;  // largest step / allowed step over the joints

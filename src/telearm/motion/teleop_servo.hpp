@@ -45,10 +45,22 @@ struct OperatorInput {
   Eigen::Isometry3d T_base_tool = Eigen::Isometry3d::Identity();
   Eigen::Vector3d linear_mm_s = Eigen::Vector3d::Zero(), angular_rad_s = Eigen::Vector3d::Zero();
   bool twist_in_tool_frame = false;
+  // Tool inputs: refuse (hold, status unreachable) a target whose point is out of reach,
+  // instead of moving to the nearest reachable pose (the restricted workspace). A reachable
+  // point with an orientation the arm cannot take (5 DOF) still goes to the nearest one.
+  bool refuse_out_of_reach = false;
 };
 
 struct ServoLimits {
+  static constexpr std::array<double, kMaxDof> filled(double v) noexcept {
+    std::array<double, kMaxDof> a{};
+    a.fill(v);
+    return a;
+  }
   double joint_margin_rad = 2.0 * M_PI / 180;  // stay this far inside the model's limits
+  // Narrower joint ranges than the model's (e.g. what the servos can reach through the
+  // calibration); the default (infinite) keeps the model's.
+  std::array<double, kMaxDof> joint_min_rad = filled(-INFINITY), joint_max_rad = filled(INFINITY);
   std::array<double, kMaxDof> max_velocity_rad_s{};     // 0 -> the model's, else 1 rad/s
   std::array<double, kMaxDof> max_acceleration_rad_s2{};  // 0 -> 4 rad/s^2
   double stale_after_s = 0.1;
@@ -66,7 +78,8 @@ const char* to_string(StepStatus s) noexcept;
 
 struct StepResult {
   StepStatus status = StepStatus::holding;
-  Reachability reachability = Reachability::exact;  // for tool inputs
+  Reachability reachability = Reachability::exact;  // of the operator's target, for tool inputs
+  double position_residual_mm = 0, orientation_residual_rad = 0;  // target vs nearest reachable
   double speed_scale = 1;                           // singularity scaling applied (0..1)
   double manipulability = 0;
 };
@@ -77,7 +90,13 @@ class TeleopServo {
   /// for other chains comes with URDF import) or q0 is outside the limits.
   TeleopServo(const RobotModel& model, const ServoLimits& limits, const Eigen::VectorXd& q0);
 
-  void set_fixtures(std::vector<Fixture> fixtures);  // validated; not for the control thread
+  void set_fixtures(std::vector<Fixture> fixtures);  // validated; allocates (only on a scene edit)
+  /// Jumps the commanded state to q (at rest, no held input) — for following the measured arm
+  /// while it is not armed, so arming never starts with a jump. q is clamped into the limits.
+  void reset(std::span<const double> q) noexcept;
+  /// The joint range the servo keeps to (limits with margins), rad.
+  double lower(int joint) const noexcept { return lo_[static_cast<size_t>(joint)]; }
+  double upper(int joint) const noexcept { return hi_[static_cast<size_t>(joint)]; }
   /// One control cycle of length dt_s at time now_s. Never allocates.
   StepResult step(const OperatorInput& input, double dt_s, double now_s) noexcept;
 

@@ -1,0 +1,252 @@
+#include "telearm/station/scene.hpp"
+
+#include "telearm/kinematics/rotation.hpp"
+#include "telearm/station/json_fields.hpp"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <fstream>
+#include <stdexcept>
+
+namespace telearm::station {
+namespace {
+
+using nlohmann::json;
+constexpr double kDeg = M_PI / 180;
+
+[[noreturn]] void fail(const std::string& where, const std::string& what) {
+  throw std::invalid_argument(fmt::format("{}: {}", where, what));
+}
+
+json vec(const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); }
+
+}  // namespace
+
+const char* to_string(SceneItemKind k) noexcept {
+  switch (k) {
+    case SceneItemKind::keep_out_sphere: return "keep_out_sphere";
+    case SceneItemKind::keep_out_box: return "keep_out_box";
+    case SceneItemKind::keep_in_box: return "keep_in_box";
+    case SceneItemKind::plane: return "plane";
+    case SceneItemKind::line: return "line";
+    case SceneItemKind::object: return "object";
+  }
+  return "?";
+}
+
+SceneItem Scene::item_from_json(const json& item, const std::string& where) {
+  JsonFields r(item, where);
+  SceneItem out;
+  if (r.has("id")) {
+    out.id = r.string("id");
+    if (out.id.empty() || out.id.size() > 64) fail(where, "\"id\": expected 1..64 characters");
+  }
+  const std::string kind = r.string("kind");
+  if (kind == "keep_out_sphere") {
+    out.kind = SceneItemKind::keep_out_sphere;
+    out.fixture = motion::KeepOutSphere{r.vec3("center_mm"), r.positive("radius_mm")};
+  } else if (kind == "keep_out_box" || kind == "keep_in_box") {
+    Eigen::Vector3d lo, hi;
+    r.box(lo, hi);
+    if (kind == "keep_out_box") {
+      out.kind = SceneItemKind::keep_out_box;
+      out.fixture = motion::KeepOutBox{lo, hi};
+    } else {
+      out.kind = SceneItemKind::keep_in_box;
+      out.fixture = motion::KeepInBox{lo, hi};
+    }
+  } else if (kind == "plane") {
+    out.kind = SceneItemKind::plane;
+    out.fixture = motion::PlaneFixture{r.vec3("point_mm"), r.unit("normal")};
+  } else if (kind == "line") {
+    out.kind = SceneItemKind::line;
+    out.fixture = motion::LineFixture{r.vec3("point_mm"), r.unit("direction")};
+  } else if (kind == "object") {
+    out.kind = SceneItemKind::object;
+    motion::VirtualObject& o = out.object;
+    const std::string shape = r.string("shape");
+    if (shape == "box") {
+      o.shape = motion::ObjectShape::box;
+      o.size_mm = r.vec3("size_mm");
+      if (!(o.size_mm.minCoeff() > 0)) fail(where, "\"size_mm\": expected three positive edge lengths");
+    } else if (shape == "sphere") {
+      o.shape = motion::ObjectShape::sphere;
+      o.size_mm = Eigen::Vector3d::Constant(r.positive("radius_mm"));
+    } else if (shape == "cylinder") {
+      o.shape = motion::ObjectShape::cylinder;
+      const double radius = r.positive("radius_mm");
+      o.size_mm = Eigen::Vector3d(radius, radius, r.positive("height_mm"));
+    } else {
+      fail(where, fmt::format("\"shape\": expected box, sphere or cylinder, got \"{}\"", shape));
+    }
+    const Eigen::Vector3d zyx = r.vec3("zyx_deg");
+    o.T_base_object = Eigen::Isometry3d::Identity();
+    o.T_base_object.linear() = rotation_from_zyx({zyx[0] * kDeg, zyx[1] * kDeg, zyx[2] * kDeg});
+    o.T_base_object.translation() = r.vec3("position_mm");
+  } else {
+    fail(where, fmt::format("\"kind\": expected keep_out_sphere, keep_out_box, keep_in_box, plane, line or object, got \"{}\"", kind));
+  }
+  r.finish();
+  if (out.kind != SceneItemKind::object) motion::validate(out.fixture);
+  return out;
+}
+
+json Scene::item_to_json(const SceneItem& item) {
+  json j = {{"id", item.id}, {"kind", to_string(item.kind)}};
+  switch (item.kind) {
+    case SceneItemKind::keep_out_sphere: {
+      const auto& s = std::get<motion::KeepOutSphere>(item.fixture);
+      j["center_mm"] = vec(s.center);
+      j["radius_mm"] = s.radius;
+      break;
+    }
+    case SceneItemKind::keep_out_box: {
+      const auto& b = std::get<motion::KeepOutBox>(item.fixture);
+      j["min_mm"] = vec(b.min);
+      j["max_mm"] = vec(b.max);
+      break;
+    }
+    case SceneItemKind::keep_in_box: {
+      const auto& b = std::get<motion::KeepInBox>(item.fixture);
+      j["min_mm"] = vec(b.min);
+      j["max_mm"] = vec(b.max);
+      break;
+    }
+    case SceneItemKind::plane: {
+      const auto& p = std::get<motion::PlaneFixture>(item.fixture);
+      j["point_mm"] = vec(p.point);
+      j["normal"] = vec(p.normal);
+      break;
+    }
+    case SceneItemKind::line: {
+      const auto& l = std::get<motion::LineFixture>(item.fixture);
+      j["point_mm"] = vec(l.point);
+      j["direction"] = vec(l.direction);
+      break;
+    }
+    case SceneItemKind::object: {
+      const motion::VirtualObject& o = item.object;
+      switch (o.shape) {
+        case motion::ObjectShape::box:
+          j["shape"] = "box";
+          j["size_mm"] = vec(o.size_mm);
+          break;
+        case motion::ObjectShape::sphere:
+          j["shape"] = "sphere";
+          j["radius_mm"] = o.size_mm.x();
+          break;
+        case motion::ObjectShape::cylinder:
+          j["shape"] = "cylinder";
+          j["radius_mm"] = o.size_mm.x();
+          j["height_mm"] = o.size_mm.z();
+          break;
+      }
+      const ZyxAngles a = zyx_from_rotation(o.T_base_object.linear());
+      j["position_mm"] = vec(o.T_base_object.translation());
+      j["zyx_deg"] = json::array({a.yaw_rad / kDeg, a.pitch_rad / kDeg, a.roll_rad / kDeg});
+      break;
+    }
+  }
+  return j;
+}
+
+Scene Scene::from_json(const json& doc, const std::string& source) {
+  if (!doc.is_object()) fail(source, fmt::format("expected an object {{\"version\":1,\"items\":[...]}}, got {}", doc.type_name()));
+  for (const auto& [key, value] : doc.items())
+    if (key != "version" && key != "items") fail(source, fmt::format("unknown field \"{}\" (expected version, items)", key));
+  if (!doc.contains("version") || doc["version"] != 1) fail(source, "\"version\": expected 1");
+  if (!doc.contains("items") || !doc["items"].is_array()) fail(source, "\"items\": expected an array");
+  Scene scene;
+  const json& items = doc["items"];
+  for (size_t i = 0; i < items.size(); ++i) {
+    std::string where = fmt::format("{}: items[{}]", source, i);
+    if (items[i].is_object() && items[i].contains("id") && items[i]["id"].is_string()) where += fmt::format(" (\"{}\")", items[i]["id"].get<std::string>());
+    SceneItem item = item_from_json(items[i], where);
+    if (!item.id.empty() && scene.find(item.id)) fail(where, fmt::format("duplicate id \"{}\"", item.id));
+    scene.add(std::move(item));
+  }
+  return scene;
+}
+
+Scene Scene::load(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(fmt::format("cannot open scene file '{}'", path));
+  json doc;
+  try {
+    doc = json::parse(in);
+  } catch (const json::parse_error& e) {
+    throw std::runtime_error(fmt::format("scene file '{}' is not valid JSON: {}", path, e.what()));
+  }
+  try {
+    return from_json(doc, path);
+  } catch (const std::invalid_argument& e) {
+    throw std::runtime_error(e.what());
+  }
+}
+
+json Scene::to_json() const {
+  json items = json::array();
+  for (const SceneItem& it : items_) items.push_back(item_to_json(it));
+  return {{"version", 1}, {"items", items}};
+}
+
+void Scene::save(const std::string& path) const {
+  std::ofstream out(path);
+  if (!out) throw std::runtime_error(fmt::format("cannot write scene file '{}'", path));
+  out << to_json().dump(2) << '\n';
+  if (!out) throw std::runtime_error(fmt::format("writing scene file '{}' failed", path));
+}
+
+std::string Scene::add(SceneItem item) {
+  if (item.id.empty()) {
+    do {
+      item.id = fmt::format("{}{}", item.kind == SceneItemKind::object ? "object" : "item", next_id_++);
+    } while (find(item.id));
+  } else if (find(item.id)) {
+    throw std::invalid_argument(fmt::format("scene: an item with id \"{}\" already exists", item.id));
+  }
+  if (item.kind == SceneItemKind::object) item.object.name = item.id;
+  items_.push_back(std::move(item));
+  return items_.back().id;
+}
+
+void Scene::update(const std::string& id, SceneItem item) {
+  SceneItem* existing = find(id);
+  if (!existing) throw std::out_of_range(fmt::format("scene: no item with id \"{}\"", id));
+  item.id = id;
+  if (item.kind == SceneItemKind::object) item.object.name = id;
+  *existing = std::move(item);
+}
+
+void Scene::remove(const std::string& id) {
+  for (auto it = items_.begin(); it != items_.end(); ++it)
+    if (it->id == id) {
+      items_.erase(it);
+      return;
+    }
+  throw std::out_of_range(fmt::format("scene: no item with id \"{}\"", id));
+}
+
+const SceneItem* Scene::find(const std::string& id) const noexcept {
+  for (const SceneItem& it : items_)
+    if (it.id == id) return &it;
+  return nullptr;
+}
+SceneItem* Scene::find(const std::string& id) noexcept {
+  for (SceneItem& it : items_)
+    if (it.id == id) return &it;
+  return nullptr;
+}
+
+std::vector<motion::Fixture> Scene::fixtures(bool with_equality_fixtures) const {
+  std::vector<motion::Fixture> out;
+  for (const SceneItem& it : items_) {
+    const bool equality = it.kind == SceneItemKind::plane || it.kind == SceneItemKind::line;
+    if (it.kind == SceneItemKind::object || (equality && !with_equality_fixtures)) continue;
+    out.push_back(it.fixture);
+  }
+  return out;
+}
+
+}  // namespace telearm::station

@@ -1,0 +1,60 @@
+// The scene document (docs/api.md "Scene document"): keep-out spheres and boxes, a keep-in box,
+// plane and line fixtures, and virtual objects the tool can grasp — the thesis's editable model
+// of the environment. Saved and loaded as JSON; edited while the station runs (every edit goes
+// through the same validation as a loaded file, naming the item and the field).
+#pragma once
+
+#include "telearm/motion/coupling.hpp"
+#include "telearm/motion/fixtures.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <string>
+#include <vector>
+
+namespace telearm::station {
+
+enum class SceneItemKind { keep_out_sphere, keep_out_box, keep_in_box, plane, line, object };
+const char* to_string(SceneItemKind k) noexcept;
+
+struct SceneItem {
+  std::string id;
+  SceneItemKind kind = SceneItemKind::keep_out_sphere;
+  motion::Fixture fixture;        // every kind but object
+  motion::VirtualObject object;   // kind == object (object.name == id)
+};
+
+class Scene {
+ public:
+  /// Throws std::invalid_argument naming the item (index or id) and the field for unknown keys,
+  /// missing fields, wrong types, non-finite numbers, non-positive sizes, zero normals or
+  /// directions, min > max, and duplicate ids.
+  static Scene from_json(const nlohmann::json& doc, const std::string& source = "scene");
+  static Scene load(const std::string& path);  // throws std::runtime_error naming the file
+  nlohmann::json to_json() const;
+  void save(const std::string& path) const;
+
+  /// Parses one item (`where` names it in messages); an empty id is assigned by add().
+  static SceneItem item_from_json(const nlohmann::json& item, const std::string& where);
+  static nlohmann::json item_to_json(const SceneItem& item);
+
+  /// Returns the id (a fresh one when the item has none). Throws on a duplicate id.
+  std::string add(SceneItem item);
+  /// Throws std::out_of_range naming the id when it does not exist.
+  void update(const std::string& id, SceneItem item);
+  void remove(const std::string& id);
+  const SceneItem* find(const std::string& id) const noexcept;
+  SceneItem* find(const std::string& id) noexcept;
+
+  /// The fixtures the motion applies: keep-outs and the keep-in box always (safety); planes and
+  /// lines only when `with_equality_fixtures` (the constrained mode).
+  std::vector<motion::Fixture> fixtures(bool with_equality_fixtures) const;
+
+  const std::vector<SceneItem>& items() const noexcept { return items_; }
+
+ private:
+  std::vector<SceneItem> items_;
+  int next_id_ = 1;
+};
+
+}  // namespace telearm::station

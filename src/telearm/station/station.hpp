@@ -1,0 +1,217 @@
+// The Station: owns the robot model, the calibration, the scene, the robot backend and the
+// commanded / measured state, and runs the supervisory control loop (SPEC §1, §3; docs/api.md).
+//
+// Threading (docs/teleoperation.md "Station"):
+//  - one control thread at a fixed rate (default 100 Hz, up to 1 kHz): reads the backend's
+//    status, takes the latest operator intent, runs the waypoint player, one TeleopServo step,
+//    calibration to pulses, backend->send_pulses (latest-value, never blocks), publishes a plain
+//    snapshot and hands a sample to the recorder's queue. It never waits on a command, a client
+//    or I/O: it only try-locks the inbox (a contended tick reuses the last intent) and copies
+//    plain data. It allocates only when the operator edits the scene (new fixtures).
+//  - any number of command threads (the server's worker, the script runner, tests) call
+//    handle(): they parse and validate, build trajectories, and post intent to the inbox; the
+//    blocking device commands (arm, disarm, e-stop, reset) run on the caller's thread, bounded.
+//  - readers (server push, script output) copy the latest snapshot under a short mutex.
+//
+// State machine: CONNECTING -> IDLE <-> ARMED -> MOVING <-> HOLD; ESTOP from anywhere, latched
+// until `reset`; LINK_LOST when the device is gone or its watchdog fired — the station never
+// re-arms by itself (after a reconnection the device is disarmed and the state is IDLE).
+#pragma once
+
+#include "telearm/kinematics/ik_analytic.hpp"
+#include "telearm/model/robot_model.hpp"
+#include "telearm/motion/coupling.hpp"
+#include "telearm/motion/teleop_servo.hpp"
+#include "telearm/motion/trajectory.hpp"
+#include "telearm/server/station_api.hpp"
+#include "telearm/station/calibration.hpp"
+#include "telearm/station/robot_backend.hpp"
+#include "telearm/station/scene.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <array>
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace telearm {
+class Recorder;
+}
+
+namespace telearm::station {
+
+enum class StationState : std::uint8_t { connecting, idle, armed, moving, hold, estop, link_lost };
+enum class Mode : std::uint8_t { direct, inverse, restricted, constrained, trajectory };
+enum class PlaybackState : std::uint8_t { idle, playing, paused };
+const char* to_string(StationState s) noexcept;  // "IDLE", ...
+const char* to_string(Mode m) noexcept;           // "direct", ...
+const char* to_string(PlaybackState s) noexcept;
+
+struct StationOptions {
+  double rate_hz = 100;              // control rate, 1..1000
+  motion::ServoLimits limits;        // joint ranges are further narrowed to the calibration's
+  double gripper_closed_servo_deg = 30, gripper_open_servo_deg = 150;
+  double grasp_distance_mm = 40;     // grasp an object whose origin is this close to the tool
+  std::string recording_db;          // SQLite file for `record`; empty: recording unavailable
+  std::string robot;                 // how the robot was selected ("avrsim", "serial:/dev/...")
+  double telemetry_hz = 50;          // advertised in `welcome` (the server pushes at this rate)
+  double playback_speed_mm_s = 80, playback_angular_deg_s = 60;  // task-space playback limits at speed 1
+};
+
+constexpr int kMaxFrames = kMaxDof + 2;  // base, every link frame, tool
+
+/// What the control loop publishes every cycle: plain data, copied under a mutex.
+struct StationSnapshot {
+  std::uint64_t seq = 0;
+  double t_s = 0;
+  StationState state = StationState::connecting;
+  Mode mode = Mode::direct;
+  motion::StepStatus step = motion::StepStatus::holding;
+  Reachability reachability = Reachability::exact;
+  double residual_mm = 0, residual_rad = 0, speed_scale = 1, manipulability = 0;
+  int dof = 0;
+  std::array<double, kMaxDof> q_commanded_rad{}, q_measured_rad{};
+  bool measured_valid = false;  // q_measured comes from the device (else it mirrors the command)
+  double gripper_open = 0;
+  int frame_count = 0;
+  std::array<Pose3x4, kMaxFrames> frames_commanded{}, frames_measured{};
+  Pose3x4 T_base_tool_commanded, T_base_tool_measured;
+  BackendStatus backend;
+  PlaybackState playback = PlaybackState::idle;
+  int playback_index = 0, playback_count = 0;
+  double playback_speed = 1, playback_t_s = 0, playback_duration_s = 0;
+  bool recording = false;
+  std::int64_t recording_session = 0;
+  std::uint64_t overruns = 0, ticks = 0;
+  double cycle_p99_us = 0, cycle_max_us = 0, jitter_p99_us = 0;
+  std::uint64_t pulses_refused = 0;  // commanded q outside what the calibration can send
+};
+
+class Station final : public server::StationApi {
+ public:
+  /// Throws std::invalid_argument when the calibration does not fit the model, the model is not
+  /// one the servo loop supports, or the options are out of range.
+  Station(RobotModel model, Calibration calibration, std::unique_ptr<RobotBackend> backend,
+          StationOptions options = {}, Scene scene = {});
+  ~Station() override;
+  Station(const Station&) = delete;
+  Station& operator=(const Station&) = delete;
+
+  /// Connects the backend (bounded by `connect_timeout`; throws BackendError) and starts the
+  /// control thread.
+  void start(std::chrono::milliseconds connect_timeout = std::chrono::milliseconds(10000));
+  /// Disarms (best effort) and stops the control thread. Idempotent.
+  void stop();
+
+  // server::StationApi
+  nlohmann::json welcome() override;
+  nlohmann::json state() override;
+  std::uint64_t state_seq() override;
+  nlohmann::json scene() override;
+  std::uint64_t scene_version() override;
+  nlohmann::json handle(const nlohmann::json& message) override;
+  void on_lease_lost() override;
+
+  [[nodiscard]] StationSnapshot snapshot() const;
+  /// Waits until a snapshot newer than now satisfies pred (or the timeout passes).
+  bool wait_for(const std::function<bool(const StationSnapshot&)>& pred, std::chrono::milliseconds timeout) const;
+  [[nodiscard]] const RobotModel& model() const noexcept { return model_; }
+  [[nodiscard]] const Calibration& calibration() const noexcept { return calibration_; }
+  [[nodiscard]] RobotBackend& backend() noexcept { return *backend_; }
+  static nlohmann::json state_to_json(const StationSnapshot& s, const RobotModel& model);
+
+ private:
+  struct Plan;  // a prepared trajectory (waypoints or a recorded session)
+
+  // What command threads hand to the control thread.
+  struct Inbox {
+    bool has_input = false;
+    motion::OperatorInput input;
+    Mode mode = Mode::direct;
+    double gripper_open = 0.5;
+    bool fixtures_dirty = false;
+    std::vector<motion::Fixture> fixtures;
+    std::shared_ptr<const Plan> plan;  // set with a play command
+    enum class PlayCommand { none, start, pause, resume, stop } play = PlayCommand::none;
+    double play_speed = 1;
+    std::uint64_t stop_generation = 0;  // bumped by stop / lease loss: drop held velocity inputs
+  };
+
+  void control_loop();
+  void tick(double now_s, double dt_s);
+  nlohmann::json dispatch(const std::string& type, const nlohmann::json& m);
+  nlohmann::json motion_command(const std::string& type, const nlohmann::json& m);
+  nlohmann::json scene_command(const std::string& type, const nlohmann::json& m);
+  nlohmann::json trajectory_command(const std::string& type, const nlohmann::json& m);
+  nlohmann::json recording_command(const std::string& type, const nlohmann::json& m);
+  void post_input(const motion::OperatorInput& in);
+  void post_stop();
+  void scene_changed();  // with scene_mu_ held: new fixtures to the inbox, version++
+  double now_s() const;
+
+  const RobotModel model_;
+  const Calibration calibration_;
+  std::unique_ptr<RobotBackend> backend_;
+  const StationOptions options_;
+  const int dof_;
+  std::chrono::steady_clock::time_point t0_;
+
+  // Control thread only.
+  std::unique_ptr<motion::TeleopServo> servo_;
+  FkWorkspace fk_measured_;
+  Inbox active_;                       // the control thread's copy of the intent
+  std::shared_ptr<const Plan> plan_;
+  PlaybackState playback_ = PlaybackState::idle;
+  double playback_t_ = 0, playback_speed_ = 1;
+  bool had_motion_since_arm_ = false, ever_connected_ = false;
+  std::uint64_t seen_stop_generation_ = 0;
+  Eigen::VectorXd plan_q_, plan_qd_, plan_qdd_;
+  std::array<double, 512> cycle_us_{}, jitter_us_{};
+  std::size_t cycle_n_ = 0;
+  StationSnapshot work_;
+
+  mutable std::mutex inbox_mu_;
+  Inbox inbox_;
+
+  mutable std::mutex snap_mu_;
+  mutable std::condition_variable snap_cv_;
+  StationSnapshot snap_;
+
+  mutable std::mutex scene_mu_;
+  Scene scene_;
+  std::atomic<std::uint64_t> scene_version_{1};
+  motion::GraspCoupling coupling_;     // guarded by scene_mu_
+  std::string grasped_id_;             // guarded by scene_mu_
+  Eigen::Isometry3d T_tool_grasped_ = Eigen::Isometry3d::Identity();  // guarded by scene_mu_
+
+  std::mutex waypoints_mu_;
+  struct Waypoint {
+    bool joint = true;
+    std::vector<double> q_rad;
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  };
+  std::vector<Waypoint> waypoints_;
+
+  std::mutex device_mu_;  // one device command at a time
+  std::atomic<bool> estop_latched_{false};
+  std::atomic<bool> armed_by_operator_{false};
+
+  std::mutex recorder_mu_;
+  std::unique_ptr<Recorder> recorder_;
+  std::atomic<bool> recording_{false};
+  std::atomic<std::int64_t> recording_session_{0};
+  std::atomic<double> recording_t0_{0};
+
+  std::atomic<bool> running_{false};
+  std::thread control_;
+};
+
+}  // namespace telearm::station
