@@ -3,6 +3,13 @@
 
 #include <CLI/CLI.hpp>
 
+#include <memory>
+#include <string>
+
+namespace telearm::station {
+class Station;
+}
+
 namespace telearm::cli {
 
 /// `fk` and `ik` (contracts in DESIGN.md and docs/kinematics.md).
@@ -13,5 +20,23 @@ void add_recording_commands(CLI::App& app);
 
 /// `move` and `link-stats` (apps/telearm/link_commands.cpp, docs/link.md).
 void add_link_commands(CLI::App& app);
+
+/// `run`, `script`, `replay` (apps/telearm/station_commands.cpp, docs/api.md).
+void add_station_commands(CLI::App& app);
+
+/// The options every command that builds a Station shares.
+struct StationCliOptions {
+  std::string robot = "avrsim";
+  std::string model = "thesis-5dof";
+  std::string calibration, scene, db;
+  double rate_hz = 100;
+  std::string avrsim_log;
+  double avrsim_report_hz = 0;
+};
+void add_station_options(CLI::App* cmd, StationCliOptions& o);
+std::unique_ptr<station::Station> make_station(const StationCliOptions& o);
+
+/// $XDG_DATA_HOME/telearm/recordings.sqlite (or under ~/.local/share).
+std::string default_recording_path();
 
 }  // namespace telearm::cli

@@ -1,0 +1,157 @@
+// `telearm run` (the station with its browser UI), `telearm script` (operator messages as JSON
+// lines, docs/api.md) and `telearm replay ID` (drive an arm along a recorded session). All three
+// build the same Station from the same options: model, calibration, scene, robot backend.
+#include "commands.hpp"
+
+#include "telearm/model/model_file.hpp"
+#include "telearm/station/robot_backend.hpp"
+#include "telearm/station/script_runner.hpp"
+#include "telearm/station/station.hpp"
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <unistd.h>
+
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <thread>
+
+namespace telearm::cli {
+
+namespace {
+
+std::string self_path() {
+  char buf[4096];
+  const ssize_t n = readlink("/proc/self/exe", buf, sizeof buf - 1);
+  return n > 0 ? std::string(buf, static_cast<std::size_t>(n)) : std::string();
+}
+
+}  // namespace
+
+void add_station_options(CLI::App* cmd, StationCliOptions& o) {
+  cmd->add_option("--robot", o.robot, "sim | avrsim | serial:DEV | legacy:DEV")->capture_default_str();
+  cmd->add_option("--model", o.model, "Built-in model name or model file")->capture_default_str();
+  cmd->add_option("--calibration", o.calibration, "Calibration file (default: the thesis arm's, from its vertical pose)");
+  cmd->add_option("--scene", o.scene, "Scene document to load (docs/api.md)");
+  cmd->add_option("--db", o.db, "Recording database (SQLite)")->capture_default_str();
+  cmd->add_option("--rate-hz", o.rate_hz, "Control rate, 1..1000 Hz")->capture_default_str();
+  cmd->add_option("--avrsim-log", o.avrsim_log, "avrsim: append the simulator's JSON lines (measured pulses) to this file");
+  cmd->add_option("--avrsim-report-hz", o.avrsim_report_hz, "avrsim: measured-pulse lines per second in that log")->capture_default_str();
+}
+
+std::unique_ptr<station::Station> make_station(const StationCliOptions& o) {
+  RobotModel model = load_model(o.model);
+  Calibration cal;
+  if (o.calibration.empty()) {
+    cal = Calibration::thesis_default(model);
+  } else {
+    std::ifstream in(o.calibration);
+    if (!in) throw std::invalid_argument(fmt::format("--calibration: cannot open '{}'", o.calibration));
+    nlohmann::json doc;
+    try {
+      doc = nlohmann::json::parse(in);
+    } catch (const nlohmann::json::parse_error& e) {
+      throw std::invalid_argument(fmt::format("--calibration: '{}' is not valid JSON: {}", o.calibration, e.what()));
+    }
+    cal = Calibration::from_json(doc, o.calibration);
+  }
+  station::Scene scene;
+  if (!o.scene.empty()) scene = station::Scene::load(o.scene);
+  station::BackendOptions bo;
+  bo.self_exe = self_path();
+  bo.avrsim_log_path = o.avrsim_log;
+  bo.avrsim_report_hz = o.avrsim_report_hz;
+  station::StationOptions so;
+  so.rate_hz = o.rate_hz;
+  so.robot = o.robot;
+  if (!o.db.empty()) {
+    const std::filesystem::path parent = std::filesystem::path(o.db).parent_path();
+    if (!parent.empty()) std::filesystem::create_directories(parent);
+    so.recording_db = o.db;
+  }
+  return std::make_unique<station::Station>(std::move(model), std::move(cal), station::make_backend(o.robot, bo), so, std::move(scene));
+}
+
+void add_station_commands(CLI::App& app) {
+  // script ------------------------------------------------------------------------------------
+  struct ScriptCli {
+    StationCliOptions station;
+    double state_hz = 20, linger_s = 0.2;
+  };
+  auto s = std::make_shared<ScriptCli>();
+  s->station.robot = "sim";
+  s->station.db = default_recording_path();
+  CLI::App* script = app.add_subcommand("script", "Run operator messages from stdin (JSON lines, docs/api.md); states and replies to stdout");
+  add_station_options(script, s->station);
+  script->add_option("--state-hz", s->state_hz, "State lines per second (0: only the last)")->capture_default_str();
+  script->add_option("--linger-s", s->linger_s, "Keep running this long after the last line")->capture_default_str();
+  script->callback([s] {
+    if (!(s->state_hz >= 0 && s->state_hz <= 1000)) throw std::invalid_argument(fmt::format("--state-hz: expected 0..1000, got {}", s->state_hz));
+    if (!(s->linger_s >= 0 && s->linger_s <= 3600)) throw std::invalid_argument(fmt::format("--linger-s: expected 0..3600, got {}", s->linger_s));
+    auto st = make_station(s->station);
+    st->start();
+    station::ScriptRunner runner(*st, {s->state_hz, s->linger_s});
+    const station::ScriptSummary sum = runner.run(std::cin, std::cout);
+    st->stop();
+    std::fprintf(stderr, "telearm script: %d lines, %d errors\n", sum.lines, sum.errors);
+    if (sum.errors > 0) throw CLI::RuntimeError(1);
+  });
+
+  // replay ------------------------------------------------------------------------------------
+  struct ReplayCli {
+    StationCliOptions station;
+    std::int64_t id = 0;
+    double speed = 1;
+    bool json = false;
+  };
+  auto r = std::make_shared<ReplayCli>();
+  r->station.robot = "sim";
+  r->station.db = default_recording_path();
+  CLI::App* replay = app.add_subcommand("replay", "Drive the robot along a recorded session's commanded joints");
+  replay->add_option("id", r->id, "Session id (telearm sessions)")->required();
+  add_station_options(replay, r->station);
+  replay->add_option("--speed", r->speed, "Time scale, 0.05..2")->capture_default_str();
+  replay->add_flag("--json", r->json, "Print the final state as JSON");
+  replay->callback([r] {
+    if (!std::filesystem::exists(r->station.db)) throw std::invalid_argument(fmt::format("--db: no recording database at '{}'", r->station.db));
+    auto st = make_station(r->station);
+    st->start();
+    auto check = [&](const nlohmann::json& reply) {
+      if (!reply.value("ok", false)) {
+        st->stop();
+        throw std::invalid_argument(reply.value("error", std::string("refused")));
+      }
+    };
+    // The recorder is not needed to replay; but the station opened it, which is harmless.
+    check(st->handle({{"type", "arm"}}));
+    st->wait_for([](const station::StationSnapshot& x) { return x.state == station::StationState::armed; }, std::chrono::seconds(2));
+    check(st->handle({{"type", "replay"}, {"id", r->id}, {"speed", r->speed}}));
+    st->wait_for([](const station::StationSnapshot& x) { return x.playback == station::PlaybackState::playing; }, std::chrono::seconds(2));
+    const auto t0 = std::chrono::steady_clock::now();
+    while (true) {
+      const station::StationSnapshot x = st->snapshot();
+      if (x.playback != station::PlaybackState::playing) break;
+      if (x.state == station::StationState::estop || x.state == station::StationState::link_lost) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    const station::StationSnapshot x = st->snapshot();
+    const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (r->json) {
+      nlohmann::json out = station::Station::state_to_json(x, st->model());
+      out["replay"] = {{"id", r->id}, {"wall_s", took}};
+      std::printf("%s\n", out.dump().c_str());
+    } else {
+      std::printf("replayed session %lld in %.2f s on %s; final state %s\n", static_cast<long long>(r->id), took, r->station.robot.c_str(),
+                  station::to_string(x.state));
+    }
+    st->stop();
+    if (x.state != station::StationState::hold && x.state != station::StationState::armed)
+      throw std::runtime_error(fmt::format("replay ended in state {}", station::to_string(x.state)));
+  });
+}
+
+}  // namespace telearm::cli

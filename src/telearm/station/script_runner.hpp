@@ -1,0 +1,35 @@
+// Scripted operator sessions (`telearm script`, docs/api.md): operator messages as JSON lines on
+// an input stream, each applied at its "t_s" (seconds since the script started), the replies and
+// the station's states as JSON lines on an output stream — for automation and tests. The same
+// messages as the browser sends, plus two that only make sense in a script: `wait` and
+// `wait_until`.
+#pragma once
+
+#include "telearm/station/station.hpp"
+
+#include <iosfwd>
+
+namespace telearm::station {
+
+struct ScriptOptions {
+  double state_hz = 20;    // state lines per second while running (0: only the final state)
+  double linger_s = 0.2;   // keep running (and reporting) this long after the last line
+};
+
+struct ScriptSummary {
+  int lines = 0, errors = 0;  // input lines read, replies with ok == false
+};
+
+class ScriptRunner {
+ public:
+  ScriptRunner(Station& station, ScriptOptions options = {});
+  /// Runs to the end of `in`. Every input line gets exactly one reply line with its "line"
+  /// number; a bad line gets an error reply, changes nothing, and the script goes on.
+  ScriptSummary run(std::istream& in, std::ostream& out);
+
+ private:
+  Station& station_;
+  ScriptOptions options_;
+};
+
+}  // namespace telearm::station
