@@ -8,10 +8,13 @@
 
 namespace {
 std::atomic<long> g_allocations{0};
+// Per thread too: a hot path on one thread can be checked while other threads (I/O, senders) allocate.
+thread_local long t_allocations = 0;
 }
 
 void* operator new(std::size_t n) {
   g_allocations.fetch_add(1, std::memory_order_relaxed);
+  ++t_allocations;
   if (void* p = std::malloc(n ? n : 1)) return p;
   throw std::bad_alloc();
 }
@@ -20,4 +23,5 @@ void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 namespace telearm::testing {
 long allocation_count() noexcept { return g_allocations.load(); }
+long thread_allocation_count() noexcept { return t_allocations; }
 }  // namespace telearm::testing

@@ -4,4 +4,5 @@
 
 namespace telearm::testing {
 long allocation_count() noexcept;
+long thread_allocation_count() noexcept;  // only the calling thread's allocations
 }  // namespace telearm::testing

@@ -4,3 +4,14 @@ add_library(telearm_station calibration.cpp recorder.cpp)
 target_include_directories(telearm_station PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(telearm_station PUBLIC telearm_model nlohmann_json::nlohmann_json SQLite::SQLite3 Threads::Threads PRIVATE fmt::fmt)
 telearm_warnings(telearm_station)
+
+# Robot backends (robot_backend.hpp): sim (firmware core in-process), avrsim, serial:DEV, legacy:DEV.
+add_library(telearm_backends robot_backend.cpp session_backend.cpp sim_device.cpp legacy_backend.cpp)
+target_include_directories(telearm_backends PUBLIC ${PROJECT_SOURCE_DIR}/src)
+# telearm_firmware_host (firmware/core, header-only) is defined later in firmware/; the name
+# resolves at generate time. The avrsim fallbacks are the build tree's paths (maybe not built yet).
+target_link_libraries(telearm_backends PUBLIC telearm_link Threads::Threads PRIVATE telearm_firmware_host)
+target_compile_definitions(telearm_backends PRIVATE
+  TELEARM_AVRSIM_EXE_DEFAULT="${CMAKE_BINARY_DIR}/apps/telearm-avrsim/telearm-avrsim"
+  TELEARM_FIRMWARE_ELF_DEFAULT="${CMAKE_BINARY_DIR}/firmware/telearm_fw.elf")
+telearm_warnings(telearm_backends)

@@ -71,6 +71,18 @@ class BackendError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// Fault injection for the contract tests (tests/unit/station/robot_backend_contract.cpp) and an
+/// operator "reconnect"; backends without a reconnecting link return nullptr from test_hooks().
+class BackendTestHooks {
+ public:
+  virtual ~BackendTestHooks() = default;
+  /// Drops the link as if the device had vanished; the backend reconnects by itself (disarmed).
+  virtual void drop_link() = 0;
+  /// While stalled, every host -> device write is silently discarded (targets, heartbeats):
+  /// the device's watchdog sees silence, the host still receives telemetry.
+  virtual void stall_link(bool stalled) = 0;
+};
+
 class RobotBackend {
  public:
   virtual ~RobotBackend() = default;
@@ -97,6 +109,9 @@ class RobotBackend {
   [[nodiscard]] virtual std::string last_error() const = 0;
   /// Firmware name and version as the device reported it ("telearm-fw 1.0.0"), empty if unknown.
   [[nodiscard]] virtual std::string firmware() const = 0;
+
+  /// Fault injection (see BackendTestHooks); nullptr when the backend has none.
+  virtual BackendTestHooks* test_hooks() noexcept { return nullptr; }
 };
 
 struct BackendOptions {
@@ -109,5 +124,11 @@ struct BackendOptions {
 /// "sim" | "avrsim" | "serial:DEV" | "legacy:DEV". Throws BackendError naming the accepted forms
 /// for anything else. Does not connect.
 std::unique_ptr<RobotBackend> make_backend(const std::string& spec, const BackendOptions& options);
+
+/// One factory per form (what make_backend calls after parsing the spec). None connects.
+std::unique_ptr<RobotBackend> make_sim_backend();
+std::unique_ptr<RobotBackend> make_avrsim_backend(const BackendOptions& options);
+std::unique_ptr<RobotBackend> make_serial_backend(const std::string& device, unsigned baud);
+std::unique_ptr<RobotBackend> make_legacy_backend(const std::string& device);
 
 }  // namespace telearm::station

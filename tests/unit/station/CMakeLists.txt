@@ -1,2 +1,10 @@
 # Station unit tests (label: unit).
 telearm_test(telearm_station_tests LABELS unit SOURCES calibration_test.cpp recorder_test.cpp LIBS telearm_station telearm_kinematics)
+
+# The RobotBackend contract against `sim` (the firmware core in-process). The same source runs
+# against avrsim and legacy under label integration (tests/integration/CMakeLists.txt).
+telearm_test(telearm_backend_contract_tests LABELS unit
+  SOURCES robot_backend_contract.cpp ${PROJECT_SOURCE_DIR}/tests/support/allocation_counter.cpp
+  LIBS telearm_backends)
+target_include_directories(telearm_backend_contract_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
+target_compile_definitions(telearm_backend_contract_tests PRIVATE TELEARM_CONTRACT_SIM=1)

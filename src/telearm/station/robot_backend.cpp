@@ -1,0 +1,94 @@
+// robot_backend.cpp — DeviceStatus names and make_backend: spec string -> backend (unconnected).
+#include "telearm/station/robot_backend.hpp"
+
+#include <memory>
+#include <string>
+
+#include "telearm/link/serial_transport.hpp"
+#include "telearm/link/simulated_arm.hpp"
+#include "telearm/station/session_backend.hpp"
+#include "telearm/station/sim_device.hpp"
+
+// Compile-time fallbacks for `avrsim` (the build tree's simulator and firmware); the environment
+// and the layout next to BackendOptions::self_exe come first (link::find_avrsim_exe).
+#ifndef TELEARM_AVRSIM_EXE_DEFAULT
+#define TELEARM_AVRSIM_EXE_DEFAULT ""
+#endif
+#ifndef TELEARM_FIRMWARE_ELF_DEFAULT
+#define TELEARM_FIRMWARE_ELF_DEFAULT ""
+#endif
+
+namespace telearm::station {
+
+const char* to_string(DeviceStatus s) noexcept {
+  switch (s) {
+    case DeviceStatus::disconnected: return "disconnected";
+    case DeviceStatus::disarmed: return "disarmed";
+    case DeviceStatus::armed: return "armed";
+    case DeviceStatus::link_lost: return "link_lost";
+    case DeviceStatus::estop: return "estop";
+    case DeviceStatus::incompatible: return "incompatible";
+  }
+  return "unknown";
+}
+
+std::unique_ptr<RobotBackend> make_sim_backend() {
+  return std::make_unique<SessionBackend>("sim (firmware core in-process)", [](std::chrono::milliseconds) {
+    auto dev = std::make_shared<SimDevice>();
+    SessionDevice d;
+    d.open = [raw = dev.get()] { return raw->open_host(); };  // keep_alive below owns it
+    d.keep_alive = dev;
+    d.description = "sim (firmware core in-process)";
+    return d;
+  });
+}
+
+std::unique_ptr<RobotBackend> make_avrsim_backend(const BackendOptions& options) {
+  return std::make_unique<SessionBackend>("avrsim (real firmware in simavr)", [options](std::chrono::milliseconds timeout) {
+    link::SimulatedArmOptions so;
+    so.avrsim_exe = link::find_avrsim_exe(options.self_exe, TELEARM_AVRSIM_EXE_DEFAULT);
+    so.firmware_elf = link::find_firmware_elf(options.self_exe, TELEARM_FIRMWARE_ELF_DEFAULT);
+    if (so.avrsim_exe.empty()) throw BackendError("telearm-avrsim not found (build it, or set TELEARM_AVRSIM)");
+    if (so.firmware_elf.empty())
+      throw BackendError("firmware ELF not found (build telearm_firmware, or set TELEARM_FIRMWARE_ELF)");
+    so.log_path = options.avrsim_log_path;
+    so.report_hz = options.avrsim_report_hz;
+    so.ready_timeout = std::max(timeout, std::chrono::milliseconds(1000));
+    auto arm = std::make_shared<link::SimulatedArm>(so);
+    SessionDevice d;
+    d.open = link::serial_factory(arm->pty(), options.serial_baud);
+    d.description = "avrsim " + arm->pty() + " (" + so.firmware_elf + ")";
+    d.keep_alive = arm;
+    return d;
+  });
+}
+
+std::unique_ptr<RobotBackend> make_serial_backend(const std::string& device, unsigned baud) {
+  return std::make_unique<SessionBackend>("serial " + device, [device, baud](std::chrono::milliseconds) {
+    // One synchronous open first: a wrong path fails at once with the OS reason, instead of after
+    // the session's reconnect loop has retried it for the whole handshake timeout.
+    link::SerialTransport(device, baud).close();
+    SessionDevice d;
+    d.open = link::serial_factory(device, baud);
+    d.description = "serial " + device;
+    return d;
+  });
+}
+
+std::unique_ptr<RobotBackend> make_backend(const std::string& spec, const BackendOptions& options) {
+  auto device_of = [&](const char* prefix) -> std::string {
+    const std::string p(prefix);
+    if (spec.size() > p.size() && spec.compare(0, p.size(), p) == 0) return spec.substr(p.size());
+    return {};
+  };
+  if (spec == "sim") return make_sim_backend();
+  if (spec == "avrsim") return make_avrsim_backend(options);
+  if (auto dev = device_of("serial:"); !dev.empty()) return make_serial_backend(dev, options.serial_baud);
+  if (auto dev = device_of("legacy:"); !dev.empty()) return make_legacy_backend(dev);
+  std::string message = "robot backend: expected sim, avrsim, serial:DEV or legacy:DEV (e.g. serial:/dev/ttyACM0), got '";
+  message += spec;
+  message += "'";
+  throw BackendError(message);
+}
+
+}  // namespace telearm::station
