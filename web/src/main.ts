@@ -258,8 +258,10 @@ const addObj = (shape: 'box' | 'sphere' | 'cylinder') => () => {
 $('add-obj-box').onclick = addObj('box');
 $('add-obj-sphere').onclick = addObj('sphere');
 $('add-obj-cylinder').onclick = addObj('cylinder');
-$('grasp').onclick = () => void send({ type: 'grasp' });
-$('release').onclick = () => void send({ type: 'release' });
+let grasped: string | null = null;
+function setGrasped(id: string | null): void { grasped = id; $('grasped').textContent = id ?? 'none'; view.setGrasped(id); }
+$('grasp').onclick = async () => { const r = await send({ type: 'grasp' }); if (r.ok) setGrasped(typeof r.grasped === 'string' ? r.grasped : null); };
+$('release').onclick = async () => { const r = await send({ type: 'release' }); if (r.ok) setGrasped(null); };
 
 view.onItemDrag = (id, item) => {
   const { id: _omit, ...body } = item as SceneItem & { id?: string };
@@ -522,6 +524,7 @@ conn.onWelcome = (w) => {
   buildJoints(w);
   plots.setJoints(w.model.joints.map((j) => j.name));
   modelFrames = -1;
+  setGrasped(typeof (w as unknown as { grasped?: unknown }).grasped === 'string' ? (w as unknown as { grasped: string }).grasped : null);
   updateLease();
 };
 conn.onState = (st) => { plots.add(st); };
@@ -534,12 +537,18 @@ function placeLabels(): void {
   const labels = view.overlays.sectors ? view.jointLabels : [];
   while (labelPool.length < labels.length) { const d = document.createElement('div'); d.className = 'jlabel'; box.appendChild(d); labelPool.push(d); }
   const w = view.renderer.domElement.clientWidth, h = view.renderer.domElement.clientHeight;
+  const placed: [number, number][] = [];
   labelPool.forEach((d, i) => {
     const l = labels[i];
     if (!l) { d.style.display = 'none'; return; }
     const p = view.root.localToWorld(l.pos.clone()).project(view.camera);
     d.style.display = p.z < 1 ? '' : 'none';
-    d.style.transform = `translate(${((p.x + 1) / 2) * w + 8}px, ${((1 - p.y) / 2) * h - 8}px)`;
+    const x = ((p.x + 1) / 2) * w + 8;
+    let y = ((1 - p.y) / 2) * h - 8;
+    // Frames that share an origin (the spherical wrist) get their labels stacked, not overlaid.
+    while (placed.some(([px, py]) => Math.abs(px - x) < 90 && Math.abs(py - y) < 15)) y += 15;
+    placed.push([x, y]);
+    d.style.transform = `translate(${x}px, ${y}px)`;
     if (d.textContent !== l.text) d.textContent = l.text;
   });
 }
@@ -582,13 +591,14 @@ function updateDom(st: StateMsg): void {
     <div><b>tool from frame 0</b> p (${vec(t.position_mm)}) mm</div>
     <div>Z-Y'-X'' (${vec(t.zyx_deg)})°</div>
     <div>approach yaw, pitch (${vec(t.approach_deg)})°</div>
+    <div>measured p (${vec(st.tool_measured?.position_mm)}) mm</div>
     <div><b>tool from frame 3</b> p (${vec(t.frame3?.position_mm)}) mm</div>
     <div>Z-Y'-X'' (${vec(t.frame3?.zyx_deg)})°</div>
     <div>reach <b class="reach-${reach}" data-testid="reachability">${reach}</b> residual ${fmt(st.residual_mm, 2)} mm, ${fmt(st.residual_deg, 2)}°</div>
     <div>manipulability ${fmt(st.manipulability, 3)} · speed ×${fmt(st.speed_scale, 2)}</div>` : 'no tool pose yet');
   const tr = st.trajectory;
   $('wp-state').textContent = tr ? `player ${tr.state} · ${tr.index}/${tr.count} · ×${fmt(tr.speed, 2)}` : '–';
-  $('grasped').textContent = st.grasped ?? 'none';
+  if (st.grasped !== undefined && st.grasped !== grasped) setGrasped(st.grasped);
   const l = st.link ?? {}, c = st.control ?? {};
   const rows: [string, string][] = [
     ['link RTT p50 / p99', `${fmt(l.rtt_p50_ms, 1)} / ${fmt(l.rtt_p99_ms, 1)} ms`],
@@ -630,7 +640,6 @@ function frame(now: number): void {
       if (!view.attachedTo) view.attachTool(st);
     }
     view.update(st, conn.welcome.model.joints.map((j) => j.name));
-    view.setGrasped(st.grasped ?? null);
     if (!autoTakeDone && conn.connected) {
       autoTakeDone = true;
       if ((st.lease?.holder ?? null) === null && !userReleased) {

@@ -48,7 +48,7 @@ export class Plots {
         title: `${name} (°): commanded vs measured`, width, height: 110,
         legend: { show: false }, cursor: { show: false },
         scales: { x: { time: false } },
-        axes: [{ stroke: '#99a', grid: { stroke: '#2a2f3a' }, size: 22 }, { stroke: '#99a', grid: { stroke: '#2a2f3a' }, size: 40 }],
+        axes: [{ stroke: '#99a', grid: { stroke: '#2a2f3a' }, size: 26, font: '10px sans-serif' }, { stroke: '#99a', grid: { stroke: '#2a2f3a' }, size: 40, font: '10px sans-serif' }],
         series: [{}, { label: 'commanded', stroke: c, dash: [6, 4], width: 1.5 }, { label: 'measured', stroke: c, width: 2 }],
       }, data.cols as uPlot.AlignedData, el);
       this.joints.push({ plot, data });
@@ -62,7 +62,7 @@ export class Plots {
       data, plot: new uPlot({
         title: 'link RTT (ms): p50, p99', width, height: 110,
         legend: { show: false }, cursor: { show: false }, scales: { x: { time: false } },
-        axes: [{ stroke: '#99a', grid: { stroke: '#2a2f3a' }, size: 22 }, { stroke: '#99a', grid: { stroke: '#2a2f3a' }, size: 40 }],
+        axes: [{ stroke: '#99a', grid: { stroke: '#2a2f3a' }, size: 26, font: '10px sans-serif' }, { stroke: '#99a', grid: { stroke: '#2a2f3a' }, size: 40, font: '10px sans-serif' }],
         series: [{}, { label: 'p50', stroke: '#06d6a0', width: 1.5 }, { label: 'p99', stroke: '#ef476f', width: 1.5 }],
       }, data.cols as uPlot.AlignedData, el),
     };

@@ -25,7 +25,8 @@ export interface ToolPose { position_mm: number[]; zyx_deg: number[] }
 export interface StateMsg {
   type: 'state'; seq: number; t_s: number; state: string; mode: string; step?: string;
   q_commanded_deg: number[]; q_measured_deg: number[]; gripper_open?: number;
-  tool?: ToolPose & { approach_deg?: number[]; frame3?: ToolPose; n?: number[]; s?: number[]; a?: number[] };
+  tool?: ToolPose & { approach_deg?: number[]; frame3?: ToolPose; n?: number[]; s?: number[]; a?: number[]; node_N?: number[]; node_L?: number[] };
+  tool_measured?: ToolPose; measured_valid?: boolean;
   frames_commanded?: number[][]; frames_measured?: number[][];
   reachability?: string; residual_mm?: number; residual_deg?: number;
   speed_scale?: number; manipulability?: number;

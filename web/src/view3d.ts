@@ -331,9 +331,13 @@ export class View3D {
     const vecs = [t.n!, t.s!, t.a!].map((v) => new THREE.Vector3().fromArray(v).normalize());
     this.toolArrows.forEach((a, i) => { a.position.copy(p); a.setDirection(vecs[i]); });
     // Node line N = z0 × a (the thesis treats a as the homologue of x), L = a × N.
-    const N = new THREE.Vector3().crossVectors(Z_AXIS, vecs[2]);
-    const L = new THREE.Vector3();
-    if (N.lengthSq() > 1e-9) { N.normalize(); L.crossVectors(vecs[2], N).normalize(); }
+    // The station sends them (tool.node_N, node_L); otherwise compute them here.
+    const N = new THREE.Vector3(), L = new THREE.Vector3();
+    if (t.node_N && t.node_L) { N.fromArray(t.node_N); L.fromArray(t.node_L); }
+    else {
+      N.crossVectors(Z_AXIS, vecs[2]);
+      if (N.lengthSq() > 1e-9) { N.normalize(); L.crossVectors(vecs[2], N).normalize(); }
+    }
     const pa = this.nodeLines.geometry.getAttribute('position') as THREE.BufferAttribute;
     const arr = pa.array as Float32Array;
     const put = (i: number, v: THREE.Vector3, s: number) => { arr[i * 3] = p.x + v.x * s; arr[i * 3 + 1] = p.y + v.y * s; arr[i * 3 + 2] = p.z + v.z * s; };
