@@ -2,6 +2,8 @@
 // heartbeat every 500 ms, request/reply matching by id. Only the latest state is kept.
 import type { Msg, Reply, SceneDoc, StateMsg, Welcome } from './types';
 
+interface Pending { msg: Msg; entry: LogEntry; resolve: (r: Reply) => void; timer: number }
+
 export type ConnStatus = 'connecting' | 'open' | 'disconnected' | 'no-token';
 
 export interface LogEntry { t: number; sent: Msg; reply?: Reply; t_reply?: number }
@@ -22,8 +24,11 @@ export class Connection {
   onState: (s: StateMsg) => void = () => {};
 
   private ws: WebSocket | null = null;
-  private nextId = 1;
-  private pending = new Map<number, { msg: Msg; entry: LogEntry; resolve: (r: Reply) => void; timer: number }>();
+  private nextId = 100000; // far from small ids that are fields (session numbers)
+  // Replies echo the message's "id". Most messages get a fresh numeric id; those whose "id" is a
+  // field of their own (scene_update / scene_remove: the item, replay: the session, grasp: the
+  // object) keep it, so several may be in flight under one key: a FIFO per key.
+  private pending = new Map<number | string, Pending[]>();
   private backoffMs = 250;
   private heartbeatTimer = 0;
   private reconnectTimer = 0;
@@ -73,13 +78,25 @@ export class Connection {
   }
 
   private failPending(why: string): void {
-    for (const [id, p] of this.pending) {
-      window.clearTimeout(p.timer);
-      const r: Reply = { type: 'reply', id, ok: false, code: 'disconnected', error: why };
-      p.entry.reply = r; p.entry.t_reply = performance.now();
-      p.resolve(r);
+    for (const [id, list] of this.pending) {
+      for (const p of list) {
+        window.clearTimeout(p.timer);
+        const r: Reply = { type: 'reply', id, ok: false, code: 'disconnected', error: why };
+        p.entry.reply = r; p.entry.t_reply = performance.now();
+        p.resolve(r);
+      }
     }
     this.pending.clear();
+  }
+
+  private takePending(id: number | string, p?: Pending): Pending | undefined {
+    const list = this.pending.get(id);
+    if (!list) return undefined;
+    const k = p ? list.indexOf(p) : 0;
+    if (k < 0) return undefined;
+    const [got] = list.splice(k, 1);
+    if (!list.length) this.pending.delete(id);
+    return got;
   }
 
   private receive(data: unknown): void {
@@ -107,9 +124,8 @@ export class Connection {
         this.onLease(this.leaseHolder);
         break;
       case 'reply': {
-        const p = typeof m.id === 'number' ? this.pending.get(m.id) : undefined;
+        const p = typeof m.id === 'number' || typeof m.id === 'string' ? this.takePending(m.id) : undefined;
         if (p) {
-          this.pending.delete(m.id);
           window.clearTimeout(p.timer);
           p.entry.reply = m; p.entry.t_reply = performance.now();
           this.onReply(p.msg, m);
@@ -124,7 +140,8 @@ export class Connection {
 
   /** Sends a message; resolves with its reply (or a synthetic failed reply on timeout/disconnect). */
   send(msg: Msg, logIt = true): Promise<Reply> {
-    const id = this.nextId++;
+    const own = typeof msg.id === 'string' || typeof msg.id === 'number';
+    const id: number | string = own ? (msg.id as number | string) : this.nextId++;
     const full = { ...msg, id };
     return new Promise((resolve) => {
       const entry: LogEntry = { t: performance.now(), sent: full };
@@ -137,14 +154,16 @@ export class Connection {
         return;
       }
       if (logIt) this.pushLog(entry);
-      const timer = window.setTimeout(() => {
-        this.pending.delete(id);
+      const p: Pending = { msg: full, entry, resolve, timer: 0 };
+      p.timer = window.setTimeout(() => {
+        this.takePending(id, p);
         const r: Reply = { type: 'reply', id, ok: false, code: 'timeout', error: 'no reply within 5 s' };
         entry.reply = r; entry.t_reply = performance.now();
         this.onReply(full, r);
         resolve(r);
       }, 5000);
-      this.pending.set(id, { msg: full, entry, resolve, timer });
+      const list = this.pending.get(id);
+      if (list) list.push(p); else this.pending.set(id, [p]);
       this.ws!.send(JSON.stringify(full));
     });
   }

@@ -242,9 +242,15 @@ ov('ov-readout', (on) => { $('readout').hidden = !on; });
 
 // ---------------------------------------------------------------- scene (keep-out, fixtures, objects)
 function toolPos(): number[] { return conn.lastState?.tool?.position_mm?.slice() ?? [200, 0, 150]; }
+// The item gets its id here: a reply's "id" is the echo of the message's "id" (docs/api.md), so
+// scene_add carries the new item's id as both and the reply cannot be mistaken.
+let itemSeq = 0;
+const itemPrefix = { keep_out_sphere: 'sphere', keep_out_box: 'box', keep_in_box: 'keepin', plane: 'plane', line: 'line', object: 'obj' };
 async function addItem(item: SceneItem): Promise<void> {
-  const r = await send({ type: 'scene_add', item });
-  if (r.ok && typeof r.id === 'string') { selectedItem = r.id; pendingSelect = r.id; }
+  const id = `${itemPrefix[item.kind]}-${Date.now().toString(36).slice(-4)}${(++itemSeq).toString(36)}`;
+  pendingSelect = id;
+  const r = await send({ type: 'scene_add', id, item: { ...item, id } });
+  if (r.ok) selectedItem = id; else if (pendingSelect === id) pendingSelect = null;
 }
 let pendingSelect: string | null = null;
 $('add-sphere').onclick = () => { const p = toolPos(); void addItem({ kind: 'keep_out_sphere', center_mm: [p[0], p[1] + 120, p[2]], radius_mm: 40 }); };
@@ -297,15 +303,15 @@ function numberInput(testid: string, value: number, title: string, onChange: (v:
 }
 
 /** The item as the station last pushed it (edits build on that, not on a stale copy). */
+const localEdits = new Map<string, SceneItem>(); // sent, not yet confirmed by a scene push
 function latestItem(id: string, fallback: SceneItem): SceneItem {
-  return scene.items.find((i) => i.id === id) ?? fallback;
+  return localEdits.get(id) ?? scene.items.find((i) => i.id === id) ?? fallback;
 }
 
 function updateItem(id: string, item: SceneItem): void {
   const { id: _omit, ...body } = item as SceneItem & { id?: string };
   void _omit;
-  const k = scene.items.findIndex((i) => i.id === id);
-  if (k >= 0) scene.items[k] = { ...item, id } as SceneItem;
+  localEdits.set(id, { ...item, id } as SceneItem);
   void send({ type: 'scene_update', id, item: body });
 }
 
@@ -372,6 +378,7 @@ function renderSceneList(): void {
 
 conn.onScene = (doc) => {
   scene = { version: doc.version ?? 1, items: doc.items ?? [] };
+  localEdits.clear();
   view.setScene(scene);
   if (pendingSelect && scene.items.some((i) => i.id === pendingSelect)) { const id = pendingSelect; pendingSelect = null; selectItem(id); return; }
   if (selectedItem && !scene.items.some((i) => i.id === selectedItem)) selectedItem = null;
