@@ -36,7 +36,7 @@ export async function startStation({ name, artifacts, extra = [], timeoutMs = 30
   fs.mkdirSync(artifacts, { recursive: true });
   const logFile = path.join(artifacts, `${name}.avrsim.jsonl`);
   fs.rmSync(logFile, { force: true });
-  const args = ['run', '--robot', 'avrsim', '--port', '0', '--web-dir', webDir, '--avrsim-log', logFile, ...extra];
+  const args = ['run', '--robot', 'avrsim', '--port', '0', '--web-dir', webDir, '--avrsim-log', logFile, '--avrsim-report-hz', '50', ...extra];
   const out = fs.createWriteStream(path.join(artifacts, `${name}.station.log`));
   out.write(`$ ${telearmExe()} ${args.join(' ')}\n`);
   const child = spawn(telearmExe(), args, { stdio: ['pipe', 'pipe', 'pipe'] });
@@ -71,16 +71,25 @@ export async function startStation({ name, artifacts, extra = [], timeoutMs = 30
   };
 }
 
-/** The simulator's latest `pulses` line (pulse_us per channel), or null. */
+/** The simulator's latest `pulses` line (pulse_us per channel), or null. Reads only the file's tail. */
 export function lastPulses(logFile) {
   let text;
-  try { text = fs.readFileSync(logFile, 'utf8'); } catch { return null; }
+  try {
+    const fd = fs.openSync(logFile, 'r');
+    try {
+      const size = fs.fstatSync(fd).size;
+      const n = Math.min(size, 8192);
+      const buf = Buffer.alloc(n);
+      fs.readSync(fd, buf, 0, n, size - n);
+      text = buf.toString('utf8');
+    } finally { fs.closeSync(fd); }
+  } catch { return null; }
   const lines = text.trimEnd().split('\n');
-  for (let i = lines.length - 1; i >= 0 && i >= lines.length - 50; i--) {
+  for (let i = lines.length - 1; i >= 0; i--) {
     try {
       const j = JSON.parse(lines[i]);
       if (j.event === 'pulses') return { t_s: j.t_s, us: j.pulse_us ?? j.us };
-    } catch { /* a partial last line */ }
+    } catch { /* a partial line */ }
   }
   return null;
 }

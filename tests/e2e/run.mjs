@@ -201,7 +201,11 @@ e2e('joint slider i changes servo i\'s measured pulse within 1 s', async ({ stat
       if (now && Math.abs(now.us[channel] - before.us[channel]) > 5) { moved = { dt: Date.now() - t0, from: before.us[channel], to: now.us[channel] }; break; }
       await sleep(10);
     }
-    assert.ok(moved, `joint ${i} (${welcome.model.joints[i].name}) slider ${q.toFixed(1)} → ${(q + delta).toFixed(1)}°: servo channel ${channel} pulse stayed at ${before.us[channel]} µs for 1 s`);
+    if (!moved) {
+      const why = await page.evaluate(() => ({ last: window.telearm.log.filter((e) => e.sent.type === 'joint_target').slice(-2).map((e) => [e.sent.deg, e.reply]),
+        st: (({ state, mode, step, q_commanded_deg, q_measured_deg, device }) => ({ state, mode, step, q_commanded_deg, q_measured_deg, device }))(window.telearm.lastState) }));
+      assert.fail(`joint ${i} (${welcome.model.joints[i].name}) slider ${q.toFixed(1)} → ${(q + delta).toFixed(1)}°: servo channel ${channel} pulse stayed at ${before.us[channel]} µs for 1 s; ${JSON.stringify(why)}`);
+    }
     results.push(`joint ${i} → ch ${channel}: ${moved.from.toFixed(0)} → ${moved.to.toFixed(0)} µs after ${moved.dt} ms`);
     await waitSettled(page);
   }
