@@ -117,6 +117,8 @@ function updateLease(): void {
   const t = leaseText();
   el.textContent = t;
   el.className = t === 'you' ? 'lease-you' : t === 'nobody' ? 'lease-nobody' : 'lease-other';
+  document.body.classList.toggle('viewonly', t !== 'you');
+  $('lease-status').title = t === 'you' ? 'You have control' : t === 'nobody' ? 'Nobody has control: press Take' : 'Another client has control: you can watch and press E-STOP';
   $('lease-take').toggleAttribute('disabled', t === 'you');
   $('lease-release').toggleAttribute('disabled', t !== 'you');
 }
