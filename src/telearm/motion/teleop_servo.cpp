@@ -57,6 +57,9 @@ void TeleopServo::set_fixtures(std::vector<Fixture> fixtures) {
   fixtures_ = std::move(fixtures);
   // The tool point is the end of a capsule: keep it a link radius further out.
   tool_fixtures_ = fixtures_;
+  has_equality_fixtures_ = false;
+  for (const Fixture& f : fixtures_)
+    has_equality_fixtures_ |= std::holds_alternative<PlaneFixture>(f) || std::holds_alternative<LineFixture>(f);
   const double r = limits_.link_radius_mm;
   for (Fixture& f : tool_fixtures_) {
     if (auto* s = std::get_if<KeepOutSphere>(&f)) s->radius += r;
@@ -107,31 +110,29 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
     held_ = input;
     last_input_t_ = input.t_s;
   }
-  const bool stale = now_s - last_input_t_ > limits_.stale_after_s;
+  // Only velocity inputs go stale: a jog or twist means "keep moving while I keep saying so",
+  // so silence must stop it. An absolute target (joint or tool pose) is a goal the motion
+  // completes under the limits; stopping it is an explicit command (stop, lease loss).
+  const bool velocity_input = held_.kind == InputKind::joint_jog || held_.kind == InputKind::tool_twist;
+  const bool stale = velocity_input && now_s - last_input_t_ > limits_.stale_after_s;
   const size_t n = static_cast<size_t>(dof_);
   const double w_now = manipulability_of(fk_);
   std::array<double, kMaxDof> v{};  // this cycle's joint velocity
 
-  if (stale || held_.kind == InputKind::none) {
-    if (stale) r.status = StepStatus::stale_stopping;
-    // Decelerate to rest under the acceleration limit.
-    for (size_t i = 0; i < n; ++i) {
-      const double dv = std::min(std::abs(qd_[i]), amax_[i] * dt);
-      v[i] = qd_[i] - std::copysign(dv, qd_[i]);
-    }
-  } else if (held_.kind == InputKind::joint_target || held_.kind == InputKind::joint_jog) {
+  // Joint-space motion toward `goal` (targets) or at the jog velocity `goal` (jogs).
+  auto joint_motion = [&](bool is_target, const std::array<double, kMaxDof>& goal) {
     // Desired velocity: toward the target with room to stop there (targets), or the jog
     // velocity with room to stop before the limit (jogs); one common scale keeps the direction.
     std::array<double, kMaxDof> vd{};
     double scale = 1;
     for (size_t i = 0; i < n; ++i) {
       double cap = vmax_[i];
-      if (held_.kind == InputKind::joint_target) {
-        const double err = std::clamp(held_.joints[i], lo_[i], hi_[i]) - q_[i];
+      if (is_target) {
+        const double err = std::clamp(goal[i], lo_[i], hi_[i]) - q_[i];
         vd[i] = err / dt;
         cap = std::min(cap, std::sqrt(2 * amax_[i] * std::abs(err)));
       } else {
-        vd[i] = held_.joints[i];
+        vd[i] = goal[i];
         const double room = vd[i] > 0 ? hi_[i] - q_[i] : q_[i] - lo_[i];
         cap = std::min(cap, std::sqrt(2 * amax_[i] * std::max(0.0, room)));
         cap = std::min(cap, std::max(0.0, room) / dt);
@@ -149,6 +150,44 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
       if (std::abs(dv) > amax_[i] * dt) accel_scale = std::min(accel_scale, amax_[i] * dt / std::abs(dv));
     }
     for (size_t i = 0; i < n; ++i) v[i] = qd_[i] + (vd[i] * sg - qd_[i]) * accel_scale;
+  };
+
+  if (stale || held_.kind == InputKind::none) {
+    if (stale) r.status = StepStatus::stale_stopping;
+    // Decelerate to rest under the acceleration limit.
+    for (size_t i = 0; i < n; ++i) {
+      const double dv = std::min(std::abs(qd_[i]), amax_[i] * dt);
+      v[i] = qd_[i] - std::copysign(dv, qd_[i]);
+    }
+  } else if (held_.kind == InputKind::joint_target || held_.kind == InputKind::joint_jog) {
+    joint_motion(held_.kind == InputKind::joint_target, held_.joints);
+  } else if (held_.kind == InputKind::tool_pose && !has_equality_fixtures_) {
+    // An absolute tool pose is a goal: solve it once per cycle (nearest branch to the current
+    // command) and move there in joint space under the joint limits. A straight task-space line
+    // would crawl out of singular poses (the vertical home is one); the gizmo streams nearby
+    // poses, so the tool follows the drag closely anyway. Keep-out regions still slide the goal
+    // point along their surface, and the link check below stops any step into one.
+    Eigen::Isometry3d Tf = held_.T_base_tool;
+    if (!tool_fixtures_.empty()) {
+      const FixtureResult fr = apply_fixtures(tool_fixtures_, fk_.T_base_tool.translation(), Tf.translation());
+      Tf.translation() = fr.position;
+      if (fr.blocked) r.status = StepStatus::blocked_by_fixture;
+    }
+    ik_.solve(Tf, q_commanded(), ik_result_);
+    r.reachability = ik_result_.reachability;
+    r.position_residual_mm = ik_result_.position_residual_mm;
+    r.orientation_residual_rad = ik_result_.orientation_residual_rad;
+    if (held_.refuse_out_of_reach && (ik_result_.reachability == Reachability::position_clamped ||
+                                       ik_result_.reachability == Reachability::unreachable))
+      ik_result_.nearest = -1;
+    if (ik_result_.nearest < 0) {
+      r.status = StepStatus::unreachable;
+    } else {
+      std::array<double, kMaxDof> goal{};
+      const JointArray& b = ik_result_.q[static_cast<size_t>(ik_result_.nearest)];
+      for (size_t i = 0; i < n; ++i) goal[i] = b[i];
+      joint_motion(true, goal);
+    }
   } else {
     Eigen::Isometry3d T = held_.T_base_tool;
     const Eigen::Isometry3d& T_now = fk_.T_base_tool;

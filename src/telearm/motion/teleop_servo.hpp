@@ -8,7 +8,8 @@
 //     -> joint limits with margins, velocity and acceleration limits
 //     -> singularity scaling for tool inputs (slow down as manipulability drops, stop before
 //        singular, moving away is always allowed) and keep-out checks on every link (capsules)
-//     -> staleness: no fresh input for `stale_after_s` -> decelerate to a stop
+//     -> staleness: no fresh velocity input (jog, twist) for `stale_after_s` -> decelerate to a
+//        stop; absolute targets (joint or tool pose) are goals and complete
 //
 // Joint inputs are limited in joint space (speed, acceleration, stopping distance). Tool inputs
 // are limited by shrinking the task-space step until every joint can make it, so plane and line
@@ -115,7 +116,8 @@ class TeleopServo {
   AnalyticIk ik_;
   int dof_;
   std::vector<Fixture> fixtures_;
-  std::vector<Fixture> tool_fixtures_;  // keep-outs grown by the link radius, for the tool point
+  std::vector<Fixture> tool_fixtures_;
+  bool has_equality_fixtures_ = false;  // a plane or line: tool poses then move in task space  // keep-outs grown by the link radius, for the tool point
   std::array<double, kMaxDof> q_{}, qd_{}, lo_{}, hi_{}, vmax_{}, amax_{};
   double last_input_t_ = -1e300;
   OperatorInput held_;  // the last input (velocity inputs repeat until stale)

@@ -59,7 +59,7 @@ bool settled(const StationSnapshot& s) {
       s.step != motion::StepStatus::limit_reached && s.step != motion::StepStatus::blocked_by_fixture &&
       s.step != motion::StepStatus::unreachable)
     return false;
-  if (s.playback == PlaybackState::playing) return false;
+  if (s.playback == PlaybackState::playing || s.state == StationState::moving) return false;
   for (int i = 0; i < s.dof; ++i) {
     const size_t u = static_cast<size_t>(i);
     if (std::abs(s.q_commanded_rad[u] - s.q_measured_rad[u]) > M_PI / 180) return false;
@@ -176,11 +176,19 @@ ScriptSummary ScriptRunner::run(std::istream& in, std::ostream& out) {
         // Look only at snapshots published after the wait began (a command just sent may not
         // have reached the control loop yet).
         const std::uint64_t after = station_.snapshot().seq + 1;
+        // Settled must hold for 50 ms: one quiet cycle between two moving ones is not rest.
+        std::optional<Clock::time_point> quiet_since;
         const bool ok = run_until(begun + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(timeout)), [&] {
           const StationSnapshot s = station_.snapshot();
           if (s.seq <= after) return false;
           if (want_state && *want_state != to_string(s.state)) return false;
-          return !want_settled || settled(s);
+          if (!want_settled) return true;
+          if (!settled(s)) {
+            quiet_since.reset();
+            return false;
+          }
+          if (!quiet_since) quiet_since = Clock::now();
+          return Clock::now() - *quiet_since >= std::chrono::milliseconds(50);
         });
         json r = {{"type", "reply"}, {"ok", ok}, {"waited_s", std::chrono::duration<double>(Clock::now() - begun).count()}};
         if (!ok) {

@@ -175,5 +175,31 @@ TEST(TeleopServo, SlowsAndStopsApproachingASingularityButMayLeaveIt) {
   EXPECT_LT(servo.T_base_tool_commanded().translation().dot(out), x - 5);
 }
 
+TEST(TeleopServo, AbsoluteTargetsCompleteWithoutStreaming) {
+  // A joint target sent once is a goal: the servo reaches it although no input follows, while
+  // a jog sent once stops after the staleness timeout.
+  const RobotModel m = thesis_5dof_model();
+  TeleopServo servo(m, ServoLimits{}, ready_pose());
+  OperatorInput target;
+  target.kind = InputKind::joint_target;
+  for (int i = 0; i < m.dof(); ++i) target.joints[static_cast<size_t>(i)] = ready_pose()[i];
+  target.joints[0] += 0.8;
+  double t = 0;
+  servo.step(target, kDt, t);
+  for (int k = 0; k < 300; ++k) servo.step(OperatorInput{}, kDt, t += kDt);
+  EXPECT_NEAR(servo.q_commanded()[0], target.joints[0], 1e-9);
+
+  OperatorInput jog;
+  jog.kind = InputKind::joint_jog;
+  jog.joints[0] = -0.5;
+  jog.t_s = t;
+  const double q_before = servo.q_commanded()[0];
+  servo.step(jog, kDt, t);
+  for (int k = 0; k < 300; ++k) servo.step(OperatorInput{}, kDt, t += kDt);
+  const double moved = q_before - servo.q_commanded()[0];
+  EXPECT_GT(moved, 0.0);
+  EXPECT_LT(moved, 0.5 * (0.1 + 0.5 / 4.0) + 0.01);  // at most ~(stale time + braking) of motion
+}
+
 }  // namespace
 }  // namespace telearm::motion
