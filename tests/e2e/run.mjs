@@ -63,6 +63,8 @@ const waitLeaseYou = (page) => waitFor(page, () => window.telearm.lastState?.lea
 async function arm(page) {
   step('arm');
   await waitLeaseYou(page);
+  // The simulator boots and the station handshakes first (CONNECTING → IDLE).
+  await waitFor(page, () => ['IDLE', 'ARMED', 'HOLD', 'MOVING'].includes(window.telearm.lastState?.state), null, 20000, 'the station ready (IDLE)');
   await tid(page, 'arm').click();
   await waitFor(page, () => ['ARMED', 'MOVING', 'HOLD'].includes(window.telearm.lastState?.state), null, 10000, 'ARMED after the Arm button');
 }
