@@ -275,6 +275,21 @@ e2e('a keep-out sphere across the path keeps the tool outside', async ({ open, s
     window.__sampler = setInterval(() => { const st = window.telearm.lastState; const f = st.frames_measured?.at(-1); window.__samples.push(f ? [f[3], f[7], f[11]] : st.tool.position_mm); window.__steps.add(st.step); }, 10);
   });
   await setMode(page, 'restricted');
+  // 1. Drag the gizmo's centre handle from the tool towards B's place on screen (crosses the sphere).
+  await tid(page, 'gizmo-tool').click();
+  await tid(page, 'gizmo-translate').click();
+  await sleep(200);
+  const [s0, s1] = await page.evaluate(([a, b]) => [window.telearm.toScreen(a), window.telearm.toScreen(b)], [toolPoint(await state(page)), B.position_mm]);
+  await page.mouse.move(s0[0], s0[1]);
+  await sleep(100);
+  await page.mouse.down();
+  for (let k = 1; k <= 20; k++) { await page.mouse.move(s0[0] + ((s1[0] - s0[0]) * k) / 20, s0[1] + ((s1[1] - s0[1]) * k) / 20); await sleep(30); }
+  await page.mouse.up();
+  const dragged = await page.evaluate(() => window.telearm.log.filter((e) => e.sent.type === 'tool_pose').length);
+  step(`gizmo drag sent ${dragged} tool_pose`);
+  assert.ok(dragged >= 3, `the gizmo drag sent ${dragged} tool_pose messages`);
+  await sleep(1500);
+  // 2. Then a pose sequence typed into the fields, A → B through the sphere.
   const steps = 12;
   for (let k = 1; k <= steps; k++) {
     const p = A.position_mm.map((v, i) => v + ((B.position_mm[i] - v) * k) / steps);

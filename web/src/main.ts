@@ -25,7 +25,7 @@ let selectedJoint = 0;
 let selectedItem: string | null = null;
 
 interface TelearmGlobal { readonly lastState: StateMsg | null; readonly welcome: Welcome | null; readonly fps: number; readonly drawsPerS: number; readonly frameMs: number; readonly statesPerS: number;
-  readonly scene: SceneDoc; readonly log: unknown[]; readonly connected: boolean; send(msg: Msg): Promise<Reply> }
+  readonly scene: SceneDoc; readonly log: unknown[]; readonly connected: boolean; send(msg: Msg): Promise<Reply>; toScreen(p: number[]): number[] }
 const api: TelearmGlobal = {
   get lastState() { return conn.lastState; },
   get welcome() { return conn.welcome; },
@@ -37,6 +37,8 @@ const api: TelearmGlobal = {
   get log() { return conn.log; },
   get connected() { return conn.connected; },
   send: (msg: Msg) => conn.send(msg),
+  /** Screen position (CSS px, page coordinates) of a model-frame point (mm): for tests driving the gizmo. */
+  toScreen: (p: number[]) => view.toScreen(p),
 };
 (window as unknown as { telearm: TelearmGlobal }).telearm = api;
 

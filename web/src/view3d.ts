@@ -247,6 +247,12 @@ export class View3D {
     } else this.goodSeconds = 0;
   }
 
+  toScreen(p: number[]): number[] {
+    const v = this.root.localToWorld(new THREE.Vector3(p[0], p[1], p[2])).project(this.camera);
+    const r = this.renderer.domElement.getBoundingClientRect();
+    return [r.left + ((v.x + 1) / 2) * r.width, r.top + ((1 - v.y) / 2) * r.height];
+  }
+
   get isDragging(): boolean { return this.dragging; }
   get attachedTo(): string | null { return this.attached; }
 
