@@ -317,7 +317,7 @@ export class View3D {
         frameMatrix(prev, s.matrix);
         s.matrixWorldNeedsUpdate = true;
         const q = jointNames.length === this.sectors.length ? st.q_measured_deg?.[k] : undefined;
-        const name = jointNames.length === this.sectors.length ? jointNames[k] : `θ${k + 1}`;
+        const name = jointNames.length === this.sectors.length ? jointNames[k] : `q${k + 1}`;
         const val = q ?? THREE.MathUtils.radToDeg(ang);
         this.labels.push({ text: `${name} ${val.toFixed(1)}°`, pos: new THREE.Vector3(prev[3], prev[7], prev[11]) });
       });
