@@ -626,6 +626,7 @@ function updateDom(st: StateMsg): void {
 
 // ---------------------------------------------------------------- render loop (latest state only)
 let rendered = -1;
+let poseFilled = false;
 let frames = 0, fpsT0 = performance.now(), states0 = 0, draws = 0, drawsPerS = 0;
 let jsMs = 0, jsN = 0, frameMs = 0;
 function frame(now: number): void {
@@ -657,6 +658,7 @@ function frame(now: number): void {
         void send({ type: 'lease', action: 'take' }).then((r) => { if (r.ok) note('took the control lease (nobody held it)'); });
       }
     }
+    if (!poseFilled && st.tool && poseIds.every((id) => $<HTMLInputElement>(id).value === '')) { poseFilled = true; fillPose(); }
     if (now - lastDomUpdate > 100) { lastDomUpdate = now; updateDom(st); }
   }
   if (view.overlays.sectors) placeLabels();
