@@ -216,4 +216,20 @@ bool RobotModel::within_limits(const Eigen::VectorXd& q, double tolerance) const
   return true;
 }
 
+RobotModel RobotModel::with_narrowed_limits(const Eigen::VectorXd& lo, const Eigen::VectorXd& hi) const {
+  if (lo.size() != dof_ || hi.size() != dof_)
+    throw std::invalid_argument(fmt::format("model '{}': expected {} lower and upper limits, got {} and {}", name_, dof_, lo.size(), hi.size()));
+  RobotModel m = *this;
+  for (int i = 0; i < dof_; ++i) {
+    Joint& j = m.joints_[static_cast<size_t>(joint_index(i))];
+    const double new_min = std::max(j.min, lo[i]), new_max = std::min(j.max, hi[i]);
+    if (!(new_min <= new_max))
+      throw std::invalid_argument(fmt::format("model '{}': joint {} has limits [{}, {}], which do not overlap [{}, {}]", name_, j.name, j.min, j.max, lo[i], hi[i]));
+    j.min = new_min;
+    j.max = new_max;
+    j.home = std::clamp(j.home, new_min, new_max);
+  }
+  return m;
+}
+
 }  // namespace telearm

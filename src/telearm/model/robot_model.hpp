@@ -153,6 +153,11 @@ class RobotModel {
   /// Link shapes (empty for DH models; kept from URDF import).
   const std::vector<LinkGeometry>& link_geometry() const { return geometry_; }
 
+  /// The same chain with every actuated joint's limits narrowed to [lo, hi] (intersected with
+  /// its own; e.g. what the servos reach through the calibration) and home clamped into them.
+  /// Throws std::invalid_argument naming the joint when the intersection is empty.
+  RobotModel with_narrowed_limits(const Eigen::VectorXd& lo, const Eigen::VectorXd& hi) const;
+
   Eigen::VectorXd home() const;
   Eigen::VectorXd lower_limits() const;
   Eigen::VectorXd upper_limits() const;

@@ -29,8 +29,8 @@ TeleopServo::TeleopServo(const RobotModel& model, const ServoLimits& limits, con
   for (int i = 0; i < dof_; ++i) {
     const Joint& j = model.actuated_joint(i);
     const size_t u = static_cast<size_t>(i);
-    lo_[u] = std::max(j.min, limits.joint_min_rad[u]) + limits.joint_margin_rad;
-    hi_[u] = std::min(j.max, limits.joint_max_rad[u]) - limits.joint_margin_rad;
+    lo_[u] = j.min + limits.joint_margin_rad;
+    hi_[u] = j.max - limits.joint_margin_rad;
     if (lo_[u] > hi_[u]) lo_[u] = hi_[u] = 0.5 * (j.min + j.max);
     if (!(q0[i] >= lo_[u] && q0[i] <= hi_[u]))
       throw std::invalid_argument(fmt::format("teleop servo: initial {} = {} rad is outside [{}, {}] (limits with margin)", j.name, q0[i], lo_[u], hi_[u]));

@@ -53,15 +53,7 @@ struct OperatorInput {
 };
 
 struct ServoLimits {
-  static constexpr std::array<double, kMaxDof> filled(double v) noexcept {
-    std::array<double, kMaxDof> a{};
-    a.fill(v);
-    return a;
-  }
   double joint_margin_rad = 2.0 * M_PI / 180;  // stay this far inside the model's limits
-  // Narrower joint ranges than the model's (e.g. what the servos can reach through the
-  // calibration); the default (infinite) keeps the model's.
-  std::array<double, kMaxDof> joint_min_rad = filled(-INFINITY), joint_max_rad = filled(INFINITY);
   std::array<double, kMaxDof> max_velocity_rad_s{};     // 0 -> the model's, else 1 rad/s
   std::array<double, kMaxDof> max_acceleration_rad_s2{};  // 0 -> 4 rad/s^2
   double stale_after_s = 0.1;

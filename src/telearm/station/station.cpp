@@ -116,8 +116,19 @@ struct Station::Plan {
   int count = 0;  // waypoints or samples
 };
 
+namespace {
+// The model the station runs: the given chain with its limits narrowed to what the servos can
+// reach through the calibration, so IK branches, limits and the UI's sliders agree with the arm.
+RobotModel reachable_model(const RobotModel& model, const Calibration& calibration) {
+  calibration.validate(model);
+  Eigen::VectorXd lo(model.dof()), hi(model.dof());
+  for (int i = 0; i < model.dof(); ++i) calibration.joint_range_rad(i, lo[i], hi[i]);
+  return model.with_narrowed_limits(lo, hi);
+}
+}  // namespace
+
 Station::Station(RobotModel model, Calibration calibration, std::unique_ptr<RobotBackend> backend, StationOptions options, Scene scene)
-    : model_(std::move(model)),
+    : model_(reachable_model(model, calibration)),
       calibration_(std::move(calibration)),
       backend_(std::move(backend)),
       options_(std::move(options)),
@@ -129,24 +140,14 @@ Station::Station(RobotModel model, Calibration calibration, std::unique_ptr<Robo
   if (!(options_.rate_hz >= 1 && options_.rate_hz <= 1000))
     throw std::invalid_argument(fmt::format("station: control rate must be 1..1000 Hz, got {}", options_.rate_hz));
   if (dof_ > kMaxDof) throw std::invalid_argument(fmt::format("station: at most {} joints, model '{}' has {}", kMaxDof, model_.name(), dof_));
-  calibration_.validate(model_);
-  motion::ServoLimits limits = options_.limits;
-  for (int i = 0; i < dof_; ++i) {
-    double lo = 0, hi = 0;
-    calibration_.joint_range_rad(i, lo, hi);
-    const size_t u = static_cast<size_t>(i);
-    limits.joint_min_rad[u] = std::max(limits.joint_min_rad[u], lo);
-    limits.joint_max_rad[u] = std::min(limits.joint_max_rad[u], hi);
-  }
-  // Start at home, clamped into what the servos can reach; the loop then follows the measured arm.
+  // Start at home, kept off the limits by the margin; the loop then follows the measured arm.
   Eigen::VectorXd q0 = model_.home();
+  const double margin = options_.limits.joint_margin_rad;
   for (int i = 0; i < dof_; ++i) {
-    const size_t u = static_cast<size_t>(i);
-    const double lo = std::max(model_.actuated_joint(i).min, limits.joint_min_rad[u]) + limits.joint_margin_rad;
-    const double hi = std::min(model_.actuated_joint(i).max, limits.joint_max_rad[u]) - limits.joint_margin_rad;
-    q0[i] = std::clamp(q0[i], lo, std::max(lo, hi));
+    const Joint& j = model_.actuated_joint(i);
+    q0[i] = std::clamp(q0[i], j.min + margin, std::max(j.min + margin, j.max - margin));
   }
-  servo_ = std::make_unique<motion::TeleopServo>(model_, limits, q0);  // throws for models outside the closed form
+  servo_ = std::make_unique<motion::TeleopServo>(model_, options_.limits, q0);  // throws for models outside the closed form
   servo_->set_fixtures(scene_.fixtures(false));
   plan_q_ = plan_qd_ = plan_qdd_ = Eigen::VectorXd::Zero(dof_);
   work_.dof = dof_;
@@ -167,6 +168,8 @@ void Station::start(std::chrono::milliseconds connect_timeout) {
     throw;
   }
   control_ = std::thread([this] { control_loop(); });
+  // Return once the loop has seen the connected device, so a first `arm` is not refused.
+  wait_for([](const StationSnapshot& x) { return x.state != StationState::connecting; }, std::chrono::milliseconds(2000));
 }
 
 void Station::stop() {
@@ -254,7 +257,10 @@ void Station::tick(double now, double dt) {
 
   // 3. Motion: only while armed; otherwise follow the measured arm so arming never jumps.
   const bool armed = st.device == DeviceStatus::armed && !estop_latched_.load();
+  std::array<double, kMaxDof> q_before{};
+  for (size_t i = 0; i < n; ++i) q_before[i] = q_cmd_before[i];
   motion::StepResult step;
+  bool moved = false;  // the command changed this cycle (braking and stale stopping included)
   if (!armed) {
     if (meas_valid) servo_->reset(std::span<const double>(work_.q_measured_rad.data(), n));
     active_.has_input = false;
@@ -330,9 +336,8 @@ void Station::tick(double now, double dt) {
         (step.status == motion::StepStatus::holding || step.status == motion::StepStatus::limit_reached ||
          step.status == motion::StepStatus::unreachable))
       playback_ = PlaybackState::idle;
-    if (step.status == motion::StepStatus::moving || step.status == motion::StepStatus::singularity_slowed ||
-        playback_ == PlaybackState::playing)
-      had_motion_since_arm_ = true;
+    for (size_t i = 0; i < n; ++i) moved = moved || servo_->q_commanded()[i] != q_before[i];
+    if (moved || playback_ == PlaybackState::playing) had_motion_since_arm_ = true;
   }
 
   // 4. Pulses to the device (latest-value; the backend never blocks the loop).
@@ -356,8 +361,7 @@ void Station::tick(double now, double dt) {
   else if (st.device == DeviceStatus::link_lost || st.device == DeviceStatus::incompatible) s = StationState::link_lost;
   else if (st.device == DeviceStatus::disarmed) s = StationState::idle;
   else {
-    const bool moving = playback_ == PlaybackState::playing || step.status == motion::StepStatus::moving ||
-                        step.status == motion::StepStatus::singularity_slowed;
+    const bool moving = playback_ == PlaybackState::playing || moved;
     s = moving ? StationState::moving : had_motion_since_arm_ ? StationState::hold : StationState::armed;
   }
 
@@ -659,6 +663,7 @@ json Station::dispatch(const std::string& type, const json& m) {
     const BackendResult r = backend_->reset();
     device_result(r, "reset");
     estop_latched_ = false;
+    wait_for([](const StationSnapshot& x) { return x.state != StationState::estop; }, std::chrono::milliseconds(500));
     return json::object();
   }
   if (type == "arm") {
@@ -670,6 +675,9 @@ json Station::dispatch(const std::string& type, const json& m) {
       throw CommandError("bad_state", fmt::format("the device is not connected ({})", backend_->last_error()));
     post_stop();  // no motion input survives into the armed state
     device_result(backend_->arm(), "arm");
+    // Reply once the control loop runs armed, so the next message (a motion) is accepted.
+    wait_for([](const StationSnapshot& x) { return x.state == StationState::armed || x.state == StationState::hold || x.state == StationState::moving; },
+             std::chrono::milliseconds(500));
     return json::object();
   }
   if (type == "disarm") {

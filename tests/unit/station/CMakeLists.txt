@@ -8,3 +8,6 @@ telearm_test(telearm_backend_contract_tests LABELS unit
   LIBS telearm_backends)
 target_include_directories(telearm_backend_contract_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
 target_compile_definitions(telearm_backend_contract_tests PRIVATE TELEARM_CONTRACT_SIM=1)
+
+# The Station against the sim backend (firmware core in-process, real protocol session).
+telearm_test(telearm_station_core_tests LABELS unit SOURCES station_test.cpp LIBS telearm_station telearm_backends telearm_kinematics)
