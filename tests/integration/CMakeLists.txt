@@ -85,6 +85,18 @@ if(TELEARM_FIRMWARE_ELF)
   gtest_discover_tests(link_corruption_avrsim_test
     PROPERTIES LABELS integration RUN_SERIAL TRUE TIMEOUT 480 DISCOVERY_TIMEOUT 60)
   target_include_directories(link_cli_avrsim_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/cli)
+  # The RobotBackend contract (tests/unit/station/robot_backend_contract.cpp, also run against
+  # `sim` under label unit) against `avrsim` (the real firmware ELF) and `legacy:PTY` (the thesis
+  # controller fixture), both in simavr.
+  telearm_test(telearm_backend_contract_avrsim_tests LABELS integration
+    SOURCES ${PROJECT_SOURCE_DIR}/tests/unit/station/robot_backend_contract.cpp
+            ${PROJECT_SOURCE_DIR}/tests/support/allocation_counter.cpp
+    LIBS telearm_backends)
+  target_include_directories(telearm_backend_contract_avrsim_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
+  target_compile_definitions(telearm_backend_contract_avrsim_tests PRIVATE TELEARM_CONTRACT_AVRSIM=1
+    TELEARM_AVRSIM_EXE="$<TARGET_FILE:telearm-avrsim>" TELEARM_FIRMWARE_ELF="${TELEARM_FIRMWARE_ELF}"
+    THESIS_FIRMWARE_ELF="${THESIS_FIRMWARE_ELF}")
+  add_dependencies(telearm_backend_contract_avrsim_tests telearm-avrsim telearm_firmware telearm_thesis_fixture)
   foreach(t link_session_avrsim_test link_cli_avrsim_test link_corruption_avrsim_test)
     target_compile_definitions(${t} PRIVATE ${link_defs})
     add_dependencies(${t} telearm-avrsim telearm_firmware telearm_thesis_fixture telearm)

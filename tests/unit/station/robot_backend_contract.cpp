@@ -6,6 +6,7 @@
 // Cases that need a capability the backend lacks (telemetry, device e-stop, fault hooks) skip.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -76,6 +77,8 @@ class BackendContract : public ::testing::TestWithParam<BackendCase> {
     backend_ = std::move(backend);
     ASSERT_NE(backend_, nullptr);
     caps_ = backend_->capabilities();
+    // Before connecting: a legacy controller's boot alone takes seconds.
+    if (needs_hooks_ && backend_->test_hooks() == nullptr) GTEST_SKIP() << "no fault-injection hooks (no reconnecting link)";
     backend_->connect(GetParam().connect_timeout);
     // A telemetry device has reported at least once before the cases look at positions.
     if (caps_.telemetry) {
@@ -131,6 +134,13 @@ class BackendContract : public ::testing::TestWithParam<BackendCase> {
   std::shared_ptr<void> keep_;
   std::unique_ptr<RobotBackend> backend_;
   BackendCapabilities caps_;
+  bool needs_hooks_ = false;
+};
+
+// The cases that inject faults through BackendTestHooks (dropped link, stalled host).
+class BackendFaultContract : public BackendContract {
+ protected:
+  BackendFaultContract() { needs_hooks_ = true; }
 };
 
 #ifdef TELEARM_CONTRACT_SIM  // backend-independent: once, in the unit binary
@@ -228,7 +238,9 @@ TEST_P(BackendContract, TargetsOutsideTheDeviceLimitsAreClampedAndReported) {
 
 TEST_P(BackendContract, LatestValueSkipsIntermediateTargetsAndEndsAtTheLast) {
   arm_ok();
-  const Pulses base = near_current(0);
+  Pulses base = near_current(0);
+  // Inside the limits with room for the jitter (legacy starts at 0° = 544 µs).
+  for (double& b : base) b = std::clamp(b, kFirmwareMinUs + 150, kFirmwareMaxUs - 150);
   std::mt19937 rng(20261213);  // seeded: the same targets every run
   std::uniform_real_distribution<double> jitter(-80, 80);
   const auto before = backend_->status();
@@ -282,9 +294,8 @@ TEST_P(BackendContract, EstopLatchesUntilResetAndResetNeverArms) {
   arm_ok();
 }
 
-TEST_P(BackendContract, DroppedLinkReconnectsDisarmedAndNothingMovesUntilArm) {
+TEST_P(BackendFaultContract, DroppedLinkReconnectsDisarmedAndNothingMovesUntilArm) {
   auto* hooks = backend_->test_hooks();
-  if (hooks == nullptr) GTEST_SKIP() << "no reconnecting link";
   arm_ok();
   const Pulses first = near_current(100);
   backend_->send_pulses(first);
@@ -306,9 +317,9 @@ TEST_P(BackendContract, DroppedLinkReconnectsDisarmedAndNothingMovesUntilArm) {
   EXPECT_TRUE(reaches(second, 2s)) << describe(backend_->status());
 }
 
-TEST_P(BackendContract, DeviceWatchdogHoldsWhenTheHostFallsSilent) {
+TEST_P(BackendFaultContract, DeviceWatchdogHoldsWhenTheHostFallsSilent) {
   auto* hooks = backend_->test_hooks();
-  if (hooks == nullptr || !caps_.telemetry) GTEST_SKIP() << "needs a device watchdog and a stall hook";
+  if (!caps_.telemetry) GTEST_SKIP() << "needs a device watchdog (telemetry reports link_lost)";
   arm_ok();
   hooks->stall_link(true);
   const auto t0 = Clock::now();
@@ -376,8 +387,9 @@ std::vector<BackendCase> cases() {
   return out;
 }
 
-INSTANTIATE_TEST_SUITE_P(Backends, BackendContract, ::testing::ValuesIn(cases()),
-                         [](const ::testing::TestParamInfo<BackendCase>& p) { return p.param.name; });
+std::string case_name(const ::testing::TestParamInfo<BackendCase>& p) { return p.param.name; }
+INSTANTIATE_TEST_SUITE_P(Backends, BackendContract, ::testing::ValuesIn(cases()), case_name);
+INSTANTIATE_TEST_SUITE_P(Backends, BackendFaultContract, ::testing::ValuesIn(cases()), case_name);
 
 }  // namespace
 }  // namespace telearm::station
