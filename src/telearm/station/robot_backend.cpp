@@ -43,6 +43,18 @@ std::unique_ptr<RobotBackend> make_sim_backend() {
   });
 }
 
+namespace {
+// simavr shares the host's CPU and falls behind wall-clock time on a loaded machine, so replies
+// can come later than any real board's: more patience before a retransmit or calling it silent.
+link::SessionOptions avrsim_session_options() {
+  link::SessionOptions o;
+  o.max_tries = 5;
+  o.retransmit_floor = std::chrono::milliseconds(60);
+  o.silence_timeout = std::chrono::milliseconds(2000);
+  return o;
+}
+}  // namespace
+
 std::unique_ptr<RobotBackend> make_avrsim_backend(const BackendOptions& options) {
   return std::make_unique<SessionBackend>("avrsim (real firmware in simavr)", [options](std::chrono::milliseconds timeout) {
     link::SimulatedArmOptions so;
@@ -60,7 +72,7 @@ std::unique_ptr<RobotBackend> make_avrsim_backend(const BackendOptions& options)
     d.description = "avrsim " + arm->pty() + " (" + so.firmware_elf + ")";
     d.keep_alive = arm;
     return d;
-  });
+  }, avrsim_session_options());
 }
 
 std::unique_ptr<RobotBackend> make_serial_backend(const std::string& device, unsigned baud) {

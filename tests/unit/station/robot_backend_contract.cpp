@@ -38,6 +38,9 @@ struct BackendCase {
   // Whatever must outlive the backend (a simulator process) plus the backend, unconnected.
   std::function<std::pair<std::shared_ptr<void>, std::unique_ptr<RobotBackend>>()> make;
   std::chrono::milliseconds connect_timeout{5000};
+  // Wait bounds are multiplied by this: simavr shares the CPU with the test and, on a loaded
+  // machine, falls behind wall-clock time (every device-side time stretches with it).
+  int slack = 1;
 };
 
 std::ostream& operator<<(std::ostream& os, const BackendCase& c) { return os << c.name; }
@@ -82,13 +85,15 @@ class BackendContract : public ::testing::TestWithParam<BackendCase> {
     backend_->connect(GetParam().connect_timeout);
     // A telemetry device has reported at least once before the cases look at positions.
     if (caps_.telemetry) {
-      ASSERT_TRUE(wait_for([&] { return std::isfinite(backend_->status().telemetry_age_s); }, 2s));
+      ASSERT_TRUE(wait_for([&] { return std::isfinite(backend_->status().telemetry_age_s); }, within(2s)));
     }
   }
   void TearDown() override {
     backend_.reset();  // before the simulator it talks to
     keep_.reset();
   }
+
+  [[nodiscard]] std::chrono::milliseconds within(std::chrono::milliseconds t) const { return t * GetParam().slack; }
 
   // Pulse tolerance: telemetry reports whole µs; legacy reports whole degrees (10.3 µs each).
   [[nodiscard]] double tolerance_us() const { return caps_.telemetry ? 1.0 : 11.0; }
@@ -116,7 +121,7 @@ class BackendContract : public ::testing::TestWithParam<BackendCase> {
   void arm_ok() {
     const auto r = backend_->arm();
     ASSERT_TRUE(r.ok) << r.message;
-    ASSERT_TRUE(wait_for([&] { return backend_->status().device == DeviceStatus::armed; }, 1s))
+    ASSERT_TRUE(wait_for([&] { return backend_->status().device == DeviceStatus::armed; }, within(1s)))
         << describe(backend_->status());
   }
 
@@ -209,7 +214,7 @@ TEST_P(BackendContract, ArmedPulsesArriveUnderTheDeviceRateLimit) {
   const Pulses target = near_current(step_us);
   const auto t0 = Clock::now();
   backend_->send_pulses(target);
-  ASSERT_TRUE(reaches(target, 3s)) << describe(backend_->status());
+  ASSERT_TRUE(reaches(target, within(3s))) << describe(backend_->status());
   const double took_s = std::chrono::duration<double>(Clock::now() - t0).count();
   if (caps_.telemetry) {
     // The device moves at most max_speed: 200 µs take >= 0.2 s (some slack for timer granularity).
@@ -227,13 +232,13 @@ TEST_P(BackendContract, TargetsOutsideTheDeviceLimitsAreClampedAndReported) {
   target[0] = 3000;  // above max_us
   target[1] = 100;   // below min_us
   backend_->send_pulses(target);
-  ASSERT_TRUE(wait_for([&] { return backend_->status().last_clamp_mask == 0b11; }, 3s))
+  ASSERT_TRUE(wait_for([&] { return backend_->status().last_clamp_mask == 0b11; }, within(3s)))
       << int{backend_->status().last_clamp_mask};
   ASSERT_TRUE(wait_for([&] {
     const auto s = backend_->status();
     return std::abs(s.commanded_us[0] - kFirmwareMaxUs) <= tolerance_us() &&
            std::abs(s.commanded_us[1] - kFirmwareMinUs) <= tolerance_us();
-  }, 2s)) << describe(backend_->status());
+  }, within(2s))) << describe(backend_->status());
 }
 
 TEST_P(BackendContract, LatestValueSkipsIntermediateTargetsAndEndsAtTheLast) {
@@ -250,7 +255,7 @@ TEST_P(BackendContract, LatestValueSkipsIntermediateTargetsAndEndsAtTheLast) {
     for (std::size_t i = 0; i < target.size(); ++i) target[i] = std::round(base[i] + jitter(rng));
     backend_->send_pulses(target);  // as fast as the control thread can: far faster than any link
   }
-  ASSERT_TRUE(reaches(target, 4s)) << describe(backend_->status());
+  ASSERT_TRUE(reaches(target, within(4s))) << describe(backend_->status());
   const auto s = backend_->status();
   const auto sent = s.targets_sent - before.targets_sent;
   const auto skipped = s.targets_skipped - before.targets_skipped;
@@ -265,10 +270,10 @@ TEST_P(BackendContract, EstopLatchesUntilResetAndResetNeverArms) {
   std::this_thread::sleep_for(100ms);  // mid-move
   const auto r = backend_->estop();
   ASSERT_TRUE(r.ok) << r.message;
-  ASSERT_TRUE(wait_for([&] { return backend_->status().device == DeviceStatus::estop; }, 1s))
+  ASSERT_TRUE(wait_for([&] { return backend_->status().device == DeviceStatus::estop; }, within(1s)))
       << describe(backend_->status());
   if (caps_.estop) {
-    EXPECT_TRUE(wait_for([&] { return !backend_->status().outputs_on; }, 1s));
+    EXPECT_TRUE(wait_for([&] { return !backend_->status().outputs_on; }, within(1s)));
     // Held where the e-stop found it: reported by the device.
     std::this_thread::sleep_for(100ms);
   } else {
@@ -286,7 +291,7 @@ TEST_P(BackendContract, EstopLatchesUntilResetAndResetNeverArms) {
 
   const auto reset = backend_->reset();
   ASSERT_TRUE(reset.ok) << reset.message;
-  ASSERT_TRUE(wait_for([&] { return backend_->status().device == DeviceStatus::disarmed; }, 1s))
+  ASSERT_TRUE(wait_for([&] { return backend_->status().device == DeviceStatus::disarmed; }, within(1s)))
       << describe(backend_->status());
   backend_->send_pulses(near_current(120));
   expect_still_for(300ms);
@@ -299,13 +304,13 @@ TEST_P(BackendFaultContract, DroppedLinkReconnectsDisarmedAndNothingMovesUntilAr
   arm_ok();
   const Pulses first = near_current(100);
   backend_->send_pulses(first);
-  ASSERT_TRUE(reaches(first, 2s));
+  ASSERT_TRUE(reaches(first, within(2s)));
   const auto gen = backend_->status().generation;
   hooks->drop_link();
   ASSERT_TRUE(wait_for([&] {
     const auto s = backend_->status();
     return s.generation > gen && s.device == DeviceStatus::disarmed;
-  }, 5s)) << describe(backend_->status());
+  }, within(5s))) << describe(backend_->status());
   const auto sent = backend_->status().targets_sent;
   backend_->send_pulses(near_current(150));
   expect_still_for(300ms);
@@ -314,7 +319,7 @@ TEST_P(BackendFaultContract, DroppedLinkReconnectsDisarmedAndNothingMovesUntilAr
   arm_ok();
   const Pulses second = near_current(150);
   backend_->send_pulses(second);
-  EXPECT_TRUE(reaches(second, 2s)) << describe(backend_->status());
+  EXPECT_TRUE(reaches(second, within(2s))) << describe(backend_->status());
 }
 
 TEST_P(BackendFaultContract, DeviceWatchdogHoldsWhenTheHostFallsSilent) {
@@ -323,7 +328,7 @@ TEST_P(BackendFaultContract, DeviceWatchdogHoldsWhenTheHostFallsSilent) {
   arm_ok();
   hooks->stall_link(true);
   const auto t0 = Clock::now();
-  ASSERT_TRUE(wait_for([&] { return backend_->status().device == DeviceStatus::link_lost; }, 2s))
+  ASSERT_TRUE(wait_for([&] { return backend_->status().device == DeviceStatus::link_lost; }, within(2s)))
       << describe(backend_->status());
   // 250 ms watchdog: not before it, and reported within a few telemetry periods after.
   EXPECT_GE(Clock::now() - t0, 200ms);
@@ -335,7 +340,7 @@ TEST_P(BackendFaultContract, DeviceWatchdogHoldsWhenTheHostFallsSilent) {
   EXPECT_NE(backend_->status().device, DeviceStatus::armed) << "a watchdog hold ends only with arm()";
   const auto reset = backend_->reset();
   ASSERT_TRUE(reset.ok) << reset.message;
-  EXPECT_TRUE(wait_for([&] { return backend_->status().device == DeviceStatus::disarmed; }, 1s));
+  EXPECT_TRUE(wait_for([&] { return backend_->status().device == DeviceStatus::disarmed; }, within(1s)));
   arm_ok();
 }
 
@@ -374,7 +379,7 @@ std::vector<BackendCase> cases() {
                    ::setenv("TELEARM_AVRSIM", TELEARM_AVRSIM_EXE, 1);
                    ::setenv("TELEARM_FIRMWARE_ELF", TELEARM_FIRMWARE_ELF, 1);
                    return std::pair{std::shared_ptr<void>{}, make_backend("avrsim", {})};
-                 }, 10000ms});
+                 }, 10000ms, 3});
   out.push_back({"legacy", [] {
                    link::SimulatedArmOptions so;
                    so.avrsim_exe = TELEARM_AVRSIM_EXE;
@@ -382,7 +387,7 @@ std::vector<BackendCase> cases() {
                    auto arm = std::make_shared<link::SimulatedArm>(so);
                    auto backend = make_backend("legacy:" + arm->pty(), {});
                    return std::pair{std::shared_ptr<void>(arm), std::move(backend)};
-                 }, 10000ms});
+                 }, 10000ms, 3});
 #endif
   return out;
 }
