@@ -93,6 +93,10 @@ void SessionBackend::connect(std::chrono::milliseconds timeout) {
     const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - link::Clock::now());
     info = session->wait_connected(std::max(left, 1ms));
   } catch (const std::exception& e) {
+    if (session->state() == link::LinkState::kIncompatible) {
+      std::lock_guard lock(status_mu_);
+      snapshot_.device = DeviceStatus::incompatible;  // another protocol version: stays so until a new connect()
+    }
     session.reset();
     fail(dev.description + ": " + e.what());
   }
