@@ -125,6 +125,14 @@ void LegacyBackend::sender_loop() {
       last_error_ = r.message;
       ++stats_.timeouts;
       refused_.fetch_add(1);
+      // Latest value: unless a newer target arrived, this one is still wanted; try it again
+      // shortly (a repeated target is idempotent). Typical cause: the controller was still
+      // booting (its blink code and sweep to 0° take longer when it runs slow, e.g. in simavr).
+      if (!has_pending_) {
+        pending_us_ = pulses;
+        has_pending_ = true;
+      }
+      busy_until_ = Clock::now() + 200ms;
       continue;
     }
     ++stats_.acks;
