@@ -1,0 +1,1202 @@
+// web_server.cpp — Boost.Beast HTTP + WebSocket server for the station (see web_server.hpp).
+//
+// Layout: one io_context on two threads. The acceptor and the two timers (telemetry tick, lease
+// check) live on the server strand; every connection lives on its own strand (the socket is
+// accepted onto it). Shared state — the session registry and the lease — is under Impl::mu.
+// Forwarded messages go through one worker thread (Impl::worker_loop). No shared_ptr<session> is
+// ever released while Impl::mu is held (session destructors take it).
+#include "telearm/server/web_server.hpp"
+
+#include <boost/asio.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+
+#include <algorithm>
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <random>
+#include <stdexcept>
+#include <string_view>
+#include <thread>
+#include <utility>
+#include <vector>
+
+namespace telearm::server {
+
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+namespace net = boost::asio;
+namespace fs = std::filesystem;
+using tcp = net::ip::tcp;
+using json = nlohmann::json;
+using Clock = std::chrono::steady_clock;
+using Strand = net::strand<net::io_context::executor_type>;
+
+namespace {
+
+constexpr std::string_view kCookieName = "telearm_token";
+constexpr std::size_t kReadChunk = 16384;
+
+std::string random_token() {
+  std::random_device rd;
+  static constexpr char kHex[] = "0123456789abcdef";
+  std::string t;
+  for (int w = 0; w < 4; ++w) {
+    const std::uint32_t v = rd();
+    for (int n = 7; n >= 0; --n) t.push_back(kHex[(v >> (4 * n)) & 0xFU]);
+  }
+  return t;
+}
+
+// Time depends only on the secret's length, never on where `given` first differs.
+bool constant_time_equal(std::string_view given, std::string_view secret) {
+  unsigned diff = given.size() == secret.size() ? 0U : 1U;
+  for (std::size_t i = 0; i < secret.size(); ++i) {
+    const unsigned char g = i < given.size() ? static_cast<unsigned char>(given[i]) : 0;
+    diff |= static_cast<unsigned>(g ^ static_cast<unsigned char>(secret[i]));
+  }
+  return diff == 0;
+}
+
+int hex_value(char c) {
+  if (c >= '0' && c <= '9') return c - '0';
+  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+  return -1;
+}
+
+// Percent-decoding; `plus_is_space` for query values. nullopt for a malformed escape or a NUL.
+std::optional<std::string> percent_decode(std::string_view s, bool plus_is_space) {
+  std::string out;
+  out.reserve(s.size());
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    char c = s[i];
+    if (c == '%') {
+      if (i + 2 >= s.size()) return std::nullopt;
+      const int hi = hex_value(s[i + 1]), lo = hex_value(s[i + 2]);
+      if (hi < 0 || lo < 0) return std::nullopt;
+      c = static_cast<char>(hi * 16 + lo);
+      i += 2;
+    } else if (c == '+' && plus_is_space) {
+      c = ' ';
+    }
+    if (c == '\0') return std::nullopt;
+    out.push_back(c);
+  }
+  return out;
+}
+
+std::optional<std::string> query_param(std::string_view query, std::string_view key) {
+  while (!query.empty()) {
+    const auto amp = query.find('&');
+    const std::string_view pair = query.substr(0, amp);
+    query = amp == std::string_view::npos ? std::string_view{} : query.substr(amp + 1);
+    const auto eq = pair.find('=');
+    if (pair.substr(0, eq) != key) continue;
+    if (eq == std::string_view::npos) return std::string{};
+    return percent_decode(pair.substr(eq + 1), true);
+  }
+  return std::nullopt;
+}
+
+// Every value of cookie `name` in a Cookie header (a browser may send several).
+std::vector<std::string_view> cookie_values(std::string_view header, std::string_view name) {
+  std::vector<std::string_view> out;
+  while (!header.empty()) {
+    const auto semi = header.find(';');
+    std::string_view item = header.substr(0, semi);
+    header = semi == std::string_view::npos ? std::string_view{} : header.substr(semi + 1);
+    while (!item.empty() && item.front() == ' ') item.remove_prefix(1);
+    while (!item.empty() && item.back() == ' ') item.remove_suffix(1);
+    const auto eq = item.find('=');
+    if (eq != std::string_view::npos && item.substr(0, eq) == name) out.push_back(item.substr(eq + 1));
+  }
+  return out;
+}
+
+const char* mime_type(const fs::path& p) {
+  std::string ext = p.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  if (ext == ".html" || ext == ".htm") return "text/html; charset=utf-8";
+  if (ext == ".js" || ext == ".mjs") return "text/javascript; charset=utf-8";
+  if (ext == ".css") return "text/css; charset=utf-8";
+  if (ext == ".svg") return "image/svg+xml";
+  if (ext == ".png") return "image/png";
+  if (ext == ".jpg" || ext == ".jpeg") return "image/jpeg";
+  if (ext == ".ico") return "image/x-icon";
+  if (ext == ".json" || ext == ".map") return "application/json";
+  if (ext == ".wasm") return "application/wasm";
+  if (ext == ".stl") return "model/stl";
+  if (ext == ".dae") return "model/vnd.collada+xml";
+  if (ext == ".txt") return "text/plain; charset=utf-8";
+  if (ext == ".woff2") return "font/woff2";
+  return "application/octet-stream";
+}
+
+std::string_view sv(beast::string_view s) { return {s.data(), s.size()}; }
+
+std::string to_text(const json& j) { return j.dump(-1, ' ', false, json::error_handler_t::replace); }
+
+json make_reply(const json* id, bool ok, std::string_view code = {}, std::string_view error = {}) {
+  json r = {{"type", "reply"}};
+  if (id) r["id"] = *id;
+  r["ok"] = ok;
+  if (!code.empty()) r["code"] = code;
+  if (!error.empty()) r["error"] = error;
+  return r;
+}
+
+// `root` is canonical; is `p` (canonical) inside it?
+bool inside(const fs::path& root, const fs::path& p) {
+  auto [a, b] = std::mismatch(root.begin(), root.end(), p.begin(), p.end());
+  (void)b;
+  return a == root.end();
+}
+
+const char* kNotBuiltPage =
+    "<!doctype html><html><head><meta charset=\"utf-8\"><title>telearm</title></head><body>"
+    "<h1>telearm</h1><p>The station is running, but the web UI is not built (no static directory "
+    "was given). The WebSocket API is at <code>/ws</code> (docs/api.md); <code>/api/welcome</code> "
+    "shows the station.</p></body></html>";
+
+struct Outgoing {
+  std::shared_ptr<const std::string> data;
+  std::optional<Clock::time_point> t_in;  // input arrival, for the reply latency
+  bool is_state = false;
+};
+
+class WsSession;
+class HttpSession;
+
+}  // namespace
+
+struct WebServer::Impl {
+  Impl(ServerOptions o, StationApi& s) : opt(std::move(o)), station(s) {
+    token = opt.token.empty() ? random_token() : opt.token;
+    opt.telemetry_hz = std::clamp(opt.telemetry_hz, 0.1, 1000.0);
+    if (opt.max_send_queue == 0) opt.max_send_queue = 1;
+    if (opt.max_pending_per_client == 0) opt.max_pending_per_client = 1;
+    if (!opt.static_dir.empty()) roots.push_back({"/", fs::path(opt.static_dir)});
+  }
+
+  ServerOptions opt;
+  StationApi& station;
+  std::string token;
+
+  // I/O
+  std::unique_ptr<net::io_context> ioc;
+  std::optional<Strand> strand;
+  std::optional<net::executor_work_guard<net::io_context::executor_type>> work;
+  std::optional<tcp::acceptor> acceptor;
+  std::optional<net::steady_timer> tick_timer, lease_timer;
+  Clock::time_point next_tick;
+  std::vector<std::thread> io_threads;
+  std::mutex run_mu;
+  std::condition_variable run_cv;
+  int running_threads = 0;
+  bool started = false;
+  std::atomic<bool> stopping{false};
+  bool stopped = false;
+
+  unsigned short port = 0;
+  std::string url_host;
+  std::vector<std::string> allowed_origins;
+
+  // Static roots
+  struct Root {
+    std::string prefix;
+    fs::path dir;
+  };
+  mutable std::mutex roots_mu;
+  std::vector<Root> roots;
+
+  // Sessions and the lease (under mu)
+  mutable std::mutex mu;
+  std::map<std::uint64_t, std::weak_ptr<WsSession>> ws_sessions;
+  std::map<std::uint64_t, std::weak_ptr<HttpSession>> http_sessions;
+  std::uint64_t next_id = 1;
+  std::uint64_t holder = 0;
+  Clock::time_point holder_activity;
+
+  // Telemetry (server strand only)
+  std::optional<std::uint64_t> last_seq;
+  std::uint64_t last_scene_version = 0;
+
+  // Worker
+  struct Job {
+    bool lease_lost = false;
+    std::weak_ptr<WsSession> session;
+    json message;
+    std::optional<json> id;
+    Clock::time_point t_in;
+  };
+  std::mutex q_mu;
+  std::condition_variable q_cv;
+  std::deque<Job> queue;
+  bool q_stop = false;
+  std::thread worker;
+
+  // Counters
+  std::atomic<std::uint64_t> c_clients{0}, c_clients_total{0}, c_states_sent{0}, c_states_skipped{0},
+      c_messages_in{0}, c_forwarded{0}, c_errors{0}, c_http{0};
+  mutable std::mutex lat_mu;
+  std::vector<double> lat_ring = std::vector<double>(4096, 0.0);
+  std::size_t lat_count = 0, lat_next = 0;
+
+  unsigned short start();
+  void stop();
+  void do_accept();
+  void on_accept(beast::error_code ec, tcp::socket socket);
+  void schedule_tick();
+  void on_tick();
+  void schedule_lease_check();
+  void on_lease_check();
+
+  std::uint64_t new_id() {
+    std::lock_guard lk(mu);
+    return next_id++;
+  }
+  void add_http(std::uint64_t id, const std::shared_ptr<HttpSession>& s) {
+    std::lock_guard lk(mu);
+    http_sessions[id] = s;
+  }
+  void remove_http(std::uint64_t id) {
+    std::lock_guard lk(mu);
+    http_sessions.erase(id);
+  }
+  void add_ws(std::uint64_t id, const std::shared_ptr<WsSession>& s) {
+    {
+      std::lock_guard lk(mu);
+      ws_sessions[id] = s;
+    }
+    ++c_clients;
+    ++c_clients_total;
+  }
+  void on_ws_closed(std::uint64_t id);
+  void remove_ws_entry(std::uint64_t id) {
+    std::lock_guard lk(mu);
+    ws_sessions.erase(id);
+  }
+  std::vector<std::shared_ptr<WsSession>> ws_snapshot_locked() const;
+
+  // Lease (all take mu)
+  void note_activity(std::uint64_t id) {
+    std::lock_guard lk(mu);
+    if (holder == id) holder_activity = Clock::now();
+  }
+  bool is_holder(std::uint64_t id) const {
+    std::lock_guard lk(mu);
+    return holder == id;
+  }
+  std::uint64_t current_holder() const {
+    std::lock_guard lk(mu);
+    return holder;
+  }
+  /// 0 = taken (or already held), else the other holder.
+  std::uint64_t lease_take(std::uint64_t id);
+  /// true = released (or nobody held it), false = somebody else holds it.
+  bool lease_release(std::uint64_t id);
+  void lose_lease_locked(std::vector<std::shared_ptr<WsSession>>& keep);
+  void broadcast_lease_locked(std::vector<std::shared_ptr<WsSession>>& keep);
+
+  void enqueue(Job job) {
+    {
+      std::lock_guard lk(q_mu);
+      if (q_stop) return;
+      // An e-stop overtakes queued messages: whatever was queued before it would be refused in
+      // ESTOP anyway, and it should not wait behind a backlog.
+      if (!job.lease_lost && job.message.value("type", "") == "estop")
+        queue.push_front(std::move(job));
+      else
+        queue.push_back(std::move(job));
+    }
+    q_cv.notify_one();
+  }
+  void worker_loop();
+
+  void record_latency(Clock::duration d) {
+    std::lock_guard lk(lat_mu);
+    lat_ring[lat_next] = std::chrono::duration<double, std::milli>(d).count();
+    lat_next = (lat_next + 1) % lat_ring.size();
+    lat_count = std::min(lat_count + 1, lat_ring.size());
+  }
+
+  bool origin_allowed(std::string_view origin) const {
+    return std::find(allowed_origins.begin(), allowed_origins.end(), origin) != allowed_origins.end();
+  }
+  std::optional<fs::path> resolve_static(const std::string& path, bool& is_root_page) const;
+  json stats_json() const;
+};
+
+namespace {
+
+// ---------------------------------------------------------------------------------------------
+// WebSocket session
+class WsSession : public std::enable_shared_from_this<WsSession> {
+ public:
+  WsSession(WebServer::Impl& srv, tcp::socket&& socket, std::uint64_t id)
+      : srv_(srv), strand_(socket.get_executor()), ws_(std::move(socket)), id_(id), kill_timer_(strand_) {}
+  ~WsSession() { srv_.remove_ws_entry(id_); }
+
+  std::uint64_t id() const { return id_; }
+
+  void run(http::request<http::string_body> req) {
+    net::dispatch(strand_, [self = shared_from_this(), req = std::move(req)]() mutable { self->do_accept(std::move(req)); });
+  }
+
+  // --- callable from any thread
+  void post_control(std::shared_ptr<const std::string> text) {
+    net::post(strand_, [self = shared_from_this(), text = std::move(text)]() mutable {
+      self->send_control(Outgoing{std::move(text), std::nullopt, false});
+    });
+  }
+  void post_state(std::shared_ptr<const std::string> text) {
+    net::post(strand_, [self = shared_from_this(), text = std::move(text)]() mutable { self->on_state(std::move(text)); });
+  }
+  void post_reply(std::shared_ptr<const std::string> text, Clock::time_point t_in) {
+    net::post(strand_, [self = shared_from_this(), text = std::move(text), t_in]() mutable {
+      self->send_control(Outgoing{std::move(text), t_in, false});
+      if (self->pending_ > 0) --self->pending_;
+      if (self->paused_ && self->pending_ < self->srv_.opt.max_pending_per_client) {
+        self->paused_ = false;
+        self->do_read();
+      }
+    });
+  }
+  void post_close(websocket::close_code code, std::string reason) {
+    net::post(strand_, [self = shared_from_this(), code, reason = std::move(reason)] {
+      self->begin_close(websocket::close_reason(code, reason), std::chrono::milliseconds(250));
+    });
+  }
+
+ private:
+  void do_accept(http::request<http::string_body> req) {
+    websocket::stream_base::timeout t{};
+    t.handshake_timeout = std::chrono::seconds(5);
+    t.idle_timeout = std::chrono::seconds(20);  // pings when idle; a peer that never answers is dropped
+    t.keep_alive_pings = true;
+    ws_.set_option(t);
+    ws_.set_option(websocket::stream_base::decorator(
+        [](websocket::response_type& res) { res.set(http::field::server, "telearm"); }));
+    // Messages above max_message_bytes are read and discarded (bad_message); only an absurd one
+    // closes the connection.
+    ws_.read_message_max(std::max<std::size_t>(16U << 20U, 16 * srv_.opt.max_message_bytes));
+    ws_.auto_fragment(false);
+    ws_.async_accept(req, beast::bind_front_handler(&WsSession::on_accept, shared_from_this()));
+  }
+
+  void on_accept(beast::error_code ec) {
+    if (ec) {
+      ++srv_.c_errors;
+      return;
+    }
+    if (srv_.stopping) {
+      begin_close(websocket::close_reason(websocket::close_code::going_away, "server stopping"), std::chrono::milliseconds(250));
+      return;
+    }
+    open_ = true;
+    srv_.add_ws(id_, shared_from_this());
+    send_control(Outgoing{std::make_shared<const std::string>(to_text(welcome(nullptr))), std::nullopt, false});
+    do_read();
+  }
+
+  json welcome(const json* id) {
+    json w;
+    try {
+      w = srv_.station.welcome();
+    } catch (const std::exception&) {
+      ++srv_.c_errors;
+      w = json::object();
+    }
+    if (!w.is_object()) w = json::object();
+    w["type"] = "welcome";
+    w["client"] = id_;
+    if (id) w["id"] = *id;
+    return w;
+  }
+
+  void do_read() {
+    if (closing_ || finished_ || paused_) return;
+    ws_.async_read_some(rbuf_, kReadChunk, beast::bind_front_handler(&WsSession::on_read, shared_from_this()));
+  }
+
+  void on_read(beast::error_code ec, std::size_t) {
+    if (ec) return finish();
+    if (closing_) {
+      rbuf_.clear();
+      return;
+    }
+    if (rbuf_.size() > srv_.opt.max_message_bytes) {
+      overflow_ = true;
+      rbuf_.clear();
+    }
+    if (!ws_.is_message_done()) return do_read();
+    const bool over = overflow_;
+    overflow_ = false;
+    const auto data = rbuf_.data();
+    const std::string_view text(static_cast<const char*>(data.data()), data.size());
+    on_message(over, text);
+    rbuf_.clear();
+    do_read();
+  }
+
+  void reply(const json& r, Clock::time_point t_in) {
+    send_control(Outgoing{std::make_shared<const std::string>(to_text(r)), t_in, false});
+  }
+  void reply_error(const json* id, std::string_view code, std::string_view error, Clock::time_point t_in) {
+    ++srv_.c_errors;
+    reply(make_reply(id, false, code, error), t_in);
+  }
+
+  void on_message(bool oversize, std::string_view text) {
+    const auto t_in = Clock::now();
+    ++srv_.c_messages_in;
+    srv_.note_activity(id_);  // any message from the holder keeps the lease
+    if (oversize)
+      return reply_error(nullptr, "bad_message", "message larger than " + std::to_string(srv_.opt.max_message_bytes) + " bytes", t_in);
+    json msg = json::parse(text.begin(), text.end(), nullptr, false);
+    if (msg.is_discarded()) return reply_error(nullptr, "bad_message", "malformed JSON", t_in);
+    if (!msg.is_object()) return reply_error(nullptr, "bad_message", "expected a JSON object", t_in);
+    const json* id = nullptr;
+    if (const auto it = msg.find("id"); it != msg.end()) {
+      id = &*it;
+      if (!it->is_string() && !it->is_number()) return reply_error(nullptr, "bad_message", "\"id\" must be a string or a number", t_in);
+    }
+    const auto type_it = msg.find("type");
+    if (type_it == msg.end() || !type_it->is_string())
+      return reply_error(id, "bad_message", "missing or non-string \"type\"", t_in);
+    const std::string& type = type_it->get_ref<const std::string&>();
+
+    if (type == "hello") {
+      if (const auto api = msg.find("api"); api != msg.end() && !(api->is_number_integer() && api->get<long long>() == 1))
+        return reply_error(id, "bad_message", "hello: this station speaks api 1", t_in);
+      return reply(welcome(id), t_in);
+    }
+    if (type == "heartbeat") return reply(make_reply(id, true), t_in);
+    if (type == "lease") {
+      const auto action = msg.find("action");
+      if (action == msg.end() || !action->is_string())
+        return reply_error(id, "bad_message", "lease: expected \"action\": \"take\" or \"release\"", t_in);
+      if (*action == "take") {
+        const std::uint64_t other = srv_.lease_take(id_);
+        if (other != 0) return reply_error(id, "no_lease", "lease: held by client " + std::to_string(other), t_in);
+        json r = make_reply(id, true);
+        r["holder"] = id_;
+        return reply(r, t_in);
+      }
+      if (*action == "release") {
+        if (!srv_.lease_release(id_)) return reply_error(id, "no_lease", "lease: held by another client", t_in);
+        json r = make_reply(id, true);
+        r["holder"] = nullptr;
+        return reply(r, t_in);
+      }
+      return reply_error(id, "bad_message", "lease: expected \"action\": \"take\" or \"release\"", t_in);
+    }
+    // Lease-free messages (docs/api.md): estop from anyone, and the read-only queries.
+    const bool lease_free = type == "estop" || type == "sessions" || type == "calibration_get";
+    if (!lease_free && !srv_.is_holder(id_)) {
+      const std::uint64_t h = srv_.current_holder();
+      return reply_error(id, "no_lease",
+                         type + ": needs the control lease (" + (h ? "held by client " + std::to_string(h) : std::string("take it with {\"type\":\"lease\",\"action\":\"take\"}")) + ")",
+                         t_in);
+    }
+    WebServer::Impl::Job job;
+    job.session = weak_from_this();
+    if (id) job.id = *id;
+    job.message = std::move(msg);
+    job.t_in = t_in;
+    srv_.enqueue(std::move(job));
+    if (++pending_ >= srv_.opt.max_pending_per_client) paused_ = true;  // backpressure: stop reading
+  }
+
+  void on_state(std::shared_ptr<const std::string> text) {
+    if (!open_ || closing_) return;
+    if (pending_state_) ++srv_.c_states_skipped;  // latest value: the unsent one is replaced
+    pending_state_ = std::move(text);
+    if (writing_) {
+      // A write is in progress; the state waits in the single slot (counted as skipped when the
+      // next tick replaces it).
+      return;
+    }
+    do_write();
+  }
+
+  void send_control(Outgoing out) {
+    if (!open_ || closing_) return;
+    if (ctrl_.size() >= srv_.opt.max_send_queue) {
+      ++srv_.c_errors;
+      begin_close(websocket::close_reason(websocket::close_code::policy_error, "send queue overflow (client not reading)"),
+                  std::chrono::milliseconds(250));
+      return;
+    }
+    ctrl_.push_back(std::move(out));
+    do_write();
+  }
+
+  void do_write() {
+    if (writing_ || closing_) return;
+    if (!ctrl_.empty()) {
+      cur_ = std::move(ctrl_.front());
+      ctrl_.pop_front();
+    } else if (pending_state_) {
+      cur_ = Outgoing{std::move(pending_state_), std::nullopt, true};
+      pending_state_.reset();
+    } else {
+      return;
+    }
+    writing_ = true;
+    ws_.text(true);
+    ws_.async_write(net::buffer(*cur_.data), beast::bind_front_handler(&WsSession::on_write, shared_from_this()));
+  }
+
+  void on_write(beast::error_code ec, std::size_t) {
+    writing_ = false;
+    if (ec) {
+      cur_ = {};
+      return finish();
+    }
+    if (cur_.is_state) ++srv_.c_states_sent;
+    if (cur_.t_in) srv_.record_latency(Clock::now() - *cur_.t_in);
+    cur_ = {};
+    do_write();
+  }
+
+  void begin_close(const websocket::close_reason& reason, std::chrono::milliseconds cut_after) {
+    if (closing_ || finished_) return;
+    closing_ = true;
+    ctrl_.clear();
+    pending_state_.reset();
+    kill_timer_.expires_after(cut_after);
+    kill_timer_.async_wait([self = shared_from_this()](beast::error_code ec) {
+      if (!ec) self->finish();  // the peer did not complete the close handshake in time
+    });
+    ws_.async_close(reason, [self = shared_from_this()](beast::error_code) { self->finish(); });
+  }
+
+  // The connection is over (read/write error, close done, or cut): release everything once.
+  void finish() {
+    if (finished_) return;
+    finished_ = true;
+    closing_ = true;
+    ctrl_.clear();
+    pending_state_.reset();
+    kill_timer_.cancel();
+    beast::get_lowest_layer(ws_).close();  // aborts whatever is still pending
+    if (open_) {
+      open_ = false;
+      srv_.on_ws_closed(id_);
+    }
+  }
+
+  WebServer::Impl& srv_;
+  net::any_io_executor strand_;
+  websocket::stream<beast::tcp_stream> ws_;
+  const std::uint64_t id_;
+  net::steady_timer kill_timer_;
+  beast::flat_buffer rbuf_;
+  bool overflow_ = false;
+  bool open_ = false, closing_ = false, finished_ = false, writing_ = false, paused_ = false;
+  std::size_t pending_ = 0;  // forwarded messages not yet answered
+  std::deque<Outgoing> ctrl_;
+  std::shared_ptr<const std::string> pending_state_;
+  Outgoing cur_;
+};
+
+// ---------------------------------------------------------------------------------------------
+// HTTP session (static files, /api/*, and the WebSocket upgrade hand-over)
+class HttpSession : public std::enable_shared_from_this<HttpSession> {
+ public:
+  HttpSession(WebServer::Impl& srv, tcp::socket&& socket, std::uint64_t id)
+      : srv_(srv), stream_(std::move(socket)), id_(id) {}
+  ~HttpSession() { srv_.remove_http(id_); }
+
+  void run() {
+    srv_.add_http(id_, shared_from_this());
+    net::dispatch(stream_.get_executor(), beast::bind_front_handler(&HttpSession::do_read, shared_from_this()));
+  }
+  void post_close() {
+    net::post(stream_.get_executor(), [self = shared_from_this()] { self->stream_.close(); });
+  }
+
+ private:
+  void do_read() {
+    if (srv_.stopping) return stream_.close();
+    parser_.emplace();
+    parser_->header_limit(16 * 1024);
+    parser_->body_limit(16 * 1024);
+    stream_.expires_after(std::chrono::seconds(30));
+    http::async_read(stream_, buf_, *parser_, beast::bind_front_handler(&HttpSession::on_read, shared_from_this()));
+  }
+
+  void on_read(beast::error_code ec, std::size_t) {
+    if (ec == http::error::end_of_stream) {
+      stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+      return;
+    }
+    if (ec) return;
+    ++srv_.c_http;
+    handle(parser_->release());
+  }
+
+  template <class Body>
+  void finish_headers(http::response<Body>& res, unsigned version, bool keep_alive) {
+    res.version(version);
+    res.keep_alive(keep_alive);
+    res.set(http::field::server, "telearm");
+    res.set("X-Content-Type-Options", "nosniff");
+    res.set("Referrer-Policy", "no-referrer");  // the token is in the page URL
+    res.set(http::field::cache_control, "no-cache");
+    if (set_cookie_)
+      res.set(http::field::set_cookie, std::string(kCookieName) + "=" + srv_.token + "; Path=/; HttpOnly; SameSite=Strict");
+  }
+
+  template <class Body>
+  void send(http::response<Body>&& res) {
+    auto sp = std::make_shared<http::response<Body>>(std::move(res));
+    const bool close = sp->need_eof();
+    http::async_write(stream_, *sp, [self = shared_from_this(), sp, close](beast::error_code ec, std::size_t) {
+      if (ec) return;
+      if (close) {
+        self->stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+        return;
+      }
+      self->do_read();
+    });
+  }
+
+  void send_text(const http::request<http::string_body>& req, http::status status, std::string body,
+                 const char* content_type = "text/plain; charset=utf-8") {
+    http::response<http::string_body> res{status, req.version()};
+    finish_headers(res, req.version(), req.keep_alive());
+    res.set(http::field::content_type, content_type);
+    if (status == http::status::unauthorized || status == http::status::forbidden || status == http::status::not_found)
+      res.set(http::field::cache_control, "no-store");
+    if (req.method() == http::verb::head) {
+      res.content_length(body.size());
+    } else {
+      res.body() = std::move(body);
+      res.prepare_payload();
+    }
+    send(std::move(res));
+  }
+
+  void handle(http::request<http::string_body> req) {
+    set_cookie_ = false;
+    const std::string_view target = sv(req.target());
+    const auto qpos = target.find('?');
+    const std::string_view raw_path = target.substr(0, qpos);
+    const std::string_view query = qpos == std::string_view::npos ? std::string_view{} : target.substr(qpos + 1);
+
+    // Access: the token in the query, or the cookie set on an authenticated load.
+    bool by_query = false, by_cookie = false, any_token = false;
+    if (const auto q = query_param(query, "token")) {
+      any_token = true;
+      by_query = constant_time_equal(*q, srv_.token);
+    }
+    for (auto [it, end] = req.equal_range(http::field::cookie); it != end; ++it)
+      for (const auto v : cookie_values(sv(it->value()), kCookieName)) {
+        any_token = true;
+        by_cookie = constant_time_equal(v, srv_.token) || by_cookie;
+      }
+    const bool authed = by_query || by_cookie;
+    const auto path = percent_decode(raw_path, false);
+
+    if (websocket::is_upgrade(req)) {
+      if (!path || *path != "/ws") return refuse(req, http::status::not_found, "404 not found\n");
+      if (!authed)
+        return refuse(req, http::status::unauthorized,
+                      any_token ? "401 wrong token\n" : "401 missing token: connect to /ws?token=TOKEN (printed by telearm run)\n");
+      const auto origin = req.find(http::field::origin);
+      if (origin != req.end() && !srv_.origin_allowed(sv(origin->value())))
+        return refuse(req, http::status::forbidden, "403 foreign Origin: " + std::string(sv(origin->value())) + "\n");
+      stream_.expires_never();
+      auto ws = std::make_shared<WsSession>(srv_, stream_.release_socket(), srv_.new_id());
+      ws->run(std::move(req));
+      return;
+    }
+    if (!authed)
+      return refuse(req, http::status::unauthorized,
+                    any_token ? "401 wrong token\n" : "401 missing token: open the URL that telearm run printed (http://HOST:PORT/?token=TOKEN)\n");
+    set_cookie_ = by_query;
+    if (req.method() != http::verb::get && req.method() != http::verb::head)
+      return send_text(req, http::status::method_not_allowed, "405 only GET and HEAD\n");
+    if (!path) return send_text(req, http::status::bad_request, "400 bad path\n");
+    if (*path == "/ws") return send_text(req, http::status::bad_request, "400 /ws needs a WebSocket upgrade\n");
+    if (*path == "/api/welcome") {
+      json w;
+      try {
+        w = srv_.station.welcome();
+      } catch (const std::exception&) {
+        ++srv_.c_errors;
+        w = json::object();
+      }
+      if (!w.is_object()) w = json::object();
+      w["type"] = "welcome";
+      w["server"] = srv_.stats_json();
+      return send_text(req, http::status::ok, to_text(w) + "\n", "application/json");
+    }
+    bool root_page = false;
+    const auto file = srv_.resolve_static(*path, root_page);
+    if (!file) {
+      if (root_page) return send_text(req, http::status::ok, kNotBuiltPage, "text/html; charset=utf-8");
+      return send_text(req, http::status::not_found, "404 not found\n");
+    }
+    beast::error_code ec;
+    http::file_body::value_type body;
+    body.open(file->c_str(), beast::file_mode::scan, ec);
+    if (ec) return send_text(req, http::status::not_found, "404 not found\n");
+    const auto size = body.size();
+    if (req.method() == http::verb::head) {
+      http::response<http::empty_body> res{http::status::ok, req.version()};
+      finish_headers(res, req.version(), req.keep_alive());
+      res.set(http::field::content_type, mime_type(*file));
+      res.content_length(size);
+      return send(std::move(res));
+    }
+    http::response<http::file_body> res{std::piecewise_construct, std::make_tuple(std::move(body)),
+                                        std::make_tuple(http::status::ok, req.version())};
+    finish_headers(res, req.version(), req.keep_alive());
+    res.set(http::field::content_type, mime_type(*file));
+    res.content_length(size);
+    send(std::move(res));
+  }
+
+  void refuse(const http::request<http::string_body>& req, http::status status, std::string body) {
+    ++srv_.c_errors;
+    set_cookie_ = false;
+    send_text(req, status, std::move(body));
+  }
+
+  WebServer::Impl& srv_;
+  beast::tcp_stream stream_;
+  const std::uint64_t id_;
+  beast::flat_buffer buf_;
+  std::optional<http::request_parser<http::string_body>> parser_;
+  bool set_cookie_ = false;
+};
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Impl
+
+std::vector<std::shared_ptr<WsSession>> WebServer::Impl::ws_snapshot_locked() const {
+  std::vector<std::shared_ptr<WsSession>> out;
+  out.reserve(ws_sessions.size());
+  for (const auto& [id, w] : ws_sessions)
+    if (auto s = w.lock()) out.push_back(std::move(s));
+  return out;
+}
+
+void WebServer::Impl::broadcast_lease_locked(std::vector<std::shared_ptr<WsSession>>& keep) {
+  json m = {{"type", "lease"}, {"holder", holder ? json(holder) : json(nullptr)}};
+  auto text = std::make_shared<const std::string>(to_text(m));
+  keep = ws_snapshot_locked();
+  for (const auto& s : keep) s->post_control(text);  // posted under mu: every client sees changes in order
+}
+
+void WebServer::Impl::lose_lease_locked(std::vector<std::shared_ptr<WsSession>>& keep) {
+  holder = 0;
+  Job j;
+  j.lease_lost = true;
+  enqueue(std::move(j));
+  broadcast_lease_locked(keep);
+}
+
+std::uint64_t WebServer::Impl::lease_take(std::uint64_t id) {
+  std::vector<std::shared_ptr<WsSession>> keep;  // released after the lock
+  std::lock_guard lk(mu);
+  if (holder != 0 && holder != id) return holder;
+  const bool changed = holder != id;
+  holder = id;
+  holder_activity = Clock::now();
+  if (changed) broadcast_lease_locked(keep);
+  return 0;
+}
+
+bool WebServer::Impl::lease_release(std::uint64_t id) {
+  std::vector<std::shared_ptr<WsSession>> keep;
+  std::lock_guard lk(mu);
+  if (holder == 0) return true;
+  if (holder != id) return false;
+  lose_lease_locked(keep);  // nobody in control: the station holds (on_lease_lost)
+  return true;
+}
+
+void WebServer::Impl::on_ws_closed(std::uint64_t id) {
+  --c_clients;
+  std::vector<std::shared_ptr<WsSession>> keep;
+  std::lock_guard lk(mu);
+  ws_sessions.erase(id);
+  if (holder == id) lose_lease_locked(keep);
+}
+
+void WebServer::Impl::worker_loop() {
+  for (;;) {
+    Job job;
+    {
+      std::unique_lock lk(q_mu);
+      q_cv.wait(lk, [&] { return q_stop || !queue.empty(); });
+      if (queue.empty()) return;
+      job = std::move(queue.front());
+      queue.pop_front();
+      if (q_stop && !job.lease_lost) continue;  // stopping: drop client messages, still stop motion
+    }
+    if (job.lease_lost) {
+      try {
+        station.on_lease_lost();
+      } catch (const std::exception&) {
+        ++c_errors;
+      }
+      continue;
+    }
+    // Run even if the client is already gone (an estop followed by a disconnect still counts).
+    json r;
+    try {
+      r = station.handle(job.message);
+    } catch (const std::exception& e) {
+      ++c_errors;
+      r = make_reply(nullptr, false, "device", std::string("station error: ") + e.what());
+    }
+    if (!r.is_object()) r = make_reply(nullptr, false, "device", "station returned a non-object reply");
+    if (!r.contains("type")) r["type"] = "reply";
+    if (job.id)
+      r["id"] = *job.id;
+    else
+      r.erase("id");
+    ++c_forwarded;
+    if (auto s = job.session.lock()) s->post_reply(std::make_shared<const std::string>(to_text(r)), job.t_in);
+  }
+}
+
+std::optional<fs::path> WebServer::Impl::resolve_static(const std::string& path, bool& is_root_page) const {
+  is_root_page = path == "/" || path == "/index.html";
+  if (path.empty() || path.front() != '/' || path.find('\\') != std::string::npos) return std::nullopt;
+  Root root;
+  {
+    std::lock_guard lk(roots_mu);
+    const Root* best = nullptr;
+    for (const auto& r : roots)
+      if (path.compare(0, r.prefix.size(), r.prefix) == 0 && (!best || r.prefix.size() > best->prefix.size())) best = &r;
+    if (!best) return std::nullopt;
+    root = *best;
+  }
+  std::error_code ec;
+  const fs::path base = fs::canonical(root.dir, ec);
+  if (ec) return std::nullopt;
+  fs::path p = base;
+  std::string_view rest = std::string_view(path).substr(root.prefix.size());
+  bool last_was_dir = rest.empty();
+  while (!rest.empty()) {
+    const auto slash = rest.find('/');
+    const std::string_view seg = rest.substr(0, slash);
+    rest = slash == std::string_view::npos ? std::string_view{} : rest.substr(slash + 1);
+    last_was_dir = slash != std::string_view::npos && rest.empty();
+    if (seg.empty() || seg == ".") continue;
+    if (seg.front() == '.') return std::nullopt;  // "..", dotfiles
+    p /= std::string(seg);
+  }
+  if (last_was_dir) p /= "index.html";
+  fs::path c = fs::canonical(p, ec);  // resolves symlinks: one that points out of the root fails below
+  if (ec || !inside(base, c)) return std::nullopt;
+  if (fs::is_directory(c, ec)) {
+    c = fs::canonical(c / "index.html", ec);
+    if (ec || !inside(base, c)) return std::nullopt;
+  }
+  if (!fs::is_regular_file(c, ec)) return std::nullopt;
+  is_root_page = false;
+  return c;
+}
+
+json WebServer::Impl::stats_json() const {
+  json j = {{"clients", c_clients.load()},         {"clients_total", c_clients_total.load()},
+            {"states_sent", c_states_sent.load()}, {"states_skipped", c_states_skipped.load()},
+            {"messages_in", c_messages_in.load()}, {"messages_forwarded", c_forwarded.load()},
+            {"errors", c_errors.load()},           {"http_requests", c_http.load()},
+            {"telemetry_hz", opt.telemetry_hz},    {"lease_holder", current_holder() ? json(current_holder()) : json(nullptr)}};
+  return j;
+}
+
+unsigned short WebServer::Impl::start() {
+  if (started) throw std::logic_error("WebServer::start() called twice");
+  started = true;
+  ioc = std::make_unique<net::io_context>(2);
+  strand.emplace(net::make_strand(*ioc));
+
+  beast::error_code ec;
+  net::ip::address addr;
+  if (opt.listen == "localhost")
+    addr = net::ip::make_address("127.0.0.1");
+  else
+    addr = net::ip::make_address(opt.listen, ec);
+  if (ec) throw std::runtime_error("cannot listen on '" + opt.listen + "': not an IP address");
+  acceptor.emplace(*strand);
+  const tcp::endpoint ep(addr, opt.port);
+  acceptor->open(ep.protocol(), ec);
+  if (!ec) acceptor->set_option(net::socket_base::reuse_address(true), ec);
+  if (!ec) acceptor->bind(ep, ec);
+  if (!ec) acceptor->listen(net::socket_base::max_listen_connections, ec);
+  if (ec) {
+    acceptor.reset();
+    throw std::runtime_error("cannot listen on " + opt.listen + ":" + std::to_string(opt.port) + ": " + ec.message());
+  }
+  port = acceptor->local_endpoint().port();
+
+  std::string host;
+  if (opt.listen == "localhost")
+    host = "localhost";
+  else if (addr.is_unspecified())
+    host = "127.0.0.1";
+  else if (addr.is_v6())
+    host = "[" + addr.to_string() + "]";
+  else
+    host = addr.to_string();
+  url_host = host;
+  const std::string p = ":" + std::to_string(port);
+  allowed_origins = {"http://127.0.0.1" + p, "http://localhost" + p, "http://" + host + p};
+  if (addr.is_v6()) allowed_origins.push_back("http://[::1]" + p);
+
+  try {
+    last_scene_version = station.scene_version();
+  } catch (const std::exception&) {
+    ++c_errors;
+  }
+  worker = std::thread([this] { worker_loop(); });
+  work.emplace(net::make_work_guard(*ioc));
+  tick_timer.emplace(*strand);
+  lease_timer.emplace(*strand);
+  net::post(*strand, [this] {
+    do_accept();
+    next_tick = Clock::now();
+    schedule_tick();
+    schedule_lease_check();
+  });
+  running_threads = 2;
+  for (int i = 0; i < 2; ++i)
+    io_threads.emplace_back([this] {
+      for (;;) {
+        try {
+          ioc->run();
+          break;
+        } catch (const std::exception& e) {
+          ++c_errors;
+          std::cerr << "telearm server: " << e.what() << "\n";
+        }
+      }
+      std::lock_guard lk(run_mu);
+      --running_threads;
+      run_cv.notify_all();
+    });
+  return port;
+}
+
+void WebServer::Impl::do_accept() {
+  if (stopping) return;
+  acceptor->async_accept(net::make_strand(*ioc), [this](beast::error_code ec, tcp::socket s) { on_accept(ec, std::move(s)); });
+}
+
+void WebServer::Impl::on_accept(beast::error_code ec, tcp::socket socket) {
+  if (ec == net::error::operation_aborted || stopping) return;
+  if (ec) {
+    ++c_errors;
+  } else {
+    beast::error_code ignore;
+    socket.set_option(tcp::no_delay(true), ignore);
+    std::make_shared<HttpSession>(*this, std::move(socket), new_id())->run();
+  }
+  do_accept();
+}
+
+void WebServer::Impl::schedule_tick() {
+  if (stopping) return;
+  const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / opt.telemetry_hz));
+  next_tick += period;
+  const auto now = Clock::now();
+  if (next_tick < now) next_tick = now + period;  // fell behind: do not burst
+  tick_timer->expires_at(next_tick);
+  tick_timer->async_wait([this](beast::error_code ec) {
+    if (!ec) on_tick();
+  });
+}
+
+void WebServer::Impl::on_tick() {
+  if (stopping) return;
+  try {
+    const std::uint64_t seq = station.state_seq();
+    if (!last_seq || *last_seq != seq) {
+      last_seq = seq;
+      json st = station.state();
+      if (st.is_object()) {
+        st.erase("lease");
+        if (!st.contains("type")) st["type"] = "state";
+        std::string base = to_text(st);  // "{...}" with at least "type": splice the per-client lease in
+        base.pop_back();
+        std::vector<std::shared_ptr<WsSession>> sessions;
+        std::uint64_t h = 0;
+        {
+          std::lock_guard lk(mu);
+          sessions = ws_snapshot_locked();
+          h = holder;
+        }
+        base += ",\"lease\":{\"holder\":" + (h ? std::to_string(h) : std::string("null")) + ",\"you\":";
+        const auto others = std::make_shared<const std::string>(base + "false}}");
+        const auto mine = h ? std::make_shared<const std::string>(base + "true}}") : others;
+        for (const auto& s : sessions) s->post_state(s->id() == h ? mine : others);
+      }
+    }
+    const std::uint64_t sv = station.scene_version();
+    if (sv != last_scene_version) {
+      last_scene_version = sv;
+      const auto text = std::make_shared<const std::string>(to_text(json{{"type", "scene"}, {"scene", station.scene()}}));
+      std::vector<std::shared_ptr<WsSession>> sessions;
+      {
+        std::lock_guard lk(mu);
+        sessions = ws_snapshot_locked();
+      }
+      for (const auto& s : sessions) s->post_control(text);
+    }
+  } catch (const std::exception&) {
+    ++c_errors;
+  }
+  schedule_tick();
+}
+
+void WebServer::Impl::schedule_lease_check() {
+  if (stopping) return;
+  const auto period = std::clamp<Clock::duration>(opt.lease_timeout / 8, std::chrono::milliseconds(5), std::chrono::milliseconds(100));
+  lease_timer->expires_after(period);
+  lease_timer->async_wait([this](beast::error_code ec) {
+    if (!ec) on_lease_check();
+  });
+}
+
+void WebServer::Impl::on_lease_check() {
+  {
+    std::vector<std::shared_ptr<WsSession>> keep;
+    std::lock_guard lk(mu);
+    if (holder != 0 && Clock::now() - holder_activity > opt.lease_timeout) lose_lease_locked(keep);
+  }
+  schedule_lease_check();
+}
+
+void WebServer::Impl::stop() {
+  if (!started || stopped) return;
+  stopped = true;
+  stopping = true;
+  net::post(*strand, [this] {
+    beast::error_code ec;
+    acceptor->close(ec);
+    tick_timer->cancel();
+    lease_timer->cancel();
+  });
+  {
+    std::vector<std::shared_ptr<WsSession>> ws;
+    std::vector<std::shared_ptr<HttpSession>> hs;
+    {
+      std::lock_guard lk(mu);
+      ws = ws_snapshot_locked();
+      for (const auto& [id, w] : http_sessions)
+        if (auto s = w.lock()) hs.push_back(std::move(s));
+    }
+    for (const auto& s : ws) s->post_close(websocket::close_code::going_away, "server stopping");
+    for (const auto& s : hs) s->post_close();
+  }
+  work.reset();
+  {
+    std::unique_lock lk(run_mu);
+    run_cv.wait_for(lk, std::chrono::seconds(1), [&] { return running_threads == 0; });
+  }
+  ioc->stop();
+  for (auto& t : io_threads) t.join();
+  io_threads.clear();
+  {
+    std::lock_guard lk(q_mu);
+    q_stop = true;
+  }
+  q_cv.notify_all();
+  if (worker.joinable()) worker.join();
+  bool lost = false;
+  {
+    std::lock_guard lk(mu);
+    lost = holder != 0;
+    holder = 0;
+  }
+  if (lost) {
+    try {
+      station.on_lease_lost();
+    } catch (const std::exception&) {
+      ++c_errors;
+    }
+  }
+  // Everything bound to the io_context goes before it; pending handlers (and the sessions they
+  // own) are destroyed with it.
+  acceptor.reset();
+  tick_timer.reset();
+  lease_timer.reset();
+  strand.reset();
+  ioc.reset();
+}
+
+// ---------------------------------------------------------------------------------------------
+// WebServer
+
+WebServer::WebServer(ServerOptions options, StationApi& station) : impl_(std::make_unique<Impl>(std::move(options), station)) {}
+
+WebServer::~WebServer() { stop(); }
+
+unsigned short WebServer::start() { return impl_->start(); }
+
+void WebServer::stop() { impl_->stop(); }
+
+std::string WebServer::url() const {
+  return "http://" + impl_->url_host + ":" + std::to_string(impl_->port) + "/?token=" + impl_->token;
+}
+
+unsigned short WebServer::port() const { return impl_->port; }
+
+const std::string& WebServer::token() const { return impl_->token; }
+
+void WebServer::add_static_root(std::string url_prefix, std::string dir) {
+  if (url_prefix.empty() || url_prefix.front() != '/') url_prefix.insert(url_prefix.begin(), '/');
+  if (url_prefix.back() != '/') url_prefix.push_back('/');
+  std::lock_guard lk(impl_->roots_mu);
+  auto& roots = impl_->roots;
+  roots.erase(std::remove_if(roots.begin(), roots.end(), [&](const Impl::Root& r) { return r.prefix == url_prefix; }), roots.end());
+  roots.push_back({std::move(url_prefix), fs::path(std::move(dir))});
+}
+
+ServerCounters WebServer::counters() const {
+  ServerCounters c;
+  const Impl& i = *impl_;
+  c.clients = i.c_clients;
+  c.clients_total = i.c_clients_total;
+  c.states_sent = i.c_states_sent;
+  c.states_skipped = i.c_states_skipped;
+  c.messages_in = i.c_messages_in;
+  c.messages_forwarded = i.c_forwarded;
+  c.errors = i.c_errors;
+  c.http_requests = i.c_http;
+  std::vector<double> v;
+  {
+    std::lock_guard lk(i.lat_mu);
+    v.assign(i.lat_ring.begin(), i.lat_ring.begin() + static_cast<std::ptrdiff_t>(i.lat_count));
+  }
+  if (!v.empty()) {
+    std::sort(v.begin(), v.end());
+    auto at = [&](double q) { return v[std::min(v.size() - 1, static_cast<std::size_t>(q * static_cast<double>(v.size())))]; };
+    c.reply_p50_ms = at(0.50);
+    c.reply_p99_ms = at(0.99);
+    c.reply_max_ms = v.back();
+  }
+  return c;
+}
+
+}  // namespace telearm::server

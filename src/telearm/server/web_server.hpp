@@ -1,0 +1,89 @@
+// The station's HTTP + WebSocket server (docs/api.md "Access"): static files of the built UI, the
+// v1 message API on /ws, the control lease, and the telemetry push. It owns access (token, Origin,
+// lease) and rates; everything a message means is the StationApi's business.
+//
+//   telearm::server::ServerOptions o;            // 127.0.0.1:8080, random token
+//   o.static_dir = "/usr/share/telearm/ui";
+//   telearm::server::WebServer server(o, station);
+//   server.add_static_root("/meshes/", model_dir);  // optional, before or after start()
+//   const unsigned short port = server.start();     // binds; its own io_context on 2 threads
+//   std::cout << server.url() << "\n";              // http://127.0.0.1:PORT/?token=TOKEN
+//   ...
+//   server.stop();                                  // also done by the destructor
+//
+// Threads: two I/O threads (sessions on strands), one worker thread that calls
+// StationApi::handle() and StationApi::on_lease_lost() one at a time in arrival order (an `estop`
+// goes to the front of the queue). StationApi::welcome/state/state_seq/scene/scene_version are
+// called from the I/O threads.
+#pragma once
+
+#include <chrono>
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "telearm/server/station_api.hpp"
+
+namespace telearm::server {
+
+struct ServerOptions {
+  std::string listen = "127.0.0.1";  ///< address to bind ("localhost", IPv4 or IPv6 literal)
+  unsigned short port = 8080;        ///< 0 = any free port (start() returns it)
+  std::string token;                 ///< empty = random 128-bit hex from std::random_device
+  std::string static_dir;            ///< the built UI; empty = a plain page saying it is not built
+  double telemetry_hz = 50;          ///< state push rate (clamped to 0.1..1000)
+  std::chrono::milliseconds lease_timeout{2000};  ///< lease lost after this long without a message
+  std::size_t max_message_bytes = 65536;          ///< larger client messages get `bad_message`
+  std::size_t max_send_queue = 64;  ///< replies/welcome/scene/lease queued per client before it is closed
+  std::size_t max_pending_per_client = 16;  ///< forwarded messages awaiting the worker; then reading pauses
+};
+
+struct ServerCounters {
+  std::uint64_t clients = 0;          ///< WebSocket clients connected now
+  std::uint64_t clients_total = 0;    ///< WebSocket clients accepted since start()
+  std::uint64_t states_sent = 0;      ///< state messages fully written, all clients
+  std::uint64_t states_skipped = 0;   ///< states dropped because the client's previous write was busy
+  std::uint64_t messages_in = 0;      ///< complete WebSocket messages received
+  std::uint64_t messages_forwarded = 0;  ///< passed to StationApi::handle()
+  std::uint64_t errors = 0;           ///< bad messages, refused requests, I/O errors, queue overflows
+  std::uint64_t http_requests = 0;
+  /// Input-to-reply-written latency of the last (up to) 4096 replies, in milliseconds.
+  double reply_p50_ms = 0;
+  double reply_p99_ms = 0;
+  double reply_max_ms = 0;
+};
+
+class WebServer {
+ public:
+  WebServer(ServerOptions options, StationApi& station);
+  ~WebServer();  ///< stop()
+  WebServer(const WebServer&) = delete;
+  WebServer& operator=(const WebServer&) = delete;
+
+  /// Binds and starts serving; returns the port. Throws std::runtime_error if it cannot bind.
+  /// Call once.
+  unsigned short start();
+  /// Closes every connection (close frame "server stopping", sockets cut after 250 ms), joins all
+  /// threads; if the lease was held, calls StationApi::on_lease_lost(). Idempotent.
+  void stop();
+
+  /// `http://HOST:PORT/?token=TOKEN` with the listen address as HOST (127.0.0.1 for 0.0.0.0 and
+  /// ::, IPv6 in brackets). Valid after start().
+  std::string url() const;
+  unsigned short port() const;
+  const std::string& token() const;
+
+  /// Serves files under `dir` at `url_prefix` (e.g. "/meshes/"); the longest matching prefix
+  /// wins, options.static_dir is "/". Thread-safe; same access rules as the UI.
+  void add_static_root(std::string url_prefix, std::string dir);
+
+  ServerCounters counters() const;
+
+  struct Impl;
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace telearm::server
