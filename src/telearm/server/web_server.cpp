@@ -233,7 +233,7 @@ struct WebServer::Impl {
   // Worker
   struct Job {
     bool lease_lost = false;
-    std::weak_ptr<WsSession> session;
+    std::shared_ptr<WsSession> session;  // keeps a paused session (no I/O pending) alive until its reply
     json message;
     std::optional<json> id;
     Clock::time_point t_in;
@@ -509,7 +509,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
                          t_in);
     }
     WebServer::Impl::Job job;
-    job.session = weak_from_this();
+    job.session = shared_from_this();
     if (id) job.id = *id;
     job.message = std::move(msg);
     job.t_in = t_in;
@@ -873,7 +873,7 @@ void WebServer::Impl::worker_loop() {
     else
       r.erase("id");
     ++c_forwarded;
-    if (auto s = job.session.lock()) s->post_reply(std::make_shared<const std::string>(to_text(r)), job.t_in);
+    job.session->post_reply(std::make_shared<const std::string>(to_text(r)), job.t_in);
   }
 }
 

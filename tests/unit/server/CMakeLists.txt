@@ -1,0 +1,6 @@
+# tests/unit/server: WebServer over real loopback sockets with a Beast client and a fake
+# StationApi (tests/support/fake_station_api.hpp). Label: unit.
+telearm_test(telearm_server_tests LABELS unit
+  SOURCES web_server_test.cpp
+  LIBS telearm_server Boost::boost Boost::system)
+target_include_directories(telearm_server_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
