@@ -4,6 +4,7 @@
 #include "commands.hpp"
 
 #include "telearm/model/model_file.hpp"
+#include "telearm/server/web_server.hpp"
 #include "telearm/station/robot_backend.hpp"
 #include "telearm/station/script_runner.hpp"
 #include "telearm/station/station.hpp"
@@ -13,6 +14,7 @@
 #include <unistd.h>
 
 #include <csignal>
+#include <cstdlib>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -76,7 +78,71 @@ std::unique_ptr<station::Station> make_station(const StationCliOptions& o) {
   return std::make_unique<station::Station>(std::move(model), std::move(cal), station::make_backend(o.robot, bo), so, std::move(scene));
 }
 
+namespace {
+
+// The built UI: --web-dir, else $TELEARM_WEB_DIR, else the source tree's web/dist.
+std::string web_dir(const std::string& given) {
+  if (!given.empty()) return given;
+  if (const char* env = std::getenv("TELEARM_WEB_DIR"); env && *env) return env;
+#ifdef TELEARM_WEB_DIR_DEFAULT
+  if (std::filesystem::exists(std::string(TELEARM_WEB_DIR_DEFAULT) + "/index.html")) return TELEARM_WEB_DIR_DEFAULT;
+#endif
+  return "";
+}
+
+}  // namespace
+
 void add_station_commands(CLI::App& app) {
+  // run ---------------------------------------------------------------------------------------
+  struct RunCli {
+    StationCliOptions station;
+    std::string listen = "127.0.0.1", token, web;
+    unsigned short port = 8080;
+    double telemetry_hz = 50;
+  };
+  auto rc = std::make_shared<RunCli>();
+  rc->station.db = default_recording_path();
+  CLI::App* run = app.add_subcommand("run", "Start the station and its browser UI (default: the real firmware in simavr); prints the link to open");
+  add_station_options(run, rc->station);
+  run->add_option("--listen", rc->listen, "Address to bind (loopback by default: other machines need an explicit address)")->capture_default_str();
+  run->add_option("--port", rc->port, "TCP port (0: any free port)")->capture_default_str();
+  run->add_option("--token", rc->token, "Access token (default: a fresh random one per start)");
+  run->add_option("--web-dir", rc->web, "The built UI (default: web/dist of this source tree)");
+  run->add_option("--telemetry-hz", rc->telemetry_hz, "State push rate to the browsers")->capture_default_str();
+  run->callback([rc] {
+    if (!(rc->telemetry_hz >= 1 && rc->telemetry_hz <= 500))
+      throw std::invalid_argument(fmt::format("--telemetry-hz: expected 1..500, got {}", rc->telemetry_hz));
+    if (!rc->token.empty() && rc->token.size() < 8) throw std::invalid_argument("--token: expected at least 8 characters");
+    // SIGINT / SIGTERM are taken by sigwait below: block them before any thread starts.
+    sigset_t stop_signals;
+    sigemptyset(&stop_signals);
+    sigaddset(&stop_signals, SIGINT);
+    sigaddset(&stop_signals, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+    std::signal(SIGPIPE, SIG_IGN);
+    auto st = make_station(rc->station);
+    st->start();
+    server::ServerOptions so;
+    so.listen = rc->listen;
+    so.port = rc->port;
+    so.token = rc->token;
+    so.static_dir = web_dir(rc->web);
+    so.telemetry_hz = rc->telemetry_hz;
+    server::WebServer web(so, *st);
+    web.start();
+    // The first line is the link alone (tools and tests read it); the rest is for people.
+    std::printf("%s\n", web.url().c_str());
+    std::printf("telearm station: %s on %s; UI %s; Ctrl-C stops (the arm is disarmed first)\n", st->model().name().c_str(),
+                st->backend().describe().c_str(), so.static_dir.empty() ? "NOT BUILT (npm run build in web/)" : so.static_dir.c_str());
+    std::fflush(stdout);
+    int sig = 0;
+    sigwait(&stop_signals, &sig);
+    std::printf("telearm station: stopping (%s)\n", sig == SIGINT ? "SIGINT" : "SIGTERM");
+    std::fflush(stdout);
+    web.stop();
+    st->stop();
+  });
+
   // script ------------------------------------------------------------------------------------
   struct ScriptCli {
     StationCliOptions station;
