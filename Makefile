@@ -1,8 +1,9 @@
 # Thin wrappers: every target bootstraps what it needs, then defers to CMake presets.
-# make run    build and start telearm with the simulated arm
+# make run    build and start the station with the simulated arm (real firmware in simavr); prints the link
+# make demo   the CLI tour (kinematics, firmware in simavr, one move)
 # make test   build (Release and ASan+UBSan) and run every suite
 # make bench  build and run the benchmarks (JSON to build/bench.json)
-.PHONY: run test test-release test-asan bench build bootstrap clean
+.PHONY: run demo test test-release test-asan bench build bootstrap clean
 
 bootstrap:
 	@scripts/bootstrap
@@ -12,6 +13,9 @@ build: bootstrap
 	cmake --build --preset release
 
 run: build
+	build/release/apps/telearm/telearm run --robot avrsim
+
+demo: build
 	scripts/demo
 
 test: bootstrap test-release test-asan
