@@ -35,8 +35,10 @@ export const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 export async function startStation({ name, artifacts, extra = [], timeoutMs = 30000 }) {
   fs.mkdirSync(artifacts, { recursive: true });
   const logFile = path.join(artifacts, `${name}.avrsim.jsonl`);
-  fs.rmSync(logFile, { force: true });
-  const args = ['run', '--robot', 'avrsim', '--port', '0', '--web-dir', webDir, '--avrsim-log', logFile, '--avrsim-report-hz', '50', ...extra];
+  const db = path.join(artifacts, `${name}.sqlite`);
+  for (const f of [logFile, db, `${db}-wal`, `${db}-shm`]) fs.rmSync(f, { force: true });
+  const args = ['run', '--robot', 'avrsim', '--port', '0', '--web-dir', webDir, '--avrsim-log', logFile, '--avrsim-report-hz', '50',
+    '--db', db, ...extra];
   const out = fs.createWriteStream(path.join(artifacts, `${name}.station.log`));
   out.write(`$ ${telearmExe()} ${args.join(' ')}\n`);
   const child = spawn(telearmExe(), args, { stdio: ['pipe', 'pipe', 'pipe'] });
