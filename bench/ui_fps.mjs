@@ -24,14 +24,14 @@ try {
   const r = await page.evaluate((ms) => new Promise((resolve) => {
     const t = window.telearm;
     let frames = 0, worst = 0, last = performance.now();
-    const s0 = t.lastState?.seq ?? 0;
+    const s0 = t.stateCount;
     const t0 = last;
     const tick = (now) => {
       frames++;
       worst = Math.max(worst, now - last);
       last = now;
       if (now - t0 < ms) requestAnimationFrame(tick);
-      else resolve({ frames, seconds: (now - t0) / 1000, worst_frame_ms: worst, states: (t.lastState?.seq ?? 0) - s0,
+      else resolve({ frames, seconds: (now - t0) / 1000, worst_frame_ms: worst, states: t.stateCount - s0,
         draws_per_s: t.drawsPerS, js_ms_per_frame: t.frameMs });
     };
     requestAnimationFrame(tick);

@@ -24,7 +24,7 @@ let userReleased = false;
 let selectedJoint = 0;
 let selectedItem: string | null = null;
 
-interface TelearmGlobal { readonly lastState: StateMsg | null; readonly welcome: Welcome | null; readonly fps: number; readonly drawsPerS: number; readonly frameMs: number; readonly statesPerS: number;
+interface TelearmGlobal { readonly lastState: StateMsg | null; readonly welcome: Welcome | null; readonly fps: number; readonly drawsPerS: number; readonly frameMs: number; readonly statesPerS: number; readonly stateCount: number;
   readonly scene: SceneDoc; readonly log: unknown[]; readonly connected: boolean; send(msg: Msg): Promise<Reply>; toScreen(p: number[]): number[] }
 const api: TelearmGlobal = {
   get lastState() { return conn.lastState; },
@@ -33,6 +33,7 @@ const api: TelearmGlobal = {
   get drawsPerS() { return drawsPerS; },
   get frameMs() { return frameMs; },
   get statesPerS() { return statesPerS; },
+  get stateCount() { return conn.stateCount; },
   get scene() { return scene; },
   get log() { return conn.log; },
   get connected() { return conn.connected; },
