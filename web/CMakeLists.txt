@@ -15,7 +15,6 @@ set(TELEARM_WEB_SOURCES
   src/style.css)
 list(TRANSFORM TELEARM_WEB_SOURCES PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
 set(TELEARM_WEB_STAMP ${CMAKE_CURRENT_BINARY_DIR}/telearm_web.stamp)
-set(TELEARM_WEB_DIST ${CMAKE_CURRENT_SOURCE_DIR}/dist CACHE INTERNAL "The built UI that telearm run serves")
 add_custom_command(
   OUTPUT ${TELEARM_WEB_STAMP}
   COMMAND ${TELEARM_NPM} run build --silent
