@@ -97,7 +97,13 @@ if(TELEARM_FIRMWARE_ELF)
     TELEARM_AVRSIM_EXE="$<TARGET_FILE:telearm-avrsim>" TELEARM_FIRMWARE_ELF="${TELEARM_FIRMWARE_ELF}"
     THESIS_FIRMWARE_ELF="${THESIS_FIRMWARE_ELF}")
   add_dependencies(telearm_backend_contract_avrsim_tests telearm-avrsim telearm_firmware telearm_thesis_fixture)
-  foreach(t link_session_avrsim_test link_cli_avrsim_test link_corruption_avrsim_test)
+  # The thesis's obstacle experiment through `telearm script --robot avrsim`, checked on the
+  # pulses simavr measured.
+  telearm_test(station_obstacle_avrsim_test LABELS integration
+    SOURCES station_obstacle_avrsim_test.cpp
+    LIBS telearm_station telearm_kinematics fmt::fmt)
+  target_include_directories(station_obstacle_avrsim_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/cli)
+  foreach(t link_session_avrsim_test link_cli_avrsim_test link_corruption_avrsim_test station_obstacle_avrsim_test)
     target_compile_definitions(${t} PRIVATE ${link_defs})
     add_dependencies(${t} telearm-avrsim telearm_firmware telearm_thesis_fixture telearm)
   endforeach()
