@@ -1,0 +1,67 @@
+// bench_station.cpp — the Station's control loop running for real (threads, sleeps, the sim
+// backend's protocol session to the firmware core in-process), not a timed unit test:
+//   station/loop_1khz_sim    1 kHz loop while an operator streams joint jogs at 100 Hz; counters:
+//                            wake-up jitter p99 and cycle time p99/max (µs), overruns per 1000 cycles
+//   station/loop_100hz_sim   the same at the default 100 Hz
+//   station/handle_joint_target   one operator message through Station::handle (parse, validate,
+//                            post to the loop): the API's cost per message
+#include <benchmark/benchmark.h>
+
+#include "telearm/model/builtin_models.hpp"
+#include "telearm/station/station.hpp"
+
+#include <thread>
+
+namespace {
+
+using namespace telearm;
+using namespace std::chrono_literals;
+using nlohmann::json;
+
+std::unique_ptr<station::Station> armed_station(double rate_hz) {
+  const RobotModel model = thesis_5dof_model();
+  station::StationOptions o;
+  o.rate_hz = rate_hz;
+  auto st = std::make_unique<station::Station>(model, Calibration::thesis_default(model), station::make_backend("sim", {}), o);
+  st->start(5s);
+  st->handle({{"type", "arm"}});
+  return st;
+}
+
+void loop(benchmark::State& state, double rate_hz) {
+  auto st = armed_station(rate_hz);
+  const station::StationSnapshot start = st->snapshot();
+  int k = 0;
+  for (auto _ : state) {
+    // 100 ms of operation: a jog back and forth on the base, sent every 10 ms.
+    for (int i = 0; i < 10; ++i, ++k) {
+      const double v = (k / 50) % 2 ? -20.0 : 20.0;
+      st->handle({{"type", "joint_jog"}, {"deg_s", {v, 0, 0, 0, 0}}});
+      std::this_thread::sleep_for(10ms);
+    }
+  }
+  const station::StationSnapshot end = st->snapshot();
+  st->stop();
+  const double ticks = static_cast<double>(end.ticks - start.ticks);
+  state.counters["jitter_p99_us"] = end.jitter_p99_us;
+  state.counters["cycle_p99_us"] = end.cycle_p99_us;
+  state.counters["cycle_max_us"] = end.cycle_max_us;
+  state.counters["overruns_per_1000"] = ticks > 0 ? 1000.0 * static_cast<double>(end.overruns - start.overruns) / ticks : 0;
+  state.counters["rate_hz"] = ticks / (static_cast<double>(state.iterations()) * 0.1);
+}
+
+void BM_station_loop_1khz(benchmark::State& state) { loop(state, 1000); }
+void BM_station_loop_100hz(benchmark::State& state) { loop(state, 100); }
+
+void BM_station_handle(benchmark::State& state) {
+  auto st = armed_station(100);
+  const json m = {{"type", "joint_target"}, {"deg", {10, 85, 5, 90, 0}}};
+  for (auto _ : state) benchmark::DoNotOptimize(st->handle(m));
+  st->stop();
+}
+
+}  // namespace
+
+BENCHMARK(BM_station_loop_1khz)->Name("station/loop_1khz_sim")->Iterations(30)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_station_loop_100hz)->Name("station/loop_100hz_sim")->Iterations(30)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_station_handle)->Name("station/handle_joint_target")->Unit(benchmark::kMicrosecond);
