@@ -152,6 +152,179 @@ inline void store_branch(const SphericalWristArm& A, const std::array<double, 6>
   }
 }
 
+// The five-joint arm's branches (q4 = 0): two atan2 per shoulder/elbow pair.
+void solve_branches_five(const SphericalWristArm& A, const Eigen::Matrix3d& R, double t1, double c1, double s1,
+                         double r_front, double h, double rho2, double D, double s3_abs, double t3_up,
+                         const std::array<double, 6>& seed6, bool reachable, IkResult& out, double& best_dist) noexcept {
+  const double a2 = A.a2_mm, a3 = A.a3_mm;
+  const Eigen::Vector3d a = R.col(2), n = R.col(0);
+  for (int shoulder = 0; shoulder < 2; ++shoulder) {
+    const double sg = shoulder == 0 ? 1.0 : -1.0;
+    const double c1b = sg * c1, s1b = sg * s1, r = sg * r_front;
+    const double t1b = shoulder == 0 ? t1 : t1 + M_PI;
+    for (int elbow = 0; elbow < 2; ++elbow) {
+      const double s3 = elbow == 0 ? s3_abs : -s3_abs;
+      const double t3 = elbow == 0 ? t3_up : -t3_up;
+      // q2 = atan2(h, r) - atan2(a3 s3, a2 + a3 c3); |(a2 + a3 c3, a3 s3)| = |(r, h)| = rho.
+      const double k1 = a2 + a3 * D, k2 = a3 * s3;
+      double c2, s2, t2;
+      if (rho2 > 1e-18) {
+        c2 = (r * k1 + h * k2) / rho2;
+        s2 = (h * k1 - r * k2) / rho2;
+        t2 = fast_atan2(s2, c2);
+      } else {  // wrist centre on the shoulder (a2 = a3): q2 is free, keep the seed's
+        t2 = seed6[1] + A.theta_offset_rad[1];
+        fast_sincos(t2, s2, c2);
+      }
+      const double c23 = c2 * D - s2 * s3, s23 = s2 * D + c2 * s3;
+      Eigen::Matrix3d R03;
+      R03 << c1b * c23, -s1b, -c1b * s23,
+             s1b * c23, c1b, -s1b * s23,
+             s23, 0, c23;
+      std::array<double, 6> t{t1b, t2, t3, 0, 0, 0};
+      const Eigen::Vector3d a3v = R03.transpose() * a;  // (s5, 0, -c5)
+      const Eigen::Vector3d n3 = R03.transpose() * n;
+      t[4] = fast_atan2(a3v.x(), -a3v.z());
+      const double l = norm2(a3v.x(), a3v.z());
+      const double c5 = -a3v.z() / l, s5 = a3v.x() / l;
+      t[5] = fast_atan2(-n3.y(), c5 * n3.x() + s5 * n3.z());
+      store_branch(A, t, seed6, reachable, shoulder * 2 + elbow, out, best_dist);
+    }
+  }
+}
+
+// Joint i of two branches unwrapped toward the seed inside its limits (the lanes of v), with
+// their squared distances and whether each found a representative within the limits.
+struct Unwrapped2 {
+  v2d v, d2;
+  bool ok[2];
+};
+[[gnu::always_inline]] inline Unwrapped2 unwrap2(const SphericalWristArm& A, size_t i, v2d dh_angle,
+                                                 const std::array<double, 6>& seed6) noexcept {
+  constexpr double tol = 1e-10;
+  const double seed = seed6[i], lo = A.min_rad[i], hi = A.max_rad[i];
+  const v2d angle = dh_angle - A.theta_offset_rad[i];
+  const v2d k = ((seed - angle) * (1.0 / kTwoPi) + 6755399441055744.0) - 6755399441055744.0;  // fast_round
+  const v2d base = angle + kTwoPi * k;
+  const v2i inside = (base >= lo - tol) & (base <= hi + tol);
+  Unwrapped2 u;
+  u.ok[0] = u.ok[1] = true;
+  if (all_lanes(inside)) [[likely]] {  // the usual case: clamp into [lo, hi]
+    const v2d lov{lo, lo}, hiv{hi, hi};
+    u.v = std::bit_cast<v2d>(_mm_min_pd(_mm_max_pd(std::bit_cast<__m128d>(base), std::bit_cast<__m128d>(lov)),
+                                        std::bit_cast<__m128d>(hiv)));
+  } else {
+    for (int e = 0; e < 2; ++e) u.v[e] = unwrap_into_limits(angle[e], seed, lo, hi, u.ok[e]);
+  }
+  u.d2 = (u.v - seed) * (u.v - seed);
+  return u;
+}
+
+// Writes six-joint slots `slot` and `slot + 1` (the two wrists of one shoulder/elbow pair):
+// lane `l1` of q1, lane `l23` of q2 and q3 shared, the wrist's DH angles in the lanes of t4, t5, t6.
+inline void store_wrist_pair(const SphericalWristArm& A, const Unwrapped2& u0, int l1, const Unwrapped2& u1,
+                             const Unwrapped2& u2, int l23, v2d t4, v2d t5, v2d t6, const std::array<double, 6>& seed6,
+                             bool reachable, int slot, IkResult& out, double& best_dist) noexcept {
+  const Unwrapped2 u3 = unwrap2(A, 3, t4, seed6), u4 = unwrap2(A, 4, t5, seed6), u5 = unwrap2(A, 5, t6, seed6);
+  const double d012 = (u0.d2[l1] + u1.d2[l23]) + u2.d2[l23];
+  const v2d dist = ((d012 + u3.d2) + u4.d2) + u5.d2;
+  const bool ok012 = u0.ok[l1] & u1.ok[l23] & u2.ok[l23];
+  for (int w = 0; w < 2; ++w) {
+    JointArray& q = out.q[static_cast<size_t>(slot + w)];
+    q[0] = u0.v[l1];
+    q[1] = u1.v[l23];
+    q[2] = u2.v[l23];
+    q[3] = u3.v[w];
+    q[4] = u4.v[w];
+    q[5] = u5.v[w];
+    const bool in_limits = ok012 & u3.ok[w] & u4.ok[w] & u5.ok[w];
+    const BranchStatus st = !reachable ? BranchStatus::unreachable : in_limits ? BranchStatus::valid : BranchStatus::outside_limits;
+    out.status[static_cast<size_t>(slot + w)] = st;
+    if (st == BranchStatus::valid && dist[w] < best_dist) {
+      best_dist = dist[w];
+      out.nearest = slot + w;
+    }
+  }
+}
+
+inline v2d vsqrt(v2d x) noexcept { return std::bit_cast<v2d>(_mm_sqrt_pd(std::bit_cast<__m128d>(x))); }
+
+// The six-joint arm's eight branches. The two elbows of one shoulder run as the two lanes of
+// v2d, so each of q2, q5, q4, q6 costs one atan2 pair per shoulder; R36 = R03^T R shares the
+// shoulder's part between them, and the flipped wrist reuses the pair (q4 + pi, -q5, q6 + pi).
+void solve_branches_six(const SphericalWristArm& A, const Eigen::Matrix3d& R, double t1, double c1, double s1,
+                        double r_front, double h, double rho2, double D, double s3_abs, double t3_up,
+                        const std::array<double, 6>& seed6, bool reachable, IkResult& out, double& best_dist) noexcept {
+  const double a2 = A.a2_mm, a3 = A.a3_mm;
+  const double R00 = R(0, 0), R10 = R(1, 0), R20 = R(2, 0), R02 = R(0, 2), R12 = R(1, 2), R22 = R(2, 2);
+  const double k1 = a2 + a3 * D;
+  const v2d s3{s3_abs, -s3_abs};  // lanes: elbow 0, elbow 1
+  const v2d k2 = a3 * s3;
+  // q1 of both shoulders and q3 of both elbows, unwrapped once for all the slots sharing them.
+  const Unwrapped2 u0 = unwrap2(A, 0, v2d{t1, t1 + M_PI}, seed6);
+  const Unwrapped2 u2 = unwrap2(A, 2, v2d{t3_up, -t3_up}, seed6);
+  for (int shoulder = 0; shoulder < 2; ++shoulder) {
+    // The back shoulder is q1 + pi: c1, s1 and r negated.
+    const double sg = shoulder == 0 ? 1.0 : -1.0;
+    const double c1b = sg * c1, s1b = sg * s1, r = sg * r_front;
+    // q2 = atan2(h, r) - atan2(a3 s3, a2 + a3 c3); |(a2 + a3 c3, a3 s3)| = |(r, h)| = rho.
+    v2d c2, s2, t2;
+    if (rho2 > 1e-18) {
+      c2 = (r * k1 + h * k2) / rho2;
+      s2 = (h * k1 - r * k2) / rho2;
+      t2 = fast_atan2_2(s2, c2);
+    } else {  // wrist centre on the shoulder (a2 = a3): q2 is free, keep the seed's
+      const double t2s = seed6[1] + A.theta_offset_rad[1];
+      double sv, cv;
+      fast_sincos(t2s, sv, cv);
+      c2 = v2d{cv, cv};
+      s2 = v2d{sv, sv};
+      t2 = v2d{t2s, t2s};
+    }
+    const v2d c23 = c2 * D - s2 * s3, s23 = s2 * D + c2 * s3;
+    // R03 = [[c1 c23, -s1, -c1 s23], [s1 c23, c1, -s1 s23], [s23, 0, c23]], so with
+    // m_j = c1 R0j + s1 R1j:  R36(0, j) = c23 m_j + s23 R2j,  R36(1, j) = c1 R1j - s1 R0j,
+    // R36(2, j) = c23 R2j - s23 m_j.
+    const double m0 = c1b * R00 + s1b * R10, m2 = c1b * R02 + s1b * R12;
+    const double n0 = c1b * R10 - s1b * R00, n2 = c1b * R12 - s1b * R02;
+    const v2d A00 = c23 * m0 + s23 * R20, A20 = c23 * R20 - s23 * m0;
+    const v2d A02 = c23 * m2 + s23 * R22, A22 = c23 * R22 - s23 * m2;
+    const v2d s5 = vsqrt(A02 * A02 + n2 * n2), c5 = -A22;
+    // q4 from the approach; on the singular set (q5 = 0 or pi) only q4 -/+ q6 is defined,
+    // so keep the seed's q4.
+    v2d c4 = A02 / s5, s4 = n2 / s5;
+    const v2i regular = s5 > 1e-12;
+    const bool singular = !all_lanes(regular);
+    const double t4_seed = seed6[3] + A.theta_offset_rad[3];
+    if (singular) [[unlikely]] {
+      double sv, cv;
+      fast_sincos(t4_seed, sv, cv);
+      for (int e = 0; e < 2; ++e)
+        if (!regular[e]) {
+          c4[e] = cv;
+          s4[e] = sv;
+        }
+    }
+    const v2d t5 = fast_atan2_2(s5, c5);
+    v2d t4 = fast_atan2_2(s4, c4);
+    if (singular) [[unlikely]] {
+      for (int e = 0; e < 2; ++e)
+        if (!regular[e]) t4[e] = t4_seed;
+    }
+    // q6 exactly for that q4 and q5: Rz(q6) = (R34 R45)^T R36, first column. Reading q6
+    // from R36's third row instead would lose digits as s5 -> 0 (its entries scale with s5).
+    const v2d m00 = (c4 * c5) * A00 + (s4 * c5) * n0 + s5 * A20;
+    const v2d m10 = s4 * A00 - c4 * n0;
+    const v2d t6 = fast_atan2_2(m10, m00);
+    const Unwrapped2 u1 = unwrap2(A, 1, t2, seed6);
+    // The flipped wrist (q4 + pi, -q5, q6 + pi) reaches the same orientation. At the
+    // singular set this also puts the seed's q4 + pi in the second slot.
+    for (int e = 0; e < 2; ++e)
+      store_wrist_pair(A, u0, shoulder, u1, u2, e, v2d{t4[e], t4[e] + M_PI}, v2d{t5[e], -t5[e]}, v2d{t6[e], t6[e] + M_PI},
+                       seed6, reachable, shoulder * 4 + e * 2, out, best_dist);
+  }
+}
+
 }  // namespace
 
 void AnalyticIk::solve(const Eigen::Isometry3d& T_target, std::span<const double> seed, IkResult& out) const noexcept {
@@ -201,15 +374,16 @@ void AnalyticIk::solve(const Eigen::Isometry3d& T_target, std::span<const double
     const Eigen::Vector3d b = P - S;
     const double B = b.norm();
     const Eigen::Vector3d a = R.col(2);
-    const Eigen::Vector3d fallback_perp = five ? Eigen::Vector3d(plane_normal.cross(b.normalized())) : perpendicular(B > 1e-12 ? Eigen::Vector3d(b / B) : a);
-    const Eigen::Vector3d turn_axis_hint = five ? plane_normal : perpendicular(a);
+    // Only the rare degenerate turns need these (computed there, not on every solve).
+    const auto fallback_perp = [&] { return five ? Eigen::Vector3d(plane_normal.cross(b.normalized())) : perpendicular(B > 1e-12 ? Eigen::Vector3d(b / B) : a); };
+    const auto turn_axis_hint = [&] { return five ? plane_normal : perpendicular(a); };
     if (B > r_out + d6 || B < r_in - d6 || B < 1e-12) {
       Eigen::Vector3d b_hat = B > 1e-12 ? Eigen::Vector3d(b / B) : Eigen::Vector3d(std::cos(plane_azimuth), std::sin(plane_azimuth), 0);
       const double B_new = B > r_out + d6 ? r_out + d6 : std::max(r_in - d6, 0.0);
       // Fully stretched (or folded) along b_hat: approach radial outward (inward when folded).
       const Eigen::Vector3d a_new = B > r_out + d6 || B_new <= 0 ? b_hat : Eigen::Vector3d(-b_hat);
       P = S + B_new * b_hat;
-      R = rotation_between(a, a_new, turn_axis_hint) * R;
+      R = rotation_between(a, a_new, turn_axis_hint()) * R;
       reach = Reachability::position_clamped;
     } else {
       const Eigen::Vector3d b_hat = b / B;
@@ -220,8 +394,8 @@ void AnalyticIk::solve(const Eigen::Isometry3d& T_target, std::span<const double
       if (cos_ab < c_min) gamma = std::acos(std::clamp(c_min, -1.0, 1.0));
       else if (cos_ab > c_max) gamma = std::acos(std::clamp(c_max, -1.0, 1.0));
       if (gamma >= 0) {
-        const Eigen::Vector3d a_new = set_angle_to(a, b_hat, gamma, fallback_perp);
-        R = rotation_between(a, a_new, turn_axis_hint) * R;
+        const Eigen::Vector3d a_new = set_angle_to(a, b_hat, gamma, fallback_perp());
+        R = rotation_between(a, a_new, turn_axis_hint()) * R;
         if (reach == Reachability::exact) reach = Reachability::orientation_adjusted;
       }
     }
@@ -232,7 +406,7 @@ void AnalyticIk::solve(const Eigen::Isometry3d& T_target, std::span<const double
   out.position_residual_mm = reach == Reachability::exact ? 0.0 : (P - T_target.translation()).norm();
   out.orientation_residual_rad = reach == Reachability::exact ? 0.0 : rotation_distance_rad(T_target.linear(), R);
 
-  const Eigen::Vector3d a = R.col(2), n = R.col(0);
+  const Eigen::Vector3d a = R.col(2);
   const Eigen::Vector3d w = P - A.d6_mm * a;
   const double wxy = norm2(w.x(), w.y());
   // Everything below is algebra on cosines and sines; the only transcendental calls are the
@@ -241,9 +415,9 @@ void AnalyticIk::solve(const Eigen::Isometry3d& T_target, std::span<const double
   //
   // q1 of the front shoulder branch (DH theta); the back branch is q1 + pi (c1, s1 negated).
   // On the base axis q1 is free: keep the seed's (five joints: the approach plane's).
-  double t1, c1, s1;
-  if (wxy > 1e-9) {
-    t1 = fast_atan2(w.y(), w.x());
+  const bool on_axis = !(wxy > 1e-9);
+  double t1 = 0, c1, s1;
+  if (!on_axis) {
     c1 = w.x() / wxy;
     s1 = w.y() / wxy;
   } else {
@@ -257,69 +431,16 @@ void AnalyticIk::solve(const Eigen::Isometry3d& T_target, std::span<const double
   const bool reachable = std::abs(D) <= 1 + 1e-9;
   D = std::clamp(D, -1.0, 1.0);
   const double s3_abs = std::sqrt(std::max(0.0, 1 - D * D));
-  const double t3_up = fast_atan2(s3_abs, D);
+  // q1 (front shoulder) and q3 (elbow up) in one atan2 pair.
+  const v2d t13 = fast_atan2_2(v2d{on_axis ? 0.0 : w.y(), s3_abs}, v2d{on_axis ? 1.0 : w.x(), D});
+  if (!on_axis) t1 = t13[0];
+  const double t3_up = t13[1];
 
   double best_dist = INFINITY;
-  for (int shoulder = 0; shoulder < 2; ++shoulder) {
-    const double sg = shoulder == 0 ? 1.0 : -1.0;
-    const double c1b = sg * c1, s1b = sg * s1, r = sg * r_front;
-    const double t1b = shoulder == 0 ? t1 : t1 + M_PI;
-    for (int elbow = 0; elbow < 2; ++elbow) {
-      const double s3 = elbow == 0 ? s3_abs : -s3_abs;
-      const double t3 = elbow == 0 ? t3_up : -t3_up;
-      // q2 = atan2(h, r) - atan2(a3 s3, a2 + a3 c3); |(a2 + a3 c3, a3 s3)| = |(r, h)| = rho.
-      const double k1 = a2 + a3 * D, k2 = a3 * s3;
-      double c2, s2, t2;
-      if (rho2 > 1e-18) {
-        c2 = (r * k1 + h * k2) / rho2;
-        s2 = (h * k1 - r * k2) / rho2;
-        t2 = fast_atan2(s2, c2);
-      } else {  // wrist centre on the shoulder (a2 = a3): q2 is free, keep the seed's
-        t2 = seed6[1] + A.theta_offset_rad[1];
-        fast_sincos(t2, s2, c2);
-      }
-      const double c23 = c2 * D - s2 * s3, s23 = s2 * D + c2 * s3;
-      Eigen::Matrix3d R03;
-      R03 << c1b * c23, -s1b, -c1b * s23,
-             s1b * c23, c1b, -s1b * s23,
-             s23, 0, c23;
-      std::array<double, 6> t{t1b, t2, t3, 0, 0, 0};
-      if (five) {
-        const Eigen::Vector3d a3v = R03.transpose() * a;  // (s5, 0, -c5)
-        const Eigen::Vector3d n3 = R03.transpose() * n;
-        t[4] = fast_atan2(a3v.x(), -a3v.z());
-        const double l = norm2(a3v.x(), a3v.z());
-        const double c5 = -a3v.z() / l, s5 = a3v.x() / l;
-        t[5] = fast_atan2(-n3.y(), c5 * n3.x() + s5 * n3.z());
-        store_branch(A, t, seed6, reachable, shoulder * 2 + elbow, out, best_dist);
-        continue;
-      }
-      const Eigen::Matrix3d R36 = R03.transpose() * R;
-      const double s5 = norm2(R36(0, 2), R36(1, 2)), c5 = -R36(2, 2);
-      t[4] = fast_atan2(s5, c5);
-      // q4 from the approach; on the singular set (q5 = 0 or pi) only q4 -/+ q6 is defined,
-      // so keep the seed's q4.
-      double c4, s4;
-      if (s5 > 1e-12) {
-        c4 = R36(0, 2) / s5;
-        s4 = R36(1, 2) / s5;
-        t[3] = fast_atan2(s4, c4);
-      } else {
-        t[3] = seed6[3] + A.theta_offset_rad[3];
-        fast_sincos(t[3], s4, c4);
-      }
-      // q6 exactly for that q4 and q5: Rz(q6) = (R34 R45)^T R36, first column. Reading q6
-      // from R36's third row instead would lose digits as s5 -> 0 (its entries scale with s5).
-      const double m00 = (c4 * c5) * R36(0, 0) + (s4 * c5) * R36(1, 0) + s5 * R36(2, 0);
-      const double m10 = s4 * R36(0, 0) - c4 * R36(1, 0);
-      t[5] = fast_atan2(m10, m00);
-      const int slot = shoulder * 4 + elbow * 2;
-      store_branch(A, t, seed6, reachable, slot, out, best_dist);
-      // The flipped wrist (q4 + pi, -q5, q6 + pi) reaches the same orientation. At the
-      // singular set this also puts the seed's q4 + pi in the second slot.
-      const std::array<double, 6> flip{t1b, t2, t3, t[3] + M_PI, -t[4], t[5] + M_PI};
-      store_branch(A, flip, seed6, reachable, slot + 1, out, best_dist);
-    }
+  if (five) {
+    solve_branches_five(A, R, t1, c1, s1, r_front, h, rho2, D, s3_abs, t3_up, seed6, reachable, out, best_dist);
+  } else {
+    solve_branches_six(A, R, t1, c1, s1, r_front, h, rho2, D, s3_abs, t3_up, seed6, reachable, out, best_dist);
   }
   // Unused slots and entries past dof read as zeros and 'unreachable', never stale values.
   for (int i = 0; i < out.branch_count; ++i)
