@@ -37,9 +37,8 @@ namespace trig_detail {
 }
 }  // namespace trig_detail
 
-/// sin and cos of two angles (lane by lane the same as fast_sincos). Branch-free for
-/// |x| <= 1e5 rad; lanes beyond (or NaN) take std::sin/std::cos.
-[[gnu::always_inline]] inline void fast_sincos2(v2d x, v2d& s_out, v2d& c_out) noexcept {
+/// The kernel of fast_sincos2 for |x| <= 1e5 rad (callers check the range).
+[[gnu::always_inline]] inline void fast_sincos2_in_range(v2d x, v2d& s_out, v2d& c_out) noexcept {
   using namespace trig_detail;
   constexpr double two_over_pi = 6.36619772367581382433e-01;
   constexpr double shifter = 6755399441055744.0;  // 1.5 * 2^52, as in fast_round
@@ -75,6 +74,13 @@ namespace trig_detail {
   const v2d s0 = select(odd, cos_r, sin_r), c0 = select(odd, sin_r, cos_r);
   s_out = flip_sign(s0, (q & 2) << 62);
   c_out = flip_sign(c0, ((q + 1) & 2) << 62);
+}
+
+/// sin and cos of two angles (lane by lane the same as fast_sincos). Branch-free for
+/// |x| <= 1e5 rad; lanes beyond (or NaN) take std::sin/std::cos.
+[[gnu::always_inline]] inline void fast_sincos2(v2d x, v2d& s_out, v2d& c_out) noexcept {
+  using namespace trig_detail;
+  fast_sincos2_in_range(x, s_out, c_out);
   const v2i in_range = vabs(x) <= 1e5;  // false for NaN
   if (_mm_movemask_pd(std::bit_cast<__m128d>(in_range)) != 3) [[unlikely]] {
     for (int i = 0; i < 2; ++i)

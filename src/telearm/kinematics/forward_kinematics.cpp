@@ -169,9 +169,10 @@ constexpr size_t kUnrolledRows = 6;
 
 bool is_unrolled_dh_chain(const std::vector<Joint>& joints) noexcept {
   if (joints.size() != kUnrolledRows) return false;
-  bool ok = true;  // alpha_kind != 0 only on standard-DH rows
-  for (const Joint& j : joints) ok &= (j.type == JointType::revolute) & (j.alpha_kind != 0);
-  return ok;
+  // alpha_kind != 0 only on standard-DH rows
+  const auto fits = [](const Joint& j) { return j.type == JointType::revolute && j.alpha_kind != 0; };
+  const Joint* J = joints.data();
+  return fits(J[0]) && fits(J[1]) && fits(J[2]) && fits(J[3]) && fits(J[4]) && fits(J[5]);
 }
 
 // post_multiply_dh for alpha_kind 1..3 only.
@@ -193,10 +194,21 @@ bool is_unrolled_dh_chain(const std::vector<Joint>& joints) noexcept {
 }
 
 [[gnu::always_inline]] inline void unrolled_dh_chain(const Joint* J, const double* q, Frame& F) noexcept {
+  const v2d v01{q[0] + J[0].offset, q[1] + J[1].offset}, v23{q[2] + J[2].offset, q[3] + J[3].offset},
+      v45{q[4] + J[4].offset, q[5] + J[5].offset};
   v2d s01, c01, s23, c23, s45, c45;
-  fast_sincos2(v2d{q[0] + J[0].offset, q[1] + J[1].offset}, s01, c01);
-  fast_sincos2(v2d{q[2] + J[2].offset, q[3] + J[3].offset}, s23, c23);
-  fast_sincos2(v2d{q[4] + J[4].offset, q[5] + J[5].offset}, s45, c45);
+  // One range check for all six angles: a lane sum within range bounds each angle (a NaN
+  // fails it); anything else takes the per-lane fallback.
+  using trig_detail::vabs;
+  if (all_lanes(vabs(v01) + vabs(v23) + vabs(v45) <= 1e5)) [[likely]] {
+    fast_sincos2_in_range(v01, s01, c01);
+    fast_sincos2_in_range(v23, s23, c23);
+    fast_sincos2_in_range(v45, s45, c45);
+  } else {
+    fast_sincos2(v01, s01, c01);
+    fast_sincos2(v23, s23, c23);
+    fast_sincos2(v45, s45, c45);
+  }
   F.x = {v2d{c01[0], s01[0]}, 0};
   const Col u0{v2d{-s01[0], c01[0]}, 0};
   F.p = {J[0].dh_a_mm * F.x.xy, J[0].dh_d_mm};
@@ -216,7 +228,7 @@ bool is_unrolled_dh_chain(const std::vector<Joint>& joints) noexcept {
   post_multiply_dh_right_angle(F, c45[1], s45[1], J[5]);
 }
 
-[[gnu::noinline]] void unrolled_tool_pose(const Joint* joints, const double* q, Eigen::Isometry3d& T) noexcept {
+[[gnu::always_inline]] inline void unrolled_tool_pose(const Joint* joints, const double* q, Eigen::Isometry3d& T) noexcept {
   Frame F;
   unrolled_dh_chain(joints, q, F);
   F.store(T);
