@@ -566,6 +566,7 @@ function placeLabels(): void {
 }
 
 let lastDomUpdate = 0;
+let lastDomKey = '';
 const htmlCache = new Map<string, string>();
 /** Sets innerHTML only when it changed (no layout work for identical read-outs). */
 function setHtml(id: string, html: string): void {
@@ -660,7 +661,9 @@ function frame(now: number): void {
       }
     }
     if (!poseFilled && st.tool && poseIds.every((id) => $<HTMLInputElement>(id).value === '')) { poseFilled = true; fillPose(); }
-    if (now - lastDomUpdate > 100) { lastDomUpdate = now; updateDom(st); }
+    // Read-outs at 10 Hz, but a change of station or device state (ESTOP!) shows at once.
+    const key = `${st.state}|${st.device?.status}|${st.mode}`;
+    if (now - lastDomUpdate > 100 || key !== lastDomKey) { lastDomUpdate = now; lastDomKey = key; updateDom(st); }
   }
   if (view.overlays.sectors) placeLabels();
   plots.draw(now, 200);
