@@ -195,7 +195,7 @@ void add_station_commands(CLI::App& app) {
     // The recorder is not needed to replay; but the station opened it, which is harmless.
     check(st->handle({{"type", "arm"}}));
     st->wait_for([](const station::StationSnapshot& x) { return x.state == station::StationState::armed; }, std::chrono::seconds(2));
-    check(st->handle({{"type", "replay"}, {"id", r->id}, {"speed", r->speed}}));
+    check(st->handle({{"type", "replay"}, {"session", r->id}, {"speed", r->speed}}));
     st->wait_for([](const station::StationSnapshot& x) { return x.playback == station::PlaybackState::playing; }, std::chrono::seconds(2));
     const auto t0 = std::chrono::steady_clock::now();
     while (true) {

@@ -24,10 +24,10 @@ export class Connection {
   onState: (s: StateMsg) => void = () => {};
 
   private ws: WebSocket | null = null;
-  private nextId = 100000; // far from small ids that are fields (session numbers)
-  // Replies echo the message's "id". Most messages get a fresh numeric id; those whose "id" is a
-  // field of their own (scene_update / scene_remove: the item, replay: the session, grasp: the
-  // object) keep it, so several may be in flight under one key: a FIFO per key.
+  private nextId = 1;
+  // Replies echo the message's "id" (docs/api.md: it is only the request's correlation id; items
+  // and sessions are named by item_id / session). A caller's own id is kept, so several may be
+  // in flight under one key: a FIFO per key.
   private pending = new Map<number | string, Pending[]>();
   private backoffMs = 250;
   private heartbeatTimer = 0;

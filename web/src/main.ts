@@ -247,14 +247,13 @@ ov('ov-readout', (on) => { $('readout').hidden = !on; });
 
 // ---------------------------------------------------------------- scene (keep-out, fixtures, objects)
 function toolPos(): number[] { return conn.lastState?.tool?.position_mm?.slice() ?? [200, 0, 150]; }
-// The item gets its id here: a reply's "id" is the echo of the message's "id" (docs/api.md), so
-// scene_add carries the new item's id as both and the reply cannot be mistaken.
+// The item gets its id here (in the item), so the page can select it before the scene push.
 let itemSeq = 0;
 const itemPrefix = { keep_out_sphere: 'sphere', keep_out_box: 'box', keep_in_box: 'keepin', plane: 'plane', line: 'line', object: 'obj' };
 async function addItem(item: SceneItem): Promise<void> {
   const id = `${itemPrefix[item.kind]}-${Date.now().toString(36).slice(-4)}${(++itemSeq).toString(36)}`;
   pendingSelect = id;
-  const r = await send({ type: 'scene_add', id, item: { ...item, id } });
+  const r = await send({ type: 'scene_add', item: { ...item, id } });
   if (r.ok) selectedItem = id; else if (pendingSelect === id) pendingSelect = null;
 }
 let pendingSelect: string | null = null;
@@ -277,7 +276,7 @@ $('release').onclick = async () => { const r = await send({ type: 'release' }); 
 view.onItemDrag = (id, item) => {
   const { id: _omit, ...body } = item as SceneItem & { id?: string };
   void _omit;
-  sceneThrottle.push({ type: 'scene_update', id, item: body });
+  sceneThrottle.push({ type: 'scene_update', item_id: id, item: body });
   updateItemFields(id, item);
 };
 view.onPick = (id) => { if (id) selectItem(id); };
@@ -317,7 +316,7 @@ function updateItem(id: string, item: SceneItem): void {
   const { id: _omit, ...body } = item as SceneItem & { id?: string };
   void _omit;
   localEdits.set(id, { ...item, id } as SceneItem);
-  void send({ type: 'scene_update', id, item: body });
+  void send({ type: 'scene_update', item_id: id, item: body });
 }
 
 function updateItemFields(id: string, item: SceneItem): void {
@@ -353,7 +352,7 @@ function renderSceneList(): void {
     del.textContent = '✕';
     del.title = 'Delete this item';
     del.dataset.testid = `scene-delete-${id}`;
-    del.onclick = () => void send({ type: 'scene_remove', id });
+    del.onclick = () => void send({ type: 'scene_remove', item_id: id });
     head.append(name, sel, del);
     row.appendChild(head);
     const p = itemPosition(it);
@@ -440,7 +439,7 @@ $('sessions').onclick = async () => {
     const b = document.createElement('button');
     b.textContent = 'replay';
     b.dataset.testid = `session-replay-${s.id}`;
-    b.onclick = () => void send({ type: 'replay', id: s.id, speed: 1 });
+    b.onclick = () => void send({ type: 'replay', session: s.id, speed: 1 });
     li.appendChild(b);
     ul.appendChild(li);
   }

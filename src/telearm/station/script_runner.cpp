@@ -87,16 +87,19 @@ ScriptSummary ScriptRunner::run(std::istream& in, std::ostream& out) {
     out.flush();
   };
   // Runs until `until` (or pred), reporting states at the configured rate.
+  auto report_if_due = [&] {
+    const auto now = Clock::now();
+    if (now < next_state) return;
+    emit_state(false);
+    next_state += period;
+    if (next_state < now) next_state = now + period;
+  };
   auto run_until = [&](Clock::time_point until, const std::function<bool()>& done) {
     while (true) {
       if (done && done()) return true;
       const auto now = Clock::now();
       if (now >= until) return false;
-      if (now >= next_state) {
-        emit_state(false);
-        next_state += period;
-        if (next_state < now) next_state = now + period;
-      }
+      report_if_due();
       std::this_thread::sleep_until(std::min({until, next_state, now + std::chrono::milliseconds(5)}));
     }
   };
@@ -113,7 +116,7 @@ ScriptSummary ScriptRunner::run(std::istream& in, std::ostream& out) {
     std::optional<std::string> text;
     while (!text && !eof) {  // keep reporting while waiting for input
       text = lines.pop(std::min(next_state, Clock::now() + std::chrono::milliseconds(50)), eof);
-      if (Clock::now() >= next_state) run_until(Clock::now(), nullptr);
+      report_if_due();
     }
     if (!text) break;
     const int line = ++summary.lines;

@@ -440,7 +440,12 @@ std::uint64_t Station::state_seq() {
   return snap_.seq;
 }
 
-json Station::state() { return state_to_json(snapshot(), model_); }
+json Station::state() {
+  json j = state_to_json(snapshot(), model_);
+  std::lock_guard lock(scene_mu_);
+  j["grasped"] = grasped_id_.empty() ? json(nullptr) : json(grasped_id_);
+  return j;
+}
 
 json Station::state_to_json(const StationSnapshot& s, const RobotModel& model) {
   const size_t n = static_cast<size_t>(s.dof);
@@ -806,15 +811,15 @@ json Station::scene_command(const std::string& type, const json& m) {
   } else if (type == "scene_add") {
     SceneItem item = Scene::item_from_json(f.at("item"), "scene_add: item");
     f.finish();
-    reply["id"] = scene_.add(std::move(item));
+    reply["item_id"] = scene_.add(std::move(item));
   } else if (type == "scene_update") {
-    const std::string id = f.string("id");
+    const std::string id = f.string("item_id");
     SceneItem item = Scene::item_from_json(f.at("item"), fmt::format("scene_update \"{}\": item", id));
     f.finish();
     if (id == grasped_id_) throw CommandError("bad_state", fmt::format("scene_update: \"{}\" is grasped; release it first", id));
     scene_.update(id, std::move(item));
   } else if (type == "scene_remove") {
-    const std::string id = f.string("id");
+    const std::string id = f.string("item_id");
     f.finish();
     scene_.remove(id);
     if (id == grasped_id_) {
@@ -822,7 +827,7 @@ json Station::scene_command(const std::string& type, const json& m) {
       grasped_id_.clear();
     }
   } else if (type == "grasp") {
-    const std::string want = f.string_or("id", "");
+    const std::string want = f.string_or("item_id", "");
     f.finish();
     if (!grasped_id_.empty()) throw CommandError("bad_state", fmt::format("grasp: already holding \"{}\"", grasped_id_));
     const Eigen::Isometry3d T_tool = iso(snapshot().T_base_tool_commanded);
@@ -922,7 +927,7 @@ json Station::trajectory_command(const std::string& type, const json& m) {
   auto plan = std::make_shared<Plan>();
   double speed = 1;
   if (type == "replay") {
-    const std::int64_t session = f.integer_in("id", 1, INT64_MAX);
+    const std::int64_t session = f.integer_in("session", 1, INT64_MAX);
     speed = f.number_or("speed", 1, 0.05, 2);
     f.finish();
     if (options_.recording_db.empty()) throw CommandError("bad_state", "replay: this station has no recording database (--db FILE)");

@@ -148,9 +148,9 @@ TEST_F(StationTest, BadMessagesChangeNothing) {
       json{{"type", "mode"}, {"mode", "warp"}},
       json{{"type", "gripper"}, {"open", 1.5}},
       json{{"type", "scene_add"}, {"item", {{"kind", "keep_out_sphere"}, {"center_mm", {0, 0, 0}}, {"radius_mm", -3}}}},
-      json{{"type", "scene_remove"}, {"id", "nope"}},
+      json{{"type", "scene_remove"}, {"item_id", "nope"}},
       json{{"type", "record"}, {"action", "pause"}},
-      json{{"type", "replay"}, {"id", "one"}},
+      json{{"type", "replay"}, {"session", "one"}},
       json{{"type", "waypoints_set"}, {"waypoints", json::array()}},
       json{{"type", "calibration_record_offset"}, {"joint", 9}, {"ref_deg", 0}, {"servo_deg", 90}},
   };
@@ -301,7 +301,7 @@ TEST_F(StationTest, RecordThenReplayReproducesTheMotion) {
   // Go elsewhere, then replay: the arm passes the first target and ends at the second.
   ok({{"type", "joint_target"}, {"deg", {0, 90, 0, 90, 0}}});
   ASSERT_TRUE(wait_measured({0, 90, 0, 90, 0}, 0.5, 5s));
-  ok({{"type", "replay"}, {"id", id}, {"speed", 2}});
+  ok({{"type", "replay"}, {"session", id}, {"speed", 2}});
   bool passed_first = false;
   const bool done = station->wait_for(
       [&](const StationSnapshot& x) {
