@@ -6,6 +6,10 @@
 #include <memory>
 #include <string>
 
+namespace telearm {
+class RobotModel;
+struct Calibration;
+}
 namespace telearm::station {
 class Station;
 }
@@ -35,6 +39,9 @@ struct StationCliOptions {
 };
 void add_station_options(CLI::App* cmd, StationCliOptions& o);
 std::unique_ptr<station::Station> make_station(const StationCliOptions& o);
+
+/// The calibration in `path` (checked against the model), or the thesis arm's default when empty.
+Calibration load_calibration(const std::string& path, const RobotModel& model);
 
 /// $XDG_DATA_HOME/telearm/recordings.sqlite (or under ~/.local/share).
 std::string default_recording_path();

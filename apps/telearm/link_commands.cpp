@@ -4,8 +4,10 @@
 //
 // Servo angle -> pulse: the standard hobby-servo map used by the Arduino Servo library and the
 // firmware's default limits, 0..180 deg -> 544..2400 us (pulse = 544 + deg * 1856 / 180, rounded).
-// Joint angle -> servo angle (--deg): until the calibration issue lands, a fixed default affine
-// map per joint, servo_deg = 90 + q_deg (joint zero at mid travel, same sense), for all six.
+// Joint angle -> servo angle (--deg): the calibration (station/calibration.hpp; --calibration
+// FILE, default the thesis arm's, derived from its vertical pose) of --model (default
+// thesis-5dof: base, shoulder, elbow, wrist pitch, wrist roll); the gripper's servo angle is
+// --gripper-servo-deg.
 //
 // Exit codes: 0 success; 1 the device could not be reached, refused, or did not arrive; 2 bad
 // arguments (nothing is sent).
@@ -26,6 +28,8 @@
 
 #include "commands.hpp"
 #include "telearm/link/legacy_thesis_link.hpp"
+#include "telearm/model/model_file.hpp"
+#include "telearm/station/calibration.hpp"
 #include "telearm/link/serial_transport.hpp"
 #include "telearm/link/session.hpp"
 #include "telearm/link/simulated_arm.hpp"
@@ -115,23 +119,53 @@ V1Link open_v1(const RobotSpec& spec, const LinkOptions& o) {
   throw CLI::RuntimeError(1);
 }
 
-std::array<double, 6> servo_degrees(const std::vector<double>& servo_deg, const std::vector<double>& joint_deg) {
+struct JointMapping {
+  std::string model = "thesis-5dof", calibration;
+  double gripper_servo_deg = 90;
+};
+
+// Joint angles through the calibration to six servo angles; every joint must land inside its
+// servo's range (the message gives the joint's reachable range).
+std::array<double, 6> servo_degrees_from_joints(const std::vector<double>& joint_deg, const JointMapping& m) {
+  const RobotModel model = load_model(m.model);
+  const Calibration cal = load_calibration(m.calibration, model);
+  if (static_cast<int>(joint_deg.size()) != model.dof())
+    throw std::invalid_argument(fmt::format("--deg: expected {} joint angles for model '{}', got {}", model.dof(), model.name(), joint_deg.size()));
+  if (!(m.gripper_servo_deg >= 0 && m.gripper_servo_deg <= 180))
+    throw std::invalid_argument(fmt::format("--gripper-servo-deg: expected 0..180, got {}", m.gripper_servo_deg));
+  std::array<double, 6> out{};
+  out.fill(90);
+  if (cal.gripper_channel >= 0) out[static_cast<std::size_t>(cal.gripper_channel)] = m.gripper_servo_deg;
+  for (int i = 0; i < model.dof(); ++i) {
+    const double q = joint_deg[static_cast<std::size_t>(i)];
+    const std::string& name = model.actuated_joint(i).name;
+    if (!std::isfinite(q)) throw std::invalid_argument(fmt::format("--deg: joint {} ({}) must be finite, got {}", i + 1, name, q));
+    const JointCalibration& j = cal.joints[static_cast<std::size_t>(i)];
+    if (j.servo_channel < 0) continue;  // a virtual joint (no servo)
+    const double servo = cal.servo_deg(i, q * M_PI / 180);
+    if (servo < j.servo_min_deg - 1e-9 || servo > j.servo_max_deg + 1e-9) {
+      double lo = 0, hi = 0;
+      cal.joint_range_rad(i, lo, hi);
+      throw std::invalid_argument(fmt::format("--deg: joint {} ({}) = {} deg maps to servo {:.1f} deg, outside {}..{}; this joint reaches {:.1f}..{:.1f} deg",
+                                              i + 1, name, q, servo, j.servo_min_deg, j.servo_max_deg, lo * 180 / M_PI, hi * 180 / M_PI));
+    }
+    out[static_cast<std::size_t>(j.servo_channel)] = servo;
+  }
+  return out;
+}
+
+std::array<double, 6> servo_degrees(const std::vector<double>& servo_deg, const std::vector<double>& joint_deg, const JointMapping& m) {
   if (servo_deg.empty() == joint_deg.empty())
-    throw std::invalid_argument("move: expected exactly one of --servo-deg (six servo angles) or --deg (six joint angles)");
-  const auto& v = servo_deg.empty() ? joint_deg : servo_deg;
-  const char* what = servo_deg.empty() ? "--deg" : "--servo-deg";
-  if (v.size() != 6)
-    throw std::invalid_argument(fmt::format("{}: expected 6 angles (base, shoulder, elbow, wrist pitch, wrist roll, gripper), got {}", what, v.size()));
+    throw std::invalid_argument("move: expected exactly one of --servo-deg (six servo angles) or --deg (the model's joint angles)");
+  if (!joint_deg.empty()) return servo_degrees_from_joints(joint_deg, m);
+  if (servo_deg.size() != 6)
+    throw std::invalid_argument(fmt::format("--servo-deg: expected 6 angles (base, shoulder, elbow, wrist pitch, wrist roll, gripper), got {}", servo_deg.size()));
   std::array<double, 6> out{};
   for (std::size_t i = 0; i < 6; ++i) {
-    if (!std::isfinite(v[i])) throw std::invalid_argument(fmt::format("{}: angle {} must be finite, got {}", what, i + 1, v[i]));
-    out[i] = servo_deg.empty() ? 90.0 + v[i] : v[i];  // default joint -> servo map (see file header)
-    if (out[i] < 0.0 || out[i] > 180.0) {
-      if (servo_deg.empty())
-        throw std::invalid_argument(fmt::format("--deg: joint {} ({}) = {} deg maps to servo {} deg, expected servo 0..180 (joint -90..90)",
-                                                i + 1, kServoNames[i], v[i], out[i]));
-      throw std::invalid_argument(fmt::format("--servo-deg: servo {} ({}) expected 0..180 deg, got {}", i + 1, kServoNames[i], v[i]));
-    }
+    if (!std::isfinite(servo_deg[i])) throw std::invalid_argument(fmt::format("--servo-deg: angle {} must be finite, got {}", i + 1, servo_deg[i]));
+    if (servo_deg[i] < 0.0 || servo_deg[i] > 180.0)
+      throw std::invalid_argument(fmt::format("--servo-deg: servo {} ({}) expected 0..180 deg, got {}", i + 1, kServoNames[i], servo_deg[i]));
+    out[i] = servo_deg[i];
   }
   return out;
 }
@@ -145,6 +179,7 @@ std::uint16_t pulse_for_degrees(double deg) {
 struct MoveOptions {
   LinkOptions link;
   std::vector<double> servo_deg, deg;
+  JointMapping mapping;
   double timeout_s = 0;  // 0: from distance and the device's max speed
   bool json = false;
 };
@@ -257,7 +292,7 @@ void move_v1(const RobotSpec& spec, const MoveOptions& o, const std::array<doubl
 
 void run_move(const MoveOptions& o) {
   const RobotSpec spec = parse_robot(o.link.robot);
-  const auto deg = servo_degrees(o.servo_deg, o.deg);
+  const auto deg = servo_degrees(o.servo_deg, o.deg, o.mapping);
   if (o.timeout_s < 0) throw std::invalid_argument(fmt::format("--timeout-s: expected > 0, got {}", o.timeout_s));
   if (spec.kind == RobotSpec::Kind::kLegacy) move_legacy(spec, o, deg);
   else move_v1(spec, o, deg);
@@ -335,7 +370,10 @@ void add_link_commands(CLI::App& app) {
   auto* move = app.add_subcommand("move", "Connect, arm, move the servos to a target, wait until arrived, disarm");
   add_link_options(move, move_opts->link);
   move->add_option("--servo-deg", move_opts->servo_deg, "Six servo angles 0..180 (pulse = 544 + deg * 1856 / 180 us)");
-  move->add_option("--deg", move_opts->deg, "Six joint angles; default calibration servo_deg = 90 + q_deg");
+  move->add_option("--deg", move_opts->deg, "The model's joint angles, mapped through the calibration");
+  move->add_option("--model", move_opts->mapping.model, "Model for --deg")->capture_default_str();
+  move->add_option("--calibration", move_opts->mapping.calibration, "Calibration file for --deg (default: the thesis arm's)");
+  move->add_option("--gripper-servo-deg", move_opts->mapping.gripper_servo_deg, "Gripper servo angle with --deg")->capture_default_str();
   move->add_option("--timeout-s", move_opts->timeout_s, "Give up after this long (default: from distance and max speed)");
   move->add_flag("--json", move_opts->json, "Print the result as one JSON object");
   move->callback([move_opts] { run_move(*move_opts); });

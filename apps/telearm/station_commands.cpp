@@ -34,6 +34,21 @@ std::string self_path() {
 
 }  // namespace
 
+Calibration load_calibration(const std::string& path, const RobotModel& model) {
+  if (path.empty()) return Calibration::thesis_default(model);
+  std::ifstream in(path);
+  if (!in) throw std::invalid_argument(fmt::format("--calibration: cannot open '{}'", path));
+  nlohmann::json doc;
+  try {
+    doc = nlohmann::json::parse(in);
+  } catch (const nlohmann::json::parse_error& e) {
+    throw std::invalid_argument(fmt::format("--calibration: '{}' is not valid JSON: {}", path, e.what()));
+  }
+  Calibration cal = Calibration::from_json(doc, path);
+  cal.validate(model);
+  return cal;
+}
+
 void add_station_options(CLI::App* cmd, StationCliOptions& o) {
   cmd->add_option("--robot", o.robot, "sim | avrsim | serial:DEV | legacy:DEV")->capture_default_str();
   cmd->add_option("--model", o.model, "Built-in model name or model file")->capture_default_str();
@@ -47,20 +62,7 @@ void add_station_options(CLI::App* cmd, StationCliOptions& o) {
 
 std::unique_ptr<station::Station> make_station(const StationCliOptions& o) {
   RobotModel model = load_model(o.model);
-  Calibration cal;
-  if (o.calibration.empty()) {
-    cal = Calibration::thesis_default(model);
-  } else {
-    std::ifstream in(o.calibration);
-    if (!in) throw std::invalid_argument(fmt::format("--calibration: cannot open '{}'", o.calibration));
-    nlohmann::json doc;
-    try {
-      doc = nlohmann::json::parse(in);
-    } catch (const nlohmann::json::parse_error& e) {
-      throw std::invalid_argument(fmt::format("--calibration: '{}' is not valid JSON: {}", o.calibration, e.what()));
-    }
-    cal = Calibration::from_json(doc, o.calibration);
-  }
+  Calibration cal = load_calibration(o.calibration, model);
   station::Scene scene;
   if (!o.scene.empty()) scene = station::Scene::load(o.scene);
   station::BackendOptions bo;

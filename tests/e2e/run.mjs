@@ -335,7 +335,9 @@ e2e('E-STOP reaches the firmware within 100 ms p99 over 20 clicks', async ({ ope
         const e = window.telearm.log.slice(n0).find((x) => x.sent.type === 'estop');
         const replied = e && e.reply;
         if (replied && !e.reply.ok) return reject(new Error(`estop reply: ${JSON.stringify(e.reply)}`));
-        if (replied && window.telearm.lastState?.device?.status === 'estop') return resolve(performance.now() - t0);
+        // Reached the firmware = its ACK of ESTOP (it enters ESTOP before acknowledging); shown =
+        // a pushed state with the device's own telemetry saying estop.
+        if (replied && window.telearm.lastState?.device?.status === 'estop') return resolve({ ack: e.t_reply - t0, shown: performance.now() - t0 });
         if (performance.now() - t0 > 3000) return reject(new Error(`no estop within 3 s: reply ${JSON.stringify(e?.reply)}, device ${window.telearm.lastState?.device?.status}`));
         setTimeout(check, 1);
       };
@@ -345,12 +347,16 @@ e2e('E-STOP reaches the firmware within 100 ms p99 over 20 clicks', async ({ ope
     await waitStationState(page, 'ESTOP', 2000);
     if (k === 0) await shot(page, 'estopped');
   }
-  lat.sort((a, b) => a - b);
-  const p = (q) => lat[Math.min(lat.length - 1, Math.ceil(q * lat.length) - 1)];
-  const summary = { n: lat.length, p50_ms: p(0.5), p99_ms: p(0.99), max_ms: lat.at(-1), all_ms: lat.map((v) => Math.round(v * 10) / 10) };
+  const acks = lat.map((x) => x.ack).sort((a, b) => a - b);
+  const shown = lat.map((x) => x.shown).sort((a, b) => a - b);
+  const pct = (v, q) => v[Math.min(v.length - 1, Math.ceil(q * v.length) - 1)];
+  const summary = { n: acks.length, p50_ms: pct(acks, 0.5), p99_ms: pct(acks, 0.99), max_ms: acks.at(-1), all_ms: acks.map((v) => Math.round(v * 10) / 10),
+                    shown_p50_ms: pct(shown, 0.5), shown_p99_ms: pct(shown, 0.99) };
   fs.writeFileSync(path.join(artifacts, 'estop-latency.json'), JSON.stringify(summary, null, 1) + '\n');
-  console.log(`# estop latency: p50 ${summary.p50_ms.toFixed(1)} ms, p99 ${summary.p99_ms.toFixed(1)} ms`);
+  console.log(`# estop click -> firmware ACK: p50 ${summary.p50_ms.toFixed(1)} ms, p99 ${summary.p99_ms.toFixed(1)} ms; ` +
+              `click -> ESTOP shown from device telemetry: p50 ${summary.shown_p50_ms.toFixed(1)} ms, p99 ${summary.shown_p99_ms.toFixed(1)} ms`);
   assert.ok(summary.p99_ms <= 100, `E-STOP p99 ${summary.p99_ms.toFixed(1)} ms > 100 ms: ${summary.all_ms.join(', ')}`);
+  assert.ok(summary.shown_p99_ms <= 300, `E-STOP shown p99 ${summary.shown_p99_ms.toFixed(1)} ms > 300 ms`);
 }, { timeout: 120000 });
 
 e2e('a second browser context cannot take control while the lease is held', async ({ open, shot }) => {

@@ -51,8 +51,12 @@ TEST(LinkCli, MoveRejectsBadArgumentsWithExit2AndAMessage) {
   EXPECT_NE(r.err.find("serial:DEV"), std::string::npos) << r.err;
   r = run_command("move --robot avrsim --deg 0 0 0 0 0 100");
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.err.find("joint 6"), std::string::npos) << r.err;
-  r = run_command("move --robot avrsim --deg 0 0 0 0 0 0 --servo-deg 1 2 3 4 5 6");
+  EXPECT_NE(r.err.find("expected 5 joint angles"), std::string::npos) << r.err;
+  r = run_command("move --robot avrsim --deg 0 90 0 -60 0");  // wrist pitch reaches -15..165 with the thesis calibration
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("joint 4 (wrist_pitch)"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("-15.0..165.0"), std::string::npos) << r.err;
+  r = run_command("move --robot avrsim --deg 0 0 0 0 0 --servo-deg 1 2 3 4 5 6");
   EXPECT_EQ(r.exit_code, 2);
   r = run_command("link-stats --robot legacy:/dev/null");
   EXPECT_EQ(r.exit_code, 2);
@@ -137,6 +141,20 @@ TEST(LinkCli, MoveLegacyCopesWithTheSingleResendRequest) {
   EXPECT_TRUE(j["resend_requested"].get<bool>()) << r.out;
   EXPECT_EQ(j["clamped_mask"].get<int>(), 0) << r.out;
   EXPECT_TRUE(arrived);
+}
+
+TEST(LinkCli, MoveDegGoesThroughTheThesisCalibration) {
+  // Thesis default (vertical pose: servo 80, 80, 38, 105, 68 at q = 0, 90, 0, 90, 0 deg):
+  // servo = offset + q, offsets 80, -10, 38, 15, 68; the gripper keeps --gripper-servo-deg.
+  const auto r = run_command("move --robot avrsim --deg 20 80 10 90 0 --gripper-servo-deg 30 --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  const std::vector<double> expected = {100, 70, 48, 105, 68, 30};
+  for (size_t i = 0; i < 6; ++i) {
+    EXPECT_NEAR(j["servo_deg"][i].get<double>(), expected[i], 1e-9) << i;
+    EXPECT_NEAR(j["pulse_us"][i].get<double>(), std::lround(544 + expected[i] * 1856 / 180.0), 0.5) << i;
+  }
+  EXPECT_TRUE(j["verified"].get<bool>());
 }
 
 }  // namespace
