@@ -50,11 +50,14 @@ void TeleopServo::reset(std::span<const double> q) noexcept {
   held_ = OperatorInput{};
   last_input_t_ = -1e300;
   forward_kinematics(model_, q_commanded(), fk_);
+  w_current_ = -1;
+  clearance_current_ = NAN;
 }
 
 void TeleopServo::set_fixtures(std::vector<Fixture> fixtures) {
   for (const Fixture& f : fixtures) validate(f);
   fixtures_ = std::move(fixtures);
+  clearance_current_ = NAN;
   // The tool point is the end of a capsule: keep it a link radius further out.
   tool_fixtures_ = fixtures_;
   has_equality_fixtures_ = false;
@@ -84,6 +87,11 @@ double TeleopServo::manipulability_of(const FkWorkspace& fk) noexcept {
   if (dof_ >= 6) {
     const Eigen::Matrix<double, 6, 6> JJt = J_ * J_.transpose();
     return std::sqrt(std::max(0.0, JJt.determinant()));
+  }
+  if (dof_ == 5) {  // the thesis arm: a fixed-size product and determinant
+    const Eigen::Matrix<double, 6, 5> J5 = J_.leftCols<5>();
+    const Eigen::Matrix<double, 5, 5> JtJ = J5.transpose() * J5;
+    return std::sqrt(std::max(0.0, JtJ.determinant()));
   }
   const Small JtJ = J_.transpose() * J_;
   return std::sqrt(std::max(0.0, JtJ.determinant()));
@@ -116,7 +124,10 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
   const bool velocity_input = held_.kind == InputKind::joint_jog || held_.kind == InputKind::tool_twist;
   const bool stale = velocity_input && now_s - last_input_t_ > limits_.stale_after_s;
   const size_t n = static_cast<size_t>(dof_);
-  const double w_now = manipulability_of(fk_);
+  // w of the current command: last step's result (a Jacobian and a determinant saved per cycle).
+  const double w_now = w_current_ >= 0 ? w_current_ : manipulability_of(fk_);
+  std::array<double, kMaxDof> q_checked{};  // the configuration whose w was computed in the singular check
+  double w_checked = -1;
   std::array<double, kMaxDof> v{};  // this cycle's joint velocity
 
   // Joint-space motion toward `goal` (targets) or at the jog velocity `goal` (jogs).
@@ -240,10 +251,10 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
       for (size_t i = 0; i < n; ++i) v[i] = (std::clamp(b[i], lo_[i], hi_[i]) - q_[i]) / dt;
       if (!singular_checked) {  // slow down in task space too near a singularity
         singular_checked = true;
-        std::array<double, kMaxDof> q_try{};
-        for (size_t i = 0; i < n; ++i) q_try[i] = q_[i] + v[i] * dt;
-        forward_kinematics(model_, std::span<const double>(q_try.data(), n), fk_trial_);
-        const double sg = singularity_scale(w_now, manipulability_of(fk_trial_));
+        for (size_t i = 0; i < n; ++i) q_checked[i] = q_[i] + v[i] * dt;
+        forward_kinematics(model_, std::span<const double>(q_checked.data(), n), fk_trial_);
+        w_checked = manipulability_of(fk_trial_);
+        const double sg = singularity_scale(w_now, w_checked);
         r.speed_scale = sg;
         if (sg < 1) {
           r.status = sg > 0 ? StepStatus::singularity_slowed : StepStatus::singularity_stopped;
@@ -269,13 +280,18 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
       clamped = true;
     }
   }
-  forward_kinematics(model_, std::span<const double>(q_next.data(), n), fk_trial_);
+  // fk_trial_ still holds the singular check's FK when the step lands exactly there.
+  const bool at_checked = w_checked >= 0 && std::equal(q_checked.begin(), q_checked.begin() + static_cast<std::ptrdiff_t>(n), q_next.begin());
+  if (!at_checked) forward_kinematics(model_, std::span<const double>(q_next.data(), n), fk_trial_);
   if (!fixtures_.empty()) {
-    const double c_now = clearance(fk_), c_next = clearance(fk_trial_);
+    const double c_now = !std::isnan(clearance_current_) ? clearance_current_ : clearance(fk_);
+    const double c_next = clearance(fk_trial_);
+    clearance_current_ = c_next;
     if (c_next < 0 && c_next < c_now - 1e-12) {
       r.status = StepStatus::blocked_by_fixture;
       q_next = q_;
       forward_kinematics(model_, std::span<const double>(q_next.data(), n), fk_trial_);
+      clearance_current_ = c_now;
     }
   }
   double moved = 0;
@@ -285,7 +301,10 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
     q_[i] = q_next[i];
   }
   std::swap(fk_, fk_trial_);
-  r.manipulability = manipulability_of(fk_);
+  // The step usually lands exactly where the singular check looked: reuse that w.
+  const bool same = at_checked && r.status != StepStatus::blocked_by_fixture;
+  r.manipulability = same ? w_checked : manipulability_of(fk_);
+  w_current_ = r.manipulability;
   if (r.status == StepStatus::holding) {
     if (clamped) r.status = StepStatus::limit_reached;
     else if (moved > 0) r.status = StepStatus::moving;

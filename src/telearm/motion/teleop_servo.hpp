@@ -112,6 +112,8 @@ class TeleopServo {
   bool has_equality_fixtures_ = false;  // a plane or line: tool poses then move in task space  // keep-outs grown by the link radius, for the tool point
   std::array<double, kMaxDof> q_{}, qd_{}, lo_{}, hi_{}, vmax_{}, amax_{};
   double last_input_t_ = -1e300;
+  double w_current_ = -1;  // manipulability of fk_ (negative: not computed yet)
+  double clearance_current_ = NAN;  // keep-out clearance of fk_ (NaN: not computed yet)
   OperatorInput held_;  // the last input (velocity inputs repeat until stale)
   FkWorkspace fk_, fk_trial_;
   Jacobian J_;
