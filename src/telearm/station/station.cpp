@@ -66,16 +66,6 @@ Mode mode_from(const std::string& s) {
   return Mode::direct;
 }
 
-const char* reach_name(Reachability r) {
-  switch (r) {
-    case Reachability::exact: return "exact";
-    case Reachability::orientation_adjusted: return "orientation_adjusted";
-    case Reachability::position_clamped: return "position_clamped";
-    case Reachability::unreachable: return "unreachable";
-  }
-  return "?";
-}
-
 json vec3(const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); }
 
 Eigen::Isometry3d iso(const Pose3x4& p) {
@@ -494,7 +484,7 @@ json Station::state_to_json(const StationSnapshot& s, const RobotModel& model) {
       {"tool_measured", pose_json(iso(s.T_base_tool_measured))},
       {"frames_commanded", fc},
       {"frames_measured", fm},
-      {"reachability", reach_name(s.reachability)},
+      {"reachability", telearm::to_string(s.reachability)},
       {"residual_mm", s.residual_mm},
       {"residual_deg", s.residual_rad / kDeg},
       {"speed_scale", s.speed_scale},
