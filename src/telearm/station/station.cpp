@@ -158,6 +158,7 @@ void Station::start(std::chrono::milliseconds connect_timeout) {
     throw;
   }
   control_ = std::thread([this] { control_loop(); });
+  housekeeping_ = std::thread([this] { housekeeping_loop(); });
   // Return once the loop has seen the connected device, so a first `arm` is not refused.
   wait_for([](const StationSnapshot& x) { return x.state != StationState::connecting; }, std::chrono::milliseconds(2000));
 }
@@ -165,9 +166,37 @@ void Station::start(std::chrono::milliseconds connect_timeout) {
 void Station::stop() {
   if (!running_.exchange(false)) return;
   if (control_.joinable()) control_.join();
+  snap_cv_.notify_all();
+  if (housekeeping_.joinable()) housekeeping_.join();
   if (backend_->status().device == DeviceStatus::armed) backend_->disarm();
   std::lock_guard lock(recorder_mu_);
   if (recorder_) recorder_->flush();
+}
+
+// While recording: every station state change as an event, and the link statistics once a
+// second — strings and JSON, so here and not in the control loop.
+void Station::housekeeping_loop() {
+  StationState last_state = snapshot().state;
+  auto next_stats = Clock::now();
+  while (running_.load()) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    const StationSnapshot s = snapshot();
+    std::lock_guard lock(recorder_mu_);
+    if (!recorder_ || !recording_) {
+      last_state = s.state;
+      continue;
+    }
+    const double t = now_s() - recording_t0_.load();
+    if (s.state != last_state) {
+      recorder_->record_event(t, "state", fmt::format("{} -> {}", to_string(last_state), to_string(s.state)));
+      last_state = s.state;
+    }
+    if (Clock::now() >= next_stats) {
+      next_stats = Clock::now() + std::chrono::seconds(1);
+      const json j = state_to_json(s, model_);
+      recorder_->record_link_stats(t, json{{"link", j["link"]}, {"device", j["device"]}, {"control", j["control"]}}.dump());
+    }
+  }
 }
 
 void Station::control_loop() {
@@ -637,6 +666,12 @@ json Station::dispatch(const std::string& type, const json& m) {
     f.finish();
     return json::object();
   }
+  if (type != "heartbeat" && type != "hello" && type != "sessions") {  // what the operator did, while recording
+    std::lock_guard lock(recorder_mu_);
+    if (recorder_ && recording_ && (type == "arm" || type == "disarm" || type == "reset" || type == "mode" || type == "stop" ||
+                                    type.rfind("scene_", 0) == 0 || type == "grasp" || type == "release" || type == "play" || type == "replay"))
+      recorder_->record_event(now_s() - recording_t0_.load(), type, m.dump());
+  }
   if (type == "estop") {
     f.finish();
     estop_latched_ = true;  // the control loop stops sending at its next tick
@@ -1007,7 +1042,7 @@ json Station::recording_command(const std::string& type, const json& m) {
     RecordingStore store(options_.recording_db);
     json list = json::array();
     for (const SessionInfo& i : store.sessions())
-      list.push_back({{"id", i.id}, {"started_utc", i.started_utc}, {"samples", i.samples}, {"duration_s", i.duration_s}, {"note", i.note}, {"model", i.model}, {"robot", i.robot}});
+      list.push_back({{"id", i.id}, {"started_utc", i.started_utc}, {"samples", i.samples}, {"events", i.events}, {"duration_s", i.duration_s}, {"note", i.note}, {"model", i.model}, {"robot", i.robot}});
     return {{"sessions", list}};
   }
   const std::string action = f.choice("action", {"start", "stop"});

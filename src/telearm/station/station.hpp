@@ -212,6 +212,8 @@ class Station final : public server::StationApi {
 
   std::atomic<bool> running_{false};
   std::thread control_;
+  std::thread housekeeping_;  // recording's events and link statistics (allocates; off the loop)
+  void housekeeping_loop();
 };
 
 }  // namespace telearm::station

@@ -297,6 +297,8 @@ TEST_F(StationTest, RecordThenReplayReproducesTheMotion) {
   ASSERT_EQ(list["sessions"].size(), 1u);
   EXPECT_GT(list["sessions"][0]["samples"].get<int>(), 50);
   EXPECT_EQ(list["sessions"][0]["note"], "unit test");
+  // State changes (HOLD -> MOVING -> HOLD, twice) were recorded as events, off the control loop.
+  EXPECT_GE(list["sessions"][0]["events"].get<int>(), 4) << list.dump();
 
   // Go elsewhere, then replay: the arm passes the first target and ends at the second.
   ok({{"type", "joint_target"}, {"deg", {0, 90, 0, 90, 0}}});
