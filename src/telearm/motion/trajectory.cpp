@@ -204,9 +204,14 @@ TaskLine::TaskLine(const Eigen::Isometry3d& T_start, const Eigen::Isometry3d& T_
   if (std::isfinite(v_u)) profile_ = TrapezoidProfile(1.0, v_u, a_u);
 }
 
-Eigen::Isometry3d TaskLine::sample(double t) const noexcept {
+double TaskLine::progress(double t) const noexcept {
   double u = 1, du, ddu;
   if (profile_.duration() > 0) profile_.sample(t, u, du, ddu);
+  return u;
+}
+
+Eigen::Isometry3d TaskLine::sample(double t) const noexcept {
+  const double u = progress(t);
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   T.translation() = p0_ + u * (p1_ - p0_);
   T.linear() = telearm::slerp(q0_, q1_, u).toRotationMatrix();

@@ -64,6 +64,9 @@ class TaskLine {
            double w_max_rad_s, double alpha_max_rad_s2);
   double duration() const noexcept { return profile_.duration(); }
   Eigen::Isometry3d sample(double t) const noexcept;
+  /// The path parameter u(t) in [0, 1] (position p0 + u (p1 - p0), orientation SLERP at u), for
+  /// callers that blend the orientation across lines themselves (SQUAD through waypoints).
+  double progress(double t) const noexcept;
 
  private:
   Eigen::Vector3d p0_, p1_;

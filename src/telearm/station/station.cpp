@@ -99,6 +99,7 @@ struct Station::Plan {
   enum class Kind { joint, task, recorded } kind = Kind::joint;
   std::vector<motion::JointMove> joint_moves;
   std::vector<motion::TaskLine> task_lines;
+  std::optional<motion::SquadPath> orientation;  // task: SQUAD through every waypoint's orientation
   std::vector<double> start_s;  // per segment
   std::vector<double> sample_t;                     // recorded
   std::vector<std::array<double, kMaxDof>> sample_q;  // recorded
@@ -342,6 +343,10 @@ void Station::tick(double now, double dt) {
         } else {
           in.kind = motion::InputKind::tool_pose;
           in.T_base_tool = p.task_lines[seg].sample(ts);
+          // Positions on straight lines; the orientation on one SQUAD curve through all the
+          // waypoints, so it does not kink at each one (SLERP per line would).
+          if (p.orientation)
+            in.T_base_tool.linear() = p.orientation->sample(static_cast<double>(seg) + p.task_lines[seg].progress(ts)).toRotationMatrix();
         }
         work_.playback_index = static_cast<int>(seg) + 1;
       }
@@ -1008,12 +1013,15 @@ json Station::trajectory_command(const std::string& type, const json& m) {
       plan->kind = Plan::Kind::task;
       Eigen::Isometry3d from = iso(s.T_base_tool_commanded);
       const double v = options_.playback_speed_mm_s, w = options_.playback_angular_deg_s * kDeg;
+      std::vector<Eigen::Quaterniond> orientations = {Eigen::Quaterniond(from.linear())};
       for (const Waypoint& wp : waypoints_) {
         plan->task_lines.emplace_back(from, wp.T, v, 2 * v, w, 2 * w);
         plan->start_s.push_back(t);
         t += plan->task_lines.back().duration();
         from = wp.T;
+        orientations.emplace_back(wp.T.linear());
       }
+      if (orientations.size() > 2) plan->orientation.emplace(std::move(orientations));
     }
     plan->duration_s = t;
   }

@@ -261,6 +261,32 @@ TEST_F(StationTest, WaypointsPlayPauseResumeAndArrive) {
   EXPECT_EQ(station->snapshot().playback_count, 3);
 }
 
+TEST_F(StationTest, TaskSpaceWaypointsRecordedFromTeleoperationPlayBack) {
+  arm();
+  // Record three tool poses by driving there (the operator's teleoperation), then go home.
+  const std::vector<std::vector<double>> configs = {{-20, 40, 60, 40, 0}, {0, 50, 50, 50, 20}, {25, 40, 60, 40, -10}};
+  std::vector<Eigen::Vector3d> points;
+  for (const auto& q : configs) {
+    ok({{"type", "joint_target"}, {"deg", q}});
+    ASSERT_TRUE(wait_measured(q, 0.5, 5s));
+    ok({{"type", "waypoint_add"}, {"space", "task"}});
+    points.push_back(tool_position(station->snapshot()));
+  }
+  ok({{"type", "joint_target"}, {"deg", {0, 90, 0, 90, 0}}});
+  ASSERT_TRUE(wait_measured({0, 90, 0, 90, 0}, 0.5, 5s));
+  ok({{"type", "play"}, {"speed", 2}});
+  std::vector<double> closest(points.size(), INFINITY);
+  const bool done = station->wait_for(
+      [&](const StationSnapshot& x) {
+        for (size_t k = 0; k < points.size(); ++k) closest[k] = std::min(closest[k], (tool_position(x) - points[k]).norm());
+        return x.playback == PlaybackState::idle && x.state == StationState::hold;
+      },
+      15s);
+  ASSERT_TRUE(done) << to_string(station->snapshot().playback);
+  for (size_t k = 0; k < points.size(); ++k) EXPECT_LT(closest[k], 2.0) << "waypoint " << k;
+  EXPECT_LT((tool_position(station->snapshot()) - points.back()).norm(), 1.0);
+}
+
 TEST_F(StationTest, GraspedObjectFollowsTheToolAndStaysWhereReleased) {
   arm();
   const StationSnapshot s0 = station->snapshot();
