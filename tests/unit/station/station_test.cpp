@@ -274,7 +274,7 @@ TEST_F(StationTest, TaskSpaceWaypointsRecordedFromTeleoperationPlayBack) {
   }
   ok({{"type", "joint_target"}, {"deg", {0, 90, 0, 90, 0}}});
   ASSERT_TRUE(wait_measured({0, 90, 0, 90, 0}, 0.5, 5s));
-  ok({{"type", "play"}, {"speed", 2}});
+  ok({{"type", "play"}, {"speed", 1}});  // faster than the joints' limits, the servo would cut corners
   std::vector<double> closest(points.size(), INFINITY);
   const bool done = station->wait_for(
       [&](const StationSnapshot& x) {
