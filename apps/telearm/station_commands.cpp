@@ -4,6 +4,7 @@
 #include "commands.hpp"
 
 #include "telearm/model/model_file.hpp"
+#include "telearm/model/urdf_import.hpp"
 #include "telearm/server/web_server.hpp"
 #include "telearm/station/robot_backend.hpp"
 #include "telearm/station/script_runner.hpp"
@@ -37,7 +38,7 @@ std::string self_path() {
 void add_station_options(CLI::App* cmd, StationCliOptions& o) {
   cmd->add_option("--robot", o.robot, "sim | avrsim | serial:DEV | legacy:DEV")->capture_default_str();
   cmd->add_option("--model", o.model, "Built-in model name or model file")->capture_default_str();
-  cmd->add_option("--calibration", o.calibration, "Calibration file (default: the thesis arm's, from its vertical pose)");
+  cmd->add_option("--calibration", o.calibration, "Calibration file (default: the thesis arm's, from its vertical pose; other arms: joint i on servo channel i, q = 0 at 90 deg)");
   cmd->add_option("--scene", o.scene, "Scene document to load (docs/api.md)");
   cmd->add_option("--db", o.db, "Recording database (SQLite)")->capture_default_str();
   cmd->add_option("--rate-hz", o.rate_hz, "Control rate, 1..1000 Hz")->capture_default_str();
@@ -49,7 +50,7 @@ std::unique_ptr<station::Station> make_station(const StationCliOptions& o) {
   RobotModel model = load_model(o.model);
   Calibration cal;
   if (o.calibration.empty()) {
-    cal = Calibration::thesis_default(model);
+    cal = Calibration::default_for(model);
   } else {
     std::ifstream in(o.calibration);
     if (!in) throw std::invalid_argument(fmt::format("--calibration: cannot open '{}'", o.calibration));
@@ -129,6 +130,12 @@ void add_station_commands(CLI::App& app) {
     so.static_dir = web_dir(rc->web);
     so.telemetry_hz = rc->telemetry_hz;
     server::WebServer web(so, *st);
+    // The welcome's mesh_url values are /meshes/<path relative to the URDF's directory>
+    // (package://NAME/ maps to that directory too): serve that directory there.
+    if (is_urdf_path(rc->station.model)) {
+      const std::filesystem::path dir = std::filesystem::absolute(rc->station.model).parent_path();
+      web.add_static_root("/meshes/", dir.string());
+    }
     web.start();
     // The first line is the link alone (tools and tests read it); the rest is for people.
     std::printf("%s\n", web.url().c_str());

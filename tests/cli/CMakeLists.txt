@@ -8,3 +8,7 @@ telearm_test(telearm_urdf_cli_tests LABELS cli SOURCES urdf_cli_test.cpp LIBS te
 target_compile_definitions(telearm_urdf_cli_tests PRIVATE TELEARM_CLI="$<TARGET_FILE:telearm>"
                                                           TELEARM_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
 add_dependencies(telearm_urdf_cli_tests telearm)
+telearm_test(telearm_station_urdf_cli_tests LABELS cli SOURCES station_urdf_cli_test.cpp LIBS telearm_kinematics nlohmann_json::nlohmann_json)
+target_compile_definitions(telearm_station_urdf_cli_tests PRIVATE TELEARM_CLI="$<TARGET_FILE:telearm>"
+                                                                  TELEARM_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
+add_dependencies(telearm_station_urdf_cli_tests telearm)

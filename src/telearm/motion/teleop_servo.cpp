@@ -2,6 +2,7 @@
 #include "telearm/motion/teleop_servo.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <stdexcept>
 
@@ -24,7 +25,7 @@ const char* to_string(StepStatus s) noexcept {
 }
 
 TeleopServo::TeleopServo(const RobotModel& model, const ServoLimits& limits, const Eigen::VectorXd& q0)
-    : model_(model), limits_(limits), ik_(model), dof_(model.dof()), fk_(model), fk_trial_(model), J_(6, model.dof()) {
+    : model_(model), limits_(limits), dof_(model.dof()), fk_(model), fk_trial_(model), J_(6, model.dof()) {
   if (q0.size() != dof_) throw std::invalid_argument(fmt::format("teleop servo: expected {} initial joint values, got {}", dof_, q0.size()));
   for (int i = 0; i < dof_; ++i) {
     const Joint& j = model.actuated_joint(i);
@@ -39,6 +40,31 @@ TeleopServo::TeleopServo(const RobotModel& model, const ServoLimits& limits, con
     amax_[u] = limits.max_acceleration_rad_s2[u] > 0 ? limits.max_acceleration_rad_s2[u] : 4.0;
   }
   forward_kinematics(model_, q_commanded(), fk_);
+  if (spherical_wrist_arm_of(model)) {
+    // The closed form, exactly as before the facade: its own limit and workspace rules.
+    ik_pose_.emplace(model);
+    ik_local_.emplace(model);
+  } else {
+    Eigen::VectorXd lo(dof_), hi(dof_);
+    for (int i = 0; i < dof_; ++i) {
+      lo[i] = lo_[static_cast<size_t>(i)];
+      hi[i] = hi_[static_cast<size_t>(i)];
+    }
+    ik_model_.emplace(model.with_narrowed_limits(lo, hi));
+    IkSolverOptions o;
+    o.allow_closed_form = false;
+    // Teleoperation accuracy, not the solver's 1e-4 mm default: fewer iterations per cycle.
+    o.numeric.position_tolerance_mm = 1e-3;
+    o.numeric.orientation_tolerance_rad = 1e-5;
+    o.numeric.time_budget_us = limits.numeric_ik_budget_us;
+    o.numeric.max_attempts = std::max(1, limits.numeric_ik_pose_attempts);
+    o.numeric.max_iterations = 60;
+    o.numeric.max_solutions = 1;
+    ik_pose_.emplace(*ik_model_, o);
+    o.numeric.max_attempts = 1;  // a twist step is a small move from the command: no restarts
+    o.numeric.max_iterations = 30;
+    ik_local_.emplace(*ik_model_, o);
+  }
 }
 
 void TeleopServo::reset(std::span<const double> q) noexcept {
@@ -173,7 +199,7 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
       Tf.translation() = fr.position;
       if (fr.blocked) r.status = StepStatus::blocked_by_fixture;
     }
-    ik_.solve(Tf, q_commanded(), ik_result_);
+    ik_pose_->solve(Tf, q_commanded(), ik_result_);
     r.reachability = ik_result_.reachability;
     r.position_residual_mm = ik_result_.position_residual_mm;
     r.orientation_residual_rad = ik_result_.orientation_residual_rad;
@@ -182,6 +208,14 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
       ik_result_.nearest = -1;
     if (ik_result_.nearest < 0) {
       r.status = StepStatus::unreachable;
+      if (ik_pose_->method() == IkMethod::numeric) {
+        // A bounded numeric solve can miss a target for one cycle mid-motion: brake under the
+        // acceleration limit instead of stopping dead (the closed form keeps its hold).
+        for (size_t i = 0; i < n; ++i) {
+          const double dv = std::min(std::abs(qd_[i]), amax_[i] * dt);
+          v[i] = qd_[i] - std::copysign(dv, qd_[i]);
+        }
+      }
     } else {
       std::array<double, kMaxDof> goal{};
       const JointArray& b = ik_result_.q[static_cast<size_t>(ik_result_.nearest)];
@@ -206,7 +240,14 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
     const Eigen::Quaterniond q_now(T_now.linear()), q_goal(T.linear());
     double f = 1;
     bool found = false, singular_checked = false;
+    // The numeric solver costs up to its budget per call: cap the cycle's total IK time.
+    const bool numeric = ik_local_->method() == IkMethod::numeric;
+    const auto t_cycle = std::chrono::steady_clock::now();
     for (int attempt = 0; attempt < 40 && !found; ++attempt) {
+      if (numeric && attempt > 0 &&
+          std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t_cycle).count() > limits_.numeric_ik_cycle_budget_us) {
+        break;  // hold this cycle (v stays 0)
+      }
       Eigen::Isometry3d Tf = T;
       if (f < 1) {
         Tf.translation() = T_now.translation() + f * (T.translation() - T_now.translation());
@@ -217,7 +258,7 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
         Tf.translation() = fr.position;
         if (fr.blocked) r.status = StepStatus::blocked_by_fixture;
       }
-      ik_.solve(Tf, q_commanded(), ik_result_);
+      ik_local_->solve(Tf, q_commanded(), ik_result_);
       if (attempt == 0) {  // the operator's target itself (later attempts are shrunk steps toward it)
         r.reachability = ik_result_.reachability;
         r.position_residual_mm = ik_result_.position_residual_mm;

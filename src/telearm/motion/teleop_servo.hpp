@@ -4,7 +4,8 @@
 //
 //   input (joint target / joint jog / tool pose / tool twist)
 //     -> virtual fixtures on the tool point (slide, never jump)
-//     -> IK (closed form, nearest the current command; restricted workspace)
+//     -> IK (IkSolver: the closed form, nearest the current command, restricted workspace, when
+//        the model is of its family; else bounded numeric LM warm-started at the command)
 //     -> joint limits with margins, velocity and acceleration limits
 //     -> singularity scaling for tool inputs (slow down as manipulability drops, stop before
 //        singular, moving away is always allowed) and keep-out checks on every link (capsules)
@@ -19,7 +20,7 @@
 #pragma once
 
 #include "telearm/kinematics/forward_kinematics.hpp"
-#include "telearm/kinematics/ik_analytic.hpp"
+#include "telearm/kinematics/ik_solver.hpp"
 #include "telearm/kinematics/jacobian.hpp"
 #include "telearm/motion/fixtures.hpp"
 
@@ -27,6 +28,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 namespace telearm::motion {
@@ -62,6 +64,13 @@ struct ServoLimits {
   double characteristic_length_mm = 400;
   double slow_below = 0.02, stop_below = 0.002;  // below ~5 % of the slow zone counts as stopped
   double link_radius_mm = 15;  // capsule radius of every link for keep-out checks
+  // Numeric IK (models outside the closed-form family), per solve in the control loop. A
+  // 100 Hz loop has 10 ms per cycle; a tool pose gets the warm start from the command plus a
+  // few seeded restarts, a tool twist step (small, always near the command) the warm start
+  // only. What is not solved within this is unreachable for that cycle (the servo holds).
+  double numeric_ik_budget_us = 1000;
+  int numeric_ik_pose_attempts = 4;       // warm start + 3 restarts
+  double numeric_ik_cycle_budget_us = 2000;  // all IK solves of one tool-twist cycle together
 };
 
 enum class StepStatus : std::uint8_t {
@@ -79,8 +88,10 @@ struct StepResult {
 
 class TeleopServo {
  public:
-  /// Throws std::invalid_argument when the model is not in the closed-form family (numeric IK
-  /// for other chains comes with URDF import) or q0 is outside the limits.
+  /// Any serial chain of up to kMaxDof joints: the closed-form IK when the model is of its family,
+  /// else the numeric one (IkSolver; position + approach axis for 5 joints, position only below
+  /// 5), solving inside the limits with margins. Throws std::invalid_argument when q0 is outside
+  /// the limits or the numeric solver cannot take the model.
   TeleopServo(const RobotModel& model, const ServoLimits& limits, const Eigen::VectorXd& q0);
 
   void set_fixtures(std::vector<Fixture> fixtures);  // validated; allocates (only on a scene edit)
@@ -97,6 +108,9 @@ class TeleopServo {
   std::span<const double> qd_commanded() const noexcept { return {qd_.data(), static_cast<size_t>(dof_)}; }
   const Eigen::Isometry3d& T_base_tool_commanded() const noexcept { return fk_.T_base_tool; }
   const FkWorkspace& frames() const noexcept { return fk_; }
+  IkMethod ik_method() const noexcept { return ik_pose_->method(); }
+  /// The IK in use, one line (for logs).
+  std::string ik_description() const { return ik_pose_->description(); }
 
  private:
   double clearance(const FkWorkspace& fk) const noexcept;  // min link/tool clearance to keep-outs
@@ -105,7 +119,6 @@ class TeleopServo {
 
   const RobotModel& model_;
   ServoLimits limits_;
-  AnalyticIk ik_;
   int dof_;
   std::vector<Fixture> fixtures_;
   std::vector<Fixture> tool_fixtures_;
@@ -116,6 +129,11 @@ class TeleopServo {
   FkWorkspace fk_, fk_trial_;
   Jacobian J_;
   IkResult ik_result_;
+  // The numeric solvers work on this copy with the servo's limits (margins included), so a
+  // solution is never clamped off the target afterwards. Both solvers keep a reference to it.
+  std::optional<RobotModel> ik_model_;
+  std::optional<IkSolver> ik_pose_;   // tool poses (closed form or warm start + few restarts)
+  std::optional<IkSolver> ik_local_;  // tool-twist steps (closed form or warm start only)
 };
 
 }  // namespace telearm::motion

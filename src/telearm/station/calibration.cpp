@@ -58,6 +58,32 @@ Calibration Calibration::thesis_default(const RobotModel& model) {
   return c;
 }
 
+Calibration Calibration::default_for(const RobotModel& model) {
+  if ((model.name() == "thesis-6dof" && model.dof() == 6) || (model.name() == "thesis-5dof" && model.dof() == 5))
+    return thesis_default(model);
+  constexpr int kChannels = 6;  // the firmware's servo outputs
+  if (model.dof() > kChannels)
+    throw std::invalid_argument(fmt::format(
+        "model '{}' has {} joints but the firmware drives at most {} servo channels: the generic calibration cannot map it",
+        model.name(), model.dof(), kChannels));
+  Calibration c;
+  c.model = model.name();
+  const Eigen::VectorXd home = model.home();
+  for (int i = 0; i < model.dof(); ++i) {
+    JointCalibration j;  // sign +1, scale 1, offset 90, range 0..180 (the struct's defaults)
+    j.servo_channel = i;
+    c.joints.push_back(j);
+    const double s = c.servo_deg(i, home[i]);
+    if (!(s >= j.servo_min_deg && s <= j.servo_max_deg))
+      throw std::invalid_argument(fmt::format(
+          "model '{}': home of joint {} ('{}') is {:.1f} deg, outside the generic calibration's [-90, 90] deg: give a calibration file",
+          model.name(), i, model.actuated_joint(i).name, home[i] / kDeg));
+  }
+  c.gripper_channel = model.dof() < kChannels ? model.dof() : -1;
+  c.validate(model);
+  return c;
+}
+
 void Calibration::validate(const RobotModel& m) const {
   const std::string where = fmt::format("calibration for '{}'", model);
   if (static_cast<int>(joints.size()) != m.dof())

@@ -37,6 +37,16 @@ struct Calibration {
   /// wrong sign shows up in `detect_reversed_joint` and is fixed in the calibration file.
   static Calibration thesis_default(const RobotModel& model);
 
+  /// The calibration to use when none is given: thesis_default for the models named
+  /// thesis-6dof / thesis-5dof (built in, or a URDF of that robot), otherwise a generic map
+  /// for any chain: joint i -> servo channel i, sign +1, scale 1, offset 90 (q = 0 is servo 90
+  /// deg), servo range 0..180 (so q in [-90, 90] deg; a prismatic joint's mm count as deg
+  /// here: give it a calibration file), gripper on channel dof, or -1 when all six channels are
+  /// joints. Throws std::invalid_argument naming the model when it has more than six joints
+  /// (more than the firmware's channels) or a home outside [-90, 90] deg (the Station narrows
+  /// the model's limits to the servo ranges, and home must stay inside them).
+  static Calibration default_for(const RobotModel& model);
+
   /// Throws std::invalid_argument when the calibration does not fit the model (joint count,
   /// channels out of 0..5 or used twice, non-finite numbers, sign not +-1, scale <= 0,
   /// min > max, pulse range not increasing).

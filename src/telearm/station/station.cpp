@@ -102,6 +102,71 @@ double percentile(std::array<double, 512> values, std::size_t n, double p) {
   return values[static_cast<size_t>(k)];
 }
 
+// The URL a mesh file is served at (`telearm run` serves the URDF's directory under /meshes/):
+// package://NAME/rest -> /meshes/rest (the URDF's directory stands in for every package root),
+// a relative path -> /meshes/path; absolute paths, file:// and other schemes, and paths with
+// ".." have no URL (null): they are outside what is served.
+json mesh_url(const std::string& path) {
+  std::string rel = path;
+  if (rel.rfind("package://", 0) == 0) {
+    const size_t slash = rel.find('/', 10);
+    if (slash == std::string::npos) return nullptr;
+    rel = rel.substr(slash + 1);
+  } else if (rel.find("://") != std::string::npos) {
+    return nullptr;
+  }
+  if (rel.empty() || rel.front() == '/' || rel.find("..") != std::string::npos) return nullptr;
+  return "/meshes/" + rel;
+}
+
+const char* shape_kind_name(ShapeKind k) {
+  switch (k) {
+    case ShapeKind::box: return "box";
+    case ShapeKind::cylinder: return "cylinder";
+    case ShapeKind::sphere: return "sphere";
+    case ShapeKind::mesh: return "mesh";
+  }
+  return "?";
+}
+
+json row_major_3x4(const Eigen::Isometry3d& T) {
+  json m = json::array();
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) m.push_back(T.linear()(r, c));
+    m.push_back(T.translation()[r]);
+  }
+  return m;
+}
+
+// The model's visual shapes for the UI, each on a state frame (frames_commanded index: frame f
+// is T_base_link[f], which is where LinkGeometry::frame points; shapes on frames the state
+// does not carry are left out).
+json visuals_json(const RobotModel& model, int state_frames) {
+  json out = json::array();
+  for (const LinkGeometry& g : model.link_geometry()) {
+    if (g.frame < 0 || g.frame + 1 >= state_frames) continue;  // the last state frame is the tool
+    for (const Shape& sh : g.visuals) {
+      json v = {{"frame", g.frame}, {"link", g.link_name}, {"T_frame_shape", row_major_3x4(g.T_frame_link * sh.T_link_shape)},
+                {"kind", shape_kind_name(sh.kind)}, {"material", sh.material}};
+      switch (sh.kind) {
+        case ShapeKind::box: v["size_mm"] = vec3(sh.box_size_mm); break;
+        case ShapeKind::cylinder:
+          v["radius_mm"] = sh.radius_mm;
+          v["length_mm"] = sh.length_mm;
+          break;
+        case ShapeKind::sphere: v["radius_mm"] = sh.radius_mm; break;
+        case ShapeKind::mesh:
+          v["mesh_url"] = mesh_url(sh.mesh_path);
+          v["mesh_path"] = sh.mesh_path;
+          v["scale"] = vec3(sh.mesh_scale);
+          break;
+      }
+      out.push_back(std::move(v));
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
 // A prepared trajectory: joint-space segments, task-space lines, or a recorded session's samples.
@@ -545,7 +610,8 @@ json Station::welcome() {
   for (int f = 0; f + 1 < frames; ++f) links.push_back({{"from", f}, {"to", f + 1}, {"radius_mm", options_.limits.link_radius_mm}});
   json w = {{"type", "welcome"},
             {"api", 1},
-            {"model", {{"name", model_.name()}, {"dof", dof_}, {"joints", joints}, {"gripper", calibration_.gripper_channel >= 0}, {"links", links}}},
+            {"model", {{"name", model_.name()}, {"dof", dof_}, {"joints", joints}, {"gripper", calibration_.gripper_channel >= 0}, {"links", links},
+                       {"visuals", visuals_json(model_, frames)}}},
             {"scene", scene()},
             {"robot", options_.robot.empty() ? backend_->describe() : options_.robot},
             {"backend", backend_->describe()},

@@ -1,0 +1,220 @@
+// URDF-derived arms in the station: the generic calibration (Calibration::default_for) and the
+// Station on the `sim` backend with so101_class.urdf (joint targets, tool poses, the welcome's
+// link visuals).
+#include "telearm/station/station.hpp"
+
+#include "telearm/kinematics/forward_kinematics.hpp"
+#include "telearm/kinematics/rotation.hpp"
+#include "telearm/model/builtin_models.hpp"
+#include "telearm/model/urdf_import.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <thread>
+
+namespace telearm::station {
+namespace {
+
+using nlohmann::json;
+using namespace std::chrono_literals;
+constexpr double kDeg = M_PI / 180;
+
+std::string data_path(const std::string& file) { return std::string(TELEARM_TEST_DATA_DIR) + "/" + file; }
+
+TEST(CalibrationDefaultFor, ThesisModelsKeepTheThesisDefault) {
+  for (const RobotModel& m : {thesis_5dof_model(), thesis_6dof_model()}) {
+    const Calibration a = Calibration::default_for(m), b = Calibration::thesis_default(m);
+    EXPECT_EQ(a.to_json(), b.to_json()) << m.name();
+  }
+}
+
+TEST(CalibrationDefaultFor, UrdfArmsGetTheGenericMap) {
+  for (const char* file : {"so101_class.urdf", "ur5.urdf"}) {
+    const RobotModel m = load_urdf_model(data_path(file));
+    const Calibration c = Calibration::default_for(m);
+    EXPECT_NO_THROW(c.validate(m));
+    ASSERT_EQ(static_cast<int>(c.joints.size()), m.dof());
+    EXPECT_EQ(c.gripper_channel, m.dof() < 6 ? m.dof() : -1) << file;
+    const Eigen::VectorXd home = m.home();
+    for (int i = 0; i < m.dof(); ++i) {
+      const JointCalibration& j = c.joints[static_cast<size_t>(i)];
+      EXPECT_EQ(j.servo_channel, i);
+      EXPECT_EQ(j.sign, 1);
+      EXPECT_EQ(j.scale, 1);
+      EXPECT_DOUBLE_EQ(c.servo_deg(i, 0), 90) << "q = 0 is servo 90 deg";
+      for (double q : {-1.2, -0.3, 0.0, 0.7, 1.5}) EXPECT_NEAR(c.joint_rad(i, c.servo_deg(i, q)), q, 1e-12) << "round trip";
+      double lo = 0, hi = 0;
+      c.joint_range_rad(i, lo, hi);
+      EXPECT_NEAR(lo, -90 * kDeg, 1e-12);
+      EXPECT_NEAR(hi, 90 * kDeg, 1e-12);
+      EXPECT_GE(home[i], lo) << file << " joint " << i;
+      EXPECT_LE(home[i], hi) << file << " joint " << i;
+    }
+    // The narrowed model the Station runs keeps home inside its limits.
+    Eigen::VectorXd lo(m.dof()), hi(m.dof());
+    for (int i = 0; i < m.dof(); ++i) c.joint_range_rad(i, lo[i], hi[i]);
+    const RobotModel narrowed = m.with_narrowed_limits(lo, hi);
+    EXPECT_EQ(narrowed.home(), home) << file;
+    // Pulses for home are inside the servo range.
+    std::array<double, 6> pulses{};
+    EXPECT_TRUE(c.pulses_from_joints(std::span<const double>(home.data(), static_cast<size_t>(home.size())), pulses, 1500));
+  }
+}
+
+TEST(CalibrationDefaultFor, RefusesChainsWithMoreJointsThanChannels) {
+  const RobotModel panda = load_urdf_model(data_path("panda.urdf"));  // 7 joints
+  try {
+    (void)Calibration::default_for(panda);
+    FAIL() << "a 7-joint chain was mapped onto 6 channels";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("7 joints"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("6 servo channels"), std::string::npos) << e.what();
+  }
+  std::vector<RobotModel::JointSpec> specs(8);
+  for (size_t i = 0; i < specs.size(); ++i) {
+    specs[i].name = "j" + std::to_string(i);
+    specs[i].T_before.translation() = Eigen::Vector3d(0, 0, 50);
+  }
+  const RobotModel eight = RobotModel::from_joints("eight", specs);
+  EXPECT_THROW((void)Calibration::default_for(eight), std::invalid_argument);
+}
+
+TEST(CalibrationDefaultFor, RefusesAHomeOutsideTheServoRange) {
+  std::vector<RobotModel::JointSpec> specs(4);
+  for (size_t i = 0; i < specs.size(); ++i) {
+    specs[i].name = "j" + std::to_string(i);
+    specs[i].T_before.translation() = Eigen::Vector3d(0, 0, 50);
+  }
+  specs[2].home = 2.0;  // 115 deg: the servo's 0..180 cannot hold it with q = 0 at 90
+  const RobotModel m = RobotModel::from_joints("bent", specs);
+  try {
+    (void)Calibration::default_for(m);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("j2"), std::string::npos) << e.what();
+  }
+}
+
+class StationUrdfTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const RobotModel model = load_urdf_model(data_path("so101_class.urdf"));
+    StationOptions o;
+    station = std::make_unique<Station>(model, Calibration::default_for(model), make_backend("sim", {}), o);
+    station->start(5s);
+    ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::idle; }, 3s));
+  }
+  void TearDown() override {
+    if (station) station->stop();
+  }
+  void ok(const json& m) {
+    const json r = station->handle(m);
+    ASSERT_TRUE(r.value("ok", false)) << m.dump() << " -> " << r.dump();
+  }
+  void arm() {
+    ok({{"type", "arm"}});
+    ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::armed; }, 2s));
+  }
+  std::unique_ptr<Station> station;
+};
+
+TEST_F(StationUrdfTest, JointTargetIsMeasured) {
+  arm();
+  const std::vector<double> q_deg = {20, 30, 40, -25, 15};
+  ok({{"type", "joint_target"}, {"deg", q_deg}});
+  const bool reached = station->wait_for(
+      [&](const StationSnapshot& x) {
+        if (!x.measured_valid || x.state == StationState::moving) return false;
+        for (size_t i = 0; i < q_deg.size(); ++i)
+          if (std::abs(x.q_measured_rad[i] / kDeg - q_deg[i]) > 0.5) return false;
+        return true;
+      },
+      6s);
+  EXPECT_TRUE(reached) << station->snapshot().q_measured_rad[0] / kDeg;
+}
+
+TEST_F(StationUrdfTest, ToolPoseIsReached) {
+  arm();
+  ok({{"type", "mode"}, {"mode", "inverse"}});
+  const std::array<double, 5> q = {-15 * kDeg, 25 * kDeg, 35 * kDeg, 30 * kDeg, 10 * kDeg};
+  const Eigen::Isometry3d T = tool_pose(station->model(), std::span<const double>(q.data(), q.size()));
+  const ZyxAngles a = zyx_from_rotation(T.linear());
+  const Eigen::Vector3d p = T.translation();
+  ok({{"type", "tool_pose"}, {"position_mm", {p.x(), p.y(), p.z()}}, {"zyx_deg", {a.yaw_rad / kDeg, a.pitch_rad / kDeg, a.roll_rad / kDeg}}});
+  auto tool = [](const Pose3x4& P) { return Eigen::Vector3d(P.m[3], P.m[7], P.m[11]); };
+  const bool reached = station->wait_for(
+      [&](const StationSnapshot& x) {
+        return x.measured_valid && x.state != StationState::moving && (tool(x.T_base_tool_commanded) - p).norm() < 0.5 &&
+               (tool(x.T_base_tool_measured) - p).norm() < 3;
+      },
+      8s);
+  const StationSnapshot s = station->snapshot();
+  EXPECT_TRUE(reached) << tool(s.T_base_tool_commanded).transpose() << " vs " << p.transpose() << " " << motion::to_string(s.step);
+}
+
+TEST_F(StationUrdfTest, WelcomeCarriesTheUrdfVisualsOnStateFrames) {
+  const json w = station->welcome();
+  const json& visuals = w["model"]["visuals"];
+  ASSERT_TRUE(visuals.is_array());
+  const RobotModel& m = station->model();
+  size_t expected = 0;
+  for (const LinkGeometry& g : m.link_geometry()) expected += g.visuals.size();
+  ASSERT_GT(expected, 0u);
+  EXPECT_EQ(visuals.size(), expected);
+  const int frames = station->snapshot().frame_count;
+  bool package_mesh = false, relative_mesh = false, primitive = false;
+  for (const json& v : visuals) {
+    const int f = v["frame"].get<int>();
+    ASSERT_GE(f, 0);
+    ASSERT_LT(f, frames - 1) << "a link frame, not the tool";
+    ASSERT_EQ(v["T_frame_shape"].size(), 12u);
+    const std::string kind = v["kind"];
+    if (kind == "mesh") {
+      ASSERT_TRUE(v["mesh_url"].is_string()) << v.dump();
+      const std::string url = v["mesh_url"];
+      EXPECT_EQ(url.rfind("/meshes/", 0), 0u) << url;
+      if (v["mesh_path"] == "package://so101_class/meshes/base.stl") {
+        EXPECT_EQ(url, "/meshes/meshes/base.stl") << "package://NAME/ is the URDF's directory";
+        EXPECT_NEAR(v["scale"][0].get<double>(), 0.001, 1e-12);
+        package_mesh = true;
+      }
+      if (v["mesh_path"] == "meshes/gripper.stl") {
+        EXPECT_EQ(url, "/meshes/meshes/gripper.stl");
+        relative_mesh = true;
+      }
+    } else {
+      primitive = true;
+      if (kind == "box") EXPECT_EQ(v["size_mm"].size(), 3u);
+      if (kind == "cylinder") EXPECT_GT(v["length_mm"].get<double>(), 0);
+      if (kind != "box") EXPECT_GT(v["radius_mm"].get<double>(), 0);
+    }
+  }
+  EXPECT_TRUE(package_mesh && relative_mesh && primitive);
+  // The first visual's transform is T_frame_link * T_link_shape of its link, in mm.
+  for (const LinkGeometry& g : m.link_geometry()) {
+    if (g.visuals.empty()) continue;
+    const Eigen::Isometry3d T = g.T_frame_link * g.visuals[0].T_link_shape;
+    for (const json& v : visuals) {
+      if (v["link"] != g.link_name) continue;
+      EXPECT_EQ(v["frame"].get<int>(), g.frame);
+      for (int r = 0; r < 3; ++r) EXPECT_NEAR(v["T_frame_shape"][static_cast<size_t>(4 * r + 3)].get<double>(), T.translation()[r], 1e-9);
+      break;
+    }
+    break;
+  }
+}
+
+TEST(StationWelcome, DhModelsHaveNoVisuals) {
+  const RobotModel model = thesis_5dof_model();
+  Station st(model, Calibration::default_for(model), make_backend("sim", {}), StationOptions{});
+  st.start(5s);
+  ASSERT_TRUE(st.wait_for([](const StationSnapshot& x) { return x.state == StationState::idle; }, 3s));
+  const json w = st.welcome();
+  EXPECT_TRUE(w["model"]["visuals"].is_array());
+  EXPECT_TRUE(w["model"]["visuals"].empty());
+  st.stop();
+}
+
+}  // namespace
+}  // namespace telearm::station
