@@ -22,7 +22,7 @@ constexpr double kDeg = M_PI / 180;
 
 TEST(StationUrdfCli, ScriptDrivesTheSo101ClassArm) {
   const std::string urdf = std::string(TELEARM_TEST_DATA_DIR) + "/so101_class.urdf";
-  const std::string db = (std::filesystem::temp_directory_path() / ("telearm_urdf_cli_" + std::to_string(::getpid()) + ".sqlite")).string();
+  const std::string db = (std::filesystem::temp_directory_path() / (std::string("telearm_urdf_cli_").append(std::to_string(::getpid())).append(".sqlite"))).string();
   // A tool pose the arm reaches: the FK of a configuration inside the generic calibration's range.
   const telearm::RobotModel m = telearm::load_urdf_model(urdf);
   const std::vector<double> q = {-10 * kDeg, 20 * kDeg, 30 * kDeg, 25 * kDeg, 0};

@@ -64,7 +64,23 @@ TeleopServo::TeleopServo(const RobotModel& model, const ServoLimits& limits, con
     o.numeric.max_attempts = 1;  // a twist step is a small move from the command: no restarts
     o.numeric.max_iterations = 30;
     ik_local_.emplace(*ik_model_, o);
+    if (ik_local_->mode() == IkMode::position_approach) {
+      o.mode = IkMode::position_only;
+      ik_local_point_.emplace(*ik_model_, o);
+      o.numeric.max_attempts = std::max(1, limits.numeric_ik_pose_attempts);
+      o.numeric.max_iterations = 60;
+      ik_pose_point_.emplace(*ik_model_, o);
+    }
   }
+}
+
+void TeleopServo::solve_tool(IkSolver& ik, std::optional<IkSolver>& point_ik, const Eigen::Isometry3d& T) noexcept {
+  ik.solve(T, q_commanded(), ik_result_);
+  if (ik_result_.nearest >= 0 || !point_ik) return;
+  point_ik->solve(T, q_commanded(), ik_result_);
+  if (ik_result_.nearest < 0) return;
+  ik_result_.reachability = Reachability::orientation_adjusted;
+  ik_result_.orientation_residual_rad = Eigen::AngleAxisd(T.linear().transpose() * ik_result_.T_base_tool_solved.linear()).angle();
 }
 
 void TeleopServo::reset(std::span<const double> q) noexcept {
@@ -199,7 +215,7 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
       Tf.translation() = fr.position;
       if (fr.blocked) r.status = StepStatus::blocked_by_fixture;
     }
-    ik_pose_->solve(Tf, q_commanded(), ik_result_);
+    solve_tool(*ik_pose_, ik_pose_point_, Tf);
     r.reachability = ik_result_.reachability;
     r.position_residual_mm = ik_result_.position_residual_mm;
     r.orientation_residual_rad = ik_result_.orientation_residual_rad;
@@ -258,7 +274,7 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
         Tf.translation() = fr.position;
         if (fr.blocked) r.status = StepStatus::blocked_by_fixture;
       }
-      ik_local_->solve(Tf, q_commanded(), ik_result_);
+      solve_tool(*ik_local_, ik_local_point_, Tf);
       if (attempt == 0) {  // the operator's target itself (later attempts are shrunk steps toward it)
         r.reachability = ik_result_.reachability;
         r.position_residual_mm = ik_result_.position_residual_mm;

@@ -134,6 +134,11 @@ class TeleopServo {
   std::optional<RobotModel> ik_model_;
   std::optional<IkSolver> ik_pose_;   // tool poses (closed form or warm start + few restarts)
   std::optional<IkSolver> ik_local_;  // tool-twist steps (closed form or warm start only)
+  // Five numeric joints: position + approach is often not reachable (an SO-101-class arm has
+  // its approach in the arm's vertical plane), so a missed target falls back to the tool point
+  // alone, nearest the command — the closed form's "nearest orientation" (orientation_adjusted).
+  std::optional<IkSolver> ik_pose_point_, ik_local_point_;
+  void solve_tool(IkSolver& ik, std::optional<IkSolver>& point_ik, const Eigen::Isometry3d& T) noexcept;
 };
 
 }  // namespace telearm::motion

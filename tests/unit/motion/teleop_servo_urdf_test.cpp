@@ -141,6 +141,24 @@ TEST(TeleopServoUrdf, UnsolvableToolPoseHolds) {
   EXPECT_LT((servo.T_base_tool_commanded().translation() - start.translation()).norm(), 1e-9);
 }
 
+// Five joints: a point with an approach the arm cannot take there (the SO-101 class keeps its
+// approach in the arm's vertical plane) goes to the point with the nearest orientation, as the
+// thesis 5-DOF closed form does.
+TEST(TeleopServoUrdf, FiveJointsReachThePointWhenTheApproachIsOutOfReach) {
+  const Arm& a = arms()[0];
+  const RobotModel m = load_urdf_model(data_path(a.file));
+  TeleopServo servo(m, ServoLimits{}, vec(a.q0));
+  OperatorInput in;
+  in.kind = InputKind::tool_pose;
+  in.T_base_tool = servo.T_base_tool_commanded();
+  in.T_base_tool.translation() += Eigen::Vector3d(0, 40, 0);  // sideways, same orientation: the pan turns the approach
+  StepResult r;
+  for (int k = 0; k < 300; ++k) r = servo.step(in, kDt, k * kDt);
+  EXPECT_LT((servo.T_base_tool_commanded().translation() - in.T_base_tool.translation()).norm(), 0.5);
+  EXPECT_EQ(r.reachability, Reachability::orientation_adjusted);
+  EXPECT_GT(r.orientation_residual_rad, 1 * kDeg);
+}
+
 TEST(TeleopServoUrdf, PlaneFixtureHoldsUnderToolTwists) {
   for (const Arm& a : arms()) {
     const RobotModel m = load_urdf_model(data_path(a.file));

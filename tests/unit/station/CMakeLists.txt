@@ -13,5 +13,5 @@ target_compile_definitions(telearm_backend_contract_tests PRIVATE TELEARM_CONTRA
 telearm_test(telearm_station_core_tests LABELS unit SOURCES station_test.cpp LIBS telearm_station telearm_backends telearm_kinematics)
 
 # URDF-derived arms: the generic calibration and the Station on `sim` with so101_class.urdf.
-telearm_test(telearm_station_urdf_tests LABELS unit SOURCES station_urdf_test.cpp LIBS telearm_station telearm_backends telearm_kinematics)
+telearm_test(telearm_station_urdf_tests LABELS unit SOURCES station_urdf_test.cpp LIBS telearm_station telearm_backends telearm_kinematics fmt::fmt)
 target_compile_definitions(telearm_station_urdf_tests PRIVATE TELEARM_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")

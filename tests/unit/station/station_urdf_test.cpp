@@ -8,6 +8,7 @@
 #include "telearm/model/builtin_models.hpp"
 #include "telearm/model/urdf_import.hpp"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -73,7 +74,7 @@ TEST(CalibrationDefaultFor, RefusesChainsWithMoreJointsThanChannels) {
   }
   std::vector<RobotModel::JointSpec> specs(8);
   for (size_t i = 0; i < specs.size(); ++i) {
-    specs[i].name = "j" + std::to_string(i);
+    specs[i].name = fmt::format("j{}", i);
     specs[i].T_before.translation() = Eigen::Vector3d(0, 0, 50);
   }
   const RobotModel eight = RobotModel::from_joints("eight", specs);
@@ -83,7 +84,7 @@ TEST(CalibrationDefaultFor, RefusesChainsWithMoreJointsThanChannels) {
 TEST(CalibrationDefaultFor, RefusesAHomeOutsideTheServoRange) {
   std::vector<RobotModel::JointSpec> specs(4);
   for (size_t i = 0; i < specs.size(); ++i) {
-    specs[i].name = "j" + std::to_string(i);
+    specs[i].name = fmt::format("j{}", i);
     specs[i].T_before.translation() = Eigen::Vector3d(0, 0, 50);
   }
   specs[2].home = 2.0;  // 115 deg: the servo's 0..180 cannot hold it with q = 0 at 90
@@ -185,9 +186,14 @@ TEST_F(StationUrdfTest, WelcomeCarriesTheUrdfVisualsOnStateFrames) {
       }
     } else {
       primitive = true;
-      if (kind == "box") EXPECT_EQ(v["size_mm"].size(), 3u);
-      if (kind == "cylinder") EXPECT_GT(v["length_mm"].get<double>(), 0);
-      if (kind != "box") EXPECT_GT(v["radius_mm"].get<double>(), 0);
+      if (kind == "box") {
+        EXPECT_EQ(v["size_mm"].size(), 3u);
+      } else {
+        EXPECT_GT(v["radius_mm"].get<double>(), 0);
+      }
+      if (kind == "cylinder") {
+        EXPECT_GT(v["length_mm"].get<double>(), 0);
+      }
     }
   }
   EXPECT_TRUE(package_mesh && relative_mesh && primitive);
