@@ -52,7 +52,13 @@ TEST(StationUrdfCli, ScriptDrivesTheSo101ClassArm) {
   for (const json& rep : replies) EXPECT_TRUE(rep["ok"].get<bool>()) << rep.dump();
   ASSERT_FALSE(states.empty());
   const json& last = states.back();
-  for (size_t i = 0; i < q.size(); ++i) EXPECT_NEAR(last["q_measured_deg"][i].get<double>(), q[i] / kDeg, 1.0) << "joint " << i << ": " << last.dump();
+  // Five joints: the IK takes position + approach, so the roll about the approach axis stays
+  // where the joint target left it; compare the tool point, commanded and measured.
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(last["tool"]["position_mm"][static_cast<size_t>(i)].get<double>(), T.translation()[i], 0.5) << last["tool"].dump();
+    EXPECT_NEAR(last["tool_measured"]["position_mm"][static_cast<size_t>(i)].get<double>(), T.translation()[i], 2.0) << last["tool_measured"].dump();
+  }
+  EXPECT_EQ(last["reachability"], "exact");
   std::filesystem::remove(db);
 }
 

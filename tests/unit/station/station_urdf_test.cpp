@@ -12,6 +12,8 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <fstream>
+#include <sstream>
 #include <thread>
 
 namespace telearm::station {
@@ -164,7 +166,7 @@ TEST_F(StationUrdfTest, WelcomeCarriesTheUrdfVisualsOnStateFrames) {
   ASSERT_GT(expected, 0u);
   EXPECT_EQ(visuals.size(), expected);
   const int frames = station->snapshot().frame_count;
-  bool package_mesh = false, relative_mesh = false, primitive = false;
+  bool relative_mesh = false, primitive = false;
   for (const json& v : visuals) {
     const int f = v["frame"].get<int>();
     ASSERT_GE(f, 0);
@@ -175,11 +177,6 @@ TEST_F(StationUrdfTest, WelcomeCarriesTheUrdfVisualsOnStateFrames) {
       ASSERT_TRUE(v["mesh_url"].is_string()) << v.dump();
       const std::string url = v["mesh_url"];
       EXPECT_EQ(url.rfind("/meshes/", 0), 0u) << url;
-      if (v["mesh_path"] == "package://so101_class/meshes/base.stl") {
-        EXPECT_EQ(url, "/meshes/meshes/base.stl") << "package://NAME/ is the URDF's directory";
-        EXPECT_NEAR(v["scale"][0].get<double>(), 0.001, 1e-12);
-        package_mesh = true;
-      }
       if (v["mesh_path"] == "meshes/gripper.stl") {
         EXPECT_EQ(url, "/meshes/meshes/gripper.stl");
         relative_mesh = true;
@@ -196,7 +193,7 @@ TEST_F(StationUrdfTest, WelcomeCarriesTheUrdfVisualsOnStateFrames) {
       }
     }
   }
-  EXPECT_TRUE(package_mesh && relative_mesh && primitive);
+  EXPECT_TRUE(relative_mesh && primitive);
   // The first visual's transform is T_frame_link * T_link_shape of its link, in mm.
   for (const LinkGeometry& g : m.link_geometry()) {
     if (g.visuals.empty()) continue;
@@ -208,6 +205,45 @@ TEST_F(StationUrdfTest, WelcomeCarriesTheUrdfVisualsOnStateFrames) {
       break;
     }
     break;
+  }
+}
+
+// The mesh URL rule on other filename forms (a copy of the arm with its gripper mesh renamed).
+std::vector<json> mesh_visuals_for(const std::string& filename) {
+  std::string xml;
+  {
+    std::ifstream in(data_path("so101_class.urdf"));
+    std::stringstream ss;
+    ss << in.rdbuf();
+    xml = ss.str();
+  }
+  const std::string from = "<mesh filename=\"meshes/gripper.stl\"/>";
+  const size_t at = xml.find(from);
+  if (at == std::string::npos) throw std::runtime_error("so101_class.urdf changed: no gripper mesh visual");
+  xml.replace(at, from.size(), "<mesh filename=\"" + filename + "\" scale=\"0.001 0.001 0.001\"/>");
+  const RobotModel model = model_from_urdf_string(xml);
+  Station st(model, Calibration::default_for(model), make_backend("sim", {}), StationOptions{});
+  st.start(5s);
+  if (!st.wait_for([](const StationSnapshot& x) { return x.frame_count > 0; }, 3s)) throw std::runtime_error("no state");
+  std::vector<json> out;
+  const json w = st.welcome();
+  for (const json& v : w["model"]["visuals"])
+    if (v["kind"] == "mesh") out.push_back(v);
+  st.stop();
+  return out;
+}
+
+TEST(StationWelcome, MeshUrlsMapPackageRootsToTheUrdfDirectory) {
+  std::vector<json> v = mesh_visuals_for("package://so101_class/meshes/gripper.stl");
+  ASSERT_EQ(v.size(), 1u);
+  EXPECT_EQ(v[0]["mesh_url"], "/meshes/meshes/gripper.stl");
+  EXPECT_EQ(v[0]["mesh_path"], "package://so101_class/meshes/gripper.stl");
+  EXPECT_NEAR(v[0]["scale"][2].get<double>(), 0.001, 1e-15);
+  v = mesh_visuals_for("package://other_pkg/gripper.stl");
+  EXPECT_EQ(v.at(0)["mesh_url"], "/meshes/gripper.stl");
+  for (const char* unserved : {"file:///opt/arm/gripper.stl", "/opt/arm/gripper.stl", "../gripper.stl"}) {
+    v = mesh_visuals_for(unserved);
+    EXPECT_TRUE(v.at(0)["mesh_url"].is_null()) << unserved << " -> " << v.at(0).dump();
   }
 }
 
