@@ -212,7 +212,7 @@ Station::Station(RobotModel model, Calibration calibration, std::unique_ptr<Robo
     const Joint& j = model_.actuated_joint(i);
     q0[i] = std::clamp(q0[i], j.min + margin, std::max(j.min + margin, j.max - margin));
   }
-  servo_ = std::make_unique<motion::TeleopServo>(model_, options_.limits, q0);  // throws for models outside the closed form
+  servo_ = std::make_unique<motion::TeleopServo>(model_, options_.limits, q0);  // closed-form or numeric IK (see TeleopServo)
   servo_->set_fixtures(scene_.fixtures(false));
   plan_q_ = plan_qd_ = plan_qdd_ = Eigen::VectorXd::Zero(dof_);
   work_.dof = dof_;
