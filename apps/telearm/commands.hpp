@@ -40,7 +40,7 @@ struct StationCliOptions {
 void add_station_options(CLI::App* cmd, StationCliOptions& o);
 std::unique_ptr<station::Station> make_station(const StationCliOptions& o);
 
-/// The calibration in `path` (checked against the model), or the thesis arm's default when empty.
+/// The calibration in `path` (checked against the model), or Calibration::default_for(model) when empty.
 Calibration load_calibration(const std::string& path, const RobotModel& model);
 
 /// $XDG_DATA_HOME/telearm/recordings.sqlite (or under ~/.local/share).
