@@ -239,28 +239,31 @@ void Station::stop() {
   if (recorder_) recorder_->flush();
 }
 
-// While recording: every station state change as an event, and the link statistics once a
-// second — strings and JSON, so here and not in the control loop.
+// While recording: every station state change (from the loop's transition ring, so none is
+// missed between two looks) and the link statistics once a second — strings and JSON, so here
+// and not in the control loop.
+void Station::record_transitions_locked(const StationSnapshot& s) {
+  const std::uint64_t first = std::max(transitions_recorded_, s.transition_count > s.transitions.size() ? s.transition_count - s.transitions.size() : 0);
+  for (std::uint64_t k = first; k < s.transition_count; ++k) {
+    const StationSnapshot::Transition& tr = s.transitions[k % s.transitions.size()];
+    if (recorder_ && recording_)
+      recorder_->record_event(tr.t_s - recording_t0_.load(), "state", fmt::format("{} -> {}", to_string(tr.from), to_string(tr.to)));
+  }
+  transitions_recorded_ = s.transition_count;
+}
+
 void Station::housekeeping_loop() {
-  StationState last_state = snapshot().state;
   auto next_stats = Clock::now();
   while (running_.load()) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
     const StationSnapshot s = snapshot();
     std::lock_guard lock(recorder_mu_);
-    if (!recorder_ || !recording_) {
-      last_state = s.state;
-      continue;
-    }
-    const double t = now_s() - recording_t0_.load();
-    if (s.state != last_state) {
-      recorder_->record_event(t, "state", fmt::format("{} -> {}", to_string(last_state), to_string(s.state)));
-      last_state = s.state;
-    }
+    record_transitions_locked(s);
+    if (!recorder_ || !recording_) continue;
     if (Clock::now() >= next_stats) {
       next_stats = Clock::now() + std::chrono::seconds(1);
       const json j = state_to_json(s, model_);
-      recorder_->record_link_stats(t, json{{"link", j["link"]}, {"device", j["device"]}, {"control", j["control"]}}.dump());
+      recorder_->record_link_stats(now_s() - recording_t0_.load(), json{{"link", j["link"]}, {"device", j["device"]}, {"control", j["control"]}}.dump());
     }
   }
 }
@@ -455,6 +458,10 @@ void Station::tick(double now, double dt) {
   }
 
   // 6. Publish.
+  if (s != work_.state && work_.seq > 0) {
+    work_.transitions[work_.transition_count % work_.transitions.size()] = {now, work_.state, s};
+    ++work_.transition_count;
+  }
   const FkWorkspace& fk_cmd = servo_->frames();
   forward_kinematics(model_, std::span<const double>(work_.q_measured_rad.data(), n), fk_measured_);
   work_.seq += 1;
@@ -1127,11 +1134,13 @@ json Station::recording_command(const std::string& type, const json& m) {
   if (action == "start") {
     if (recording_) throw CommandError("bad_state", fmt::format("record: already recording session {}", recording_session_.load()));
     recording_t0_ = now_s();
+    transitions_recorded_ = snapshot().transition_count;  // earlier changes are not this session's
     recording_session_ = recorder_->begin_session(model_.name(), options_.robot.empty() ? backend_->describe() : options_.robot, note);
     recording_ = true;
     return {{"session", recording_session_.load()}};
   }
   if (!recording_) throw CommandError("bad_state", "record: not recording");
+  record_transitions_locked(snapshot());  // the changes up to now belong to this session
   recording_ = false;
   recorder_->flush();
   return {{"session", recording_session_.load()}};

@@ -93,6 +93,12 @@ struct StationSnapshot {
   std::uint64_t overruns = 0, ticks = 0;
   double cycle_p99_us = 0, cycle_max_us = 0, jitter_p99_us = 0;
   std::uint64_t pulses_refused = 0;  // commanded q outside what the calibration can send
+  struct Transition {
+    double t_s = 0;
+    StationState from = StationState::connecting, to = StationState::connecting;
+  };
+  std::array<Transition, 16> transitions{};  // the latest state changes, a ring
+  std::uint64_t transition_count = 0;         // changes since start; slot = count % 16
 };
 
 class Station final : public server::StationApi {
@@ -214,6 +220,8 @@ class Station final : public server::StationApi {
   std::thread control_;
   std::thread housekeeping_;  // recording's events and link statistics (allocates; off the loop)
   void housekeeping_loop();
+  void record_transitions_locked(const StationSnapshot& s);  // with recorder_mu_ held
+  std::uint64_t transitions_recorded_ = 0;                    // guarded by recorder_mu_
 };
 
 }  // namespace telearm::station
