@@ -121,6 +121,15 @@ double TeleopServo::singularity_scale(double w_now, double w_next) const noexcep
   return s < 0.05 ? 0.0 : std::min(s, 1.0);
 }
 
+void TeleopServo::take_target_reach(StepResult& r) noexcept {
+  r.reachability = ik_result_.reachability;
+  r.position_residual_mm = ik_result_.position_residual_mm;
+  r.orientation_residual_rad = ik_result_.orientation_residual_rad;
+  if (held_.refuse_out_of_reach &&
+      (ik_result_.reachability == Reachability::position_clamped || ik_result_.reachability == Reachability::unreachable))
+    ik_result_.nearest = -1;  // inverse mode: an out-of-reach target is refused, not approached
+}
+
 double TeleopServo::manipulability_of(const FkWorkspace& fk) noexcept {
   geometric_jacobian(model_, fk, J_);
   J_.topRows<3>() /= limits_.characteristic_length_mm;  // dimensionless
@@ -227,12 +236,7 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
       if (fr.blocked) r.status = StepStatus::blocked_by_fixture;
     }
     solve_tool(*ik_pose_, ik_pose_point_, Tf);
-    r.reachability = ik_result_.reachability;
-    r.position_residual_mm = ik_result_.position_residual_mm;
-    r.orientation_residual_rad = ik_result_.orientation_residual_rad;
-    if (held_.refuse_out_of_reach && (ik_result_.reachability == Reachability::position_clamped ||
-                                       ik_result_.reachability == Reachability::unreachable))
-      ik_result_.nearest = -1;
+    take_target_reach(r);
     if (ik_result_.nearest < 0) {
       r.status = StepStatus::unreachable;
       if (ik_pose_->method() == IkMethod::numeric) {
@@ -286,14 +290,7 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
         if (fr.blocked) r.status = StepStatus::blocked_by_fixture;
       }
       solve_tool(*ik_local_, ik_local_point_, Tf);
-      if (attempt == 0) {  // the operator's target itself (later attempts are shrunk steps toward it)
-        r.reachability = ik_result_.reachability;
-        r.position_residual_mm = ik_result_.position_residual_mm;
-        r.orientation_residual_rad = ik_result_.orientation_residual_rad;
-        if (held_.refuse_out_of_reach && (ik_result_.reachability == Reachability::position_clamped ||
-                                           ik_result_.reachability == Reachability::unreachable))
-          ik_result_.nearest = -1;
-      }
+      if (attempt == 0) take_target_reach(r);  // the operator's target itself (later attempts are shrunk steps toward it)
       if (ik_result_.nearest < 0) break;
       const JointArray& b = ik_result_.q[static_cast<size_t>(ik_result_.nearest)];
       double worst = 0;  // largest step / allowed step over the joints

@@ -141,6 +141,9 @@ class TeleopServo {
   // alone, nearest the command — the closed form's "nearest orientation" (orientation_adjusted).
   std::optional<IkSolver> ik_pose_point_, ik_local_point_;
   void solve_tool(IkSolver& ik, std::optional<IkSolver>& point_ik, const Eigen::Isometry3d& T) noexcept;
+  /// The last solve was of the operator's target: report its reachability and residuals, and
+  /// drop it (nearest = -1) when the input refuses out-of-reach targets.
+  void take_target_reach(StepResult& r) noexcept;
 };
 
 }  // namespace telearm::motion

@@ -334,6 +334,19 @@ struct WebServer::Impl {
   }
   std::optional<fs::path> resolve_static(const std::string& path, bool& is_root_page) const;
   json stats_json() const;
+  // The station's welcome, typed; a station that throws or answers a non-object counts as an
+  // error and yields a bare welcome rather than a dropped client.
+  json station_welcome() {
+    json w;
+    try {
+      w = station.welcome();
+    } catch (const std::exception&) {
+      ++c_errors;
+    }
+    if (!w.is_object()) w = json::object();
+    w["type"] = "welcome";
+    return w;
+  }
 };
 
 namespace {
@@ -409,15 +422,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   }
 
   json welcome(const json* id) {
-    json w;
-    try {
-      w = srv_.station.welcome();
-    } catch (const std::exception&) {
-      ++srv_.c_errors;
-      w = json::object();
-    }
-    if (!w.is_object()) w = json::object();
-    w["type"] = "welcome";
+    json w = srv_.station_welcome();
     w["client"] = id_;
     if (id) w["id"] = *id;
     return w;
@@ -731,15 +736,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     if (!path) return send_text(req, http::status::bad_request, "400 bad path\n");
     if (*path == "/ws") return send_text(req, http::status::bad_request, "400 /ws needs a WebSocket upgrade\n");
     if (*path == "/api/welcome") {
-      json w;
-      try {
-        w = srv_.station.welcome();
-      } catch (const std::exception&) {
-        ++srv_.c_errors;
-        w = json::object();
-      }
-      if (!w.is_object()) w = json::object();
-      w["type"] = "welcome";
+      json w = srv_.station_welcome();
       w["server"] = srv_.stats_json();
       return send_text(req, http::status::ok, to_text(w) + "\n", "application/json");
     }

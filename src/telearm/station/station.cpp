@@ -157,6 +157,47 @@ json visuals_json(const RobotModel& model, int state_frames) {
   return out;
 }
 
+// The device, link and control counters of a snapshot: part of every state, and what the
+// recorder keeps once a second as link statistics.
+json health_json(const StationSnapshot& s) {
+  const BackendStatus& b = s.backend;
+  json pulses = json::array(), commanded = json::array();
+  for (size_t c = 0; c < b.current_us.size(); ++c) {
+    pulses.push_back(b.current_us[c]);
+    commanded.push_back(b.commanded_us[c]);
+  }
+  const double age = std::isfinite(b.telemetry_age_s) ? b.telemetry_age_s : -1;
+  return {
+      {"device",
+       {{"status", to_string(b.device)},
+        {"pulses_us", pulses},
+        {"commanded_us", commanded},
+        {"outputs_on", b.outputs_on},
+        {"telemetry_age_s", age},
+        {"clamp_mask", b.last_clamp_mask},
+        {"targets_sent", b.targets_sent},
+        {"targets_skipped", b.targets_skipped},
+        {"targets_refused", b.targets_refused}}},
+      {"link",
+       {{"rtt_p50_ms", b.link.rtt.p50_ms},
+        {"rtt_p99_ms", b.link.rtt.p99_ms},
+        {"frames_sent", b.link.frames_sent},
+        {"frames_received", b.link.frames_received},
+        {"retransmits", b.link.retransmits},
+        {"crc_errors", b.link.host_crc_errors},
+        {"timeouts", b.link.timeouts},
+        {"link_losses", b.link.link_losses},
+        {"device_crc_errors", b.link.device_crc_errors}}},
+      {"control",
+       {{"overruns", s.overruns},
+        {"ticks", s.ticks},
+        {"cycle_p99_us", s.cycle_p99_us},
+        {"cycle_max_us", s.cycle_max_us},
+        {"jitter_p99_us", s.jitter_p99_us},
+        {"pulses_refused", s.pulses_refused}}}
+  };
+}
+
 }  // namespace
 
 // A prepared trajectory: joint-space segments, task-space lines, or a recorded session's samples.
@@ -262,8 +303,7 @@ void Station::housekeeping_loop() {
     if (!recorder_ || !recording_) continue;
     if (Clock::now() >= next_stats) {
       next_stats = Clock::now() + std::chrono::seconds(1);
-      const json j = state_to_json(s, model_);
-      recorder_->record_link_stats(now_s() - recording_t0_.load(), json{{"link", j["link"]}, {"device", j["device"]}, {"control", j["control"]}}.dump());
+      recorder_->record_link_stats(now_s() - recording_t0_.load(), health_json(s).dump());
     }
   }
 }
@@ -333,20 +373,19 @@ void Station::tick(double now, double dt) {
   // 2. The measured arm, through the calibration (joints without a servo mirror the command).
   const bool connected = st.device != DeviceStatus::disconnected && st.device != DeviceStatus::incompatible;
   const bool meas_valid = connected && st.telemetry_age_s < 0.5;
-  const auto q_cmd_before = servo_->q_commanded();
+  std::array<double, kMaxDof> q_before{};  // this cycle's starting command
+  for (size_t i = 0; i < n; ++i) q_before[i] = servo_->q_commanded()[i];
   for (size_t i = 0; i < n; ++i) {
     const int ch = calibration_.joints[i].servo_channel;
     const double us = ch >= 0 ? st.current_us[static_cast<size_t>(ch)] : 0;
     work_.q_measured_rad[i] = (meas_valid && ch >= 0 && us > 0)
                                   ? calibration_.joint_rad(static_cast<int>(i), calibration_.servo_deg_from_pulse(us))
-                                  : q_cmd_before[i];
+                                  : q_before[i];
   }
   work_.measured_valid = meas_valid;
 
   // 3. Motion: only while armed; otherwise follow the measured arm so arming never jumps.
   const bool armed = st.device == DeviceStatus::armed && !estop_latched_.load();
-  std::array<double, kMaxDof> q_before{};
-  for (size_t i = 0; i < n; ++i) q_before[i] = q_cmd_before[i];
   motion::StepResult step;
   bool moved = false;  // the command changed this cycle (braking and stale stopping included)
   if (!armed) {
@@ -567,15 +606,8 @@ json Station::state_to_json(const StationSnapshot& s, const RobotModel& model) {
   const NodeLines nl = node_lines(T.linear());
   tool["node_N"] = vec3(nl.N);
   tool["node_L"] = vec3(nl.L);
-  const BackendStatus& b = s.backend;
-  json pulses = json::array(), commanded = json::array();
-  for (size_t c = 0; c < b.current_us.size(); ++c) {
-    pulses.push_back(b.current_us[c]);
-    commanded.push_back(b.commanded_us[c]);
-  }
-  const double age = std::isfinite(b.telemetry_age_s) ? b.telemetry_age_s : -1;
   (void)model;
-  return {
+  json j = {
       {"type", "state"},
       {"seq", s.seq},
       {"t_s", s.t_s},
@@ -595,26 +627,6 @@ json Station::state_to_json(const StationSnapshot& s, const RobotModel& model) {
       {"residual_deg", s.residual_rad / kDeg},
       {"speed_scale", s.speed_scale},
       {"manipulability", s.manipulability},
-      {"device",
-       {{"status", to_string(b.device)},
-        {"pulses_us", pulses},
-        {"commanded_us", commanded},
-        {"outputs_on", b.outputs_on},
-        {"telemetry_age_s", age},
-        {"clamp_mask", b.last_clamp_mask},
-        {"targets_sent", b.targets_sent},
-        {"targets_skipped", b.targets_skipped},
-        {"targets_refused", b.targets_refused}}},
-      {"link",
-       {{"rtt_p50_ms", b.link.rtt.p50_ms},
-        {"rtt_p99_ms", b.link.rtt.p99_ms},
-        {"frames_sent", b.link.frames_sent},
-        {"frames_received", b.link.frames_received},
-        {"retransmits", b.link.retransmits},
-        {"crc_errors", b.link.host_crc_errors},
-        {"timeouts", b.link.timeouts},
-        {"link_losses", b.link.link_losses},
-        {"device_crc_errors", b.link.device_crc_errors}}},
       {"recording", {{"active", s.recording}, {"session", s.recording ? json(s.recording_session) : json(nullptr)}}},
       {"trajectory",
        {{"state", to_string(s.playback)},
@@ -623,14 +635,9 @@ json Station::state_to_json(const StationSnapshot& s, const RobotModel& model) {
         {"speed", s.playback_speed},
         {"t_s", s.playback_t_s},
         {"duration_s", s.playback_duration_s}}},
-      {"control",
-       {{"overruns", s.overruns},
-        {"ticks", s.ticks},
-        {"cycle_p99_us", s.cycle_p99_us},
-        {"cycle_max_us", s.cycle_max_us},
-        {"jitter_p99_us", s.jitter_p99_us},
-        {"pulses_refused", s.pulses_refused}}},
   };
+  j.update(health_json(s));
+  return j;
 }
 
 json Station::welcome() {
@@ -641,7 +648,7 @@ json Station::welcome() {
                       {"min_deg", servo_->lower(i) / kDeg},
                       {"max_deg", servo_->upper(i) / kDeg},
                       {"home_deg", home[i] / kDeg}});
-  const int frames = snapshot().frame_count > 0 ? snapshot().frame_count : 0;
+  const int frames = snapshot().frame_count;
   json links = json::array();
   for (int f = 0; f + 1 < frames; ++f) links.push_back({{"from", f}, {"to", f + 1}, {"radius_mm", options_.limits.link_radius_mm}});
   json w = {{"type", "welcome"},
@@ -744,11 +751,11 @@ json Station::dispatch(const std::string& type, const json& m) {
     f.finish();
     return json::object();
   }
-  if (type != "heartbeat" && type != "hello" && type != "sessions") {  // what the operator did, while recording
+  // What the operator did, while recording (motion inputs are in the samples already).
+  if (type == "arm" || type == "disarm" || type == "reset" || type == "mode" || type == "stop" || type.rfind("scene_", 0) == 0 ||
+      type == "grasp" || type == "release" || type == "play" || type == "replay") {
     std::lock_guard lock(recorder_mu_);
-    if (recorder_ && recording_ && (type == "arm" || type == "disarm" || type == "reset" || type == "mode" || type == "stop" ||
-                                    type.rfind("scene_", 0) == 0 || type == "grasp" || type == "release" || type == "play" || type == "replay"))
-      recorder_->record_event(now_s() - recording_t0_.load(), type, m.dump());
+    if (recorder_ && recording_) recorder_->record_event(now_s() - recording_t0_.load(), type, m.dump());
   }
   if (type == "estop") {
     f.finish();
@@ -833,6 +840,12 @@ json Station::dispatch(const std::string& type, const json& m) {
   throw std::invalid_argument(fmt::format("unknown message type \"{}\" (docs/api.md lists the messages)", type));
 }
 
+void Station::check_joint_deg(const std::string& where, size_t joint, double deg) const {
+  const double lo = servo_->lower(static_cast<int>(joint)) / kDeg, hi = servo_->upper(static_cast<int>(joint)) / kDeg;
+  if (deg < lo - 1e-6 || deg > hi + 1e-6)
+    throw std::invalid_argument(fmt::format("{}: \"deg\"[{}] = {} is outside the joint's range [{:.2f}, {:.2f}] deg", where, joint, deg, lo, hi));
+}
+
 json Station::motion_command(const std::string& type, const json& m) {
   JsonFields f(m, type, {"type", "id", "t_s"});
   const size_t n = static_cast<size_t>(dof_);
@@ -856,9 +869,7 @@ json Station::motion_command(const std::string& type, const json& m) {
     in.kind = type == "joint_target" ? motion::InputKind::joint_target : motion::InputKind::joint_jog;
     for (size_t i = 0; i < n; ++i) {
       if (type == "joint_target") {
-        const double lo = servo_->lower(static_cast<int>(i)) / kDeg, hi = servo_->upper(static_cast<int>(i)) / kDeg;
-        if (v[i] < lo - 1e-6 || v[i] > hi + 1e-6)
-          throw std::invalid_argument(fmt::format("joint_target: \"deg\"[{}] = {} is outside the joint's range [{:.2f}, {:.2f}] deg", i, v[i], lo, hi));
+        check_joint_deg("joint_target", i, v[i]);
       } else if (std::abs(v[i]) > 360) {
         throw std::invalid_argument(fmt::format("joint_jog: \"deg_s\"[{}] = {} exceeds 360 deg/s", i, v[i]));
       }
@@ -996,9 +1007,7 @@ json Station::trajectory_command(const std::string& type, const json& m) {
         if (wf.has("deg")) {
           const std::vector<double> d = wf.numbers("deg", n);
           for (size_t i = 0; i < n; ++i) {
-            const double lo = servo_->lower(static_cast<int>(i)) / kDeg, hi = servo_->upper(static_cast<int>(i)) / kDeg;
-            if (d[i] < lo - 1e-6 || d[i] > hi + 1e-6)
-              throw std::invalid_argument(fmt::format("{}: \"deg\"[{}] = {} is outside [{:.2f}, {:.2f}]", wf.where(), i, d[i], lo, hi));
+            check_joint_deg(wf.where(), i, d[i]);
             w.q_rad.push_back(d[i] * kDeg);
           }
         } else {

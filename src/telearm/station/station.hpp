@@ -155,6 +155,8 @@ class Station final : public server::StationApi {
   void tick(double now_s, double dt_s);
   nlohmann::json dispatch(const std::string& type, const nlohmann::json& m);
   nlohmann::json motion_command(const std::string& type, const nlohmann::json& m);
+  /// Throws std::invalid_argument naming `where` when deg is outside the joint's range.
+  void check_joint_deg(const std::string& where, std::size_t joint, double deg) const;
   nlohmann::json scene_command(const std::string& type, const nlohmann::json& m);
   nlohmann::json trajectory_command(const std::string& type, const nlohmann::json& m);
   nlohmann::json recording_command(const std::string& type, const nlohmann::json& m);
