@@ -1,7 +1,11 @@
 // Joint space <-> servo space (see calibration.hpp).
 #include "telearm/station/calibration.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <set>
 #include <stdexcept>
 
@@ -207,6 +211,125 @@ std::optional<bool> detect_reversed_joint(std::span<const double> commanded, std
   }
   if (agree + disagree < 3) return std::nullopt;
   return disagree > agree;
+}
+
+CalibrationProcedure::CalibrationProcedure(Calibration start) : start_(std::move(start)), current_(start_) {}
+
+namespace {
+constexpr double kMinSlope = 0.2, kMaxSlope = 5, kMaxMisfitDeg = 5, kMinSpanDeg = 10;
+}
+
+JointCalibrationFit CalibrationProcedure::fit(int joint, const std::vector<CalibrationReference>& all, JointCalibration& out) const {
+  const JointCalibration& s = start_.joints[static_cast<size_t>(joint)];
+  std::vector<CalibrationReference> refs;
+  for (const CalibrationReference& r : all)
+    if (r.joint == joint) refs.push_back(r);
+  JointCalibrationFit f;
+  f.joint = joint;
+  f.references = static_cast<int>(refs.size());
+  out = s;
+  if (refs.empty()) {
+    f.sign = s.sign, f.scale = s.scale, f.offset_servo_deg = s.offset_servo_deg;
+    return f;
+  }
+  double qmin = 1e300, qmax = -1e300;
+  for (const auto& r : refs) qmin = std::min(qmin, r.q_ref_rad / kDeg), qmax = std::max(qmax, r.q_ref_rad / kDeg);
+  const double n = static_cast<double>(refs.size());
+  double k = s.sign * s.scale, b = 0;
+  if (refs.size() >= 2 && qmax - qmin >= kMinSpanDeg) {
+    // Least squares servo = b + k q over the references.
+    double mq = 0, ms = 0;
+    for (const auto& r : refs) mq += r.q_ref_rad / kDeg / n, ms += r.servo_deg / n;
+    double sqq = 0, sqs = 0;
+    for (const auto& r : refs) {
+      const double dq = r.q_ref_rad / kDeg - mq;
+      sqq += dq * dq;
+      sqs += dq * (r.servo_deg - ms);
+    }
+    k = sqs / sqq;
+    b = ms - k * mq;
+    if (!(std::abs(k) >= kMinSlope && std::abs(k) <= kMaxSlope))
+      throw std::invalid_argument(fmt::format(
+          "joint {}: the references give {:.3f} servo deg per joint deg (expected {}..{} in magnitude): "
+          "check the reference angles and that the joint moved between them", joint, k, kMinSlope, kMaxSlope));
+    f.slope_fitted = true;
+  } else {
+    for (const auto& r : refs) b += (r.servo_deg - k * r.q_ref_rad / kDeg) / n;
+  }
+  for (const auto& r : refs) f.residual_deg = std::max(f.residual_deg, std::abs(r.servo_deg - (b + k * r.q_ref_rad / kDeg)));
+  if (f.residual_deg > kMaxMisfitDeg)
+    throw std::invalid_argument(fmt::format(
+        "joint {}: the references disagree by up to {:.1f} servo deg (at most {} expected): one reference angle is "
+        "probably wrong; clear the joint's references and record them again", joint, f.residual_deg, kMaxMisfitDeg));
+  out.sign = k < 0 ? -1 : 1;
+  out.scale = std::abs(k);
+  out.offset_servo_deg = b;
+  f.sign = out.sign, f.scale = out.scale, f.offset_servo_deg = out.offset_servo_deg;
+  f.reversed = out.sign != s.sign;
+  return f;
+}
+
+JointCalibrationFit CalibrationProcedure::record(int joint, double q_ref_rad, double servo_deg) {
+  if (joint < 0 || static_cast<size_t>(joint) >= start_.joints.size())
+    throw std::invalid_argument(fmt::format("calibration: joint must be 0..{}, got {}", start_.joints.size() - 1, joint));
+  if (start_.joints[static_cast<size_t>(joint)].servo_channel < 0)
+    throw std::invalid_argument(fmt::format("calibration: joint {} has no servo (a virtual joint held at 0)", joint));
+  if (!std::isfinite(q_ref_rad) || std::abs(q_ref_rad / kDeg) > 360)
+    throw std::invalid_argument(fmt::format("calibration: the reference angle must be finite and within +-360 deg, got {} deg", q_ref_rad / kDeg));
+  if (!std::isfinite(servo_deg) || servo_deg < 0 || servo_deg > 180)
+    throw std::invalid_argument(fmt::format("calibration: the servo angle must be within 0..180 deg, got {}", servo_deg));
+  // Recording the same reference again (within 0.5 deg) replaces it: the operator re-did it.
+  std::vector<CalibrationReference> next;
+  for (const CalibrationReference& r : refs_)
+    if (r.joint != joint || std::abs(r.q_ref_rad - q_ref_rad) >= 0.5 * kDeg) next.push_back(r);
+  next.push_back({joint, q_ref_rad, servo_deg});
+  JointCalibration j;
+  const JointCalibrationFit f = fit(joint, next, j);  // throws before anything changes
+  refs_ = std::move(next);
+  current_.joints[static_cast<size_t>(joint)] = j;
+  return f;
+}
+
+void CalibrationProcedure::clear(int joint) {
+  if (joint < 0 || static_cast<size_t>(joint) >= start_.joints.size())
+    throw std::invalid_argument(fmt::format("calibration: joint must be 0..{}, got {}", start_.joints.size() - 1, joint));
+  std::erase_if(refs_, [joint](const CalibrationReference& r) { return r.joint == joint; });
+  current_.joints[static_cast<size_t>(joint)] = start_.joints[static_cast<size_t>(joint)];
+}
+
+json to_json(const JointCalibrationFit& f) {
+  return {{"joint", f.joint}, {"references", f.references}, {"slope_fitted", f.slope_fitted}, {"reversed", f.reversed},
+          {"sign", f.sign}, {"scale", f.scale}, {"offset_servo_deg", f.offset_servo_deg}, {"residual_deg", f.residual_deg}};
+}
+
+json CalibrationProcedure::to_json() const {
+  json refs = json::array(), fits = json::array();
+  for (const CalibrationReference& r : refs_) refs.push_back({{"joint", r.joint}, {"ref_deg", r.q_ref_rad / kDeg}, {"servo_deg", r.servo_deg}});
+  for (int i = 0; i < static_cast<int>(start_.joints.size()); ++i) {
+    JointCalibration unused;
+    fits.push_back(telearm::to_json(fit(i, refs_, unused)));
+  }
+  return {{"calibration", current_.to_json()}, {"references", refs}, {"fits", fits}};
+}
+
+void save_calibration(const Calibration& c, const std::string& path) {
+  namespace fs = std::filesystem;
+  const fs::path target(path);
+  std::error_code ec;
+  if (target.has_parent_path()) fs::create_directories(target.parent_path(), ec);
+  const fs::path tmp = target.string() + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::trunc);
+    out << c.to_json().dump(2) << "\n";
+    out.flush();
+    if (!out) throw std::runtime_error(fmt::format("cannot write the calibration to '{}'", tmp.string()));
+  }
+  if (fs::exists(target, ec)) {
+    fs::copy_file(target, target.string() + ".bak", fs::copy_options::overwrite_existing, ec);
+    if (ec) throw std::runtime_error(fmt::format("cannot keep the old calibration as '{}.bak': {}", path, ec.message()));
+  }
+  fs::rename(tmp, target, ec);
+  if (ec) throw std::runtime_error(fmt::format("cannot write the calibration to '{}': {}", path, ec.message()));
 }
 
 }  // namespace telearm

@@ -80,4 +80,62 @@ struct Calibration {
 std::optional<bool> detect_reversed_joint(std::span<const double> commanded_steps, std::span<const double> measured_steps,
                                           double min_step);
 
+/// One observation of the calibration procedure: the operator jogged `joint` until the arm sat
+/// at a reference angle they can check (a jig, the vertical pose, a square against the base);
+/// the servo was then at `servo_deg`.
+struct CalibrationReference {
+  int joint = 0;
+  double q_ref_rad = 0;
+  double servo_deg = 0;
+};
+
+/// What the references of one joint say after the latest one.
+struct JointCalibrationFit {
+  int joint = 0;
+  int references = 0;       // kept for this joint
+  bool slope_fitted = false;  // sign and scale come from the references (>= 2, spanning >= 10 deg)
+  bool reversed = false;    // the fitted sign differs from the one the procedure started with
+  double sign = 1, scale = 1, offset_servo_deg = 90;
+  double residual_deg = 0;  // worst servo-angle misfit of a reference (0 for one or two)
+};
+
+/// The calibration procedure (CLI `telearm calibrate`, the UI's calibration panel, the
+/// `calibration_record` message): a calibration changed joint by joint from reference poses.
+///  - One reference of a joint fixes its offset; sign and scale stay.
+///  - Two or more, spanning at least 10 deg of joint angle, fix sign, scale and offset together:
+///    a least-squares line servo_deg = offset + k * q_deg. A negative k where the calibration
+///    had sign +1 (or the reverse) is a reversed joint — the measurement (where the operator
+///    put the arm) disagrees with the command (where the calibration said the servo puts it) —
+///    and the sign flips; the fit reports it.
+/// A reference that would make the map unusable (|k| outside [0.2, 5] servo deg per joint deg, or
+/// a misfit over 5 deg against the others: a mistyped angle) is refused with the numbers and not
+/// kept, so nothing recorded before is lost.
+class CalibrationProcedure {
+ public:
+  explicit CalibrationProcedure(Calibration start);
+  /// Throws std::invalid_argument for a joint out of range, a virtual joint (no servo), non-finite
+  /// values, a servo angle outside 0..180 or a reference the fit refuses (see above).
+  JointCalibrationFit record(int joint, double q_ref_rad, double servo_deg);
+  /// Forget a joint's references and return it to the starting calibration.
+  void clear(int joint);
+  [[nodiscard]] const Calibration& calibration() const noexcept { return current_; }
+  [[nodiscard]] const Calibration& start() const noexcept { return start_; }
+  [[nodiscard]] const std::vector<CalibrationReference>& references() const noexcept { return refs_; }
+  [[nodiscard]] bool changed() const noexcept { return !refs_.empty(); }
+  /// {"calibration": ..., "references": [{"joint","ref_deg","servo_deg"}], "fits": [...]} for the UI.
+  [[nodiscard]] nlohmann::json to_json() const;
+
+ private:
+  JointCalibrationFit fit(int joint, const std::vector<CalibrationReference>& refs, JointCalibration& out) const;
+  Calibration start_, current_;
+  std::vector<CalibrationReference> refs_;
+};
+
+nlohmann::json to_json(const JointCalibrationFit& f);
+
+/// Writes the calibration file (Calibration::to_json, indented) atomically: a temporary file in
+/// the same directory, flushed, then renamed over `path`; an existing file is first copied to
+/// `path.bak`. Throws std::runtime_error naming the path when it cannot write.
+void save_calibration(const Calibration& c, const std::string& path);
+
 }  // namespace telearm

@@ -234,6 +234,7 @@ Station::Station(RobotModel model, Calibration calibration, std::unique_ptr<Robo
       fk_measured_(model_),
       scene_(std::move(scene)) {
   if (!backend_) throw std::invalid_argument("station: no robot backend");
+  calib_proc_ = CalibrationProcedure(calibration_);
   if (!(options_.rate_hz >= 1 && options_.rate_hz <= 1000))
     throw std::invalid_argument(fmt::format("station: control rate must be 1..1000 Hz, got {}", options_.rate_hz));
   if (dof_ > kMaxDof) throw std::invalid_argument(fmt::format("station: at most {} joints, model '{}' has {}", kMaxDof, model_.name(), dof_));
@@ -824,20 +825,67 @@ json Station::dispatch(const std::string& type, const json& m) {
   if (type.rfind("waypoint", 0) == 0 || type == "play" || type == "pause" || type == "resume" || type == "replay")
     return trajectory_command(type, m);
   if (type == "record" || type == "sessions") return recording_command(type, m);
-  if (type == "calibration_get") {
-    f.finish();
-    return {{"calibration", calibration_.to_json()}};
-  }
-  if (type == "calibration_record_offset") {
-    const int joint = static_cast<int>(f.integer_in("joint", 0, dof_ - 1));
-    const double ref = f.number_in("ref_deg", -360, 360), servo = f.number_in("servo_deg", 0, 180);
-    f.finish();
-    Calibration c = calibration_;
-    c.record_offset(joint, ref * kDeg, servo);
-    c.validate(model_);
-    return {{"calibration", c.to_json()}, {"note", "the running station keeps its calibration; save this one and start with --calibration FILE"}};
-  }
+  if (type.rfind("calibration_", 0) == 0) return calibration_command(type, m);
   throw std::invalid_argument(fmt::format("unknown message type \"{}\" (docs/api.md lists the messages)", type));
+}
+
+json Station::calibration_command(const std::string& type, const json& m) {
+  std::lock_guard lock(calib_mu_);
+  const auto pending = [&] {
+    json j = calib_proc_.to_json();
+    j["changed"] = calib_proc_.changed();
+    return j;
+  };
+  if (type == "calibration_get") {
+    JsonFields(m, type, {"type", "id", "t_s"}).finish();
+    return {{"calibration", calibration_.to_json()}, {"procedure", pending()},
+            {"save_path", options_.calibration_path.empty() ? json(nullptr) : json(options_.calibration_path)}};
+  }
+  if (type == "calibration_save") {
+    JsonFields(m, type, {"type", "id", "t_s"}).finish();
+    if (options_.calibration_path.empty())
+      throw CommandError("bad_state", "calibration_save: this station has no calibration file to write (start it with --calibration-out FILE)");
+    try {
+      save_calibration(calib_proc_.calibration(), options_.calibration_path);
+    } catch (const std::runtime_error& e) {
+      throw CommandError("device", fmt::format("calibration_save: {}", e.what()));
+    }
+    return {{"path", options_.calibration_path},
+            {"note", fmt::format("saved; the running station keeps its calibration until it is started again with --calibration {}", options_.calibration_path)}};
+  }
+  JsonFields f(m, type, {"type", "id", "t_s"});
+  const int joint = static_cast<int>(f.integer_in("joint", 0, dof_ - 1));
+  if (type == "calibration_clear") {
+    f.finish();
+    calib_proc_.clear(joint);
+    return pending();
+  }
+  if (type != "calibration_record" && type != "calibration_record_offset")
+    throw std::invalid_argument(fmt::format("unknown message type \"{}\" (docs/api.md lists the messages)", type));
+  const double ref_deg = f.number_in("ref_deg", -360, 360);
+  // Without servo_deg: the angle the device is driving the joint's servo to now (the operator
+  // has jogged the joint to the reference pose).
+  std::optional<double> servo_deg;
+  if (f.has("servo_deg")) servo_deg = f.number_in("servo_deg", 0, 180);
+  f.finish();
+  const int ch = calibration_.joints[static_cast<size_t>(joint)].servo_channel;
+  if (ch < 0) throw std::invalid_argument(fmt::format("{}: joint {} has no servo (a virtual joint held at 0)", type, joint));
+  if (!servo_deg) {
+    const StationSnapshot s = snapshot();
+    const bool driving = s.backend.outputs_on && (s.backend.device == DeviceStatus::armed || s.backend.device == DeviceStatus::disarmed);
+    if (!driving || s.backend.current_us[static_cast<size_t>(ch)] <= 0)
+      throw CommandError("bad_state", fmt::format("{}: the device is not driving joint {}'s servo (channel {}) now; arm, jog the joint to the "
+                                                  "reference pose and record again, or give \"servo_deg\"", type, joint, ch));
+    servo_deg = calibration_.servo_deg_from_pulse(s.backend.current_us[static_cast<size_t>(ch)]);
+  }
+  // v1's calibration_record_offset sets the offset from this one reference alone.
+  if (type == "calibration_record_offset") calib_proc_.clear(joint);
+  const JointCalibrationFit fit = calib_proc_.record(joint, ref_deg * kDeg, *servo_deg);
+  json r = pending();
+  r["fit"] = to_json(fit);
+  r["servo_deg"] = *servo_deg;
+  if (fit.reversed) r["note"] = fmt::format("joint {} turns the other way than the calibration said: its sign is now {}", joint, fit.sign);
+  return r;
 }
 
 void Station::check_joint_deg(const std::string& where, size_t joint, double deg) const {

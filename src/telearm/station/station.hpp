@@ -64,6 +64,7 @@ struct StationOptions {
   std::string robot;                 // how the robot was selected ("avrsim", "serial:/dev/...")
   double telemetry_hz = 50;          // advertised in `welcome` (the server pushes at this rate)
   double playback_speed_mm_s = 80, playback_angular_deg_s = 60;  // task-space playback limits at speed 1
+  std::string calibration_path;      // where `calibration_save` writes; empty: saving is refused
 };
 
 constexpr int kMaxFrames = kMaxDof + 2;  // base, every link frame, tool
@@ -160,6 +161,7 @@ class Station final : public server::StationApi {
   nlohmann::json scene_command(const std::string& type, const nlohmann::json& m);
   nlohmann::json trajectory_command(const std::string& type, const nlohmann::json& m);
   nlohmann::json recording_command(const std::string& type, const nlohmann::json& m);
+  nlohmann::json calibration_command(const std::string& type, const nlohmann::json& m);
   void post_input(const motion::OperatorInput& in);
   void post_stop();
   void scene_changed();  // with scene_mu_ held: new fixtures to the inbox, version++
@@ -207,6 +209,11 @@ class Station final : public server::StationApi {
     Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   };
   std::vector<Waypoint> waypoints_;
+
+  // The calibration procedure's pending calibration (the loop keeps running on calibration_: a
+  // changed map is saved and used from the next start, so the arm never jumps under a new map).
+  std::mutex calib_mu_;
+  CalibrationProcedure calib_proc_{Calibration{}};  // guarded by calib_mu_
 
   std::mutex device_mu_;  // one device command at a time
   std::atomic<bool> estop_latched_{false};

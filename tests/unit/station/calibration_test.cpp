@@ -7,7 +7,11 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <array>
+#include <filesystem>
+#include <fstream>
 #include <random>
 
 namespace telearm {
@@ -121,6 +125,98 @@ TEST(Calibration, DetectsAReversedJointFromMeasuredMotion) {
   EXPECT_EQ(detect_reversed_joint(cmd, meas_rev, 1.0), std::optional<bool>(true));
   const std::vector<double> tiny{0.1, -0.2, 0.1};
   EXPECT_EQ(detect_reversed_joint(tiny, tiny, 1.0), std::nullopt);
+}
+
+
+// The procedure against an arm whose true map differs from the default: joint 2's servo is
+// mounted the other way round with a 10 % gear ratio and another offset. The operator's
+// references are where that true map puts the servo, read with up to 0.3 deg of noise.
+TEST(CalibrationProcedure, RecoversAReversedScaledJointFromReferencePoses) {
+  const RobotModel m = thesis_6dof_model();
+  const Calibration start = Calibration::thesis_default(m);
+  JointCalibration truth = start.joints[2];
+  truth.sign = -start.joints[2].sign;
+  truth.scale = 1.1;
+  truth.offset_servo_deg = 47;
+  std::mt19937 rng(20261213);
+  std::uniform_real_distribution<double> noise(-0.3, 0.3);
+  const auto true_servo = [&](double q_deg) { return truth.offset_servo_deg + truth.sign * truth.scale * q_deg + noise(rng); };
+
+  CalibrationProcedure p(start);
+  // One reference: only the offset moves; the sign is still the (wrong) default.
+  JointCalibrationFit f = p.record(2, 0, true_servo(0));
+  EXPECT_EQ(f.references, 1);
+  EXPECT_FALSE(f.slope_fitted);
+  EXPECT_FALSE(f.reversed);
+  EXPECT_NEAR(p.calibration().servo_deg(2, 0), truth.offset_servo_deg, 0.31);
+  // A second reference 30 deg away fits the line: the joint is reversed.
+  f = p.record(2, -30 * kDeg, true_servo(-30));
+  EXPECT_TRUE(f.slope_fitted);
+  EXPECT_TRUE(f.reversed);
+  EXPECT_EQ(p.calibration().joints[2].sign, truth.sign);
+  f = p.record(2, 25 * kDeg, true_servo(25));
+  EXPECT_EQ(f.references, 3);
+  EXPECT_NEAR(p.calibration().joints[2].scale, truth.scale, 0.03);
+  EXPECT_LE(f.residual_deg, 0.6);
+  for (double q : {-30.0, 0.0, 25.0}) EXPECT_NEAR(p.calibration().servo_deg(2, q * kDeg), truth.offset_servo_deg + truth.sign * truth.scale * q, 0.6);
+  // The other joints are untouched; the fits list every joint.
+  for (int i : {0, 1, 4, 5}) EXPECT_EQ(p.calibration().joints[static_cast<size_t>(i)].offset_servo_deg, start.joints[static_cast<size_t>(i)].offset_servo_deg);
+  const nlohmann::json doc = p.to_json();
+  ASSERT_EQ(doc["fits"].size(), start.joints.size());
+  EXPECT_EQ(doc["fits"][2]["reversed"], true);
+  EXPECT_EQ(doc["references"].size(), 3u);
+  p.calibration().validate(m);
+}
+
+TEST(CalibrationProcedure, RefusesAMistypedReferenceAndKeepsWhatItHad) {
+  const RobotModel m = thesis_6dof_model();
+  CalibrationProcedure p(Calibration::thesis_default(m));
+  p.record(1, 90 * kDeg, 80);
+  p.record(1, 45 * kDeg, 35);
+  const Calibration before = p.calibration();
+  // 0 deg typed where 60 was meant: 25 servo deg off the line.
+  try {
+    p.record(1, 0, 50);
+    FAIL() << "expected a refusal";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("disagree"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(p.references().size(), 2u);
+  EXPECT_EQ(p.calibration().to_json(), before.to_json());
+  // Both references at one servo angle: the joint did not move, no map.
+  CalibrationProcedure q(Calibration::thesis_default(m));
+  q.record(1, 90 * kDeg, 80);
+  EXPECT_THROW(q.record(1, 45 * kDeg, 80), std::invalid_argument);
+  EXPECT_EQ(q.references().size(), 1u);
+  // Recording a reference angle again replaces it; clear returns the joint to the start.
+  q.record(1, 90 * kDeg, 82);
+  EXPECT_EQ(q.references().size(), 1u);
+  EXPECT_NEAR(q.calibration().servo_deg(1, 90 * kDeg), 82, 1e-12);
+  q.clear(1);
+  EXPECT_TRUE(q.references().empty());
+  EXPECT_EQ(q.calibration().to_json(), Calibration::thesis_default(m).to_json());
+  // Bad input names what was expected.
+  EXPECT_THROW(q.record(3, 0, 90), std::invalid_argument);  // thesis-6dof's q4 has no servo
+  EXPECT_THROW(q.record(7, 0, 90), std::invalid_argument);
+  EXPECT_THROW(q.record(1, 0, 181), std::invalid_argument);
+  EXPECT_THROW(q.record(1, std::nan(""), 90), std::invalid_argument);
+}
+
+TEST(CalibrationProcedure, SavesAtomicallyKeepingTheOldFile) {
+  const RobotModel m = thesis_6dof_model();
+  const std::string dir = ::testing::TempDir() + "telearm_calib_save_" + std::to_string(::getpid());
+  const std::string path = dir + "/sub/cal.json";
+  Calibration c = Calibration::thesis_default(m);
+  save_calibration(c, path);
+  c.record_offset(0, 0, 91);
+  save_calibration(c, path);
+  std::ifstream now(path), old(path + ".bak");
+  ASSERT_TRUE(now && old);
+  EXPECT_EQ(Calibration::from_json(nlohmann::json::parse(now)).to_json(), c.to_json());
+  EXPECT_EQ(Calibration::from_json(nlohmann::json::parse(old)).to_json(), Calibration::thesis_default(m).to_json());
+  EXPECT_FALSE(std::filesystem::exists(path + ".tmp"));
+  EXPECT_THROW(save_calibration(c, "/proc/telearm-cannot-write/cal.json"), std::runtime_error);
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <fstream>
 #include <random>
 #include <thread>
 
@@ -30,12 +31,15 @@ class StationTest : public ::testing::Test {
     std::remove(db_.c_str());
     std::remove((db_ + "-wal").c_str());
     std::remove((db_ + "-shm").c_str());
+    std::remove(cal_path_.c_str());
+    std::remove((cal_path_ + ".bak").c_str());
   }
 
   void start(Scene scene = {}) {
     const RobotModel model = thesis_5dof_model();
     StationOptions o;
     o.recording_db = db_;
+    o.calibration_path = cal_path_;
     station = std::make_unique<Station>(model, Calibration::thesis_default(model), make_backend("sim", {}), o, std::move(scene));
     station->start(5s);
     ASSERT_TRUE(wait_state(StationState::idle, 3s)) << to_string(station->snapshot().state);
@@ -72,6 +76,7 @@ class StationTest : public ::testing::Test {
   }
 
   std::string db_ = ::testing::TempDir() + "station_test_" + std::to_string(::getpid()) + ".sqlite";
+  std::string cal_path_ = ::testing::TempDir() + "station_cal_" + std::to_string(::getpid()) + ".json";
   std::unique_ptr<Station> station;
 };
 
@@ -166,6 +171,54 @@ TEST_F(StationTest, BadMessagesChangeNothing) {
   for (int i = 0; i < 5; ++i) EXPECT_NEAR(after.q_commanded_rad[static_cast<size_t>(i)], before.q_commanded_rad[static_cast<size_t>(i)], 1e-12);
   EXPECT_EQ(after.mode, Mode::direct);
   EXPECT_EQ(send({{"type", "joint_target"}, {"deg", {10, 85, 5, 90, 0}}, {"id", "x1"}})["id"], "x1");
+}
+
+// The calibration procedure over messages: jog the base to a reference pose, record it with the
+// servo angle the device reports driving, a second reference shows the joint is reversed, save
+// writes the file; the running station keeps its own map throughout.
+TEST_F(StationTest, CalibrationProcedureRecordsFromTheDeviceAndSaves) {
+  const json running = send({{"type", "calibration_get"}})["calibration"];
+  // Disarmed: the servo is not driven, so there is nothing to read; an explicit servo_deg works.
+  json r = send({{"type", "calibration_record"}, {"joint", 0}, {"ref_deg", 0}});
+  EXPECT_EQ(r["code"], "bad_state") << r.dump();
+  arm();
+  ok({{"type", "joint_target"}, {"deg", {10, 90, 0, 90, 0}}});
+  ASSERT_TRUE(wait_measured({10, 90, 0, 90, 0}, 0.2, 5s));
+  // The operator says the base now sits at its 0 deg reference: the servo is at 80 + 10 deg.
+  r = send({{"type", "calibration_record"}, {"joint", 0}, {"ref_deg", 0}});
+  ASSERT_TRUE(r.value("ok", false)) << r.dump();
+  EXPECT_NEAR(r["servo_deg"].get<double>(), 90, 0.15);
+  EXPECT_EQ(r["fit"]["references"], 1);
+  EXPECT_NEAR(r["calibration"]["joints"][0]["offset_servo_deg"].get<double>(), 90, 0.15);
+  // Base at +40 deg (servo 120), which the operator sees at -30 deg: the servo turns it the other way.
+  ok({{"type", "joint_target"}, {"deg", {40, 90, 0, 90, 0}}});
+  ASSERT_TRUE(wait_measured({40, 90, 0, 90, 0}, 0.2, 5s));
+  r = send({{"type", "calibration_record"}, {"joint", 0}, {"ref_deg", -30}});
+  ASSERT_TRUE(r.value("ok", false)) << r.dump();
+  EXPECT_EQ(r["fit"]["reversed"], true);
+  EXPECT_EQ(r["calibration"]["joints"][0]["sign"], -1);
+  EXPECT_NEAR(r["calibration"]["joints"][0]["scale"].get<double>(), 1, 0.01);
+  EXPECT_TRUE(r.contains("note"));
+  // A third, mistyped reference is refused and nothing recorded is lost.
+  r = send({{"type", "calibration_record"}, {"joint", 0}, {"ref_deg", 30}, {"servo_deg", 120}});
+  EXPECT_EQ(r["code"], "bad_message") << r.dump();
+  const json got = send({{"type", "calibration_get"}});
+  EXPECT_EQ(got["calibration"], running) << "the running map never changes under the arm";
+  EXPECT_EQ(got["procedure"]["references"].size(), 2u);
+  EXPECT_EQ(got["procedure"]["changed"], true);
+  EXPECT_EQ(got["save_path"], cal_path_);
+  // Save writes the pending map; the file loads back to it.
+  r = send({{"type", "calibration_save"}});
+  ASSERT_TRUE(r.value("ok", false)) << r.dump();
+  std::ifstream in(cal_path_);
+  ASSERT_TRUE(in);
+  const Calibration saved = Calibration::from_json(json::parse(in), cal_path_);
+  EXPECT_EQ(saved.to_json(), got["procedure"]["calibration"]);
+  saved.validate(thesis_5dof_model());
+  // Clearing the joint returns it to the running map.
+  r = send({{"type", "calibration_clear"}, {"joint", 0}});
+  EXPECT_EQ(r["calibration"], running);
+  EXPECT_EQ(send({{"type", "calibration_record"}, {"joint", 9}, {"ref_deg", 0}})["code"], "bad_message");
 }
 
 TEST_F(StationTest, ModesGateTheInputs) {
