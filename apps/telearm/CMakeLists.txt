@@ -1,5 +1,5 @@
 # The `telearm` command line: one executable, one file per group of subcommands.
-add_executable(telearm main.cpp kinematics_commands.cpp recording_commands.cpp link_commands.cpp station_commands.cpp)
+add_executable(telearm main.cpp kinematics_commands.cpp recording_commands.cpp link_commands.cpp station_commands.cpp calibrate_command.cpp)
 target_link_libraries(telearm PRIVATE telearm_kinematics telearm_station telearm_backends telearm_server telearm_link CLI11::CLI11 fmt::fmt nlohmann_json::nlohmann_json)
 telearm_warnings(telearm)
 # `--robot avrsim`: compile-time fallbacks for the simulator and the firmware (the program also

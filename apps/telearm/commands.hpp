@@ -33,6 +33,8 @@ struct StationCliOptions {
   std::string robot = "avrsim";
   std::string model = "thesis-5dof";
   std::string calibration, scene, db;
+  std::string calibration_out;          // where calibration_save writes (see make_station)
+  bool use_saved_calibration = false;   // run / calibrate: start from the saved calibration if there is one
   double rate_hz = 100;
   std::string avrsim_log;
   double avrsim_report_hz = 0;
@@ -45,5 +47,12 @@ Calibration load_calibration(const std::string& path, const RobotModel& model);
 
 /// $XDG_DATA_HOME/telearm/recordings.sqlite (or under ~/.local/share).
 std::string default_recording_path();
+
+/// $XDG_DATA_HOME/telearm/calibration-<model>.json (or under ~/.local/share): where `telearm run`
+/// and `telearm calibrate` save a calibration, and load it from when no --calibration is given.
+std::string default_calibration_path(const std::string& model_name);
+
+/// `telearm calibrate` (apps/telearm/calibrate_command.cpp).
+void add_calibrate_command(CLI::App& app);
 
 }  // namespace telearm::cli

@@ -14,11 +14,18 @@
 
 namespace telearm::cli {
 
-std::string default_recording_path() {
-  if (const char* xdg = std::getenv("XDG_DATA_HOME"); xdg && *xdg) return std::string(xdg) + "/telearm/recordings.sqlite";
-  if (const char* home = std::getenv("HOME"); home && *home) return std::string(home) + "/.local/share/telearm/recordings.sqlite";
-  return "telearm-recordings.sqlite";
+namespace {
+// $XDG_DATA_HOME/telearm/NAME, else ~/.local/share/telearm/NAME, else telearm-NAME here.
+std::string data_path(const std::string& name) {
+  if (const char* xdg = std::getenv("XDG_DATA_HOME"); xdg && *xdg) return std::string(xdg) + "/telearm/" + name;
+  if (const char* home = std::getenv("HOME"); home && *home) return std::string(home) + "/.local/share/telearm/" + name;
+  return "telearm-" + name;
 }
+}  // namespace
+
+std::string default_recording_path() { return data_path("recordings.sqlite"); }
+
+std::string default_calibration_path(const std::string& model_name) { return data_path("calibration-" + model_name + ".json"); }
 
 void add_recording_commands(CLI::App& app) {
   struct Options {

@@ -36,7 +36,7 @@ std::string self_path() {
 }  // namespace
 
 Calibration load_calibration(const std::string& path, const RobotModel& model) {
-  if (path.empty()) return Calibration::default_for(model);
+  if (path.empty() || path == "builtin") return Calibration::default_for(model);
   std::ifstream in(path);
   if (!in) throw std::invalid_argument(fmt::format("--calibration: cannot open '{}'", path));
   nlohmann::json doc;
@@ -53,7 +53,12 @@ Calibration load_calibration(const std::string& path, const RobotModel& model) {
 void add_station_options(CLI::App* cmd, StationCliOptions& o) {
   cmd->add_option("--robot", o.robot, "sim | avrsim | serial:DEV | legacy:DEV")->capture_default_str();
   cmd->add_option("--model", o.model, "Built-in model name or model file")->capture_default_str();
-  cmd->add_option("--calibration", o.calibration, "Calibration file (default: the thesis arm's, from its vertical pose; other arms: joint i on servo channel i, q = 0 at 90 deg)");
+  cmd->add_option("--calibration", o.calibration,
+                  o.use_saved_calibration
+                      ? "Calibration file (default: the one saved by calibration_save for this model if there is one, else built in; 'builtin': the built-in one)"
+                      : "Calibration file (default or 'builtin': the thesis arm's, from its vertical pose; other arms: joint i on servo channel i, q = 0 at 90 deg)");
+  cmd->add_option("--calibration-out", o.calibration_out,
+                  "Where calibration_save writes (default: the --calibration file, or for run and calibrate the saved one for this model)");
   cmd->add_option("--scene", o.scene, "Scene document to load (docs/api.md)");
   cmd->add_option("--db", o.db, "Recording database (SQLite)")->capture_default_str();
   cmd->add_option("--rate-hz", o.rate_hz, "Control rate, 1..1000 Hz")->capture_default_str();
@@ -63,7 +68,15 @@ void add_station_options(CLI::App* cmd, StationCliOptions& o) {
 
 std::unique_ptr<station::Station> make_station(const StationCliOptions& o) {
   RobotModel model = load_model(o.model);
-  Calibration cal = load_calibration(o.calibration, model);
+  // run / calibrate keep the operator's saved calibration (like the recordings) and start from it;
+  // script and replay stay deterministic: only what the command line names.
+  const std::string saved = o.use_saved_calibration ? default_calibration_path(model.name()) : std::string();
+  std::string cal_file = o.calibration;
+  if (cal_file.empty() && !saved.empty() && std::filesystem::exists(saved)) {
+    cal_file = saved;
+    std::fprintf(stderr, "telearm: calibration from %s (saved earlier; --calibration builtin ignores it)\n", saved.c_str());
+  }
+  Calibration cal = load_calibration(cal_file, model);
   station::Scene scene;
   if (!o.scene.empty()) scene = station::Scene::load(o.scene);
   station::BackendOptions bo;
@@ -73,6 +86,9 @@ std::unique_ptr<station::Station> make_station(const StationCliOptions& o) {
   station::StationOptions so;
   so.rate_hz = o.rate_hz;
   so.robot = o.robot;
+  so.calibration_path = !o.calibration_out.empty()                          ? o.calibration_out
+                        : !o.calibration.empty() && o.calibration != "builtin" ? o.calibration
+                                                                             : saved;
   if (!o.db.empty()) {
     const std::filesystem::path parent = std::filesystem::path(o.db).parent_path();
     if (!parent.empty()) std::filesystem::create_directories(parent);
@@ -105,6 +121,7 @@ void add_station_commands(CLI::App& app) {
   };
   auto rc = std::make_shared<RunCli>();
   rc->station.db = default_recording_path();
+  rc->station.use_saved_calibration = true;
   CLI::App* run = app.add_subcommand("run", "Start the station and its browser UI (default: the real firmware in simavr); prints the link to open");
   add_station_options(run, rc->station);
   run->add_option("--listen", rc->listen, "Address to bind (loopback by default: other machines need an explicit address)")->capture_default_str();

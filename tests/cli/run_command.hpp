@@ -24,12 +24,13 @@ inline std::string slurp(const std::filesystem::path& p) {
   return ss.str();
 }
 
-inline CommandResult run_command(const std::string& args, const std::string& stdin_text = "") {
+/// `env` (e.g. "XDG_DATA_HOME=/tmp/x ") and `cmd` (the whole command line) as given.
+inline CommandResult run_command_env(const std::string& env, const std::string& cmd_line, const std::string& stdin_text = "") {
   static int counter = 0;
   const auto dir = std::filesystem::temp_directory_path() / ("telearm_cli_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
   std::filesystem::create_directories(dir);
   std::ofstream(dir / "in") << stdin_text;
-  const std::string cmd = std::string(TELEARM_CLI) + " " + args + " <" + (dir / "in").string() + " >" +
+  const std::string cmd = env + cmd_line + " <" + (dir / "in").string() + " >" +
                           (dir / "out").string() + " 2>" + (dir / "err").string();
   const int status = std::system(cmd.c_str());
   CommandResult r;
@@ -38,6 +39,10 @@ inline CommandResult run_command(const std::string& args, const std::string& std
   r.err = slurp(dir / "err");
   std::filesystem::remove_all(dir);
   return r;
+}
+
+inline CommandResult run_command(const std::string& args, const std::string& stdin_text = "") {
+  return run_command_env("", std::string(TELEARM_CLI) + " " + args, stdin_text);
 }
 
 }  // namespace telearm::testing

@@ -15,6 +15,7 @@ namespace telearm::test {
 namespace {
 
 using telearm::testing::run_command;
+using telearm::testing::run_command_env;
 
 TEST(LinkCli, MoveRobotAvrsimReachesTheMappedPulsesAndExits0) {
   const auto log = std::filesystem::temp_directory_path() / ("telearm_move_" + std::to_string(getpid()) + ".jsonl");
@@ -36,6 +37,46 @@ TEST(LinkCli, MoveRobotAvrsimReachesTheMappedPulsesAndExits0) {
   for (std::size_t i = 0; i < 6; ++i)
     EXPECT_NEAR(last->us[i].value_or(-1), v1_pulse_for_deg(deg[i]), 2) << "servo " << i;
   std::filesystem::remove(log);
+}
+
+// `telearm calibrate` on the real firmware: jog the base to two reference poses, the second one
+// showing the joint reversed; the saved file has the fitted map, the simulator measured the
+// pulses the references were read from, and a later start loads the saved calibration.
+TEST(LinkCli, CalibrateRecordsReferencesFromTheFirmwaresPulsesAndSaves) {
+  const auto dir = std::filesystem::temp_directory_path() / ("telearm_calibrate_" + std::to_string(getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const auto log = dir / "avrsim.jsonl";
+  const std::string env = "XDG_DATA_HOME=" + (dir / "xdg").string() + " ";
+  const std::string cmd = std::string(TELEARM_CLI) + " calibrate --robot avrsim --avrsim-report-hz 50 --avrsim-log " + log.string();
+  // Base (joint 0, servo 80 deg at q = 0) to +10 deg: the operator calls that 0; then to +40
+  // deg (servo 120), which they see at -30: the servo turns the base the other way.
+  auto r = run_command_env(env, cmd, "joint 0\ngoto 10\nref 0\n+30\nref -30\nbogus\nsave\n");
+  EXPECT_EQ(r.exit_code, 1) << "one refused line: " << r.out << r.err;
+  EXPECT_NE(r.out.find("REVERSED"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("! expected joint, +, -"), std::string::npos) << r.out;
+  const auto saved = dir / "xdg" / "telearm" / "calibration-thesis-5dof.json";
+  std::ifstream in(saved);
+  ASSERT_TRUE(in) << r.out << r.err;
+  const nlohmann::json cal = nlohmann::json::parse(in);
+  EXPECT_EQ(cal["joints"][0]["sign"], -1);
+  EXPECT_NEAR(cal["joints"][0]["scale"].get<double>(), 1, 0.01);
+  EXPECT_NEAR(cal["joints"][0]["offset_servo_deg"].get<double>(), 90, 0.15);
+  EXPECT_EQ(cal["joints"][1]["offset_servo_deg"], -10) << "other joints untouched (servo 80 deg at q = 90)";
+  // The simulator's own measurement: the base servo was last held at the 120 deg pulse.
+  std::ifstream lf(log);
+  std::string line;
+  std::optional<PulseSample> last;
+  while (std::getline(lf, line))
+    if (auto s = to_sample(nlohmann::json::parse(line))) last = s;
+  ASSERT_TRUE(last);
+  EXPECT_NEAR(last->us[0].value_or(-1), v1_pulse_for_deg(120), 2);
+  // Unsaved references are reported and exit 1; the saved calibration is the start next time.
+  r = run_command_env(env, cmd, "ref 5\nquit\n");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("calibration from " + saved.string()), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("NOT saved"), std::string::npos) << r.err;
+  std::filesystem::remove_all(dir);
 }
 
 TEST(LinkCli, MoveRejectsBadArgumentsWithExit2AndAMessage) {

@@ -54,18 +54,6 @@ class LineQueue {
   std::thread reader_;
 };
 
-bool settled(const StationSnapshot& s) {
-  if (s.step != motion::StepStatus::holding && s.step != motion::StepStatus::stale_stopping &&
-      s.step != motion::StepStatus::limit_reached && s.step != motion::StepStatus::blocked_by_fixture &&
-      s.step != motion::StepStatus::unreachable)
-    return false;
-  if (s.playback == PlaybackState::playing || s.state == StationState::moving) return false;
-  for (int i = 0; i < s.dof; ++i) {
-    const size_t u = static_cast<size_t>(i);
-    if (std::abs(s.q_commanded_rad[u] - s.q_measured_rad[u]) > M_PI / 180) return false;
-  }
-  return true;
-}
 
 }  // namespace
 
@@ -186,7 +174,7 @@ ScriptSummary ScriptRunner::run(std::istream& in, std::ostream& out) {
           if (s.seq <= after) return false;
           if (want_state && *want_state != to_string(s.state)) return false;
           if (!want_settled) return true;
-          if (!settled(s)) {
+          if (!is_settled(s)) {
             quiet_since.reset();
             return false;
           }
@@ -210,6 +198,19 @@ ScriptSummary ScriptRunner::run(std::istream& in, std::ostream& out) {
   run_until(Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(options_.linger_s)), nullptr);
   emit_state(true);
   return summary;
+}
+
+bool is_settled(const StationSnapshot& s) {
+  if (s.step != motion::StepStatus::holding && s.step != motion::StepStatus::stale_stopping &&
+      s.step != motion::StepStatus::limit_reached && s.step != motion::StepStatus::blocked_by_fixture &&
+      s.step != motion::StepStatus::unreachable)
+    return false;
+  if (s.playback == PlaybackState::playing || s.state == StationState::moving) return false;
+  for (int i = 0; i < s.dof; ++i) {
+    const size_t u = static_cast<size_t>(i);
+    if (std::abs(s.q_commanded_rad[u] - s.q_measured_rad[u]) > M_PI / 180) return false;
+  }
+  return true;
 }
 
 }  // namespace telearm::station

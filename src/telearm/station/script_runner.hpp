@@ -20,6 +20,10 @@ struct ScriptSummary {
   int lines = 0, errors = 0;  // input lines read, replies with ok == false
 };
 
+/// At rest: the step holds (or stopped for a reason), nothing plays, and measured follows
+/// commanded within 1 deg on every joint.
+bool is_settled(const StationSnapshot& s);
+
 class ScriptRunner {
  public:
   ScriptRunner(Station& station, ScriptOptions options = {});
