@@ -3,14 +3,24 @@
 //   station/loop_1khz_sim    1 kHz loop while an operator streams joint jogs at 100 Hz; counters:
 //                            wake-up jitter p99 and cycle time p99/max (µs), overruns per 1000 cycles
 //   station/loop_100hz_sim   the same at the default 100 Hz
+//   station/loop_500hz_sim   the same at 500 Hz (issue 4's jitter figure)
 //   station/handle_joint_target   one operator message through Station::handle (parse, validate,
 //                            post to the loop): the API's cost per message
+//   station/input_to_frame_500hz  operator input to the device's ACK of the frame carrying it: a
+//                            gripper command (it reaches the pulses in the first tick, with no
+//                            acceleration ramp to hide the moment) through handle -> inbox ->
+//                            control tick (servo step, calibration) -> send_pulses -> sender ->
+//                            SET_TARGETS written -> firmware core -> ACK back. An upper bound on
+//                            input-to-frame-written; counters p50/p99/max in ms
 #include <benchmark/benchmark.h>
 
 #include "telearm/model/builtin_models.hpp"
 #include "telearm/station/station.hpp"
 
+#include <algorithm>
+#include <cmath>
 #include <thread>
+#include <vector>
 
 namespace {
 
@@ -52,6 +62,46 @@ void loop(benchmark::State& state, double rate_hz) {
 
 void BM_station_loop_1khz(benchmark::State& state) { loop(state, 1000); }
 void BM_station_loop_100hz(benchmark::State& state) { loop(state, 100); }
+void BM_station_loop_500hz(benchmark::State& state) { loop(state, 500); }
+
+void BM_input_to_frame(benchmark::State& state) {
+  auto st = armed_station(500);
+  const Calibration& cal = st->calibration();
+  const station::StationOptions o;
+  std::vector<double> ms;
+  bool open = false;
+  for (auto _ : state) {
+    open = !open;
+    const double servo_deg = open ? o.gripper_open_servo_deg : o.gripper_closed_servo_deg;
+    const auto want = static_cast<std::uint16_t>(std::lround(cal.pulse_us(servo_deg)));
+    const auto ch = static_cast<std::size_t>(cal.gripper_channel);
+    const auto t0 = std::chrono::steady_clock::now();
+    st->handle({{"type", "gripper"}, {"open", open ? 1 : 0}});
+    // Poll without spinning (the ACK's own timestamp is the measurement, not this loop's).
+    for (;;) {
+      const station::BackendStatus b = st->backend().status();
+      if (b.acked_us[ch] == want && b.acked_at > t0) {
+        const double s = std::chrono::duration<double>(b.acked_at - t0).count();
+        state.SetIterationTime(s);
+        ms.push_back(s * 1e3);
+        break;
+      }
+      if (std::chrono::steady_clock::now() - t0 > 2s) {
+        state.SkipWithError("no ACK of the new gripper pulse within 2 s");
+        st->stop();
+        return;
+      }
+      std::this_thread::sleep_for(100us);
+    }
+    std::this_thread::sleep_for(3ms);  // not in phase with the loop
+  }
+  st->stop();
+  std::sort(ms.begin(), ms.end());
+  const auto at = [&](double p) { return ms[std::min(ms.size() - 1, static_cast<std::size_t>(p * static_cast<double>(ms.size())))]; };
+  state.counters["p50_ms"] = at(0.5);
+  state.counters["p99_ms"] = at(0.99);
+  state.counters["max_ms"] = ms.back();
+}
 
 void BM_station_handle(benchmark::State& state) {
   auto st = armed_station(100);
@@ -64,4 +114,6 @@ void BM_station_handle(benchmark::State& state) {
 
 BENCHMARK(BM_station_loop_1khz)->Name("station/loop_1khz_sim")->Iterations(30)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_station_loop_100hz)->Name("station/loop_100hz_sim")->Iterations(30)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_station_loop_500hz)->Name("station/loop_500hz_sim")->Iterations(30)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_input_to_frame)->Name("station/input_to_frame_500hz")->Iterations(500)->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_station_handle)->Name("station/handle_joint_target")->Unit(benchmark::kMicrosecond);

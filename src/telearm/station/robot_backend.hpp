@@ -57,6 +57,10 @@ struct BackendStatus {
   std::uint64_t targets_sent = 0, targets_skipped = 0;  // latest-value: skipped = overwritten before sending
   std::uint64_t targets_refused = 0;  // NACKed or timed out
   std::uint8_t last_clamp_mask = 0;   // bit i: the device clamped channel i's last target
+  // The last targets the device acknowledged and when the ACK came (steady clock; epoch when
+  // none yet, or for backends without ACKs): what bench/ measures input-to-frame latency on.
+  std::array<std::uint16_t, kBackendChannels> acked_us{};
+  std::chrono::steady_clock::time_point acked_at{};
   link::LinkStats link;               // RTT, retransmits, CRC errors (zeros where not applicable)
 };
 

@@ -162,6 +162,9 @@ void SessionBackend::sender_loop() {
           const link::CommandResult r = fut.get();
           if (r.ok()) {
             clamp_mask_.store(r.ack_detail);
+            std::lock_guard lock(status_mu_);
+            acked_us_ = target;
+            acked_at_ = link::Clock::now();
           } else {
             refused_.fetch_add(1);
           }
@@ -229,6 +232,8 @@ BackendStatus SessionBackend::status() const {
   s.targets_skipped = skipped_.load();
   s.targets_refused = refused_.load();
   s.last_clamp_mask = clamp_mask_.load();
+  s.acked_us = acked_us_;
+  s.acked_at = acked_at_;
   return s;
 }
 

@@ -83,6 +83,8 @@ class SessionBackend final : public RobotBackend, private BackendTestHooks {
   std::atomic<bool> armed_{false};
   std::atomic<std::uint64_t> sent_{0}, skipped_{0}, refused_{0};
   std::atomic<std::uint8_t> clamp_mask_{0};
+  std::array<std::uint16_t, kBackendChannels> acked_us_{};  // guarded by status_mu_
+  std::chrono::steady_clock::time_point acked_at_{};      // guarded by status_mu_
 
   std::mutex refresh_mu_;  // orders armed_ updates between refresh_status and commands
   mutable std::mutex status_mu_;
