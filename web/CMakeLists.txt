@@ -1,18 +1,9 @@
 # The browser UI: `npm run build` (tsc type check + Vite) → web/dist, rebuilt when a source
 # changes. Added from the top-level CMakeLists.txt only when npm and web/node_modules exist
 # (scripts/bootstrap runs `npm ci` here). `telearm run` serves web/dist.
-set(TELEARM_WEB_SOURCES
-  index.html
-  package.json
-  package-lock.json
-  tsconfig.json
-  vite.config.ts
-  src/main.ts
-  src/conn.ts
-  src/view3d.ts
-  src/plots.ts
-  src/types.ts
-  src/style.css)
+# Every source under src/ (CONFIGURE_DEPENDS: a new file re-runs the glob at build time).
+file(GLOB TELEARM_WEB_SRC CONFIGURE_DEPENDS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} src/*.ts src/*.css)
+set(TELEARM_WEB_SOURCES index.html package.json package-lock.json tsconfig.json vite.config.ts ${TELEARM_WEB_SRC})
 list(TRANSFORM TELEARM_WEB_SOURCES PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
 set(TELEARM_WEB_STAMP ${CMAKE_CURRENT_BINARY_DIR}/telearm_web.stamp)
 add_custom_command(

@@ -29,16 +29,18 @@ export const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
 /**
  * Starts `telearm run --robot avrsim --port 0` (plus `extra` arguments) and resolves once it has
- * printed its URL. Returns { url, base, token, logFile, stop() }. Its stdout/stderr go to
+ * printed its URL. Returns { url, base, token, logFile, calibrationFile, stop() }. Its stdout/stderr go to
  * `${artifacts}/${name}.station.log`; the simulator's JSON lines to `${artifacts}/${name}.avrsim.jsonl`.
  */
 export async function startStation({ name, artifacts, extra = [], timeoutMs = 30000 }) {
   fs.mkdirSync(artifacts, { recursive: true });
   const logFile = path.join(artifacts, `${name}.avrsim.jsonl`);
   const db = path.join(artifacts, `${name}.sqlite`);
-  for (const f of [logFile, db, `${db}-wal`, `${db}-shm`]) fs.rmSync(f, { force: true });
+  const calibrationFile = path.join(artifacts, `${name}.calibration.json`);
+  for (const f of [logFile, db, `${db}-wal`, `${db}-shm`, calibrationFile, `${calibrationFile}.bak`]) fs.rmSync(f, { force: true });
+  // The built-in calibration (never one the developer saved) and saves into the artifacts.
   const args = ['run', '--robot', 'avrsim', '--port', '0', '--web-dir', webDir, '--avrsim-log', logFile, '--avrsim-report-hz', '50',
-    '--db', db, ...extra];
+    '--db', db, '--calibration', 'builtin', '--calibration-out', calibrationFile, ...extra];
   const out = fs.createWriteStream(path.join(artifacts, `${name}.station.log`));
   out.write(`$ ${telearmExe()} ${args.join(' ')}\n`);
   const child = spawn(telearmExe(), args, { stdio: ['pipe', 'pipe', 'pipe'] });
@@ -60,7 +62,7 @@ export async function startStation({ name, artifacts, extra = [], timeoutMs = 30
   if (!m) { child.kill('SIGKILL'); throw new Error(`first stdout line is not http://127.0.0.1:PORT/?token=TOKEN: ${JSON.stringify(url)}`); }
   const base = `http://127.0.0.1:${m[1]}`;
   return {
-    url, base, token: m[2], logFile,
+    url, base, token: m[2], logFile, calibrationFile,
     get exited() { return exited; },
     async stop() {
       if (exited) return;

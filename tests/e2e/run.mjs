@@ -380,3 +380,57 @@ e2e('a second browser context cannot take control while the lease is held', asyn
   const bStop = await b.page.evaluate(() => window.telearm.send({ type: 'estop' }));
   assert.ok(bStop.ok, `B's estop: ${JSON.stringify(bStop)}`);
 });
+
+e2e('calibration panel: two references find a reversed base, Save writes the file; scenes save and load', async ({ station, open, shot }) => {
+  const { page } = await open();
+  await arm(page);
+  await setMode(page, 'direct');
+  const home = (await page.evaluate(() => window.telearm.welcome)).model.joints.map((j) => j.home_deg);
+  await page.locator('summary', { hasText: 'Calibration' }).click();
+  await tid(page, 'calib-joint').selectOption('0');
+  // Base at +10° (servo 90): the operator calls it 0°. Then +40° (servo 120), which they see at -30°.
+  const record = async (q, at, refs) => {
+    await jointTarget(page, [q, ...home.slice(1)]);
+    await waitFor(page, () => /°$/.test(document.querySelector('[data-testid="calib-servo-now"]').textContent), null, 5000, 'the live servo angle');
+    await tid(page, 'calib-ref').fill(String(at));
+    await tid(page, 'calib-record').click();
+    await waitFor(page, (n) => document.querySelector('[data-testid="calib-fit-0"]')?.children[1]?.textContent === String(n), refs, 5000, `${refs} reference(s) on joint 0`);
+  };
+  await record(10, 0, 1);
+  await record(40, -30, 2);
+  const row = await tid(page, 'calib-fit-0').innerText();
+  assert.match(row, /REVERSED/, row);
+  assert.match(row, /−1/, row);
+  // What the references were read from: the simulator measured the base servo at the 120° pulse.
+  const p = lastPulses(station.logFile);
+  assert.ok(Math.abs(p.us[0] - Math.round(544 + (120 * 1856) / 180)) <= 2, `base pulse ${p.us[0]} µs`);
+  assert.ok(!(await tid(page, 'calib-save').isDisabled()), 'Save is enabled once something changed');
+  await tid(page, 'calib-save').click();
+  await waitFor(page, () => /^saved/.test(document.querySelector('[data-testid="calib-status"]').textContent), null, 5000, 'the panel saying saved');
+  for (let t = 0; t < 50 && !fs.existsSync(station.calibrationFile); t++) await sleep(50);
+  const saved = JSON.parse(fs.readFileSync(station.calibrationFile, 'utf8'));
+  assert.equal(saved.joints[0].sign, -1);
+  assert.ok(Math.abs(saved.joints[0].scale - 1) < 0.01 && Math.abs(saved.joints[0].offset_servo_deg - 90) < 0.15, JSON.stringify(saved.joints[0]));
+  await shot(page, 'calibration');
+
+  // Scene: add a sphere, download the scene, remove the sphere, load the file back.
+  await tid(page, 'add-sphere').click();
+  await waitFor(page, () => window.telearm.scene.items.length === 1, null, 5000, 'the sphere in the scene');
+  const [download] = await Promise.all([page.waitForEvent('download'), tid(page, 'scene-save').click()]);
+  const file = path.join(artifacts, 'scene-download.json');
+  await download.saveAs(file);
+  const doc = JSON.parse(fs.readFileSync(file, 'utf8'));
+  assert.equal(doc.items.length, 1);
+  assert.equal(doc.items[0].kind, 'keep_out_sphere');
+  const id = doc.items[0].id;
+  await tid(page, `scene-delete-${id}`).click();
+  await waitFor(page, () => window.telearm.scene.items.length === 0, null, 5000, 'the sphere removed');
+  await tid(page, 'scene-load').setInputFiles(file);
+  await waitFor(page, (id) => window.telearm.scene.items.length === 1 && window.telearm.scene.items[0].id === id, id, 5000, 'the scene loaded back');
+  // A bad file is refused with a message naming the field, and the scene is unchanged.
+  const bad = path.join(artifacts, 'scene-bad.json');
+  fs.writeFileSync(bad, JSON.stringify({ version: 1, items: [{ kind: 'keep_out_sphere', center_mm: [0, 0, 0], radius_mm: -5 }] }));
+  await tid(page, 'scene-load').setInputFiles(bad);
+  await waitFor(page, () => /radius_mm/.test(document.querySelector('[data-testid="messages"]').textContent), null, 5000, 'the refusal naming radius_mm');
+  assert.equal((await page.evaluate(() => window.telearm.scene.items.length)), 1);
+}, { timeout: 90000 });

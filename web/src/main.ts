@@ -5,6 +5,7 @@ import './style.css';
 import { Connection, stationUrl, type ConnStatus } from './conn';
 import { View3D, itemPosition } from './view3d';
 import { Plots } from './plots';
+import { CalibrationPanel } from './calibration_panel';
 import type { Msg, Reply, SceneDoc, SceneItem, StateMsg, Welcome } from './types';
 
 const $ = <T extends HTMLElement = HTMLElement>(id: string) => document.getElementById(id) as T;
@@ -418,16 +419,29 @@ $('wp-resume').onclick = () => void send({ type: 'resume' });
 $('wp-stop').onclick = () => void send({ type: 'stop' });
 $('wp-speed').addEventListener('input', () => { $('wp-speed-val').textContent = Number($<HTMLInputElement>('wp-speed').value).toFixed(2); });
 
+// Scene files: the document the station holds, as `telearm run --scene FILE` loads it.
+$('scene-save').onclick = () => {
+  const blob = new Blob([JSON.stringify(scene, null, 1) + '\n'], { type: 'application/json' });
+  const a = document.createElement('a');
+  a.href = URL.createObjectURL(blob);
+  a.download = `telearm-scene-${new Date().toISOString().slice(0, 19).replace(/[:T]/g, '-')}.json`;
+  a.click();
+  setTimeout(() => URL.revokeObjectURL(a.href), 1000);
+};
+$<HTMLInputElement>('scene-load').onchange = async (ev) => {
+  const input = ev.target as HTMLInputElement;
+  const file = input.files?.[0];
+  input.value = '';
+  if (!file) return;
+  let doc: unknown;
+  try { doc = JSON.parse(await file.text()); } catch (e) { note(`${file.name}: not JSON (${(e as Error).message}); the scene is unchanged`, 'error'); return; }
+  // The station validates every item and names the bad one; a refused file changes nothing.
+  const r = await send({ type: 'scene_set', scene: doc });
+  if (r.ok) note(`scene loaded from ${file.name}`);
+};
+
 // ---------------------------------------------------------------- calibration and recordings
-$('calib-get').onclick = async () => {
-  const r = await send({ type: 'calibration_get' });
-  $('calib').textContent = r.ok ? JSON.stringify(r.calibration, null, 1) : `error: ${r.error ?? r.code}`;
-};
-$('calib-record').onclick = async () => {
-  const r = await send({ type: 'calibration_record_offset', joint: Number($<HTMLInputElement>('calib-joint').value),
-    ref_deg: Number($<HTMLInputElement>('calib-ref').value), servo_deg: Number($<HTMLInputElement>('calib-servo').value) });
-  if (r.ok) { note('calibration offset recorded'); $('calib-get').click(); }
-};
+const calibration = new CalibrationPanel({ send, note, welcome: () => conn.welcome });
 $('sessions').onclick = async () => {
   const r = await send({ type: 'sessions' });
   const ul = $('session-list');
@@ -537,8 +551,9 @@ conn.onWelcome = (w) => {
   modelFrames = -1;
   setGrasped(typeof (w as unknown as { grasped?: unknown }).grasped === 'string' ? (w as unknown as { grasped: string }).grasped : null);
   updateLease();
+  void calibration.onWelcome(w);
 };
-conn.onState = (st) => { plots.add(st); };
+conn.onState = (st) => { plots.add(st); calibration.onState(st); };
 
 function stateClass(s: string): string { return `pill st-${s.replace(/[^A-Z_]/gi, '')}`; }
 

@@ -858,7 +858,7 @@ json Station::calibration_command(const std::string& type, const json& m) {
   if (type == "calibration_clear") {
     f.finish();
     calib_proc_.clear(joint);
-    return pending();
+    return {{"procedure", pending()}};
   }
   if (type != "calibration_record" && type != "calibration_record_offset")
     throw std::invalid_argument(fmt::format("unknown message type \"{}\" (docs/api.md lists the messages)", type));
@@ -881,7 +881,7 @@ json Station::calibration_command(const std::string& type, const json& m) {
   // v1's calibration_record_offset sets the offset from this one reference alone.
   if (type == "calibration_record_offset") calib_proc_.clear(joint);
   const JointCalibrationFit fit = calib_proc_.record(joint, ref_deg * kDeg, *servo_deg);
-  json r = pending();
+  json r = {{"procedure", pending()}};
   r["fit"] = to_json(fit);
   r["servo_deg"] = *servo_deg;
   if (fit.reversed) r["note"] = fmt::format("joint {} turns the other way than the calibration said: its sign is now {}", joint, fit.sign);

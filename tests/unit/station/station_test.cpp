@@ -189,15 +189,15 @@ TEST_F(StationTest, CalibrationProcedureRecordsFromTheDeviceAndSaves) {
   ASSERT_TRUE(r.value("ok", false)) << r.dump();
   EXPECT_NEAR(r["servo_deg"].get<double>(), 90, 0.15);
   EXPECT_EQ(r["fit"]["references"], 1);
-  EXPECT_NEAR(r["calibration"]["joints"][0]["offset_servo_deg"].get<double>(), 90, 0.15);
+  EXPECT_NEAR(r["procedure"]["calibration"]["joints"][0]["offset_servo_deg"].get<double>(), 90, 0.15);
   // Base at +40 deg (servo 120), which the operator sees at -30 deg: the servo turns it the other way.
   ok({{"type", "joint_target"}, {"deg", {40, 90, 0, 90, 0}}});
   ASSERT_TRUE(wait_measured({40, 90, 0, 90, 0}, 0.2, 5s));
   r = send({{"type", "calibration_record"}, {"joint", 0}, {"ref_deg", -30}});
   ASSERT_TRUE(r.value("ok", false)) << r.dump();
   EXPECT_EQ(r["fit"]["reversed"], true);
-  EXPECT_EQ(r["calibration"]["joints"][0]["sign"], -1);
-  EXPECT_NEAR(r["calibration"]["joints"][0]["scale"].get<double>(), 1, 0.01);
+  EXPECT_EQ(r["procedure"]["calibration"]["joints"][0]["sign"], -1);
+  EXPECT_NEAR(r["procedure"]["calibration"]["joints"][0]["scale"].get<double>(), 1, 0.01);
   EXPECT_TRUE(r.contains("note"));
   // A third, mistyped reference is refused and nothing recorded is lost.
   r = send({{"type", "calibration_record"}, {"joint", 0}, {"ref_deg", 30}, {"servo_deg", 120}});
@@ -217,7 +217,7 @@ TEST_F(StationTest, CalibrationProcedureRecordsFromTheDeviceAndSaves) {
   saved.validate(thesis_5dof_model());
   // Clearing the joint returns it to the running map.
   r = send({{"type", "calibration_clear"}, {"joint", 0}});
-  EXPECT_EQ(r["calibration"], running);
+  EXPECT_EQ(r["procedure"]["calibration"], running);
   EXPECT_EQ(send({{"type", "calibration_record"}, {"joint", 9}, {"ref_deg", 0}})["code"], "bad_message");
 }
 
