@@ -12,6 +12,7 @@ set(TELEARM_WEB_SOURCES
   src/view3d.ts
   src/plots.ts
   src/types.ts
+  src/robot_visuals.ts
   src/style.css)
 list(TRANSFORM TELEARM_WEB_SOURCES PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
 set(TELEARM_WEB_STAMP ${CMAKE_CURRENT_BINARY_DIR}/telearm_web.stamp)

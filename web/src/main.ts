@@ -4,6 +4,7 @@
 import './style.css';
 import { Connection, stationUrl, type ConnStatus } from './conn';
 import { View3D, itemPosition } from './view3d';
+import type { ShapeBox, VisualsStatus } from './robot_visuals';
 import { Plots } from './plots';
 import type { Msg, Reply, SceneDoc, SceneItem, StateMsg, Welcome } from './types';
 
@@ -25,7 +26,8 @@ let selectedJoint = 0;
 let selectedItem: string | null = null;
 
 interface TelearmGlobal { readonly lastState: StateMsg | null; readonly welcome: Welcome | null; readonly fps: number; readonly drawsPerS: number; readonly frameMs: number; readonly statesPerS: number; readonly stateCount: number;
-  readonly scene: SceneDoc; readonly log: unknown[]; readonly connected: boolean; send(msg: Msg): Promise<Reply>; toScreen(p: number[]): number[] }
+  readonly scene: SceneDoc; readonly log: unknown[]; readonly connected: boolean; send(msg: Msg): Promise<Reply>; toScreen(p: number[]): number[];
+  readonly visuals: VisualsStatus; visualBox(i: number, arm?: 'measured' | 'commanded'): ShapeBox | null }
 const api: TelearmGlobal = {
   get lastState() { return conn.lastState; },
   get welcome() { return conn.welcome; },
@@ -40,6 +42,10 @@ const api: TelearmGlobal = {
   send: (msg: Msg) => conn.send(msg),
   /** Screen position (CSS px, page coordinates) of a model-frame point (mm): for tests driving the gizmo. */
   toScreen: (p: number[]) => view.toScreen(p),
+  /** URDF mesh loading: {shapes, meshes, loaded, pending, failed: [{url, path, link, reason}], fetches}. */
+  get visuals() { return view.visualsStatus; },
+  /** welcome.model.visuals[i]'s drawn box in the model frame (mm): for tests checking placement. */
+  visualBox: (i: number, arm: 'measured' | 'commanded' = 'measured') => view.visualBox(i, arm),
 };
 (window as unknown as { telearm: TelearmGlobal }).telearm = api;
 
@@ -52,6 +58,7 @@ function note(text: string, kind: 'info' | 'error' = 'info'): void {
   box.prepend(el);
   while (box.childElementCount > 8) box.lastElementChild!.remove();
 }
+view.onMeshFailure = (f) => note(`mesh ${f.path || '(no filename)'} of link ${f.link}${f.url ? ` (${f.url})` : ''}: ${f.reason}; drawn as a capsule`, 'error');
 conn.onReply = (msg, r) => {
   if (!r.ok && msg.type !== 'heartbeat') note(`${msg.type}: ${r.code ?? 'error'}${r.error ? ' — ' + r.error : ''}`, 'error');
 };

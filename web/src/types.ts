@@ -3,7 +3,12 @@
 
 export interface JointInfo { name: string; min_deg: number; max_deg: number; home_deg: number }
 export interface LinkInfo { from: number; to: number; radius_mm: number }
-export interface ModelInfo { name: string; dof: number; joints: JointInfo[]; gripper: boolean; links: LinkInfo[] }
+/** One URDF <visual> (docs/api.md, welcome): a shape at frames[frame] * T_frame_shape (mm). */
+export interface VisualInfo {
+  frame: number; link: string; T_frame_shape: number[]; kind: 'box' | 'cylinder' | 'sphere' | 'mesh'; material?: string;
+  size_mm?: number[]; radius_mm?: number; length_mm?: number; mesh_url?: string | null; mesh_path?: string; scale?: number[];
+}
+export interface ModelInfo { name: string; dof: number; joints: JointInfo[]; gripper: boolean; links: LinkInfo[]; visuals?: VisualInfo[] }
 
 export type SceneItem =
   | { id?: string; kind: 'keep_out_sphere'; center_mm: number[]; radius_mm: number }

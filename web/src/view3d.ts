@@ -5,6 +5,7 @@
 import * as THREE from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 import { TransformControls } from 'three/examples/jsm/controls/TransformControls.js';
+import { MeshCache, RobotVisuals, type MeshFailure, type ShapeBox, type VisualArm, type VisualsStatus } from './robot_visuals';
 import type { ModelInfo, SceneDoc, SceneItem, StateMsg } from './types';
 
 export const LINK_COLORS = [0x8d99ae, 0xef476f, 0xffb703, 0x06d6a0, 0x118ab2, 0x9b5de5, 0xf15bb5, 0x3a86ff];
@@ -38,7 +39,9 @@ class ArmDrawing {
   private tmpA = new THREE.Vector3();
   private tmpB = new THREE.Vector3();
 
-  constructor(model: ModelInfo, frameCount: number, ghost: boolean) {
+  /** With URDF visuals the shapes are the arm; a capsule shows only where a shape failed (robot_visuals.ts). */
+  constructor(model: ModelInfo, frameCount: number, ghost: boolean, readonly shapes: VisualArm | null = null,
+              private readonly visuals: RobotVisuals | null = null) {
     const cyl = new THREE.CylinderGeometry(1, 1, 1, 16, 1);
     const sph = new THREE.SphereGeometry(1, 16, 10);
     const mat = (c: number) => ghost
@@ -60,13 +63,15 @@ class ArmDrawing {
       this.group.add(s);
       this.joints.push(s);
     }
+    if (shapes) this.group.add(shapes.group);
     if (ghost) this.group.renderOrder = 2;
   }
 
   update(frames: number[][]): void {
+    this.shapes?.update(frames);
     for (const l of this.links) {
       const fa = frames[l.from], fb = frames[l.to];
-      if (!fa || !fb) { l.mesh.visible = false; continue; }
+      if (!fa || !fb || (this.visuals && !this.visuals.fallback(l.from))) { l.mesh.visible = false; continue; }
       this.tmpA.set(fa[3], fa[7], fa[11]);
       this.tmpB.set(fb[3], fb[7], fb[11]);
       const len = this.tmpA.distanceTo(this.tmpB);
@@ -79,7 +84,7 @@ class ArmDrawing {
     }
     this.joints.forEach((j, i) => {
       const f = frames[i];
-      j.visible = !!f;
+      j.visible = !!f && !this.shapes;
       if (f) j.position.set(f[3], f[7], f[11]);
     });
   }
@@ -150,6 +155,10 @@ export class View3D {
   private labels: JointLabel[] = [];
   private tmpM = new THREE.Matrix4();
   private grasped: string | null = null;
+  private meshCache = new MeshCache();
+  private visuals: RobotVisuals | null = null;
+  /** A URDF mesh could not be drawn (its frame shows a capsule instead): main.ts puts up a note. */
+  onMeshFailure: (f: MeshFailure) => void = () => {};
   dirty = true;
 
   constructor(private readonly host: HTMLElement) {
@@ -270,8 +279,13 @@ export class View3D {
     for (const a of [this.measured, this.commanded]) if (a) this.root.remove(a.group);
     for (const f of this.frameAxes) this.root.remove(f);
     for (const s of this.sectors) this.root.remove(s);
-    this.measured = new ArmDrawing(model, frameCount, false);
-    this.commanded = new ArmDrawing(model, frameCount, true);
+    this.visuals?.dispose();
+    this.visuals = model.visuals?.length
+      ? new RobotVisuals(model.visuals, this.meshCache, (f) => this.onMeshFailure(f), () => { this.dirty = true; this.redrawShapes(); })
+      : null;
+    const v = this.visuals;
+    this.measured = new ArmDrawing(model, frameCount, false, v?.arm(false) ?? null, v);
+    this.commanded = new ArmDrawing(model, frameCount, true, v?.arm(true) ?? null, v);
     this.root.add(this.measured.group, this.commanded.group);
     this.frameAxes = [];
     this.sectors = [];
@@ -290,10 +304,27 @@ export class View3D {
 
   get frameCount(): number { return this.frameAxes.length; }
 
+  /** Mesh load status of the URDF visuals (zeros for a DH model). */
+  get visualsStatus(): VisualsStatus {
+    return this.visuals?.status() ?? { shapes: 0, meshes: 0, loaded: 0, pending: 0, failed: [], fetches: 0 };
+  }
+
+  /** Visual i's box in the model frame (mm) on the measured or the commanded arm, for tests. */
+  visualBox(i: number, arm: 'measured' | 'commanded' = 'measured'): ShapeBox | null {
+    return (arm === 'measured' ? this.measured : this.commanded)?.shapes?.box(i) ?? null;
+  }
+
+  private lastState: StateMsg | null = null;
+  /** A mesh arrived or failed between states: place it (or its fallback capsule) from the last state now. */
+  private redrawShapes(): void { if (this.lastState) this.update(this.lastState, this.lastJointNames); }
+  private lastJointNames: string[] = [];
+
   /** Joint-angle labels (model frame positions) for the DOM overlay, valid after update(). */
   get jointLabels(): JointLabel[] { return this.labels; }
 
   update(st: StateMsg, jointNames: string[]): void {
+    this.lastState = st;
+    this.lastJointNames = jointNames;
     const fm = st.frames_measured, fc = st.frames_commanded;
     if (this.measured && fm) this.measured.update(fm);
     if (this.commanded && fc) { this.commanded.group.visible = this.overlays.ghost; this.commanded.update(fc); }
