@@ -7,6 +7,7 @@ import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import fs from 'node:fs';
 import http from 'node:http';
+import os from 'node:os';
 import path from 'node:path';
 import { startStation, launchBrowser, openUi, lastPulses, sleep, repoRoot, webDir } from './lib.mjs';
 
@@ -23,16 +24,21 @@ before(async () => {
 });
 after(async () => { await browser?.close(); });
 
-/** A test case with its own station; screenshots and console errors go to the artifacts folder. */
-function e2e(name, fn, { timeout = 60000 } = {}) {
+/**
+ * A test case with its own station; screenshots and console errors go to the artifacts folder.
+ * `stationArgs`: extra `telearm run` arguments (an array, or a function called when the case
+ * runs, so that skipped cases prepare nothing).
+ */
+function e2e(name, fn, { timeout = 60000, stationArgs = [] } = {}) {
   const slug = name.replace(/[^a-z0-9]+/gi, '-').replace(/^-|-$/g, '').toLowerCase();
   test(name, { timeout, skip: only && !name.includes(only) ? `TELEARM_E2E_ONLY=${only}` : false }, async () => {
-    const station = await startStation({ name: slug, artifacts });
+    const extra = typeof stationArgs === 'function' ? stationArgs() : stationArgs;
+    const station = await startStation({ name: slug, artifacts, extra });
     const pages = [];
     const consoleLog = [];
     const open = async (url = station.url) => { const r = await openUi(browser, url, { consoleLog }); pages.push(r.page); return r; };
     try {
-      await fn({ station, open, shot: (page, tag) => page.screenshot({ path: path.join(artifacts, `${slug}${tag ? '-' + tag : ''}.png`) }) });
+      await fn({ station, open, consoleLog, shot: (page, tag) => page.screenshot({ path: path.join(artifacts, `${slug}${tag ? '-' + tag : ''}.png`) }) });
     } catch (e) {
       for (const [i, p] of pages.entries()) await p.screenshot({ path: path.join(artifacts, `${slug}-failure-${i}.png`) }).catch(() => {});
       if (consoleLog.length) fs.writeFileSync(path.join(artifacts, `${slug}.console.txt`), consoleLog.join('\n') + '\n');
@@ -380,3 +386,192 @@ e2e('a second browser context cannot take control while the lease is held', asyn
   const bStop = await b.page.evaluate(() => window.telearm.send({ type: 'estop' }));
   assert.ok(bStop.ok, `B's estop: ${JSON.stringify(bStop)}`);
 });
+
+// ------------------------------------------------------------------ URDF visuals (meshes served by the station)
+// Where a visual must be drawn is computed here from the files themselves (our own STL and
+// Collada readers, the URDF conventions) and the state's frames, not with the UI's code.
+
+const dataDir = path.join(repoRoot, 'tests', 'data');
+
+/** An STL's vertices (file units): binary when the size matches the triangle count, else ASCII. */
+function stlVertices(buf) {
+  const out = [];
+  if (buf.length >= 84 && 84 + 50 * buf.readUInt32LE(80) === buf.length) {
+    const n = buf.readUInt32LE(80);
+    for (let t = 0; t < n; t++) for (let k = 0; k < 3; k++) {
+      const o = 84 + 50 * t + 12 + 12 * k;
+      out.push([buf.readFloatLE(o), buf.readFloatLE(o + 4), buf.readFloatLE(o + 8)]);
+    }
+  } else {
+    for (const m of buf.toString('utf8').matchAll(/vertex\s+(\S+)\s+(\S+)\s+(\S+)/g)) out.push([Number(m[1]), Number(m[2]), Number(m[3])]);
+  }
+  return out;
+}
+
+/**
+ * A one-geometry Collada file's vertices in metres on z-up link axes: the node's <translate>,
+ * times <unit meter>, and Y_UP read as the link's z up (x, y, z) → (x, -z, y), as URDF viewers do.
+ */
+function daeVertices(text) {
+  const meter = Number(/<unit[^>]*meter="([^"]+)"/.exec(text)?.[1] ?? 1);
+  const up = /<up_axis>\s*(\w+)\s*<\/up_axis>/.exec(text)?.[1] ?? 'Y_UP';
+  const tr = (/<translate>([^<]+)<\/translate>/.exec(text)?.[1] ?? '0 0 0').trim().split(/\s+/).map(Number);
+  const f = /<float_array[^>]*>([^<]+)<\/float_array>/.exec(text)[1].trim().split(/\s+/).map(Number);
+  const out = [];
+  for (let i = 0; i < f.length; i += 3) {
+    const [x, y, z] = [0, 1, 2].map((k) => (f[i + k] + tr[k]) * meter);
+    out.push(up === 'Z_UP' ? [x, y, z] : [x, -z, y]);
+  }
+  return out;
+}
+
+/** Vertices of a welcome visual in its shape frame (mm): box corners, or the mesh file's vertices × 1000 × scale. */
+function shapeVertices(v, dir) {
+  if (v.kind === 'box') {
+    const h = v.size_mm.map((s) => s / 2), out = [];
+    for (const sx of [-1, 1]) for (const sy of [-1, 1]) for (const sz of [-1, 1]) out.push([sx * h[0], sy * h[1], sz * h[2]]);
+    return out;
+  }
+  const file = path.join(dir, decodeURIComponent(v.mesh_url.replace(/^\/meshes\//, '')));
+  const raw = fs.readFileSync(file);
+  const verts = file.endsWith('.dae') ? daeVertices(raw.toString('utf8')) : stlVertices(raw);
+  return verts.map((p) => p.map((c, k) => c * 1000 * v.scale[k]));
+}
+
+/** 3×4 row-major a·b. */
+const mul34 = (a, b) => {
+  const r = [];
+  for (let i = 0; i < 3; i++) for (let j = 0; j < 4; j++) r.push(a[4 * i] * b[j] + a[4 * i + 1] * b[4 + j] + a[4 * i + 2] * b[8 + j] + (j === 3 ? a[4 * i + 3] : 0));
+  return r;
+};
+function expectedBox(frame, v, verts) {
+  const T = mul34(frame, v.T_frame_shape);
+  const min = [Infinity, Infinity, Infinity], max = [-Infinity, -Infinity, -Infinity];
+  for (const p of verts) for (let i = 0; i < 3; i++) {
+    const w = T[4 * i] * p[0] + T[4 * i + 1] * p[1] + T[4 * i + 2] * p[2] + T[4 * i + 3];
+    min[i] = Math.min(min[i], w); max[i] = Math.max(max[i], w);
+  }
+  return { min, max };
+}
+const boxErr = (a, b) => Math.max(...[0, 1, 2].flatMap((i) => [Math.abs(a.min[i] - b.min[i]), Math.abs(a.max[i] - b.max[i])]));
+const centre = (b) => b.min.map((m, i) => (m + b.max[i]) / 2);
+
+/**
+ * Waits until every box and mesh visual (indices `which`) is drawn within 0.5 mm of where the
+ * state's frames put it, on the measured and the commanded arm; returns the measured boxes.
+ * Polls because a render may lag the newest state by a frame.
+ */
+async function checkPlacement(page, dir, which, timeout = 10000) {
+  const welcome = await page.evaluate(() => window.telearm.welcome);
+  const vis = welcome.model.visuals;
+  const verts = new Map(which.map((i) => [i, shapeVertices(vis[i], dir)]));
+  const t0 = Date.now();
+  let worst;
+  for (;;) {
+    const got = await page.evaluate((which) => ({ st: window.telearm.lastState,
+      boxes: which.map((i) => [window.telearm.visualBox(i, 'measured'), window.telearm.visualBox(i, 'commanded')]) }), which);
+    worst = { err: 0 };
+    const measured = [];
+    which.forEach((i, k) => {
+      for (const [j, arm, frames] of [[0, 'measured', got.st.frames_measured], [1, 'commanded', got.st.frames_commanded]]) {
+        const want = expectedBox(frames[vis[i].frame], vis[i], verts.get(i));
+        const box = got.boxes[k][j];
+        const err = box && box.visible ? boxErr(box, want) : Infinity;
+        if (err > worst.err || !(err <= worst.err)) worst = { err, i, arm, link: vis[i].link, want, box };
+        if (j === 0) measured.push(box);
+      }
+    });
+    if (worst.err < 0.5) return measured;
+    if (Date.now() - t0 > timeout) assert.fail(`visual ${worst.i} (${worst.link}, ${worst.arm}) drawn ${worst.err.toFixed(2)} mm from where the URDF puts it: ${JSON.stringify({ want: worst.want, drawn: worst.box })}`);
+    await sleep(100);
+  }
+}
+
+const waitMeshesSettled = (page, timeout = 20000) =>
+  waitFor(page, () => window.telearm.visuals.meshes > 0 && window.telearm.visuals.pending === 0, null, timeout, 'every mesh loaded or failed');
+
+e2e('URDF meshes: so101_class.urdf draws its gripper STL and boxes where the URDF says', async ({ open, shot }) => {
+  const { page } = await open();
+  await waitMeshesSettled(page);
+  const vis = await page.evaluate(() => window.telearm.visuals);
+  assert.deepEqual(vis.failed, [], `failed meshes: ${JSON.stringify(vis.failed)}`);
+  assert.equal(vis.meshes, 1);
+  assert.equal(vis.loaded, 1);
+  const visuals = (await page.evaluate(() => window.telearm.welcome.model.visuals));
+  const which = visuals.flatMap((v, i) => (v.kind === 'box' || v.kind === 'mesh' ? [i] : []));
+  assert.ok(which.length >= 3, `boxes and meshes: ${which}`);
+  await checkPlacement(page, dataDir, which);
+  assert.equal(await page.evaluate(() => window.telearm.visuals.capsules), 0, 'no capsule when every shape is drawn');
+  await shot(page, 'so101');
+}, { stationArgs: ['--model', path.join(dataDir, 'so101_class.urdf')] });
+
+e2e('URDF meshes: binary STL, Collada mm Z_UP and m Y_UP land where the URDF says and follow the joints', async ({ open, shot }) => {
+  const { page } = await open();
+  await waitMeshesSettled(page);
+  const vis = await page.evaluate(() => window.telearm.visuals);
+  assert.deepEqual(vis.failed, [], `failed meshes: ${JSON.stringify(vis.failed)}`);
+  const welcome = await page.evaluate(() => window.telearm.welcome);
+  const meshes = welcome.model.visuals.flatMap((v, i) => (v.kind === 'mesh' ? [i] : []));
+  assert.deepEqual(meshes.map((i) => welcome.model.visuals[i].mesh_path.split('/').at(-1)),
+    ['base.stl', 'upper_arm_mm_zup.dae', 'lower_arm_m_yup.dae', 'gripper.stl']);
+  assert.equal(vis.loaded, 4);
+  assert.equal(vis.fetches, new Set(meshes.map((i) => welcome.model.visuals[i].mesh_url)).size, 'one fetch per mesh URL');
+  const before = await checkPlacement(page, dataDir, meshes);
+  // Sizes as the files say: a unit or up-axis mistake changes these by ×1000 or swaps axes.
+  const ext = (b) => b.max.map((m, i) => m - b.min[i]);
+  assert.ok(Math.abs(ext(before[1])[2] - 120) < 0.5, `upper arm (mm, Z_UP) height ${ext(before[1])[2]}`);
+  await shot(page, 'home');
+  await arm(page);
+  await setMode(page, 'direct');
+  const offsets = { shoulder_pan: 25, shoulder_lift: 20, elbow_flex: -25, wrist_flex: 20, wrist_roll: 40 };
+  await jointTarget(page, nearHome(welcome, offsets));
+  const after = await checkPlacement(page, dataDir, meshes);
+  const moved = (k) => dist(centre(before[k]), centre(after[k]));
+  assert.ok(moved(0) < 0.5, `the base mesh moved ${moved(0).toFixed(1)} mm`);
+  for (const k of [1, 2, 3]) assert.ok(moved(k) > 15, `mesh ${k} moved only ${moved(k).toFixed(1)} mm with the joints`);
+  await shot(page, 'moved');
+}, { stationArgs: ['--model', path.join(dataDir, 'so101_class_meshes.urdf')], timeout: 90000 });
+
+e2e('URDF meshes: a missing, a broken and an unserved mesh fall back to capsules with a note', async ({ open, consoleLog, shot }) => {
+  const { page } = await open();
+  await waitMeshesSettled(page);
+  const vis = await page.evaluate(() => window.telearm.visuals);
+  const byFile = Object.fromEntries(vis.failed.map((f) => [f.path.split('/').at(-1), f]));
+  assert.equal(vis.failed.length, 3, JSON.stringify(vis.failed));
+  assert.match(byFile['missing.stl']?.reason ?? '', /HTTP 404/);
+  assert.match(byFile['broken.dae']?.reason ?? '', /parse error|not a Collada/);
+  assert.match(byFile['base.stl']?.reason ?? '', /not served/);
+  assert.equal(byFile['base.stl'].url, null);
+  assert.equal(vis.loaded, 1, 'the good Collada file still loads');
+  // The failed links' capsules stand in (base, upper arm, gripper frames), the rest are shapes.
+  await waitFor(page, () => window.telearm.visuals.capsules === 3, null, 5000, 'three fallback capsules');
+  const notes = await tid(page, 'messages').innerText();
+  for (const f of ['missing.stl', 'broken.dae', '/opt/telearm-nowhere/base.stl']) assert.ok(notes.includes(f), `no note names ${f}: ${notes}`);
+  const good = (await page.evaluate(() => window.telearm.welcome.model.visuals)).flatMap((v, i) => (v.mesh_path?.endsWith('lower_arm_m_yup.dae') ? [i] : []));
+  await checkPlacement(page, fallbackDir, good);
+  // Still rendering, nothing thrown, and no reload loop: one fetch per URL.
+  const n0 = await page.evaluate(() => window.telearm.stateCount);
+  await waitFor(page, (n0) => window.telearm.stateCount > n0 + 10 && window.telearm.fps > 0, n0, 5000, 'states still rendered');
+  assert.equal((await page.evaluate(() => window.telearm.visuals)).fetches, 3);
+  assert.deepEqual(consoleLog.filter((l) => l.startsWith('pageerror')), []);
+  await shot(page, 'fallback');
+}, { stationArgs: () => ['--model', writeFallbackUrdf()] });
+
+let fallbackDir = null;
+/** A copy of so101_class_meshes.urdf in a temp dir: gripper → a missing STL, upper arm → a broken DAE, base → an absolute path. */
+function writeFallbackUrdf() {
+  fallbackDir = fs.mkdtempSync(path.join(os.tmpdir(), 'telearm-e2e-meshes-'));
+  fs.mkdirSync(path.join(fallbackDir, 'meshes'));
+  fs.copyFileSync(path.join(dataDir, 'meshes', 'lower_arm_m_yup.dae'), path.join(fallbackDir, 'meshes', 'lower_arm_m_yup.dae'));
+  fs.writeFileSync(path.join(fallbackDir, 'meshes', 'broken.dae'), '<COLLADA version="1.4.1"><asset><unit meter="0.001"/></asset><library_geometries><geometry');
+  let xml = fs.readFileSync(path.join(dataDir, 'so101_class_meshes.urdf'), 'utf8');
+  const swap = (from, to) => { assert.ok(xml.includes(from), `so101_class_meshes.urdf changed: no ${from}`); xml = xml.replace(from, to); };
+  swap('<mesh filename="meshes/gripper.stl"/>', '<mesh filename="meshes/missing.stl"/>');
+  swap('<mesh filename="meshes/upper_arm_mm_zup.dae"/>', '<mesh filename="meshes/broken.dae"/>');
+  swap('<geometry><mesh filename="package://so101_class/meshes/base.stl" scale="0.001 0.001 0.001"/></geometry>\n      <material',
+       '<geometry><mesh filename="/opt/telearm-nowhere/base.stl" scale="0.001 0.001 0.001"/></geometry>\n      <material');
+  const file = path.join(fallbackDir, 'arm.urdf');
+  fs.writeFileSync(file, xml);
+  return file;
+}
+after(() => { if (fallbackDir) fs.rmSync(fallbackDir, { recursive: true, force: true }); });

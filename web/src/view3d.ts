@@ -67,6 +67,9 @@ class ArmDrawing {
     if (ghost) this.group.renderOrder = 2;
   }
 
+  /** Link capsules drawn now (with URDF visuals: the fallbacks for shapes that failed). */
+  get capsulesShown(): number { return this.links.filter((l) => l.mesh.visible).length; }
+
   update(frames: number[][]): void {
     this.shapes?.update(frames);
     for (const l of this.links) {
@@ -304,9 +307,10 @@ export class View3D {
 
   get frameCount(): number { return this.frameAxes.length; }
 
-  /** Mesh load status of the URDF visuals (zeros for a DH model). */
-  get visualsStatus(): VisualsStatus {
-    return this.visuals?.status() ?? { shapes: 0, meshes: 0, loaded: 0, pending: 0, failed: [], fetches: 0 };
+  /** Mesh load status of the URDF visuals (zeros for a DH model) and the capsules the solid arm shows. */
+  get visualsStatus(): VisualsStatus & { capsules: number } {
+    const s = this.visuals?.status() ?? { shapes: 0, meshes: 0, loaded: 0, pending: 0, failed: [], fetches: 0 };
+    return { ...s, capsules: this.measured?.capsulesShown ?? 0 };
   }
 
   /** Visual i's box in the model frame (mm) on the measured or the commanded arm, for tests. */

@@ -193,6 +193,38 @@ TEST(UrdfImport, So101ClassChainFixedJointsAndGeometry) {
   }
 }
 
+// so101_class_meshes.urdf (the UI's mesh test arm, tests/e2e) is so101_class.urdf with mesh
+// visuals: it must pass check_urdf, keep the same chain, and name mesh files that exist (every
+// package://NAME/ is the URDF's directory, as `telearm run` serves it).
+TEST(UrdfImport, So101ClassMeshesIsSo101ClassWithMeshFilesThatExist) {
+  if (std::system("command -v check_urdf >/dev/null 2>&1") == 0) {
+    const std::string cmd = "check_urdf " + data_path("so101_class_meshes.urdf") + " >/dev/null 2>&1";
+    EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  }
+  const RobotModel plain = load_urdf_model(data_path("so101_class.urdf"));
+  const RobotModel m = load_urdf_model(data_path("so101_class_meshes.urdf"));
+  ASSERT_EQ(m.dof(), plain.dof());
+  std::mt19937_64 rng(66);
+  for (int k = 0; k < 50; ++k) {
+    const std::vector<double> q = testing::random_config(m, rng);
+    expect_same_pose(tool_pose(m, q), tool_pose(plain, q), 1e-12, "tool");
+  }
+  std::vector<std::string> meshes;
+  for (const std::string& file : {"so101_class.urdf", "so101_class_meshes.urdf"}) {
+    for (const LinkGeometry& g : load_urdf_model(data_path(file)).link_geometry()) {
+      for (const auto* shapes : {&g.visuals, &g.collisions})
+        for (const Shape& sh : *shapes) {
+          if (sh.kind != ShapeKind::mesh) continue;
+          std::string rel = sh.mesh_path;
+          if (rel.rfind("package://", 0) == 0) rel = rel.substr(rel.find('/', 10) + 1);
+          EXPECT_TRUE(std::ifstream(data_path(rel)).good()) << file << ": " << sh.mesh_path << " -> " << data_path(rel);
+          if (file == std::string("so101_class_meshes.urdf") && shapes == &g.visuals) meshes.push_back(rel);
+        }
+    }
+  }
+  EXPECT_EQ(meshes, (std::vector<std::string>{"meshes/base.stl", "meshes/upper_arm_mm_zup.dae", "meshes/lower_arm_m_yup.dae", "meshes/gripper.stl"}));
+}
+
 TEST(UrdfImport, BaseAndTipByName) {
   const std::string xml = read_text(data_path("so101_class.urdf"));
   const RobotModel sub = model_from_urdf_string(xml, {"shoulder_link", "wrist_link"});
