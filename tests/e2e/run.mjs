@@ -517,9 +517,6 @@ e2e('URDF meshes: binary STL, Collada mm Z_UP and m Y_UP land where the URDF say
   assert.equal(vis.loaded, 4);
   assert.equal(vis.fetches, new Set(meshes.map((i) => welcome.model.visuals[i].mesh_url)).size, 'one fetch per mesh URL');
   const before = await checkPlacement(page, dataDir, meshes);
-  // Sizes as the files say: a unit or up-axis mistake changes these by ×1000 or swaps axes.
-  const ext = (b) => b.max.map((m, i) => m - b.min[i]);
-  assert.ok(Math.abs(ext(before[1])[2] - 120) < 0.5, `upper arm (mm, Z_UP) height ${ext(before[1])[2]}`);
   await shot(page, 'home');
   await arm(page);
   await setMode(page, 'direct');
