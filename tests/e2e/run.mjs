@@ -501,7 +501,8 @@ e2e('URDF meshes: so101_class.urdf draws its gripper STL and boxes where the URD
   const which = visuals.flatMap((v, i) => (v.kind === 'box' || v.kind === 'mesh' ? [i] : []));
   assert.ok(which.length >= 3, `boxes and meshes: ${which}`);
   await checkPlacement(page, dataDir, which);
-  assert.equal(await page.evaluate(() => window.telearm.visuals.capsules), 0, 'no capsule when every shape is drawn');
+  const { capsules, balls } = await page.evaluate(() => window.telearm.visuals);
+  assert.deepEqual({ capsules, balls }, { capsules: 0, balls: 0 }, 'no capsule or ball when every shape is drawn');
   await shot(page, 'so101');
 }, { stationArgs: ['--model', path.join(dataDir, 'so101_class.urdf')] });
 
@@ -540,8 +541,11 @@ e2e('URDF meshes: a missing, a broken and an unserved mesh fall back to capsules
   assert.match(byFile['base.stl']?.reason ?? '', /not served/);
   assert.equal(byFile['base.stl'].url, null);
   assert.equal(vis.loaded, 1, 'the good Collada file still loads');
-  // The failed links' capsules stand in (base, upper arm, gripper frames), the rest are shapes.
-  await waitFor(page, () => window.telearm.visuals.capsules === 3, null, 5000, 'three fallback capsules');
+  // The failed links' capsules and joint balls stand in (frames 0 base, 2 upper arm, 5 gripper):
+  // the upper arm's capsule (frame 1 → 2) and the gripper's (5 → tool; 4 → 5 is zero long), the
+  // base has a ball only. The rest are shapes.
+  await waitFor(page, () => window.telearm.visuals.capsules === 2 && window.telearm.visuals.balls === 3, null, 5000,
+    'two fallback capsules and three balls');
   const notes = await tid(page, 'messages').innerText();
   for (const f of ['missing.stl', 'broken.dae', '/opt/telearm-nowhere/base.stl']) assert.ok(notes.includes(f), `no note names ${f}: ${notes}`);
   const good = (await page.evaluate(() => window.telearm.welcome.model.visuals)).flatMap((v, i) => (v.mesh_path?.endsWith('lower_arm_m_yup.dae') ? [i] : []));

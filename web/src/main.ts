@@ -27,7 +27,7 @@ let selectedItem: string | null = null;
 
 interface TelearmGlobal { readonly lastState: StateMsg | null; readonly welcome: Welcome | null; readonly fps: number; readonly drawsPerS: number; readonly frameMs: number; readonly statesPerS: number; readonly stateCount: number;
   readonly scene: SceneDoc; readonly log: unknown[]; readonly connected: boolean; send(msg: Msg): Promise<Reply>; toScreen(p: number[]): number[];
-  readonly visuals: VisualsStatus & { capsules: number }; visualBox(i: number, arm?: 'measured' | 'commanded'): ShapeBox | null }
+  readonly visuals: VisualsStatus & { capsules: number; balls: number }; visualBox(i: number, arm?: 'measured' | 'commanded'): ShapeBox | null }
 const api: TelearmGlobal = {
   get lastState() { return conn.lastState; },
   get welcome() { return conn.welcome; },
@@ -42,7 +42,7 @@ const api: TelearmGlobal = {
   send: (msg: Msg) => conn.send(msg),
   /** Screen position (CSS px, page coordinates) of a model-frame point (mm): for tests driving the gizmo. */
   toScreen: (p: number[]) => view.toScreen(p),
-  /** URDF mesh loading: {shapes, meshes, loaded, pending, failed: [{url, path, link, reason}], fetches, capsules}. */
+  /** URDF mesh loading: {shapes, meshes, loaded, pending, failed: [{url, path, link, reason}], fetches, capsules, balls}. */
   get visuals() { return view.visualsStatus; },
   /** welcome.model.visuals[i]'s drawn box in the model frame (mm): for tests checking placement. */
   visualBox: (i: number, arm: 'measured' | 'commanded' = 'measured') => view.visualBox(i, arm),

@@ -69,12 +69,20 @@ class ArmDrawing {
 
   /** Link capsules drawn now (with URDF visuals: the fallbacks for shapes that failed). */
   get capsulesShown(): number { return this.links.filter((l) => l.mesh.visible).length; }
+  get ballsShown(): number { return this.joints.filter((j) => j.visible).length; }
+
+  /**
+   * The URDF link (state frame) a capsule moves with: frame f sits on joint f+1's axis and moves
+   * with link f, so the capsule from origin f-1 (on joint f's axis) to origin f is link f's body;
+   * the last capsule, to the tool point, is fixed to the last link frame.
+   */
+  private owner(l: { from: number; to: number }): number { return l.to === this.joints.length - 1 ? l.from : l.to; }
 
   update(frames: number[][]): void {
     this.shapes?.update(frames);
     for (const l of this.links) {
       const fa = frames[l.from], fb = frames[l.to];
-      if (!fa || !fb || (this.visuals && !this.visuals.fallback(l.from))) { l.mesh.visible = false; continue; }
+      if (!fa || !fb || (this.visuals && !this.visuals.fallback(this.owner(l)))) { l.mesh.visible = false; continue; }
       this.tmpA.set(fa[3], fa[7], fa[11]);
       this.tmpB.set(fb[3], fb[7], fb[11]);
       const len = this.tmpA.distanceTo(this.tmpB);
@@ -87,7 +95,8 @@ class ArmDrawing {
     }
     this.joints.forEach((j, i) => {
       const f = frames[i];
-      j.visible = !!f && !this.shapes;
+      // With URDF shapes, a ball only marks a frame whose shape failed (the base has no capsule).
+      j.visible = !!f && (!this.visuals || this.visuals.fallback(i));
       if (f) j.position.set(f[3], f[7], f[11]);
     });
   }
@@ -307,10 +316,10 @@ export class View3D {
 
   get frameCount(): number { return this.frameAxes.length; }
 
-  /** Mesh load status of the URDF visuals (zeros for a DH model) and the capsules the solid arm shows. */
-  get visualsStatus(): VisualsStatus & { capsules: number } {
+  /** Mesh load status of the URDF visuals (zeros for a DH model) and the capsules and joint balls the solid arm shows. */
+  get visualsStatus(): VisualsStatus & { capsules: number; balls: number } {
     const s = this.visuals?.status() ?? { shapes: 0, meshes: 0, loaded: 0, pending: 0, failed: [], fetches: 0 };
-    return { ...s, capsules: this.measured?.capsulesShown ?? 0 };
+    return { ...s, capsules: this.measured?.capsulesShown ?? 0, balls: this.measured?.ballsShown ?? 0 };
   }
 
   /** Visual i's box in the model frame (mm) on the measured or the commanded arm, for tests. */
