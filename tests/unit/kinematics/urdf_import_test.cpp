@@ -210,15 +210,16 @@ TEST(UrdfImport, So101ClassMeshesIsSo101ClassWithMeshFilesThatExist) {
     expect_same_pose(tool_pose(m, q), tool_pose(plain, q), 1e-12, "tool");
   }
   std::vector<std::string> meshes;
-  for (const std::string& file : {"so101_class.urdf", "so101_class_meshes.urdf"}) {
-    for (const LinkGeometry& g : load_urdf_model(data_path(file)).link_geometry()) {
+  for (const std::string file : {"so101_class.urdf", "so101_class_meshes.urdf"}) {
+    const RobotModel arm = load_urdf_model(data_path(file));
+    for (const LinkGeometry& g : arm.link_geometry()) {
       for (const auto* shapes : {&g.visuals, &g.collisions})
         for (const Shape& sh : *shapes) {
           if (sh.kind != ShapeKind::mesh) continue;
           std::string rel = sh.mesh_path;
           if (rel.rfind("package://", 0) == 0) rel = rel.substr(rel.find('/', 10) + 1);
           EXPECT_TRUE(std::ifstream(data_path(rel)).good()) << file << ": " << sh.mesh_path << " -> " << data_path(rel);
-          if (file == std::string("so101_class_meshes.urdf") && shapes == &g.visuals) meshes.push_back(rel);
+          if (file == "so101_class_meshes.urdf" && shapes == &g.visuals) meshes.push_back(rel);
         }
     }
   }
