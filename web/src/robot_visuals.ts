@@ -241,7 +241,8 @@ function localMatrix(v: VisualInfo): THREE.Matrix4 {
     case 'cylinder': s.set(pos(v.radius_mm), pos(v.radius_mm), pos(v.length_mm)); break;
     case 'sphere': s.setScalar(pos(v.radius_mm)); break;
     case 'mesh': {
-      // URDF: file units times scale are metres; our frames are mm. (A negative scale mirrors: keep it.)
+      // URDF: file units times scale are metres; our frames are mm. A negative scale mirrors (three.js
+      // flips the front face for a negative determinant, so the faces stay outward).
       const k = (i: number) => 1000 * (Number.isFinite(v.scale?.[i]) ? v.scale![i] : 1);
       s.set(k(0), k(1), k(2));
       break;
