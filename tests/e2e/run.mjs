@@ -530,45 +530,51 @@ e2e('URDF meshes: binary STL, Collada mm Z_UP and m Y_UP land where the URDF say
   await shot(page, 'moved');
 }, { stationArgs: ['--model', path.join(dataDir, 'so101_class_meshes.urdf')], timeout: 90000 });
 
-e2e('URDF meshes: a missing, a broken and an unserved mesh fall back to capsules with a note', async ({ open, consoleLog, shot }) => {
+e2e('URDF meshes: a missing, a broken, an unserved and an OBJ mesh fall back to capsules with a note', async ({ open, consoleLog, shot }) => {
   const { page } = await open();
   await waitMeshesSettled(page);
   const vis = await page.evaluate(() => window.telearm.visuals);
   const byFile = Object.fromEntries(vis.failed.map((f) => [f.path.split('/').at(-1), f]));
-  assert.equal(vis.failed.length, 3, JSON.stringify(vis.failed));
+  assert.equal(vis.failed.length, 4, JSON.stringify(vis.failed));
   assert.match(byFile['missing.stl']?.reason ?? '', /HTTP 404/);
   assert.match(byFile['broken.dae']?.reason ?? '', /parse error|not a Collada/);
   assert.match(byFile['base.stl']?.reason ?? '', /not served/);
   assert.equal(byFile['base.stl'].url, null);
+  assert.match(byFile['wrist.obj']?.reason ?? '', /unsupported mesh format "\.obj"/);
   assert.equal(vis.loaded, 1, 'the good Collada file still loads');
-  // The failed links' capsules and joint balls stand in (frames 0 base, 2 upper arm, 5 gripper):
-  // the upper arm's capsule (frame 1 → 2) and the gripper's (5 → tool; 4 → 5 is zero long), the
-  // base has a ball only. The rest are shapes.
-  await waitFor(page, () => window.telearm.visuals.capsules === 2 && window.telearm.visuals.balls === 3, null, 5000,
-    'two fallback capsules and three balls');
+  // The failed links' capsules and joint balls stand in (frames 0 base, 2 upper arm, 4 wrist,
+  // 5 gripper): the upper arm's capsule (frame 1 → 2), the wrist's (3 → 4) and the gripper's
+  // (5 → tool; 4 → 5 is zero long); the base has a ball only. The rest are shapes.
+  await waitFor(page, () => window.telearm.visuals.capsules === 3 && window.telearm.visuals.balls === 4, null, 5000,
+    'three fallback capsules and four balls');
   const notes = await tid(page, 'messages').innerText();
-  for (const f of ['missing.stl', 'broken.dae', '/opt/telearm-nowhere/base.stl']) assert.ok(notes.includes(f), `no note names ${f}: ${notes}`);
+  for (const f of ['missing.stl', 'broken.dae', '/opt/telearm-nowhere/base.stl', 'wrist.obj']) assert.ok(notes.includes(f), `no note names ${f}: ${notes}`);
   const good = (await page.evaluate(() => window.telearm.welcome.model.visuals)).flatMap((v, i) => (v.mesh_path?.endsWith('lower_arm_m_yup.dae') ? [i] : []));
   await checkPlacement(page, fallbackDir, good);
   // Still rendering, nothing thrown, and no reload loop: one fetch per URL.
   const n0 = await page.evaluate(() => window.telearm.stateCount);
   await waitFor(page, (n0) => window.telearm.stateCount > n0 + 10 && window.telearm.fps > 0, n0, 5000, 'states still rendered');
-  assert.equal((await page.evaluate(() => window.telearm.visuals)).fetches, 3);
+  assert.equal((await page.evaluate(() => window.telearm.visuals)).fetches, 4);
   assert.deepEqual(consoleLog.filter((l) => l.startsWith('pageerror')), []);
   await shot(page, 'fallback');
 }, { stationArgs: () => ['--model', writeFallbackUrdf()] });
 
 let fallbackDir = null;
-/** A copy of so101_class_meshes.urdf in a temp dir: gripper → a missing STL, upper arm → a broken DAE, base → an absolute path. */
+/**
+ * A copy of so101_class_meshes.urdf in a temp dir: gripper → a missing STL, upper arm → a broken
+ * DAE, base → an absolute path (no URL), wrist → an OBJ file (served, but not a format the UI reads).
+ */
 function writeFallbackUrdf() {
   fallbackDir = fs.mkdtempSync(path.join(os.tmpdir(), 'telearm-e2e-meshes-'));
   fs.mkdirSync(path.join(fallbackDir, 'meshes'));
   fs.copyFileSync(path.join(dataDir, 'meshes', 'lower_arm_m_yup.dae'), path.join(fallbackDir, 'meshes', 'lower_arm_m_yup.dae'));
+  fs.writeFileSync(path.join(fallbackDir, 'meshes', 'wrist.obj'), 'v 0 0 0\nv 0.01 0 0\nv 0 0.01 0\nf 1 2 3\n');
   fs.writeFileSync(path.join(fallbackDir, 'meshes', 'broken.dae'), '<COLLADA version="1.4.1"><asset><unit meter="0.001"/></asset><library_geometries><geometry');
   let xml = fs.readFileSync(path.join(dataDir, 'so101_class_meshes.urdf'), 'utf8');
   const swap = (from, to) => { assert.ok(xml.includes(from), `so101_class_meshes.urdf changed: no ${from}`); xml = xml.replace(from, to); };
   swap('<mesh filename="meshes/gripper.stl"/>', '<mesh filename="meshes/missing.stl"/>');
   swap('<mesh filename="meshes/upper_arm_mm_zup.dae"/>', '<mesh filename="meshes/broken.dae"/>');
+  swap('<sphere radius="0.02"/>', '<mesh filename="meshes/wrist.obj"/>');
   swap('<geometry><mesh filename="package://so101_class/meshes/base.stl" scale="0.001 0.001 0.001"/></geometry>\n      <material',
        '<geometry><mesh filename="/opt/telearm-nowhere/base.stl" scale="0.001 0.001 0.001"/></geometry>\n      <material');
   const file = path.join(fallbackDir, 'arm.urdf');
