@@ -4,7 +4,8 @@
   joints; the base, upper arm and forearm visuals are meshes in every format the UI reads:
     base       meshes/base.stl, binary STL in mm (scale 0.001), yawed 0.2 rad
     upper arm  meshes/upper_arm_mm_zup.dae, Collada <unit meter="0.001"/> Z_UP (scale 1)
-    forearm    meshes/lower_arm_m_yup.dae, Collada <unit meter="1"/> Y_UP (scale 1)
+    forearm    meshes/lower_arm_m_yup.dae, Collada <unit meter="1"/> Y_UP (scale 1; <up_axis> is
+               ignored, as RViz does: the vertices are the link's coordinates)
     gripper    meshes/gripper.stl, ASCII STL in metres (as in so101_class.urdf)
   The meshes are written by meshes/make_meshes.py.
 -->

@@ -409,18 +409,16 @@ function stlVertices(buf) {
 }
 
 /**
- * A one-geometry Collada file's vertices in metres on z-up link axes: the node's <translate>,
- * times <unit meter>, and Y_UP read as the link's z up (x, y, z) → (x, -z, y), as URDF viewers do.
+ * A one-geometry Collada file's vertices in metres on the link's axes: the node's <translate>
+ * times <unit meter>; <up_axis> turns nothing (URDF tools, RViz and MoveIt, ignore it).
  */
 function daeVertices(text) {
   const meter = Number(/<unit[^>]*meter="([^"]+)"/.exec(text)?.[1] ?? 1);
-  const up = /<up_axis>\s*(\w+)\s*<\/up_axis>/.exec(text)?.[1] ?? 'Y_UP';
   const tr = (/<translate>([^<]+)<\/translate>/.exec(text)?.[1] ?? '0 0 0').trim().split(/\s+/).map(Number);
   const f = /<float_array[^>]*>([^<]+)<\/float_array>/.exec(text)[1].trim().split(/\s+/).map(Number);
   const out = [];
   for (let i = 0; i < f.length; i += 3) {
-    const [x, y, z] = [0, 1, 2].map((k) => (f[i + k] + tr[k]) * meter);
-    out.push(up === 'Z_UP' ? [x, y, z] : [x, -z, y]);
+    out.push([0, 1, 2].map((k) => (f[i + k] + tr[k]) * meter));
   }
   return out;
 }

@@ -19,29 +19,30 @@ type MeshResult = { ok: true; geometry: THREE.BufferGeometry } | { ok: false; re
 
 const errText = (e: unknown) => (e instanceof Error ? e.message : String(e));
 
-// Collada's loader hands back a y-up scene (a Z_UP file gets a -90° turn about x, a Y_UP one
-// none) already scaled to metres by <unit meter>. URDF link frames are z-up, like our model
-// frames, and URDF viewers read a Y_UP file as y = the link's z: a +90° turn about x undoes the
-// loader's conversion for Z_UP (the file's axes are the link's axes) and maps y → z for Y_UP.
-const COLLADA_TO_Z_UP = new THREE.Matrix4().makeRotationX(Math.PI / 2);
-
 /**
- * The triangles of a Collada scene as one geometry in metres, z up: every mesh's vertices
- * times its world matrix in the scene (node transforms, the loader's unit scale and turn),
- * then COLLADA_TO_Z_UP. One flat geometry lets the arms share it like an STL's.
+ * The triangles of a Collada file as one geometry in metres on the link's axes: every mesh's
+ * vertices times its world matrix in the scene (node transforms and <unit meter>). One flat
+ * geometry lets the arms share it like an STL's.
+ *
+ * <up_axis>: ColladaLoader turns the scene root by -90° about x for a Z_UP file (to three's y
+ * up) and leaves a Y_UP one. URDF tools do not turn meshes at all: RViz and MoveIt clear the
+ * root transform Assimp adds for it, and published arms rely on that (UR's and Kinova's meshes
+ * were re-tagged Y_UP to get past Assimp while their vertices are z-up). So the root's turn is
+ * undone and the vertices stay the link's coordinates whatever the tag says. <unit meter> is
+ * honoured (the loader scales the root by it; RViz rescales by it too).
  */
 function colladaGeometry(text: string, url: string): THREE.BufferGeometry {
   const dae = new ColladaLoader().parse(text, THREE.LoaderUtils.extractUrlBase(url));
   if (!dae || !dae.scene) throw new Error('not a Collada document (XML parse error or no <COLLADA>)');
+  dae.scene.rotation.set(0, 0, 0);
   dae.scene.updateMatrixWorld(true);
   const parts: Float32Array[] = [];
   let total = 0;
-  const m = new THREE.Matrix4();
   dae.scene.traverse((o) => {
     const mesh = o as THREE.Mesh;
     if (!mesh.isMesh || !mesh.geometry?.getAttribute('position')) return;
     const g = mesh.geometry.index ? mesh.geometry.toNonIndexed() : mesh.geometry.clone();
-    g.applyMatrix4(m.multiplyMatrices(COLLADA_TO_Z_UP, mesh.matrixWorld));
+    g.applyMatrix4(mesh.matrixWorld);
     const p = g.getAttribute('position') as THREE.BufferAttribute;
     const a = new Float32Array(p.count * 3);
     for (let i = 0; i < p.count; i++) { a[i * 3] = p.getX(i); a[i * 3 + 1] = p.getY(i); a[i * 3 + 2] = p.getZ(i); }

@@ -8,8 +8,9 @@
   upper_arm_mm_zup.dae   Collada, <unit meter="0.001"/> and Z_UP: a 30 x 40 x 120 mm box with
                 its vertices at z -10..110 under a node translated by +10 (so z 0..120 mm).
   lower_arm_m_yup.dae    Collada, <unit meter="1"/> and Y_UP: a box x 0..0.135, y -0.010..0.020,
-                z -0.012..0.018 m in its own (y-up) axes; drawn in a z-up link frame that is
-                x 0..135, y -18..12, z -10..20 mm.
+                z -0.012..0.018 m. URDF tools ignore <up_axis> (RViz, MoveIt), so it is drawn on
+                the link's axes as written: x 0..135, y -10..20, z -12..18 mm; the asymmetric
+                sides show a turn that should not be there.
 
 Run it from anywhere: python3 tests/data/meshes/make_meshes.py (rewrites the four files).
 """
