@@ -159,6 +159,19 @@ e2e('token: no token or a wrong token gets 401 and no UI', async ({ station, sho
 e2e('canvas renders the arm (screenshot is not one colour)', async ({ open, shot }) => {
   const { page } = await open();
   await waitFor(page, () => window.telearm.fps > 0, null, 5000, 'a first fps figure');
+  // Joint-angle sectors carry the model's joint names and measured angles, one per actuated
+  // joint: thesis-5dof's locked q4 row and the flange-to-tool step have none.
+  await tid(page, 'ov-sectors').check();
+  const names = await page.evaluate(() => window.telearm.welcome.model.joints.map((j) => j.name));
+  await waitFor(page, (n) => [...document.querySelectorAll('#labels .jlabel')].filter((d) => d.style.display !== 'none').length === n, names.length, 5000, 'one sector label per joint');
+  const texts = await page.evaluate(() => [...document.querySelectorAll('#labels .jlabel')].filter((d) => d.style.display !== 'none').map((d) => d.textContent));
+  const st = await state(page);
+  names.forEach((n, i) => {
+    const t = texts.find((x) => x.startsWith(n + ' '));
+    assert.ok(t, `no sector label for ${n}: ${JSON.stringify(texts)}`);
+    assert.ok(Math.abs(parseFloat(t.slice(n.length + 1)) - st.q_measured_deg[i]) < 2, `${t} vs measured ${st.q_measured_deg[i]}`);
+  });
+  await tid(page, 'ov-sectors').uncheck();
   await sleep(500);
   await shot(page, 'page');
   await tid(page, 'view3d').screenshot({ path: path.join(artifacts, 'canvas-renders-the-arm-canvas.png') });

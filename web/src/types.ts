@@ -1,7 +1,7 @@
 // Message shapes of the station API v1 (docs/api.md). Only the fields the UI reads are typed;
 // everything is optional-tolerant because a station may omit parts (e.g. legacy devices).
 
-export interface JointInfo { name: string; min_deg: number; max_deg: number; home_deg: number }
+export interface JointInfo { name: string; min_deg: number; max_deg: number; home_deg: number; frame?: number }
 export interface LinkInfo { from: number; to: number; radius_mm: number }
 /** One URDF <visual> (docs/api.md, welcome): a shape at frames[frame] * T_frame_shape (mm). */
 export interface VisualInfo {

@@ -156,6 +156,7 @@ export class View3D {
   private commanded: ArmDrawing | null = null;
   private frameAxes: THREE.LineSegments[] = [];
   private sectors: THREE.Mesh[] = [];
+  private sectorJoint: (number | undefined)[] = [];  // sector k -> actuated joint index, -1: none
   private toolArrows: THREE.ArrowHelper[] = [];
   private nodeLines: THREE.LineSegments;
   private toolTarget = new THREE.Object3D();
@@ -306,7 +307,10 @@ export class View3D {
       this.frameAxes.push(ax);
       this.root.add(ax);
     }
+    const hasFrames = model.joints.every((j) => j.frame !== undefined);
+    this.sectorJoint = [];
     for (let i = 1; i < frameCount; i++) {
+      this.sectorJoint.push(hasFrames ? model.joints.findIndex((j) => j.frame === i - 1) : undefined);
       const s = sectorMesh(LINK_COLORS[(i - 1) % LINK_COLORS.length]);
       this.sectors.push(s);
       this.root.add(s);
@@ -360,10 +364,13 @@ export class View3D {
         setSector(s, ang, 45 + 6 * k);
         frameMatrix(prev, s.matrix);
         s.matrixWorldNeedsUpdate = true;
-        const q = jointNames.length === this.sectors.length ? st.q_measured_deg?.[k] : undefined;
-        const name = jointNames.length === this.sectors.length ? jointNames[k] : `q${k + 1}`;
+        // Sector k turns about z_k: the actuated joint whose chain row is k (welcome joints'
+        // "frame"); a locked row (the thesis's q4) or the flange-to-tool step is no joint.
+        const j = this.sectorJoint[k] ?? (jointNames.length === this.sectors.length ? k : -1);
+        if (j < 0) { s.visible = false; return; }
+        const q = st.q_measured_deg?.[j];
         const val = q ?? THREE.MathUtils.radToDeg(ang);
-        this.labels.push({ text: `${name} ${val.toFixed(1)}°`, pos: new THREE.Vector3(prev[3], prev[7], prev[11]) });
+        this.labels.push({ text: `${jointNames[j] ?? `q${j + 1}`} ${val.toFixed(1)}°`, pos: new THREE.Vector3(prev[3], prev[7], prev[11]) });
       });
     }
     this.updateToolVectors(st);

@@ -648,7 +648,8 @@ json Station::welcome() {
     joints.push_back({{"name", model_.actuated_joint(i).name},
                       {"min_deg", servo_->lower(i) / kDeg},
                       {"max_deg", servo_->upper(i) / kDeg},
-                      {"home_deg", home[i] / kDeg}});
+                      {"home_deg", home[i] / kDeg},
+                      {"frame", model_.joint_index(i)}});
   const int frames = snapshot().frame_count;
   json links = json::array();
   for (int f = 0; f + 1 < frames; ++f) links.push_back({{"from", f}, {"to", f + 1}, {"radius_mm", options_.limits.link_radius_mm}});
