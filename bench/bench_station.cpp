@@ -12,6 +12,7 @@
 //                            control tick (servo step, calibration) -> send_pulses -> sender ->
 //                            SET_TARGETS written -> firmware core -> ACK back. An upper bound on
 //                            input-to-frame-written; counters p50/p99/max in ms
+//   station/input_to_frame_1khz   the same with the loop at 1 kHz
 #include <benchmark/benchmark.h>
 
 #include "telearm/model/builtin_models.hpp"
@@ -19,6 +20,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 #include <thread>
 #include <vector>
 
@@ -64,12 +66,14 @@ void BM_station_loop_1khz(benchmark::State& state) { loop(state, 1000); }
 void BM_station_loop_100hz(benchmark::State& state) { loop(state, 100); }
 void BM_station_loop_500hz(benchmark::State& state) { loop(state, 500); }
 
-void BM_input_to_frame(benchmark::State& state) {
-  auto st = armed_station(500);
+void input_to_frame(benchmark::State& state, double rate_hz) {
+  auto st = armed_station(rate_hz);
   const Calibration& cal = st->calibration();
   const station::StationOptions o;
   std::vector<double> ms;
   bool open = false;
+  std::mt19937 rng(4242);
+  std::uniform_int_distribution<int> pause_us(500, 3500);
   for (auto _ : state) {
     open = !open;
     const double servo_deg = open ? o.gripper_open_servo_deg : o.gripper_closed_servo_deg;
@@ -93,7 +97,8 @@ void BM_input_to_frame(benchmark::State& state) {
       }
       std::this_thread::sleep_for(100us);
     }
-    std::this_thread::sleep_for(3ms);  // not in phase with the loop
+    // A seeded random pause, so inputs land at every phase of the loop's period.
+    std::this_thread::sleep_for(std::chrono::microseconds(pause_us(rng)));
   }
   st->stop();
   std::sort(ms.begin(), ms.end());
@@ -102,6 +107,8 @@ void BM_input_to_frame(benchmark::State& state) {
   state.counters["p99_ms"] = at(0.99);
   state.counters["max_ms"] = ms.back();
 }
+void BM_input_to_frame_500hz(benchmark::State& state) { input_to_frame(state, 500); }
+void BM_input_to_frame_1khz(benchmark::State& state) { input_to_frame(state, 1000); }
 
 void BM_station_handle(benchmark::State& state) {
   auto st = armed_station(100);
@@ -115,5 +122,6 @@ void BM_station_handle(benchmark::State& state) {
 BENCHMARK(BM_station_loop_1khz)->Name("station/loop_1khz_sim")->Iterations(30)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_station_loop_100hz)->Name("station/loop_100hz_sim")->Iterations(30)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_station_loop_500hz)->Name("station/loop_500hz_sim")->Iterations(30)->UseRealTime()->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_input_to_frame)->Name("station/input_to_frame_500hz")->Iterations(500)->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_input_to_frame_500hz)->Name("station/input_to_frame_500hz")->Iterations(500)->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_input_to_frame_1khz)->Name("station/input_to_frame_1khz")->Iterations(500)->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_station_handle)->Name("station/handle_joint_target")->Unit(benchmark::kMicrosecond);
