@@ -163,28 +163,32 @@ struct JointTrig {
 }
 
 // Six revolute standard-DH rows with alpha of 0 or +-90 deg -- most arms, the thesis arm
-// among them: the whole chain unrolled, so the frame, the angles and their sines stay in
-// registers and the trig of later joints overlaps the frame updates of earlier ones.
-constexpr size_t kUnrolledRows = 6;
+// among them: the whole chain unrolled from the model's packed DhChain6, so the frame, the
+// angles and their sines stay in registers and the trig of later joints overlaps the frame
+// updates of earlier ones.
 
-bool is_unrolled_dh_chain(const std::vector<Joint>& joints) noexcept {
-  if (joints.size() != kUnrolledRows) return false;
-  // alpha_kind != 0 only on standard-DH rows
-  const auto fits = [](const Joint& j) { return j.type == JointType::revolute && j.alpha_kind != 0; };
-  const Joint* J = joints.data();
-  return fits(J[0]) && fits(J[1]) && fits(J[2]) && fits(J[3]) && fits(J[4]) && fits(J[5]);
+// sin and cos of three lane pairs. One range check for all six angles: a lane sum within
+// range bounds each angle (a NaN fails it); anything else takes the per-lane fallback.
+[[gnu::always_inline]] inline void sincos_3x2(const v2d (&v)[3], v2d (&s)[3], v2d (&c)[3]) noexcept {
+  using trig_detail::vabs;
+  if (all_lanes(vabs(v[0]) + vabs(v[1]) + vabs(v[2]) <= 1e5)) [[likely]] {
+    for (int i = 0; i < 3; ++i) fast_sincos2_in_range(v[i], s[i], c[i]);
+  } else {
+    for (int i = 0; i < 3; ++i) fast_sincos2(v[i], s[i], c[i]);
+  }
 }
 
 // post_multiply_dh for alpha_kind 1..3 only.
-[[gnu::always_inline]] inline void post_multiply_dh_right_angle(Frame& F, double c, double s, const Joint& j) noexcept {
+[[gnu::always_inline]] inline void post_multiply_dh_right_angle(Frame& F, double c, double s, const DhChain6& C,
+                                                                size_t i) noexcept {
   const Col x = c * F.x + s * F.y;
   const Col u = c * F.y - s * F.x;
-  if (j.dh_a_mm != 0) F.p = F.p + j.dh_a_mm * x;
-  if (j.dh_d_mm != 0) F.p = F.p + j.dh_d_mm * F.z;
+  if (C.a_mm[i] != 0) F.p = F.p + C.a_mm[i] * x;
+  if (C.d_mm[i] != 0) F.p = F.p + C.d_mm[i] * F.z;
   F.x = x;
-  if (j.alpha_kind == 1) {
+  if (C.alpha_kind[i] == 1) {
     F.y = u;
-  } else if (j.alpha_kind == 2) {
+  } else if (C.alpha_kind[i] == 2) {
     F.y = F.z;
     F.z = -u;
   } else {
@@ -193,45 +197,74 @@ bool is_unrolled_dh_chain(const std::vector<Joint>& joints) noexcept {
   }
 }
 
-[[gnu::always_inline]] inline void unrolled_dh_chain(const Joint* J, const double* q, Frame& F) noexcept {
-  const v2d v01{q[0] + J[0].offset, q[1] + J[1].offset}, v23{q[2] + J[2].offset, q[3] + J[3].offset},
-      v45{q[4] + J[4].offset, q[5] + J[5].offset};
-  v2d s01, c01, s23, c23, s45, c45;
-  // One range check for all six angles: a lane sum within range bounds each angle (a NaN
-  // fails it); anything else takes the per-lane fallback.
-  using trig_detail::vabs;
-  if (all_lanes(vabs(v01) + vabs(v23) + vabs(v45) <= 1e5)) [[likely]] {
-    fast_sincos2_in_range(v01, s01, c01);
-    fast_sincos2_in_range(v23, s23, c23);
-    fast_sincos2_in_range(v45, s45, c45);
-  } else {
-    fast_sincos2(v01, s01, c01);
-    fast_sincos2(v23, s23, c23);
-    fast_sincos2(v45, s45, c45);
-  }
-  F.x = {v2d{c01[0], s01[0]}, 0};
-  const Col u0{v2d{-s01[0], c01[0]}, 0};
-  F.p = {J[0].dh_a_mm * F.x.xy, J[0].dh_d_mm};
-  if (J[0].alpha_kind == 1) {
+[[gnu::always_inline]] inline void right_angle_chain(const DhChain6& C, const double* q, Frame& F) noexcept {
+  const double* o = C.offset_rad.data();
+  const v2d v[3] = {v2d{q[0] + o[0], q[1] + o[1]}, v2d{q[2] + o[2], q[3] + o[3]}, v2d{q[4] + o[4], q[5] + o[5]}};
+  v2d s[3], c[3];
+  sincos_3x2(v, s, c);
+  F.x = {v2d{c[0][0], s[0][0]}, 0};
+  const Col u0{v2d{-s[0][0], c[0][0]}, 0};
+  F.p = {C.a_mm[0] * F.x.xy, C.d_mm[0]};
+  if (C.alpha_kind[0] == 1) {
     F.y = u0;
-  } else if (J[0].alpha_kind == 2) {
+  } else if (C.alpha_kind[0] == 2) {
     F.y = F.z;
     F.z = -u0;
   } else {
     F.y = -F.z;
     F.z = u0;
   }
-  post_multiply_dh_right_angle(F, c01[1], s01[1], J[1]);
-  post_multiply_dh_right_angle(F, c23[0], s23[0], J[2]);
-  post_multiply_dh_right_angle(F, c23[1], s23[1], J[3]);
-  post_multiply_dh_right_angle(F, c45[0], s45[0], J[4]);
-  post_multiply_dh_right_angle(F, c45[1], s45[1], J[5]);
+  post_multiply_dh_right_angle(F, c[0][1], s[0][1], C, 1);
+  post_multiply_dh_right_angle(F, c[1][0], s[1][0], C, 2);
+  post_multiply_dh_right_angle(F, c[1][1], s[1][1], C, 3);
+  post_multiply_dh_right_angle(F, c[2][0], s[2][0], C, 4);
+  post_multiply_dh_right_angle(F, c[2][1], s[2][1], C, 5);
 }
 
-[[gnu::always_inline]] inline void unrolled_tool_pose(const Joint* joints, const double* q, Eigen::Isometry3d& T) noexcept {
-  Frame F;
-  unrolled_dh_chain(joints, q, F);
-  F.store(T);
+[[gnu::always_inline]] inline v2d lo_lanes(v2d a, v2d b) noexcept { return v2d{a[0], b[0]}; }
+[[gnu::always_inline]] inline v2d hi_lanes(v2d a, v2d b) noexcept { return v2d{a[1], b[1]}; }
+
+// The spherical-wrist family (DhChain6::Shape::spherical_wrist) in closed form:
+//   R06 = Rz(t1) Ry(-t23) W,  W = R36 = Rz(t4) Ry(-t5) Rx(pi) Rz(t6),
+//   p = Rz(t1) (a2 c2 + a3 c23, 0, d1 + a2 s2 + a3 s23) + d6 z6,
+// with t23 = t2 + t3, so only t1, t2, t23, t4, t5, t6 need sines (docs/kinematics.md). About
+// half the arithmetic of the chain product: the rotations' zeros and ones are not multiplied.
+// Lanes hold columns 0 and 1 of a row; column 2 is scalar.
+[[gnu::always_inline]] inline void spherical_wrist_tool_pose(const DhChain6& C, const double* q, Eigen::Isometry3d& T) noexcept {
+  const double* o = C.offset_rad.data();
+  const double t2 = q[1] + o[1];
+  const v2d v[3] = {v2d{q[0] + o[0], t2}, v2d{t2 + (q[2] + o[2]), q[3] + o[3]}, v2d{q[4] + o[4], q[5] + o[5]}};
+  v2d s[3], c[3];
+  sincos_3x2(v, s, c);
+  const double c1 = c[0][0], s1 = s[0][0], c2 = c[0][1], s2 = s[0][1], c23 = c[1][0], s23 = s[1][0];
+  const double c4 = c[1][1], s4 = s[1][1], c5 = c[2][0], s5 = s[2][0], c6 = c[2][1], s6 = s[2][1];
+  // W's rows: (W0, W1, W2) = Rz(t4) applied to the rows of Ry(-t5) Rx(pi) Rz(t6) =
+  // ((c5 c6, -c5 s6, s5), (-s6, -c6, 0), (s5 c6, -s5 s6, -c5)).
+  const v2d v6{c6, -s6}, w6{s6, c6};
+  const double c4c5 = c4 * c5, s4c5 = s4 * c5, c4s5 = c4 * s5, s4s5 = s4 * s5;
+  const v2d W0 = c4c5 * v6 + s4 * w6, W1 = s4c5 * v6 - c4 * w6, W2 = s5 * v6;
+  // M = Ry(-t23) W: rows M0 = c23 W0 - s23 W2, M1 = W1, M2 = s23 W0 + c23 W2 (W22 = -c5).
+  const v2d M0 = c23 * W0 - s23 * W2, M2 = s23 * W0 + c23 * W2;
+  const double M02 = c23 * c4s5 + s23 * c5, M22 = s23 * c4s5 - c23 * c5;
+  // R = Rz(t1) M: rows R0 = c1 M0 - s1 M1, R1 = s1 M0 + c1 M1, R2 = M2.
+  const v2d R0 = c1 * M0 - s1 * W1, R1 = s1 * M0 + c1 * W1;
+  const v2d cs1{c1, s1}, ncs1{-s1, c1};
+  const v2d z_xy = cs1 * M02 + ncs1 * s4s5;  // (R02, R12)
+  const double a2 = C.a_mm[1], a3 = C.a_mm[2], d6 = C.d_mm[5];
+  const double reach = a2 * c2 + a3 * c23, height = (C.d_mm[0] + a2 * s2) + a3 * s23;
+  const v2d p_xy = cs1 * reach + d6 * z_xy;
+  const double p_z = height + d6 * M22;
+  double* m = T.matrix().data();  // column-major 4x4
+  const v2d col0 = lo_lanes(R0, R1), col1 = hi_lanes(R0, R1);
+  const v2d col0_zw{M2[0], 0.0}, col1_zw{M2[1], 0.0}, col2_zw{M22, 0.0}, col3_zw{p_z, 1.0};
+  std::memcpy(m + 0, &col0, sizeof(v2d));
+  std::memcpy(m + 2, &col0_zw, sizeof(v2d));
+  std::memcpy(m + 4, &col1, sizeof(v2d));
+  std::memcpy(m + 6, &col1_zw, sizeof(v2d));
+  std::memcpy(m + 8, &z_xy, sizeof(v2d));
+  std::memcpy(m + 10, &col2_zw, sizeof(v2d));
+  std::memcpy(m + 12, &p_xy, sizeof(v2d));
+  std::memcpy(m + 14, &col3_zw, sizeof(v2d));
 }
 
 }  // namespace
@@ -261,9 +294,16 @@ void forward_kinematics(const RobotModel& model, std::span<const double> q, FkWo
 
 Eigen::Isometry3d tool_pose(const RobotModel& model, std::span<const double> q) noexcept {
   assert(q.size() == static_cast<size_t>(model.dof()));
-  if (is_unrolled_dh_chain(model.joints())) {
+  const DhChain6& C = model.dh_chain6();
+  if (C.shape != DhChain6::Shape::none) {
     Eigen::Isometry3d T;
-    unrolled_tool_pose(model.joints().data(), q.data(), T);
+    if (C.shape == DhChain6::Shape::spherical_wrist) {
+      spherical_wrist_tool_pose(C, q.data(), T);
+    } else {
+      Frame F;
+      right_angle_chain(C, q.data(), F);
+      F.store(T);
+    }
     if (!model.tool_is_identity()) T = T * model.T_flange_tool();
     return T;
   }

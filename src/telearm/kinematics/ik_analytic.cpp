@@ -240,10 +240,10 @@ inline void store_wrist_pair(const SphericalWristArm& A, const Unwrapped2& u0, i
     const bool in_limits = ok012 & u3.ok[w] & u4.ok[w] & u5.ok[w];
     const BranchStatus st = !reachable ? BranchStatus::unreachable : in_limits ? BranchStatus::valid : BranchStatus::outside_limits;
     out.status[static_cast<size_t>(slot + w)] = st;
-    if (st == BranchStatus::valid && dist[w] < best_dist) {
-      best_dist = dist[w];
-      out.nearest = slot + w;
-    }
+    // Selects, not a branch: which slot is nearest is as random as the target.
+    const bool better = (st == BranchStatus::valid) & (dist[w] < best_dist);
+    best_dist = better ? dist[w] : best_dist;
+    out.nearest = better ? slot + w : out.nearest;
   }
 }
 
@@ -323,6 +323,60 @@ void solve_branches_six(const SphericalWristArm& A, const Eigen::Matrix3d& R, do
       store_wrist_pair(A, u0, shoulder, u1, u2, e, v2d{t4[e], t4[e] + M_PI}, v2d{t5[e], -t5[e]}, v2d{t6[e], t6[e] + M_PI},
                        seed6, reachable, shoulder * 4 + e * 2, out, best_dist);
   }
+}
+
+// The six-joint arm's eight branches with the back shoulder derived from the front one.
+// With t1' = t1 + pi the back shoulder's elbow e has c2' = -c2, s2' = s2 of the front elbow
+// 1 - e (bit for bit: the same products, negated), so t23' = pi - t23 and
+// R36' = Rx(pi) R36 of that front branch, whose wrist is (t4, t5, t6) -> (-t4, pi - t5, t6 - pi).
+// The wrist's atan2 then run for the front shoulder's two elbow lanes only (three pairs
+// instead of six). Returns false, writing nothing, where the derivation does not hold: the
+// wrist singular (q4 keeps the seed's, on both shoulders) or the wrist centre on the shoulder
+// (q2 keeps the seed's); solve_branches_six handles those.
+bool solve_branches_six_derived(const SphericalWristArm& A, const Eigen::Matrix3d& R, double t1, double c1, double s1,
+                                double r, double h, double rho2, double D, double s3_abs, double t3_up,
+                                const std::array<double, 6>& seed6, bool reachable, IkResult& out, double& best_dist) noexcept {
+  if (!(rho2 > 1e-18)) return false;
+  const double a2 = A.a2_mm, a3 = A.a3_mm;
+  const double R00 = R(0, 0), R10 = R(1, 0), R20 = R(2, 0), R02 = R(0, 2), R12 = R(1, 2), R22 = R(2, 2);
+  const double k1 = a2 + a3 * D;
+  const v2d s3{s3_abs, -s3_abs};  // lanes: elbow 0, elbow 1
+  const v2d k2 = a3 * s3;
+  // Front shoulder, as in solve_branches_six.
+  const v2d c2 = (r * k1 + h * k2) / rho2, s2 = (h * k1 - r * k2) / rho2;
+  const v2d c23 = c2 * D - s2 * s3, s23 = s2 * D + c2 * s3;
+  const double m0 = c1 * R00 + s1 * R10, m2 = c1 * R02 + s1 * R12;
+  const double n0 = c1 * R10 - s1 * R00, n2 = c1 * R12 - s1 * R02;
+  const v2d A00 = c23 * m0 + s23 * R20, A20 = c23 * R20 - s23 * m0;
+  const v2d A02 = c23 * m2 + s23 * R22, A22 = c23 * R22 - s23 * m2;
+  const v2d s5 = vsqrt(A02 * A02 + n2 * n2), c5 = -A22;
+  if (!all_lanes(s5 > 1e-12)) [[unlikely]]
+    return false;
+  const v2d c4 = A02 / s5, s4 = n2 / s5;
+  const v2d m00 = (c4 * c5) * A00 + (s4 * c5) * n0 + s5 * A20;
+  const v2d m10 = s4 * A00 - c4 * n0;
+  const v2d t2 = fast_atan2_2(s2, c2), t5 = fast_atan2_2(s5, c5), t4 = fast_atan2_2(s4, c4), t6 = fast_atan2_2(m10, m00);
+  // Back shoulder, elbow e from front elbow 1 - e (lanes swapped): atan2(s, -c), atan2(-s, c),
+  // atan2(-s, -c) of the front angles, kept in atan2's range and with its choice for a zero
+  // sine (pi or 0, never -pi), so the results are the ones the direct atan2 would give.
+  using trig_detail::select;
+  const auto swap = [](v2d x) { return v2d{x[1], x[0]}; };
+  const v2d t2s = swap(t2), t4s = swap(t4), t5s = swap(t5), t6s = swap(t6);
+  const v2d t2b = select(t2s >= 0.0, M_PI - t2s, -M_PI - t2s);
+  const v2d t4b = select(swap(s4) == 0.0, t4s, -t4s);
+  const v2d t5b = M_PI - t5s;
+  const v2d t6b = select(t6s > 0.0, t6s - M_PI, t6s + M_PI);
+  const Unwrapped2 u0 = unwrap2(A, 0, v2d{t1, t1 + M_PI}, seed6);
+  const Unwrapped2 u2 = unwrap2(A, 2, v2d{t3_up, -t3_up}, seed6);
+  const Unwrapped2 u1f = unwrap2(A, 1, t2, seed6), u1b = unwrap2(A, 1, t2b, seed6);
+  // Slots in order (the nearest slot's tie-break is the first one).
+  for (int e = 0; e < 2; ++e)
+    store_wrist_pair(A, u0, 0, u1f, u2, e, v2d{t4[e], t4[e] + M_PI}, v2d{t5[e], -t5[e]}, v2d{t6[e], t6[e] + M_PI},
+                     seed6, reachable, e * 2, out, best_dist);
+  for (int e = 0; e < 2; ++e)
+    store_wrist_pair(A, u0, 1, u1b, u2, e, v2d{t4b[e], t4b[e] + M_PI}, v2d{t5b[e], -t5b[e]},
+                     v2d{t6b[e], t6b[e] + M_PI}, seed6, reachable, 4 + e * 2, out, best_dist);
+  return true;
 }
 
 }  // namespace
@@ -440,7 +494,8 @@ void AnalyticIk::solve(const Eigen::Isometry3d& T_target, std::span<const double
   if (five) {
     solve_branches_five(A, R, t1, c1, s1, r_front, h, rho2, D, s3_abs, t3_up, seed6, reachable, out, best_dist);
   } else {
-    solve_branches_six(A, R, t1, c1, s1, r_front, h, rho2, D, s3_abs, t3_up, seed6, reachable, out, best_dist);
+    if (!solve_branches_six_derived(A, R, t1, c1, s1, r_front, h, rho2, D, s3_abs, t3_up, seed6, reachable, out, best_dist))
+      solve_branches_six(A, R, t1, c1, s1, r_front, h, rho2, D, s3_abs, t3_up, seed6, reachable, out, best_dist);
   }
   // Unused slots and entries past dof read as zeros and 'unreachable', never stale values.
   for (int i = 0; i < out.branch_count; ++i)

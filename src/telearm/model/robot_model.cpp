@@ -73,6 +73,28 @@ void check_joint_fields(const Spec& r, const std::string& where, const std::vect
     if (prev.name == r.name) throw std::invalid_argument(fmt::format("{}: joint name '{}' is used twice", where, r.name));
 }
 
+// The packed six-row form of a standard-DH chain, when it qualifies (see DhChain6).
+DhChain6 dh_chain6_of(const std::vector<Joint>& joints) {
+  DhChain6 c;
+  if (joints.size() != 6) return c;
+  for (size_t i = 0; i < 6; ++i) {
+    const Joint& j = joints[i];
+    if (j.type != JointType::revolute || !j.standard_dh || j.alpha_kind == 0) return c;
+    c.alpha_kind[i] = static_cast<std::uint8_t>(j.alpha_kind);
+    c.offset_rad[i] = j.offset;
+    c.a_mm[i] = j.dh_a_mm;
+    c.d_mm[i] = j.dh_d_mm;
+  }
+  c.shape = DhChain6::Shape::right_angle;
+  const std::array<std::uint8_t, 6> wrist_alphas{2, 1, 3, 2, 2, 1};
+  const auto& a = c.a_mm;
+  const auto& d = c.d_mm;
+  if (c.alpha_kind == wrist_alphas && a[0] == 0 && a[3] == 0 && a[4] == 0 && a[5] == 0 && d[1] == 0 && d[2] == 0 &&
+      d[3] == 0 && d[4] == 0)
+    c.shape = DhChain6::Shape::spherical_wrist;
+  return c;
+}
+
 }  // namespace
 
 RobotModel RobotModel::from_dh(std::string name, DhConvention convention,
@@ -139,6 +161,7 @@ RobotModel RobotModel::from_dh(std::string name, DhConvention convention,
   if (m.dof_ == 0) throw std::invalid_argument(fmt::format("model '{}': expected at least one non-fixed joint", m.name_));
   m.T_flange_tool_ = T_flange_tool;
   m.tool_is_identity_ = T_flange_tool.matrix().isIdentity(0.0);
+  if (convention == DhConvention::standard) m.dh_chain6_ = dh_chain6_of(m.joints_);
   return m;
 }
 

@@ -6,6 +6,7 @@
 #include <Eigen/Geometry>
 
 #include <array>
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -75,6 +76,23 @@ struct Joint {
   double max_velocity = 0;         // rad/s or mm/s, 0 = unspecified
   double home = 0;                 // home value (rad or mm)
   std::optional<DhRow> dh;         // present when the joint came from a DH row
+};
+
+/// The constants of a chain of six revolute standard-DH rows whose alphas are 0 or +-90 deg
+/// (most arms, the thesis arm among them), packed for the tool-pose hot path: one cache-line
+/// pair instead of six Joint records. Filled by from_dh; shape = none for any other chain.
+struct DhChain6 {
+  enum class Shape : std::uint8_t {
+    none,             // not such a chain: FK takes the general path
+    right_angle,      // six revolute rows, alpha in {0, +90, -90} deg
+    spherical_wrist,  // and alpha = 90, 0, -90, 90, 90, 0 deg, a = 0 a2 a3 0 0 0, d = d1 0 0 0 0 d6:
+                      // the thesis family, FK expanded in closed form (docs/kinematics.md)
+  };
+  Shape shape = Shape::none;
+  std::array<std::uint8_t, 6> alpha_kind{};  // as Joint::alpha_kind (1: 0, 2: +90, 3: -90 deg)
+  alignas(16) std::array<double, 6> offset_rad{};
+  alignas(16) std::array<double, 6> a_mm{};
+  alignas(16) std::array<double, 6> d_mm{};
 };
 
 /// A primitive or mesh shape attached to a link (URDF <visual>/<collision>), in mm.
@@ -149,6 +167,8 @@ class RobotModel {
   /// Extra transform from the last link frame (flange) to the tool point.
   const Eigen::Isometry3d& T_flange_tool() const { return T_flange_tool_; }
   bool tool_is_identity() const { return tool_is_identity_; }
+  /// The FK hot path's packed constants (shape none unless the chain qualifies).
+  const DhChain6& dh_chain6() const { return dh_chain6_; }
 
   /// Link shapes (empty for DH models; kept from URDF import).
   const std::vector<LinkGeometry>& link_geometry() const { return geometry_; }
@@ -172,6 +192,7 @@ class RobotModel {
   Eigen::Isometry3d T_flange_tool_ = Eigen::Isometry3d::Identity();
   bool tool_is_identity_ = true;
   std::vector<LinkGeometry> geometry_;
+  DhChain6 dh_chain6_;
 };
 
 /// Transform helpers in the DH vocabulary (lengths mm, angles rad).
