@@ -498,8 +498,13 @@ void AnalyticIk::solve(const Eigen::Isometry3d& T_target, std::span<const double
       solve_branches_six(A, R, t1, c1, s1, r_front, h, rho2, D, s3_abs, t3_up, seed6, reachable, out, best_dist);
   }
   // Unused slots and entries past dof read as zeros and 'unreachable', never stale values.
-  for (int i = 0; i < out.branch_count; ++i)
-    for (int k = out.dof; k < kMaxDof; ++k) out.q[static_cast<size_t>(i)][static_cast<size_t>(k)] = 0;
+  static_assert(kMaxDof == 8);  // entries 5 (five joints), 6 and 7 past dof, as stores, not memset calls
+  for (int i = 0; i < out.branch_count; ++i) {
+    JointArray& q = out.q[static_cast<size_t>(i)];
+    if (five) q[5] = 0;
+    q[6] = 0;
+    q[7] = 0;
+  }
   for (int i = out.branch_count; i < kMaxIkBranches; ++i) {
     out.status[static_cast<size_t>(i)] = BranchStatus::unreachable;
     out.q[static_cast<size_t>(i)].fill(0);
