@@ -42,16 +42,16 @@ namespace trig_detail {
   using namespace trig_detail;
   constexpr double two_over_pi = 6.36619772367581382433e-01;
   constexpr double shifter = 6755399441055744.0;  // 1.5 * 2^52, as in fast_round
-  // pi/2 split in three parts; k * pio2_1 is exact for |k| < 2^20.
+  // pi/2 in two parts (fdlibm's medium-range split); k * pio2_1 is exact for |k| < 2^20, and
+  // k * pio2_1t errs by under 1e-21 rad for |x| <= 1e5.
   constexpr double pio2_1 = 1.57079632673412561417e+00;
-  constexpr double pio2_2 = 6.07710050630396597660e-11;
-  constexpr double pio2_3 = 2.02226624871116645580e-21;
+  constexpr double pio2_1t = 6.07710050650619224932e-11;
   const v2d shifted = x * two_over_pi + shifter;
   const v2d k = shifted - shifter;  // fast_round(x * 2/pi)
   // k's low bits sit in the mantissa of `shifted` (two's complement modulo 2^51).
   const v2i q = std::bit_cast<v2i>(shifted);
-  // x - k * pio2_1 is exact; the two small parts are summed first (off the critical path).
-  const v2d r = (x - k * pio2_1) - (k * pio2_2 + k * pio2_3);
+  // x - k * pio2_1 is exact.
+  const v2d r = (x - k * pio2_1) - k * pio2_1t;
   const v2d z = r * r, z2 = z * z, z4 = z2 * z2;
   // fdlibm __kernel_sin / __kernel_cos coefficients, the polynomials in z evaluated by Estrin's
   // scheme (three levels instead of six Horner steps: half the latency, the same accuracy --

@@ -90,6 +90,76 @@ TEST(ForwardKinematics, BothDhConventionsMatchKdl) {
   }
 }
 
+// The two packed six-row paths (DhChain6): right-angle chains with any a, d and offsets, and
+// the spherical-wrist family's closed form, with and without a tool transform, against KDL
+// and the all-frames loop (which never takes them).
+RobotModel random_six_row_chain(bool spherical_wrist, std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> len(-300, 300), ang(-M_PI, M_PI);
+  const double alphas[] = {0, M_PI / 2, -M_PI / 2};
+  const double wrist_alphas[] = {M_PI / 2, 0, -M_PI / 2, M_PI / 2, M_PI / 2, 0};
+  std::vector<RobotModel::DhJointSpec> rows;
+  for (int i = 0; i < 6; ++i) {
+    DhRow dh{len(rng), alphas[rng() % 3], len(rng), ang(rng)};
+    if (spherical_wrist) {
+      dh.alpha_rad = wrist_alphas[i];
+      dh.a_mm = (i == 1 || i == 2) ? std::abs(dh.a_mm) + 1 : 0.0;
+      dh.d_mm = (i == 0 || i == 5) ? dh.d_mm : 0.0;
+    }
+    rows.push_back({std::string(1, static_cast<char>('a' + i)), JointType::revolute, dh, -M_PI, M_PI, 0, 0, 0});
+  }
+  return RobotModel::from_dh("six", DhConvention::standard, rows);
+}
+
+TEST(ForwardKinematics, PackedSixRowPathsMatchKdlAndTheFrameLoop) {
+  std::mt19937_64 rng(32);
+  for (const bool wrist : {false, true}) {
+    for (int c = 0; c < 40; ++c) {
+      const RobotModel base = random_six_row_chain(wrist, rng);
+      ASSERT_EQ(base.dh_chain6().shape, wrist ? DhChain6::Shape::spherical_wrist : DhChain6::Shape::right_angle);
+      const KDL::Chain chain = testing::kdl_chain_of(base);
+      KDL::ChainFkSolverPos_recursive kdl(chain);
+      // The same chain with a tool transform: the packed path, then T_flange_tool.
+      const Eigen::Isometry3d T_tool = Eigen::Translation3d(10, -20, 30) * Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 2, 3).normalized());
+      std::vector<RobotModel::DhJointSpec> rows;
+      for (const Joint& j : base.joints()) rows.push_back({j.name, j.type, *j.dh, j.min, j.max, 0, 0, 0});
+      const RobotModel tooled = RobotModel::from_dh("six-tool", DhConvention::standard, rows, T_tool);
+      FkWorkspace ws(base);
+      for (int k = 0; k < 200; ++k) {
+        auto q = testing::random_config(base, rng);
+        if (k == 0) std::fill(q.begin(), q.end(), 0.0);
+        KDL::JntArray jq(6);
+        for (unsigned i = 0; i < 6; ++i) jq(i) = q[i];
+        KDL::Frame F;
+        ASSERT_GE(kdl.JntToCart(jq, F), 0);
+        const Eigen::Isometry3d T = tool_pose(base, q);
+        forward_kinematics(base, q, ws);
+        for (int r = 0; r < 3; ++r) {
+          ASSERT_NEAR(T.translation()[r], F.p(r), 1e-9) << "wrist=" << wrist << " c=" << c << " k=" << k;
+          for (int cc = 0; cc < 3; ++cc) ASSERT_NEAR(T.linear()(r, cc), F.M(r, cc), 1e-13);
+        }
+        ASSERT_LT((T.matrix() - ws.T_base_tool.matrix()).cwiseAbs().maxCoeff(), 1e-10);
+        ASSERT_EQ(T.matrix().row(3), Eigen::RowVector4d(0, 0, 0, 1));
+        ASSERT_LT((tool_pose(tooled, q).matrix() - (T * T_tool).matrix()).cwiseAbs().maxCoeff(), 1e-10);
+      }
+      // Non-finite and huge angles take the per-lane libm fallback, never garbage.
+      auto q = testing::random_config(base, rng);
+      q[3] = 1e7;
+      KDL::JntArray jq(6);
+      for (unsigned i = 0; i < 6; ++i) jq(i) = q[i];
+      KDL::Frame F;
+      ASSERT_GE(kdl.JntToCart(jq, F), 0);
+      const Eigen::Isometry3d T = tool_pose(base, q);
+      // (q + offset rounds at 1e7 rad by ~1e-9 rad; KDL rotates by q and the offset apart.)
+      for (int r = 0; r < 3; ++r) ASSERT_NEAR(T.translation()[r], F.p(r), 1e-6);
+      q[3] = std::nan("");
+      EXPECT_TRUE(tool_pose(base, q).matrix().array().isNaN().any());
+    }
+  }
+  // Not packed: a prismatic row, a locked row, seven rows.
+  EXPECT_EQ(thesis_5dof_model().dh_chain6().shape, DhChain6::Shape::none);
+  EXPECT_EQ(thesis_6dof_model().dh_chain6().shape, DhChain6::Shape::spherical_wrist);
+}
+
 TEST(ForwardKinematics, PrismaticRowsMoveAlongZ) {
   // Standard DH prismatic row: Rz(theta) Tz(d + q) Tx(a) Rx(alpha), built by hand here.
   const RobotModel m = RobotModel::from_dh(
