@@ -249,7 +249,9 @@ inline void store_wrist_pair(const SphericalWristArm& A, const Unwrapped2& u0, i
 
 inline v2d vsqrt(v2d x) noexcept { return std::bit_cast<v2d>(_mm_sqrt_pd(std::bit_cast<__m128d>(x))); }
 
-// The six-joint arm's eight branches. The two elbows of one shoulder run as the two lanes of
+// The six-joint arm's eight branches, both shoulders solved directly: the path for the cases
+// solve_branches_six_derived declines (singular wrist, wrist centre on the shoulder), where
+// each shoulder's q4 or q2 keeps the seed's. The two elbows of one shoulder run as the two lanes of
 // v2d, so each of q2, q5, q4, q6 costs one atan2 pair per shoulder; R36 = R03^T R shares the
 // shoulder's part between them, and the flipped wrist reuses the pair (q4 + pi, -q5, q6 + pi).
 void solve_branches_six(const SphericalWristArm& A, const Eigen::Matrix3d& R, double t1, double c1, double s1,
