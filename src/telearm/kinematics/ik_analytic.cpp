@@ -247,6 +247,39 @@ inline void store_wrist_pair(const SphericalWristArm& A, const Unwrapped2& u0, i
   }
 }
 
+// Writes the four six-joint slots `slot` .. `slot + 3` of one shoulder (slot = slot + 2 elbow
+// + wrist): lane `l1` of q1; q2, q3 and the wrist's DH angles t4, t5, t6 with the elbows as
+// lanes. The same arithmetic as store_wrist_pair per slot, the unwrapping vectorised over the
+// elbows instead of the wrists (no lane shuffles before it).
+inline void store_shoulder(const SphericalWristArm& A, const Unwrapped2& u0, int l1, const Unwrapped2& u1,
+                           const Unwrapped2& u2, v2d t4, v2d t5, v2d t6, const std::array<double, 6>& seed6,
+                           bool reachable, int slot, IkResult& out, double& best_dist) noexcept {
+  const Unwrapped2 u3[2] = {unwrap2(A, 3, t4, seed6), unwrap2(A, 3, t4 + M_PI, seed6)};
+  const Unwrapped2 u4[2] = {unwrap2(A, 4, t5, seed6), unwrap2(A, 4, -t5, seed6)};
+  const Unwrapped2 u5[2] = {unwrap2(A, 5, t6, seed6), unwrap2(A, 5, t6 + M_PI, seed6)};
+  const v2d d012 = (u0.d2[l1] + u1.d2) + u2.d2;
+  const v2d dist[2] = {((d012 + u3[0].d2) + u4[0].d2) + u5[0].d2, ((d012 + u3[1].d2) + u4[1].d2) + u5[1].d2};
+  for (int e = 0; e < 2; ++e) {
+    const bool ok012 = u0.ok[l1] & u1.ok[e] & u2.ok[e];
+    for (int w = 0; w < 2; ++w) {
+      const int s = slot + 2 * e + w;
+      JointArray& q = out.q[static_cast<size_t>(s)];
+      q[0] = u0.v[l1];
+      q[1] = u1.v[e];
+      q[2] = u2.v[e];
+      q[3] = u3[w].v[e];
+      q[4] = u4[w].v[e];
+      q[5] = u5[w].v[e];
+      const bool in_limits = ok012 & u3[w].ok[e] & u4[w].ok[e] & u5[w].ok[e];
+      const BranchStatus st = !reachable ? BranchStatus::unreachable : in_limits ? BranchStatus::valid : BranchStatus::outside_limits;
+      out.status[static_cast<size_t>(s)] = st;
+      const bool better = (st == BranchStatus::valid) & (dist[w][e] < best_dist);
+      best_dist = better ? dist[w][e] : best_dist;
+      out.nearest = better ? s : out.nearest;
+    }
+  }
+}
+
 inline v2d vsqrt(v2d x) noexcept { return std::bit_cast<v2d>(_mm_sqrt_pd(std::bit_cast<__m128d>(x))); }
 
 // The six-joint arm's eight branches, both shoulders solved directly: the path for the cases
@@ -372,12 +405,8 @@ bool solve_branches_six_derived(const SphericalWristArm& A, const Eigen::Matrix3
   const Unwrapped2 u2 = unwrap2(A, 2, v2d{t3_up, -t3_up}, seed6);
   const Unwrapped2 u1f = unwrap2(A, 1, t2, seed6), u1b = unwrap2(A, 1, t2b, seed6);
   // Slots in order (the nearest slot's tie-break is the first one).
-  for (int e = 0; e < 2; ++e)
-    store_wrist_pair(A, u0, 0, u1f, u2, e, v2d{t4[e], t4[e] + M_PI}, v2d{t5[e], -t5[e]}, v2d{t6[e], t6[e] + M_PI},
-                     seed6, reachable, e * 2, out, best_dist);
-  for (int e = 0; e < 2; ++e)
-    store_wrist_pair(A, u0, 1, u1b, u2, e, v2d{t4b[e], t4b[e] + M_PI}, v2d{t5b[e], -t5b[e]},
-                     v2d{t6b[e], t6b[e] + M_PI}, seed6, reachable, 4 + e * 2, out, best_dist);
+  store_shoulder(A, u0, 0, u1f, u2, t4, t5, t6, seed6, reachable, 0, out, best_dist);
+  store_shoulder(A, u0, 1, u1b, u2, t4b, t5b, t6b, seed6, reachable, 4, out, best_dist);
   return true;
 }
 
