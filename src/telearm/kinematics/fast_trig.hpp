@@ -26,8 +26,16 @@ using v2d = double __attribute__((vector_size(16)));
 using v2i = std::int64_t __attribute__((vector_size(16)));
 
 namespace trig_detail {
+// Masks (lanes all ones or all zeros, from comparisons) are combined with the SSE2 intrinsics:
+// GCC's vector `&` on comparison results re-normalises each lane to 0/-1 through scalar
+// registers first (a dozen instructions instead of one pand).
+[[gnu::always_inline]] inline __m128i as_m128i(v2i x) noexcept { return std::bit_cast<__m128i>(x); }
+[[gnu::always_inline]] inline v2i mask_and(v2i a, v2i b) noexcept {
+  return std::bit_cast<v2i>(_mm_and_si128(as_m128i(a), as_m128i(b)));
+}
 [[gnu::always_inline]] inline v2d select(v2i mask, v2d a, v2d b) noexcept {  // mask ? a : b per lane
-  return std::bit_cast<v2d>((mask & std::bit_cast<v2i>(a)) | (~mask & std::bit_cast<v2i>(b)));
+  const __m128i ai = std::bit_cast<__m128i>(a), bi = std::bit_cast<__m128i>(b);
+  return std::bit_cast<v2d>(_mm_xor_si128(bi, _mm_and_si128(_mm_xor_si128(ai, bi), as_m128i(mask))));
 }
 [[gnu::always_inline]] inline v2d vabs(v2d x) noexcept {
   return std::bit_cast<v2d>(std::bit_cast<v2i>(x) & v2i{0x7fffffffffffffff, 0x7fffffffffffffff});
@@ -171,8 +179,8 @@ inline double atan2_scalar(double y, double x) noexcept {
   const v2d n = select(swap, ax, ay), d = select(swap, ay, ax);  // n <= d
   const v2i big = n > tan_pio8 * d;
   const v2d u = select(big, n - d, n) / select(big, n + d, d);
-  const v2d hi = std::bit_cast<v2d>(big & std::bit_cast<v2i>(v2d{pio4_hi, pio4_hi}));
-  const v2d lo = std::bit_cast<v2d>(big & std::bit_cast<v2i>(v2d{pio4_lo, pio4_lo}));
+  const v2d hi = std::bit_cast<v2d>(mask_and(big, std::bit_cast<v2i>(v2d{pio4_hi, pio4_hi})));
+  const v2d lo = std::bit_cast<v2d>(mask_and(big, std::bit_cast<v2i>(v2d{pio4_lo, pio4_lo})));
   const v2d z = u * u, w = z * z, w2 = w * w, w4 = w2 * w2;
   // fdlibm's odd/even split of the atan polynomial, each half by Estrin's scheme.
   const v2d s1 = z * ((aT[0] + w * aT[2]) + w2 * (aT[4] + w * aT[6]) + w4 * (aT[8] + w * aT[10]));
@@ -182,7 +190,7 @@ inline double atan2_scalar(double y, double x) noexcept {
   r = select(x < 0.0, pi - (r - pi_lo), r);
   r = select(y < 0.0, -r, r);
   // Rare lanes: both zero (0 / 0 above) or inf/NaN arguments (comparisons with NaN fail).
-  const v2i ok = (d > 0.0) & (d <= 1.7e308) & (n <= d);
+  const v2i ok = mask_and(mask_and(d > 0.0, d <= 1.7e308), n <= d);
   if (!all_lanes(ok)) [[unlikely]] {
     for (int i = 0; i < 2; ++i)
       if (!ok[i]) r[i] = atan2_scalar(y[i], x[i]);

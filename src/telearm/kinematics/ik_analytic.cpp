@@ -206,7 +206,7 @@ struct Unwrapped2 {
   const v2d angle = dh_angle - A.theta_offset_rad[i];
   const v2d k = ((seed - angle) * (1.0 / kTwoPi) + 6755399441055744.0) - 6755399441055744.0;  // fast_round
   const v2d base = angle + kTwoPi * k;
-  const v2i inside = (base >= lo - tol) & (base <= hi + tol);
+  const v2i inside = trig_detail::mask_and(base >= lo - tol, base <= hi + tol);
   Unwrapped2 u;
   u.ok[0] = u.ok[1] = true;
   if (all_lanes(inside)) [[likely]] {  // the usual case: clamp into [lo, hi]
