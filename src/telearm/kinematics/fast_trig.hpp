@@ -26,8 +26,16 @@ using v2d = double __attribute__((vector_size(16)));
 using v2i = std::int64_t __attribute__((vector_size(16)));
 
 namespace trig_detail {
+// Masks (lanes all ones or all zeros, from comparisons) are combined with the SSE2 intrinsics:
+// GCC's vector `&` on comparison results re-normalises each lane to 0/-1 through scalar
+// registers first (a dozen instructions instead of one pand).
+[[gnu::always_inline]] inline __m128i as_m128i(v2i x) noexcept { return std::bit_cast<__m128i>(x); }
+[[gnu::always_inline]] inline v2i mask_and(v2i a, v2i b) noexcept {
+  return std::bit_cast<v2i>(_mm_and_si128(as_m128i(a), as_m128i(b)));
+}
 [[gnu::always_inline]] inline v2d select(v2i mask, v2d a, v2d b) noexcept {  // mask ? a : b per lane
-  return std::bit_cast<v2d>((mask & std::bit_cast<v2i>(a)) | (~mask & std::bit_cast<v2i>(b)));
+  const __m128i ai = std::bit_cast<__m128i>(a), bi = std::bit_cast<__m128i>(b);
+  return std::bit_cast<v2d>(_mm_xor_si128(bi, _mm_and_si128(_mm_xor_si128(ai, bi), as_m128i(mask))));
 }
 [[gnu::always_inline]] inline v2d vabs(v2d x) noexcept {
   return std::bit_cast<v2d>(std::bit_cast<v2i>(x) & v2i{0x7fffffffffffffff, 0x7fffffffffffffff});
@@ -42,16 +50,16 @@ namespace trig_detail {
   using namespace trig_detail;
   constexpr double two_over_pi = 6.36619772367581382433e-01;
   constexpr double shifter = 6755399441055744.0;  // 1.5 * 2^52, as in fast_round
-  // pi/2 split in three parts; k * pio2_1 is exact for |k| < 2^20.
+  // pi/2 in two parts (fdlibm's medium-range split); k * pio2_1 is exact for |k| < 2^20, and
+  // k * pio2_1t errs by under 1e-21 rad for |x| <= 1e5.
   constexpr double pio2_1 = 1.57079632673412561417e+00;
-  constexpr double pio2_2 = 6.07710050630396597660e-11;
-  constexpr double pio2_3 = 2.02226624871116645580e-21;
+  constexpr double pio2_1t = 6.07710050650619224932e-11;
   const v2d shifted = x * two_over_pi + shifter;
   const v2d k = shifted - shifter;  // fast_round(x * 2/pi)
   // k's low bits sit in the mantissa of `shifted` (two's complement modulo 2^51).
   const v2i q = std::bit_cast<v2i>(shifted);
-  // x - k * pio2_1 is exact; the two small parts are summed first (off the critical path).
-  const v2d r = (x - k * pio2_1) - (k * pio2_2 + k * pio2_3);
+  // x - k * pio2_1 is exact.
+  const v2d r = (x - k * pio2_1) - k * pio2_1t;
   const v2d z = r * r, z2 = z * z, z4 = z2 * z2;
   // fdlibm __kernel_sin / __kernel_cos coefficients, the polynomials in z evaluated by Estrin's
   // scheme (three levels instead of six Horner steps: half the latency, the same accuracy --
@@ -171,8 +179,8 @@ inline double atan2_scalar(double y, double x) noexcept {
   const v2d n = select(swap, ax, ay), d = select(swap, ay, ax);  // n <= d
   const v2i big = n > tan_pio8 * d;
   const v2d u = select(big, n - d, n) / select(big, n + d, d);
-  const v2d hi = std::bit_cast<v2d>(big & std::bit_cast<v2i>(v2d{pio4_hi, pio4_hi}));
-  const v2d lo = std::bit_cast<v2d>(big & std::bit_cast<v2i>(v2d{pio4_lo, pio4_lo}));
+  const v2d hi = std::bit_cast<v2d>(mask_and(big, std::bit_cast<v2i>(v2d{pio4_hi, pio4_hi})));
+  const v2d lo = std::bit_cast<v2d>(mask_and(big, std::bit_cast<v2i>(v2d{pio4_lo, pio4_lo})));
   const v2d z = u * u, w = z * z, w2 = w * w, w4 = w2 * w2;
   // fdlibm's odd/even split of the atan polynomial, each half by Estrin's scheme.
   const v2d s1 = z * ((aT[0] + w * aT[2]) + w2 * (aT[4] + w * aT[6]) + w4 * (aT[8] + w * aT[10]));
@@ -182,7 +190,7 @@ inline double atan2_scalar(double y, double x) noexcept {
   r = select(x < 0.0, pi - (r - pi_lo), r);
   r = select(y < 0.0, -r, r);
   // Rare lanes: both zero (0 / 0 above) or inf/NaN arguments (comparisons with NaN fail).
-  const v2i ok = (d > 0.0) & (d <= 1.7e308) & (n <= d);
+  const v2i ok = mask_and(mask_and(d > 0.0, d <= 1.7e308), n <= d);
   if (!all_lanes(ok)) [[unlikely]] {
     for (int i = 0; i < 2; ++i)
       if (!ok[i]) r[i] = atan2_scalar(y[i], x[i]);

@@ -206,7 +206,7 @@ struct Unwrapped2 {
   const v2d angle = dh_angle - A.theta_offset_rad[i];
   const v2d k = ((seed - angle) * (1.0 / kTwoPi) + 6755399441055744.0) - 6755399441055744.0;  // fast_round
   const v2d base = angle + kTwoPi * k;
-  const v2i inside = (base >= lo - tol) & (base <= hi + tol);
+  const v2i inside = trig_detail::mask_and(base >= lo - tol, base <= hi + tol);
   Unwrapped2 u;
   u.ok[0] = u.ok[1] = true;
   if (all_lanes(inside)) [[likely]] {  // the usual case: clamp into [lo, hi]
@@ -240,16 +240,51 @@ inline void store_wrist_pair(const SphericalWristArm& A, const Unwrapped2& u0, i
     const bool in_limits = ok012 & u3.ok[w] & u4.ok[w] & u5.ok[w];
     const BranchStatus st = !reachable ? BranchStatus::unreachable : in_limits ? BranchStatus::valid : BranchStatus::outside_limits;
     out.status[static_cast<size_t>(slot + w)] = st;
-    if (st == BranchStatus::valid && dist[w] < best_dist) {
-      best_dist = dist[w];
-      out.nearest = slot + w;
+    // Selects, not a branch: which slot is nearest is as random as the target.
+    const bool better = (st == BranchStatus::valid) & (dist[w] < best_dist);
+    best_dist = better ? dist[w] : best_dist;
+    out.nearest = better ? slot + w : out.nearest;
+  }
+}
+
+// Writes the four six-joint slots `slot` .. `slot + 3` of one shoulder (slot = slot + 2 elbow
+// + wrist): lane `l1` of q1; q2, q3 and the wrist's DH angles t4, t5, t6 with the elbows as
+// lanes. The same arithmetic as store_wrist_pair per slot, the unwrapping vectorised over the
+// elbows instead of the wrists (no lane shuffles before it).
+inline void store_shoulder(const SphericalWristArm& A, const Unwrapped2& u0, int l1, const Unwrapped2& u1,
+                           const Unwrapped2& u2, v2d t4, v2d t5, v2d t6, const std::array<double, 6>& seed6,
+                           bool reachable, int slot, IkResult& out, double& best_dist) noexcept {
+  const Unwrapped2 u3[2] = {unwrap2(A, 3, t4, seed6), unwrap2(A, 3, t4 + M_PI, seed6)};
+  const Unwrapped2 u4[2] = {unwrap2(A, 4, t5, seed6), unwrap2(A, 4, -t5, seed6)};
+  const Unwrapped2 u5[2] = {unwrap2(A, 5, t6, seed6), unwrap2(A, 5, t6 + M_PI, seed6)};
+  const v2d d012 = (u0.d2[l1] + u1.d2) + u2.d2;
+  const v2d dist[2] = {((d012 + u3[0].d2) + u4[0].d2) + u5[0].d2, ((d012 + u3[1].d2) + u4[1].d2) + u5[1].d2};
+  for (int e = 0; e < 2; ++e) {
+    const bool ok012 = u0.ok[l1] & u1.ok[e] & u2.ok[e];
+    for (int w = 0; w < 2; ++w) {
+      const int s = slot + 2 * e + w;
+      JointArray& q = out.q[static_cast<size_t>(s)];
+      q[0] = u0.v[l1];
+      q[1] = u1.v[e];
+      q[2] = u2.v[e];
+      q[3] = u3[w].v[e];
+      q[4] = u4[w].v[e];
+      q[5] = u5[w].v[e];
+      const bool in_limits = ok012 & u3[w].ok[e] & u4[w].ok[e] & u5[w].ok[e];
+      const BranchStatus st = !reachable ? BranchStatus::unreachable : in_limits ? BranchStatus::valid : BranchStatus::outside_limits;
+      out.status[static_cast<size_t>(s)] = st;
+      const bool better = (st == BranchStatus::valid) & (dist[w][e] < best_dist);
+      best_dist = better ? dist[w][e] : best_dist;
+      out.nearest = better ? s : out.nearest;
     }
   }
 }
 
 inline v2d vsqrt(v2d x) noexcept { return std::bit_cast<v2d>(_mm_sqrt_pd(std::bit_cast<__m128d>(x))); }
 
-// The six-joint arm's eight branches. The two elbows of one shoulder run as the two lanes of
+// The six-joint arm's eight branches, both shoulders solved directly: the path for the cases
+// solve_branches_six_derived declines (singular wrist, wrist centre on the shoulder), where
+// each shoulder's q4 or q2 keeps the seed's. The two elbows of one shoulder run as the two lanes of
 // v2d, so each of q2, q5, q4, q6 costs one atan2 pair per shoulder; R36 = R03^T R shares the
 // shoulder's part between them, and the flipped wrist reuses the pair (q4 + pi, -q5, q6 + pi).
 void solve_branches_six(const SphericalWristArm& A, const Eigen::Matrix3d& R, double t1, double c1, double s1,
@@ -323,6 +358,56 @@ void solve_branches_six(const SphericalWristArm& A, const Eigen::Matrix3d& R, do
       store_wrist_pair(A, u0, shoulder, u1, u2, e, v2d{t4[e], t4[e] + M_PI}, v2d{t5[e], -t5[e]}, v2d{t6[e], t6[e] + M_PI},
                        seed6, reachable, shoulder * 4 + e * 2, out, best_dist);
   }
+}
+
+// The six-joint arm's eight branches with the back shoulder derived from the front one.
+// With t1' = t1 + pi the back shoulder's elbow e has c2' = -c2, s2' = s2 of the front elbow
+// 1 - e (bit for bit: the same products, negated), so t23' = pi - t23 and
+// R36' = Rx(pi) R36 of that front branch, whose wrist is (t4, t5, t6) -> (-t4, pi - t5, t6 - pi).
+// The wrist's atan2 then run for the front shoulder's two elbow lanes only (three pairs
+// instead of six). Returns false, writing nothing, where the derivation does not hold: the
+// wrist singular (q4 keeps the seed's, on both shoulders) or the wrist centre on the shoulder
+// (q2 keeps the seed's); solve_branches_six handles those.
+bool solve_branches_six_derived(const SphericalWristArm& A, const Eigen::Matrix3d& R, double t1, double c1, double s1,
+                                double r, double h, double rho2, double D, double s3_abs, double t3_up,
+                                const std::array<double, 6>& seed6, bool reachable, IkResult& out, double& best_dist) noexcept {
+  if (!(rho2 > 1e-18)) return false;
+  const double a2 = A.a2_mm, a3 = A.a3_mm;
+  const double R00 = R(0, 0), R10 = R(1, 0), R20 = R(2, 0), R02 = R(0, 2), R12 = R(1, 2), R22 = R(2, 2);
+  const double k1 = a2 + a3 * D;
+  const v2d s3{s3_abs, -s3_abs};  // lanes: elbow 0, elbow 1
+  const v2d k2 = a3 * s3;
+  // Front shoulder, as in solve_branches_six.
+  const v2d c2 = (r * k1 + h * k2) / rho2, s2 = (h * k1 - r * k2) / rho2;
+  const v2d c23 = c2 * D - s2 * s3, s23 = s2 * D + c2 * s3;
+  const double m0 = c1 * R00 + s1 * R10, m2 = c1 * R02 + s1 * R12;
+  const double n0 = c1 * R10 - s1 * R00, n2 = c1 * R12 - s1 * R02;
+  const v2d A00 = c23 * m0 + s23 * R20, A20 = c23 * R20 - s23 * m0;
+  const v2d A02 = c23 * m2 + s23 * R22, A22 = c23 * R22 - s23 * m2;
+  const v2d s5 = vsqrt(A02 * A02 + n2 * n2), c5 = -A22;
+  if (!all_lanes(s5 > 1e-12)) [[unlikely]]
+    return false;
+  const v2d c4 = A02 / s5, s4 = n2 / s5;
+  const v2d m00 = (c4 * c5) * A00 + (s4 * c5) * n0 + s5 * A20;
+  const v2d m10 = s4 * A00 - c4 * n0;
+  const v2d t2 = fast_atan2_2(s2, c2), t5 = fast_atan2_2(s5, c5), t4 = fast_atan2_2(s4, c4), t6 = fast_atan2_2(m10, m00);
+  // Back shoulder, elbow e from front elbow 1 - e (lanes swapped): atan2(s, -c), atan2(-s, c),
+  // atan2(-s, -c) of the front angles, kept in atan2's range and with its choice for a zero
+  // sine (pi or 0, never -pi), so the results are the ones the direct atan2 would give.
+  using trig_detail::select;
+  const auto swap = [](v2d x) { return v2d{x[1], x[0]}; };
+  const v2d t2s = swap(t2), t4s = swap(t4), t5s = swap(t5), t6s = swap(t6);
+  const v2d t2b = select(t2s >= 0.0, M_PI - t2s, -M_PI - t2s);
+  const v2d t4b = select(swap(s4) == 0.0, t4s, -t4s);
+  const v2d t5b = M_PI - t5s;
+  const v2d t6b = select(t6s > 0.0, t6s - M_PI, t6s + M_PI);
+  const Unwrapped2 u0 = unwrap2(A, 0, v2d{t1, t1 + M_PI}, seed6);
+  const Unwrapped2 u2 = unwrap2(A, 2, v2d{t3_up, -t3_up}, seed6);
+  const Unwrapped2 u1f = unwrap2(A, 1, t2, seed6), u1b = unwrap2(A, 1, t2b, seed6);
+  // Slots in order (the nearest slot's tie-break is the first one).
+  store_shoulder(A, u0, 0, u1f, u2, t4, t5, t6, seed6, reachable, 0, out, best_dist);
+  store_shoulder(A, u0, 1, u1b, u2, t4b, t5b, t6b, seed6, reachable, 4, out, best_dist);
+  return true;
 }
 
 }  // namespace
@@ -440,11 +525,17 @@ void AnalyticIk::solve(const Eigen::Isometry3d& T_target, std::span<const double
   if (five) {
     solve_branches_five(A, R, t1, c1, s1, r_front, h, rho2, D, s3_abs, t3_up, seed6, reachable, out, best_dist);
   } else {
-    solve_branches_six(A, R, t1, c1, s1, r_front, h, rho2, D, s3_abs, t3_up, seed6, reachable, out, best_dist);
+    if (!solve_branches_six_derived(A, R, t1, c1, s1, r_front, h, rho2, D, s3_abs, t3_up, seed6, reachable, out, best_dist))
+      solve_branches_six(A, R, t1, c1, s1, r_front, h, rho2, D, s3_abs, t3_up, seed6, reachable, out, best_dist);
   }
   // Unused slots and entries past dof read as zeros and 'unreachable', never stale values.
-  for (int i = 0; i < out.branch_count; ++i)
-    for (int k = out.dof; k < kMaxDof; ++k) out.q[static_cast<size_t>(i)][static_cast<size_t>(k)] = 0;
+  static_assert(kMaxDof == 8);  // entries 5 (five joints), 6 and 7 past dof, as stores, not memset calls
+  for (int i = 0; i < out.branch_count; ++i) {
+    JointArray& q = out.q[static_cast<size_t>(i)];
+    if (five) q[5] = 0;
+    q[6] = 0;
+    q[7] = 0;
+  }
   for (int i = out.branch_count; i < kMaxIkBranches; ++i) {
     out.status[static_cast<size_t>(i)] = BranchStatus::unreachable;
     out.q[static_cast<size_t>(i)].fill(0);
