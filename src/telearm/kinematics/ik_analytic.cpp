@@ -282,6 +282,36 @@ inline void store_shoulder(const SphericalWristArm& A, const Unwrapped2& u0, int
 
 inline v2d vsqrt(v2d x) noexcept { return std::bit_cast<v2d>(_mm_sqrt_pd(std::bit_cast<__m128d>(x))); }
 
+// The entries of R36 = R03^T R the wrist angles need, for both elbow lanes of one shoulder:
+// R03 = [[c1 c23, -s1, -c1 s23], [s1 c23, c1, -s1 s23], [s23, 0, c23]], so with
+// m_j = c1 R0j + s1 R1j:  R36(0, j) = c23 m_j + s23 R2j,  R36(1, j) = c1 R1j - s1 R0j,
+// R36(2, j) = c23 R2j - s23 m_j; and s5 = |(R36(0,2), R36(1,2))|, c5 = -R36(2,2).
+struct WristRows {
+  v2d A00, A20, A02, A22, s5, c5;
+  double n0, n2;
+};
+inline WristRows wrist_rows(v2d c23, v2d s23, double c1, double s1, const Eigen::Matrix3d& R) noexcept {
+  const double R00 = R(0, 0), R10 = R(1, 0), R20 = R(2, 0), R02 = R(0, 2), R12 = R(1, 2), R22 = R(2, 2);
+  const double m0 = c1 * R00 + s1 * R10, m2 = c1 * R02 + s1 * R12;
+  WristRows w;
+  w.n0 = c1 * R10 - s1 * R00;
+  w.n2 = c1 * R12 - s1 * R02;
+  w.A00 = c23 * m0 + s23 * R20;
+  w.A20 = c23 * R20 - s23 * m0;
+  w.A02 = c23 * m2 + s23 * R22;
+  w.A22 = c23 * R22 - s23 * m2;
+  w.s5 = vsqrt(w.A02 * w.A02 + w.n2 * w.n2);
+  w.c5 = -w.A22;
+  return w;
+}
+
+// q6 exactly for that q4 and q5: Rz(q6) = (R34 R45)^T R36, first column (atan2(m10, m00)).
+// Reading q6 from R36's third row instead would lose digits as s5 -> 0 (its entries scale with s5).
+inline void q6_args(const WristRows& w, v2d c4, v2d s4, v2d& m00, v2d& m10) noexcept {
+  m00 = (c4 * w.c5) * w.A00 + (s4 * w.c5) * w.n0 + w.s5 * w.A20;
+  m10 = s4 * w.A00 - c4 * w.n0;
+}
+
 // The six-joint arm's eight branches, both shoulders solved directly: the path for the cases
 // solve_branches_six_derived declines (singular wrist, wrist centre on the shoulder), where
 // each shoulder's q4 or q2 keeps the seed's. The two elbows of one shoulder run as the two lanes of
@@ -291,7 +321,6 @@ void solve_branches_six(const SphericalWristArm& A, const Eigen::Matrix3d& R, do
                         double r_front, double h, double rho2, double D, double s3_abs, double t3_up,
                         const std::array<double, 6>& seed6, bool reachable, IkResult& out, double& best_dist) noexcept {
   const double a2 = A.a2_mm, a3 = A.a3_mm;
-  const double R00 = R(0, 0), R10 = R(1, 0), R20 = R(2, 0), R02 = R(0, 2), R12 = R(1, 2), R22 = R(2, 2);
   const double k1 = a2 + a3 * D;
   const v2d s3{s3_abs, -s3_abs};  // lanes: elbow 0, elbow 1
   const v2d k2 = a3 * s3;
@@ -317,17 +346,11 @@ void solve_branches_six(const SphericalWristArm& A, const Eigen::Matrix3d& R, do
       t2 = v2d{t2s, t2s};
     }
     const v2d c23 = c2 * D - s2 * s3, s23 = s2 * D + c2 * s3;
-    // R03 = [[c1 c23, -s1, -c1 s23], [s1 c23, c1, -s1 s23], [s23, 0, c23]], so with
-    // m_j = c1 R0j + s1 R1j:  R36(0, j) = c23 m_j + s23 R2j,  R36(1, j) = c1 R1j - s1 R0j,
-    // R36(2, j) = c23 R2j - s23 m_j.
-    const double m0 = c1b * R00 + s1b * R10, m2 = c1b * R02 + s1b * R12;
-    const double n0 = c1b * R10 - s1b * R00, n2 = c1b * R12 - s1b * R02;
-    const v2d A00 = c23 * m0 + s23 * R20, A20 = c23 * R20 - s23 * m0;
-    const v2d A02 = c23 * m2 + s23 * R22, A22 = c23 * R22 - s23 * m2;
-    const v2d s5 = vsqrt(A02 * A02 + n2 * n2), c5 = -A22;
+    const WristRows w = wrist_rows(c23, s23, c1b, s1b, R);
+    const v2d s5 = w.s5, c5 = w.c5;
     // q4 from the approach; on the singular set (q5 = 0 or pi) only q4 -/+ q6 is defined,
     // so keep the seed's q4.
-    v2d c4 = A02 / s5, s4 = n2 / s5;
+    v2d c4 = w.A02 / s5, s4 = w.n2 / s5;
     const v2i regular = s5 > 1e-12;
     const bool singular = !all_lanes(regular);
     const double t4_seed = seed6[3] + A.theta_offset_rad[3];
@@ -346,10 +369,8 @@ void solve_branches_six(const SphericalWristArm& A, const Eigen::Matrix3d& R, do
       for (int e = 0; e < 2; ++e)
         if (!regular[e]) t4[e] = t4_seed;
     }
-    // q6 exactly for that q4 and q5: Rz(q6) = (R34 R45)^T R36, first column. Reading q6
-    // from R36's third row instead would lose digits as s5 -> 0 (its entries scale with s5).
-    const v2d m00 = (c4 * c5) * A00 + (s4 * c5) * n0 + s5 * A20;
-    const v2d m10 = s4 * A00 - c4 * n0;
+    v2d m00, m10;
+    q6_args(w, c4, s4, m00, m10);
     const v2d t6 = fast_atan2_2(m10, m00);
     const Unwrapped2 u1 = unwrap2(A, 1, t2, seed6);
     // The flipped wrist (q4 + pi, -q5, q6 + pi) reaches the same orientation. At the
@@ -373,23 +394,19 @@ bool solve_branches_six_derived(const SphericalWristArm& A, const Eigen::Matrix3
                                 const std::array<double, 6>& seed6, bool reachable, IkResult& out, double& best_dist) noexcept {
   if (!(rho2 > 1e-18)) return false;
   const double a2 = A.a2_mm, a3 = A.a3_mm;
-  const double R00 = R(0, 0), R10 = R(1, 0), R20 = R(2, 0), R02 = R(0, 2), R12 = R(1, 2), R22 = R(2, 2);
   const double k1 = a2 + a3 * D;
   const v2d s3{s3_abs, -s3_abs};  // lanes: elbow 0, elbow 1
   const v2d k2 = a3 * s3;
   // Front shoulder, as in solve_branches_six.
   const v2d c2 = (r * k1 + h * k2) / rho2, s2 = (h * k1 - r * k2) / rho2;
   const v2d c23 = c2 * D - s2 * s3, s23 = s2 * D + c2 * s3;
-  const double m0 = c1 * R00 + s1 * R10, m2 = c1 * R02 + s1 * R12;
-  const double n0 = c1 * R10 - s1 * R00, n2 = c1 * R12 - s1 * R02;
-  const v2d A00 = c23 * m0 + s23 * R20, A20 = c23 * R20 - s23 * m0;
-  const v2d A02 = c23 * m2 + s23 * R22, A22 = c23 * R22 - s23 * m2;
-  const v2d s5 = vsqrt(A02 * A02 + n2 * n2), c5 = -A22;
+  const WristRows w = wrist_rows(c23, s23, c1, s1, R);
+  const v2d s5 = w.s5, c5 = w.c5;
   if (!all_lanes(s5 > 1e-12)) [[unlikely]]
     return false;
-  const v2d c4 = A02 / s5, s4 = n2 / s5;
-  const v2d m00 = (c4 * c5) * A00 + (s4 * c5) * n0 + s5 * A20;
-  const v2d m10 = s4 * A00 - c4 * n0;
+  const v2d c4 = w.A02 / s5, s4 = w.n2 / s5;
+  v2d m00, m10;
+  q6_args(w, c4, s4, m00, m10);
   const v2d t2 = fast_atan2_2(s2, c2), t5 = fast_atan2_2(s5, c5), t4 = fast_atan2_2(s4, c4), t6 = fast_atan2_2(m10, m00);
   // Back shoulder, elbow e from front elbow 1 - e (lanes swapped): atan2(s, -c), atan2(-s, c),
   // atan2(-s, -c) of the front angles, kept in atan2's range and with its choice for a zero
