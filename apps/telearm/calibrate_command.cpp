@@ -78,8 +78,6 @@ class CalibrationConsole {
     return v;
   }
 
-  double st_rate_hz() const { return rate_hz_; }
-
   json send(const json& m) {
     const json r = st_.handle(m);
     if (!r.value("ok", false)) throw std::invalid_argument(r.value("error", std::string("refused")));
@@ -98,9 +96,12 @@ class CalibrationConsole {
     int quiet = 0;
     st_.wait_for(
         [&](const StationSnapshot& x) {
-          if (x.seq <= after || !station::is_settled(x)) return (quiet = 0, false);
+          if (x.seq <= after || !station::is_settled(x)) {
+            quiet = 0;
+            return false;
+          }
           ++quiet;
-          return (quiet >= 3 && std::abs(x.q_measured_rad[j] / kDeg - deg) < 0.15) || quiet * 1.0 / st_rate_hz() >= 0.3;
+          return (quiet >= 3 && std::abs(x.q_measured_rad[j] / kDeg - deg) < 0.15) || quiet >= 0.3 * rate_hz_;
         },
         std::chrono::seconds(15));
     where();

@@ -34,13 +34,6 @@
 #include "telearm/link/session.hpp"
 #include "telearm/link/simulated_arm.hpp"
 
-#ifndef TELEARM_AVRSIM_EXE_DEFAULT
-#define TELEARM_AVRSIM_EXE_DEFAULT ""
-#endif
-#ifndef TELEARM_FIRMWARE_ELF_DEFAULT
-#define TELEARM_FIRMWARE_ELF_DEFAULT ""
-#endif
-
 namespace telearm::cli {
 namespace {
 
@@ -96,8 +89,8 @@ V1Link open_v1(const RobotSpec& spec, const LinkOptions& o) {
   if (spec.kind == RobotSpec::Kind::kAvrsim) {
     if (o.avrsim_speed < 0) throw std::invalid_argument(fmt::format("--avrsim-speed: expected >= 0, got {}", o.avrsim_speed));
     link::SimulatedArmOptions so;
-    so.avrsim_exe = link::find_avrsim_exe(self_exe(), TELEARM_AVRSIM_EXE_DEFAULT);
-    so.firmware_elf = link::find_firmware_elf(self_exe(), TELEARM_FIRMWARE_ELF_DEFAULT);
+    so.avrsim_exe = link::find_avrsim_exe(self_exe());
+    so.firmware_elf = link::find_firmware_elf(self_exe());
     if (so.avrsim_exe.empty()) throw std::runtime_error("--robot avrsim: telearm-avrsim not found (build it, or set TELEARM_AVRSIM)");
     if (so.firmware_elf.empty()) throw std::runtime_error("--robot avrsim: firmware ELF not found (build telearm_firmware, or set TELEARM_FIRMWARE_ELF)");
     so.speed = o.avrsim_speed;

@@ -27,6 +27,7 @@ export class CalibrationPanel {
   private procedure: Procedure | null = null;
   private savePath: string | null = null;
   private saved = false;  // nothing recorded since the last save
+  private readonly details = $('calib-joint').closest('details') as HTMLDetailsElement;
 
   constructor(private readonly hooks: CalibrationPanelHooks) {
     $('calib-record').onclick = () => void this.record();
@@ -52,6 +53,7 @@ export class CalibrationPanel {
 
   /** Live read-out: the servo angle the device drives the selected joint's servo to. */
   onState(st: StateMsg): void {
+    if (!this.details.open) return;  // a closed panel shows nothing: no DOM work per state
     const el = $('calib-servo-now');
     const c = this.running;
     const j = c?.joints[this.joint()];

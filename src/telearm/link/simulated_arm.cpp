@@ -149,16 +149,16 @@ SimulatedArm::~SimulatedArm() {
   if (!stderr_path_.empty()) unlink(stderr_path_.c_str());
 }
 
-std::string find_avrsim_exe(const std::string& self_exe, const std::string& fallback) {
+std::string find_avrsim_exe(const std::string& self_exe) {
   if (const char* env = std::getenv("TELEARM_AVRSIM")) return env;
   const fs::path dir = fs::path(self_exe).parent_path();
-  return first_existing({dir / "telearm-avrsim", dir / ".." / "telearm-avrsim" / "telearm-avrsim", fallback});
+  return first_existing({dir / "telearm-avrsim", dir / ".." / "telearm-avrsim" / "telearm-avrsim", TELEARM_AVRSIM_EXE_DEFAULT});
 }
 
-std::string find_firmware_elf(const std::string& self_exe, const std::string& fallback) {
+std::string find_firmware_elf(const std::string& self_exe) {
   if (const char* env = std::getenv("TELEARM_FIRMWARE_ELF")) return env;
   const fs::path dir = fs::path(self_exe).parent_path();
-  return first_existing({dir / "telearm_fw.elf", dir / ".." / ".." / "firmware" / "telearm_fw.elf", fallback});
+  return first_existing({dir / "telearm_fw.elf", dir / ".." / ".." / "firmware" / "telearm_fw.elf", TELEARM_FIRMWARE_ELF_DEFAULT});
 }
 
 }  // namespace telearm::link

@@ -49,8 +49,8 @@ class SimulatedArm {
 
 // Locates telearm-avrsim and the firmware ELF for a program at `self_exe`: the environment
 // (TELEARM_AVRSIM, TELEARM_FIRMWARE_ELF) first, then the build-tree layout next to the program,
-// then `fallback` (a compile-time path). Empty when nothing exists.
-std::string find_avrsim_exe(const std::string& self_exe, const std::string& fallback);
-std::string find_firmware_elf(const std::string& self_exe, const std::string& fallback);
+// then this build tree's own paths (compiled into telearm_link). Empty when nothing exists.
+std::string find_avrsim_exe(const std::string& self_exe);
+std::string find_firmware_elf(const std::string& self_exe);
 
 }  // namespace telearm::link

@@ -10,9 +10,6 @@ telearm_warnings(telearm_station)
 add_library(telearm_backends robot_backend.cpp session_backend.cpp sim_device.cpp legacy_backend.cpp)
 target_include_directories(telearm_backends PUBLIC ${PROJECT_SOURCE_DIR}/src)
 # telearm_firmware_host (firmware/core, header-only) is defined later in firmware/; the name
-# resolves at generate time. The avrsim fallbacks are the build tree's paths (maybe not built yet).
+# resolves at generate time.
 target_link_libraries(telearm_backends PUBLIC telearm_link Threads::Threads PRIVATE telearm_firmware_host)
-target_compile_definitions(telearm_backends PRIVATE
-  TELEARM_AVRSIM_EXE_DEFAULT="${CMAKE_BINARY_DIR}/apps/telearm-avrsim/telearm-avrsim"
-  TELEARM_FIRMWARE_ELF_DEFAULT="${CMAKE_BINARY_DIR}/firmware/telearm_fw.elf")
 telearm_warnings(telearm_backends)

@@ -66,18 +66,18 @@ void LegacyBackend::connect(std::chrono::milliseconds timeout) {
 
 void LegacyBackend::send_pulses(std::span<const double, kBackendChannels> pulses_us) noexcept {
   if (state_.load(std::memory_order_acquire) != DeviceStatus::armed) {
-    skipped_.fetch_add(1, std::memory_order_relaxed);
+    counters_.skipped.fetch_add(1, std::memory_order_relaxed);
     return;
   }
   for (double v : pulses_us) {
     if (!std::isfinite(v)) {
-      refused_.fetch_add(1, std::memory_order_relaxed);
+      counters_.refused.fetch_add(1, std::memory_order_relaxed);
       return;
     }
   }
   {
     std::lock_guard lock(mu_);
-    if (has_pending_) skipped_.fetch_add(1, std::memory_order_relaxed);
+    if (has_pending_) counters_.skipped.fetch_add(1, std::memory_order_relaxed);
     std::copy(pulses_us.begin(), pulses_us.end(), pending_us_.begin());
     has_pending_ = true;
   }
@@ -96,7 +96,7 @@ void LegacyBackend::sender_loop() {
     const auto pulses = pending_us_;
     has_pending_ = false;
     if (state_.load() != DeviceStatus::armed) {
-      skipped_.fetch_add(1);
+      counters_.skipped.fetch_add(1);
       continue;
     }
     link::ServoDegrees deg{};
@@ -110,7 +110,7 @@ void LegacyBackend::sender_loop() {
       error = e.what();
     }
     lock.lock();
-    sent_.fetch_add(1);
+    counters_.sent.fetch_add(1);
     stats_.frames_sent += static_cast<std::uint64_t>(std::max(r.tries, 1));
     stats_.retransmits += static_cast<std::uint64_t>(std::max(r.tries - 1, 0));
     if (!error.empty()) {
@@ -118,13 +118,13 @@ void LegacyBackend::sender_loop() {
       last_error_ = describe() + ": " + error;
       state_.store(DeviceStatus::disconnected);
       ++stats_.link_losses;
-      refused_.fetch_add(1);
+      counters_.refused.fetch_add(1);
       continue;
     }
     if (!r.confirmed) {
       last_error_ = r.message;
       ++stats_.timeouts;
-      refused_.fetch_add(1);
+      counters_.refused.fetch_add(1);
       // Latest value: unless a newer target arrived, this one is still wanted; try it again
       // shortly (a repeated target is idempotent). Typical cause: the controller was still
       // booting (its blink code and sweep to 0° take longer when it runs slow, e.g. in simavr).
@@ -172,9 +172,7 @@ BackendStatus LegacyBackend::status() const {
     s.current_us[i] = f >= 1.0 ? to_us_[i] : pulse_for_degrees(degrees_for_pulse(us));
   }
   s.generation = stats_.connects;
-  s.targets_sent = sent_.load();
-  s.targets_skipped = skipped_.load();
-  s.targets_refused = refused_.load();
+  counters_.copy_to(s);
   s.last_clamp_mask = clamp_mask_;
   s.link = stats_;
   return s;
@@ -194,7 +192,7 @@ BackendResult LegacyBackend::set_state(DeviceStatus to, const char* what) {
   if (to == DeviceStatus::disarmed && from == DeviceStatus::estop && std::string(what) == "disarm")
     return refuse("e-stop latched (host side); reset() first");
   if (to != DeviceStatus::armed) {
-    if (has_pending_) skipped_.fetch_add(1);  // a target stored before this must not follow it
+    if (has_pending_) counters_.skipped.fetch_add(1);  // a target stored before this must not follow it
     has_pending_ = false;
   }
   state_.store(to);

@@ -69,7 +69,7 @@ class LegacyBackend final : public RobotBackend {
   Clock::time_point sweep_start_{}, sweep_end_{};
   Clock::time_point busy_until_{};  // no packet before this (boot allowance, then each sweep)
   std::uint8_t clamp_mask_ = 0;
-  std::atomic<std::uint64_t> sent_{0}, skipped_{0}, refused_{0};
+  TargetCounters counters_;
   link::LinkStats stats_;
   std::string last_error_;
 

@@ -9,15 +9,6 @@
 #include "telearm/station/session_backend.hpp"
 #include "telearm/station/sim_device.hpp"
 
-// Compile-time fallbacks for `avrsim` (the build tree's simulator and firmware); the environment
-// and the layout next to BackendOptions::self_exe come first (link::find_avrsim_exe).
-#ifndef TELEARM_AVRSIM_EXE_DEFAULT
-#define TELEARM_AVRSIM_EXE_DEFAULT ""
-#endif
-#ifndef TELEARM_FIRMWARE_ELF_DEFAULT
-#define TELEARM_FIRMWARE_ELF_DEFAULT ""
-#endif
-
 namespace telearm::station {
 
 const char* to_string(DeviceStatus s) noexcept {
@@ -58,8 +49,8 @@ link::SessionOptions avrsim_session_options() {
 std::unique_ptr<RobotBackend> make_avrsim_backend(const BackendOptions& options) {
   return std::make_unique<SessionBackend>("avrsim (real firmware in simavr)", [options](std::chrono::milliseconds timeout) {
     link::SimulatedArmOptions so;
-    so.avrsim_exe = link::find_avrsim_exe(options.self_exe, TELEARM_AVRSIM_EXE_DEFAULT);
-    so.firmware_elf = link::find_firmware_elf(options.self_exe, TELEARM_FIRMWARE_ELF_DEFAULT);
+    so.avrsim_exe = link::find_avrsim_exe(options.self_exe);
+    so.firmware_elf = link::find_firmware_elf(options.self_exe);
     if (so.avrsim_exe.empty()) throw BackendError("telearm-avrsim not found (build it, or set TELEARM_AVRSIM)");
     if (so.firmware_elf.empty())
       throw BackendError("firmware ELF not found (build telearm_firmware, or set TELEARM_FIRMWARE_ELF)");

@@ -17,6 +17,7 @@
 #include "telearm/link/link_stats.hpp"
 
 #include <array>
+#include <atomic>
 #include <chrono>
 #include <cstdint>
 #include <limits>
@@ -62,6 +63,17 @@ struct BackendStatus {
   std::array<std::uint16_t, kBackendChannels> acked_us{};
   std::chrono::steady_clock::time_point acked_at{};
   link::LinkStats link;               // RTT, retransmits, CRC errors (zeros where not applicable)
+};
+
+/// The target counters of BackendStatus as every backend keeps them: bumped lock-free from
+/// send_pulses (the control thread) and the backend's sender thread, read by status().
+struct TargetCounters {
+  std::atomic<std::uint64_t> sent{0}, skipped{0}, refused{0};
+  void copy_to(BackendStatus& s) const noexcept {
+    s.targets_sent = sent.load();
+    s.targets_skipped = skipped.load();
+    s.targets_refused = refused.load();
+  }
 };
 
 /// The outcome of a blocking command.

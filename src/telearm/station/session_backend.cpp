@@ -110,14 +110,14 @@ void SessionBackend::connect(std::chrono::milliseconds timeout) {
 
 void SessionBackend::send_pulses(std::span<const double, kBackendChannels> pulses_us) noexcept {
   if (!armed_.load(std::memory_order_acquire)) {
-    skipped_.fetch_add(1, std::memory_order_relaxed);
+    counters_.skipped.fetch_add(1, std::memory_order_relaxed);
     return;
   }
   std::array<std::uint16_t, kBackendChannels> us{};
   for (std::size_t i = 0; i < us.size(); ++i) {
     const double v = pulses_us[i];
     if (!std::isfinite(v)) {  // never guess a pulse for NaN/inf: drop the whole target
-      refused_.fetch_add(1, std::memory_order_relaxed);
+      counters_.refused.fetch_add(1, std::memory_order_relaxed);
       return;
     }
     // The device clamps to its own limits (and reports it); here only what the wire can carry.
@@ -125,7 +125,7 @@ void SessionBackend::send_pulses(std::span<const double, kBackendChannels> pulse
   }
   {
     std::lock_guard lock(pending_mu_);
-    if (has_pending_) skipped_.fetch_add(1, std::memory_order_relaxed);  // overwritten before it went out
+    if (has_pending_) counters_.skipped.fetch_add(1, std::memory_order_relaxed);  // overwritten before it went out
     pending_us_ = us;
     has_pending_ = true;
   }
@@ -149,12 +149,12 @@ void SessionBackend::sender_loop() {
     }
     if (have) {
       if (!armed_.load()) {
-        skipped_.fetch_add(1);  // disarmed (estop, watchdog, reconnection) after it was stored
+        counters_.skipped.fetch_add(1);  // disarmed (estop, watchdog, reconnection) after it was stored
       } else {
         proto::SetTargets t;
         t.count = kBackendChannels;
         for (int i = 0; i < kBackendChannels; ++i) t.target_us[i] = target[static_cast<std::size_t>(i)];
-        sent_.fetch_add(1);
+        counters_.sent.fetch_add(1);
         auto fut = session_->submit_targets(t);
         // One SET_TARGETS in flight: whatever arrives meanwhile overwrites the mailbox (latest
         // value). The I/O thread completes every future within max_tries; the bound is a guard.
@@ -166,10 +166,10 @@ void SessionBackend::sender_loop() {
             acked_us_ = target;
             acked_at_ = link::Clock::now();
           } else {
-            refused_.fetch_add(1);
+            counters_.refused.fetch_add(1);
           }
         } else {
-          refused_.fetch_add(1);
+          counters_.refused.fetch_add(1);
         }
       }
     }
@@ -216,10 +216,7 @@ void SessionBackend::refresh_status() {
       break;
   }
   if (s.device == DeviceStatus::disconnected || s.device == DeviceStatus::incompatible) s.outputs_on = false;
-  s.targets_sent = sent_.load();
-  s.targets_skipped = skipped_.load();
-  s.targets_refused = refused_.load();
-  s.last_clamp_mask = clamp_mask_.load();
+  // Counters, clamp mask and the last ACK are not kept here: status() adds them live.
   std::lock_guard lock(status_mu_);
   snapshot_ = s;
 }
@@ -228,9 +225,7 @@ BackendStatus SessionBackend::status() const {
   std::lock_guard lock(status_mu_);
   BackendStatus s = snapshot_;
   // The counters are live (the snapshot may be up to kStatusRefresh old).
-  s.targets_sent = sent_.load();
-  s.targets_skipped = skipped_.load();
-  s.targets_refused = refused_.load();
+  counters_.copy_to(s);
   s.last_clamp_mask = clamp_mask_.load();
   s.acked_us = acked_us_;
   s.acked_at = acked_at_;
@@ -254,7 +249,7 @@ BackendResult SessionBackend::run_command(link::proto::MsgType type, const char*
       armed_.store(false);
       {
         std::lock_guard lock(pending_mu_);
-        if (has_pending_) skipped_.fetch_add(1);  // a target stored before this command must not follow it
+        if (has_pending_) counters_.skipped.fetch_add(1);  // a target stored before this command must not follow it
         has_pending_ = false;
       }
       fut = session_->submit(type);

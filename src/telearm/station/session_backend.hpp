@@ -81,7 +81,7 @@ class SessionBackend final : public RobotBackend, private BackendTestHooks {
 
   // Read lock-free by send_pulses: the device is armed as far as this host knows.
   std::atomic<bool> armed_{false};
-  std::atomic<std::uint64_t> sent_{0}, skipped_{0}, refused_{0};
+  TargetCounters counters_;
   std::atomic<std::uint8_t> clamp_mask_{0};
   std::array<std::uint16_t, kBackendChannels> acked_us_{};  // guarded by status_mu_
   std::chrono::steady_clock::time_point acked_at_{};      // guarded by status_mu_

@@ -3,6 +3,7 @@
 // singularity slow-down.
 #include "telearm/model/builtin_models.hpp"
 #include "telearm/motion/teleop_servo.hpp"
+#include "plane_jog.hpp"
 
 #include <gtest/gtest.h>
 
@@ -85,26 +86,10 @@ TEST(TeleopServo, PlaneFixtureHoldsUnderArbitraryInput) {
   Eigen::VectorXd q0(6);
   q0 << 0.2, 60 * kDeg, -90 * kDeg, 0.1, -60 * kDeg, 0;
   TeleopServo servo(m, ServoLimits{}, q0);
-  const Eigen::Vector3d p0 = servo.T_base_tool_commanded().translation();
   const Eigen::Vector3d normal = Eigen::Vector3d(0.3, -0.2, 1).normalized();
-  servo.set_fixtures({PlaneFixture{p0, normal}});
-  std::mt19937_64 rng(72);
-  std::normal_distribution<double> n(0, 1);
-  double t = 0;
-  int moved = 0;
-  for (int k = 0; k < 3000; ++k, t += kDt) {
-    OperatorInput in;
-    in.t_s = t;
-    in.kind = InputKind::tool_twist;  // random operator jogging, also off the plane
-    in.linear_mm_s = 80 * Eigen::Vector3d(n(rng), n(rng), n(rng));
-    in.angular_rad_s = 0.3 * Eigen::Vector3d(n(rng), n(rng), n(rng));
-    const Eigen::Vector3d before = servo.T_base_tool_commanded().translation();
-    servo.step(in, kDt, t);
-    const Eigen::Vector3d p = servo.T_base_tool_commanded().translation();
-    ASSERT_LT(std::abs((p - p0).dot(normal)), 1e-6) << "step " << k;
-    moved += (p - before).norm() > 1e-3;
-  }
-  EXPECT_GT(moved, 1000);  // it did move (in the plane)
+  const test::PlaneJogResult r = test::jog_in_plane(servo, normal, 72, 3000, kDt, 80, 0.3);
+  ASSERT_LT(r.worst_off_plane_mm, 1e-6) << "step " << r.worst_step;
+  EXPECT_GT(r.moved, 1000);  // it did move (in the plane)
 }
 
 // Thesis experiment 4.2: an operator path straight through a keep-out sphere. The tool and

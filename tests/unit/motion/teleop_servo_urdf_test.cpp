@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "allocation_counter.hpp"
+#include "plane_jog.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -163,27 +164,11 @@ TEST(TeleopServoUrdf, PlaneFixtureHoldsUnderToolTwists) {
   for (const Arm& a : arms()) {
     const RobotModel m = load_urdf_model(data_path(a.file));
     TeleopServo servo(m, ServoLimits{}, vec(a.q0));
-    const Eigen::Vector3d p0 = servo.T_base_tool_commanded().translation();
     const Eigen::Vector3d normal = Eigen::Vector3d(0.3, -0.2, 1).normalized();
-    servo.set_fixtures({PlaneFixture{p0, normal}});
-    std::mt19937_64 rng(83);
-    std::normal_distribution<double> n(0, 1);
-    double t = 0;
-    int moved = 0;
-    for (int k = 0; k < 1500; ++k, t += kDt) {
-      OperatorInput in;
-      in.t_s = t;
-      in.kind = InputKind::tool_twist;  // random jogging, also off the plane
-      in.linear_mm_s = 40 * Eigen::Vector3d(n(rng), n(rng), n(rng));
-      in.angular_rad_s = 0.1 * Eigen::Vector3d(n(rng), n(rng), n(rng));
-      const Eigen::Vector3d before = servo.T_base_tool_commanded().translation();
-      servo.step(in, kDt, t);
-      const Eigen::Vector3d p = servo.T_base_tool_commanded().translation();
-      // The numeric IK meets its target within 1e-3 mm; the fixture projects every target.
-      ASSERT_LT(std::abs((p - p0).dot(normal)), 0.01) << a.file << " step " << k;
-      moved += (p - before).norm() > 1e-3;
-    }
-    EXPECT_GT(moved, 300) << a.file;  // it did move (in the plane)
+    const test::PlaneJogResult r = test::jog_in_plane(servo, normal, 83, 1500, kDt, 40, 0.1);
+    // The numeric IK meets its target within 1e-3 mm; the fixture projects every target.
+    ASSERT_LT(r.worst_off_plane_mm, 0.01) << a.file << " step " << r.worst_step;
+    EXPECT_GT(r.moved, 300) << a.file;  // it did move (in the plane)
   }
 }
 
