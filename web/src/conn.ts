@@ -111,10 +111,25 @@ export class Connection {
         this.onState(this.lastState);
         if (m.lease && m.lease.holder !== this.leaseHolder) { this.leaseHolder = m.lease.holder ?? null; this.onLease(this.leaseHolder); }
         break;
-      case 'welcome':
+      case 'welcome': {
         this.welcome = m as Welcome;
         this.onWelcome(this.welcome);
         if (m.scene) this.onScene(m.scene);
+        // The answer to our `hello` (docs/api.md): it carries the hello's id.
+        const p = typeof m.id === 'number' || typeof m.id === 'string' ? this.takePending(m.id) : undefined;
+        if (p) {
+          window.clearTimeout(p.timer);
+          const r: Reply = { type: 'reply', id: m.id, ok: true };
+          p.entry.reply = r; p.entry.t_reply = performance.now();
+          this.onReply(p.msg, r);
+          p.resolve(r);
+        }
+        break;
+      }
+      case 'estop_confirmed':
+        // The e-stop's reply came when it latched; this is the device's answer. Only a failure
+        // is news (the page then shows why the device did not confirm).
+        if (m.ok === false) this.onReply({ type: 'estop' }, { type: 'reply', ok: false, code: 'device', error: String(m.error ?? 'the device did not confirm the e-stop') });
         break;
       case 'scene':
         if (m.scene) this.onScene(m.scene);

@@ -7,6 +7,8 @@
 #include <nlohmann/json.hpp>
 
 #include <cstdint>
+#include <functional>
+#include <string>
 
 namespace telearm::server {
 
@@ -27,15 +29,44 @@ class StationApi {
   virtual nlohmann::json scene() = 0;
   virtual std::uint64_t scene_version() = 0;
 
-  /// Handles one client message that passed the server's access checks (the server answers
-  /// `hello`, `heartbeat` and `lease` itself and only forwards lease-needing messages from the
-  /// lease holder, `estop` from anyone). Returns the reply object
-  /// {"type":"reply","ok":...,["code","error"],...}; never throws for bad input. May block for a
-  /// bounded time (arm, e-stop): call it off the I/O threads.
+  /// Handles one client message (the script runner, tests; the server uses handle_async and
+  /// estop_now). Returns the reply object {"type":"reply","ok":...,["code","error"],...}; never
+  /// throws for bad input. Blocks until the reply exists (bounded: arm, e-stop wait for the
+  /// device): call it off the I/O threads.
   virtual nlohmann::json handle(const nlohmann::json& message) = 0;
 
   /// The lease holder went away (disconnect or heartbeat timeout): stop motion.
   virtual void on_lease_lost() = 0;
+
+  // --- The e-stop path and ordering (docs/api.md "E-stop") ---------------------------------
+
+  /// How many e-stops have been latched so far. Cheap and lock-free: the server stamps every
+  /// message with it on arrival, and a message stamped before a later e-stop is void (it never
+  /// runs: a `reset`, `arm` or motion sent before an e-stop cannot undo it).
+  virtual std::uint64_t estop_epoch() { return 0; }
+
+  /// Called once when the device has answered an e-stop: ok, or why it did not confirm.
+  using EstopConfirmed = std::function<void(bool ok, const std::string& message)>;
+
+  /// Latches the e-stop now, from any thread (the server calls it where the message arrives,
+  /// on the connection's strand): it never waits for a command in progress, the command worker
+  /// or the device. The device is sent ESTOP at once by the station's own e-stop thread;
+  /// `confirmed` (if set) is called from that thread when the device has answered. Returns the
+  /// new epoch. The default forwards to handle() (blocking), for minimal implementations.
+  virtual std::uint64_t estop_now(EstopConfirmed confirmed) {
+    const nlohmann::json r = handle({{"type", "estop"}});
+    if (confirmed) confirmed(r.value("ok", false), r.value("error", std::string()));
+    return estop_epoch();
+  }
+
+  /// Handles one message that arrived at `epoch` (estop_epoch() then). `done` receives the
+  /// reply exactly once, possibly later and from another thread (arm waits for the device,
+  /// `sessions` reads the database): the caller's thread is never held by slow work. The
+  /// default calls handle() and then `done`.
+  virtual void handle_async(const nlohmann::json& message, std::uint64_t epoch, std::function<void(nlohmann::json)> done) {
+    (void)epoch;
+    done(handle(message));
+  }
 };
 
 }  // namespace telearm::server

@@ -3,8 +3,11 @@
 // Layout: one io_context on two threads. The acceptor and the two timers (telemetry tick, lease
 // check) live on the server strand; every connection lives on its own strand (the socket is
 // accepted onto it). Shared state — the session registry and the lease — is under Impl::mu.
-// Forwarded messages go through one worker thread (Impl::worker_loop). No shared_ptr<session> is
-// ever released while Impl::mu is held (session destructors take it).
+// An e-stop is handled on its connection's strand (WsSession::on_estop -> StationApi::estop_now);
+// every other forwarded message goes through one worker thread (Impl::worker_loop) stamped with
+// the e-stop epoch it arrived in, and its reply may come later from a station thread
+// (Impl::finish_job). No shared_ptr<session> is ever released while Impl::mu is held (session
+// destructors take it).
 #include "telearm/server/web_server.hpp"
 
 #include <boost/asio.hpp>
@@ -237,16 +240,30 @@ struct WebServer::Impl {
     json message;
     std::optional<json> id;
     Clock::time_point t_in;
+    std::uint64_t epoch = 0;  // the station's e-stop epoch when the message arrived
   };
   std::mutex q_mu;
   std::condition_variable q_cv;
   std::deque<Job> queue;
+  // A client whose reply is still outstanding (arm waiting for the device, `sessions` reading the
+  // database) has its later messages parked here, so each client's messages still run in the
+  // order it sent them, while other clients' run meanwhile. Under q_mu.
+  std::map<std::uint64_t, std::deque<Job>> parked;  // by session id; present = a reply is outstanding
+  void finish_job(const Job& job, json r);
+
+  // Callbacks from station threads (deferred replies, e-stop confirmations) post to sessions
+  // only while the gate is open; stop() closes it before the io_context goes.
+  struct Gate {
+    std::mutex mu;
+    bool open = true;
+  };
+  std::shared_ptr<Gate> gate = std::make_shared<Gate>();
   bool q_stop = false;
   std::thread worker;
 
   // Counters
   std::atomic<std::uint64_t> c_clients{0}, c_clients_total{0}, c_states_sent{0}, c_states_skipped{0},
-      c_messages_in{0}, c_forwarded{0}, c_errors{0}, c_http{0};
+      c_messages_in{0}, c_forwarded{0}, c_errors{0}, c_http{0}, c_estops{0};
   mutable std::mutex lat_mu;
   std::vector<double> lat_ring = std::vector<double>(4096, 0.0);
   std::size_t lat_count = 0, lat_next = 0;
@@ -311,12 +328,7 @@ struct WebServer::Impl {
     {
       std::lock_guard lk(q_mu);
       if (q_stop) return;
-      // An e-stop overtakes queued messages: whatever was queued before it would be refused in
-      // ESTOP anyway, and it should not wait behind a backlog.
-      if (!job.lease_lost && job.message.value("type", "") == "estop")
-        queue.push_front(std::move(job));
-      else
-        queue.push_back(std::move(job));
+      queue.push_back(std::move(job));  // e-stops never come here (WsSession::on_estop)
     }
     q_cv.notify_one();
   }
@@ -470,6 +482,10 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     json msg = json::parse(text.begin(), text.end(), nullptr, false);
     if (msg.is_discarded()) return reply_error(nullptr, "bad_message", "malformed JSON", t_in);
     if (!msg.is_object()) return reply_error(nullptr, "bad_message", "expected a JSON object", t_in);
+    // The e-stop first, here on the connection's strand, from anyone, whatever else the message
+    // holds (docs/api.md "E-stop"): it never waits for the worker or the device.
+    if (const auto t = msg.find("type"); t != msg.end() && t->is_string() && t->get_ref<const std::string&>() == "estop")
+      return on_estop(msg, t_in);
     const json* id = nullptr;
     if (const auto it = msg.find("id"); it != msg.end()) {
       id = &*it;
@@ -513,13 +529,45 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
                          type + ": needs the control lease (" + (h ? "held by client " + std::to_string(h) : std::string("take it with {\"type\":\"lease\",\"action\":\"take\"}")) + ")",
                          t_in);
     }
+    // `sessions` scans the recordings database: one at a time per client, a few per second.
+    if (type == "sessions") {
+      if (t_in - last_sessions_ < kSessionsInterval)
+        return reply_error(id, "rate_limited",
+                           "sessions: at most one request per " + std::to_string(kSessionsInterval.count()) + " ms per client; try again shortly", t_in);
+      last_sessions_ = t_in;
+    }
     WebServer::Impl::Job job;
     job.session = shared_from_this();
     if (id) job.id = *id;
     job.message = std::move(msg);
     job.t_in = t_in;
+    job.epoch = srv_.station.estop_epoch();  // a later e-stop voids this message if it has not run yet
     srv_.enqueue(std::move(job));
     if (++pending_ >= srv_.opt.max_pending_per_client) paused_ = true;  // backpressure: stop reading
+  }
+
+  void on_estop(const json& msg, Clock::time_point t_in) {
+    ++srv_.c_estops;
+    const json id = msg.contains("id") ? msg["id"] : json(nullptr);  // echoed as it came, any type
+    std::weak_ptr<WsSession> weak = weak_from_this();
+    auto gate = srv_.gate;
+    try {
+      srv_.station.estop_now([weak, gate, id](bool ok, const std::string& why) {
+        // From the station's e-stop thread: the device's answer, to this client if still here.
+        json m = {{"type", "estop_confirmed"}, {"ok", ok}};
+        if (!ok) m["error"] = why;
+        if (!id.is_null()) m["id"] = id;
+        std::lock_guard lk(gate->mu);
+        if (!gate->open) return;
+        if (auto self = weak.lock()) self->post_control(std::make_shared<const std::string>(to_text(m)));
+      });
+    } catch (const std::exception& e) {
+      ++srv_.c_errors;
+      return reply(make_reply(id.is_null() ? nullptr : &id, false, "device", std::string("e-stop: ") + e.what()), t_in);
+    }
+    json r = make_reply(id.is_null() ? nullptr : &id, true);
+    r["latched"] = true;
+    reply(r, t_in);
   }
 
   void on_state(std::shared_ptr<const std::string> text) {
@@ -610,6 +658,8 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   bool overflow_ = false;
   bool open_ = false, closing_ = false, finished_ = false, writing_ = false, paused_ = false;
   std::size_t pending_ = 0;  // forwarded messages not yet answered
+  static constexpr std::chrono::milliseconds kSessionsInterval{250};
+  Clock::time_point last_sessions_{};
   std::deque<Outgoing> ctrl_;
   std::shared_ptr<const std::string> pending_state_;
   Outgoing cur_;
@@ -846,6 +896,14 @@ void WebServer::Impl::worker_loop() {
       job = std::move(queue.front());
       queue.pop_front();
       if (q_stop && !job.lease_lost) continue;  // stopping: drop client messages, still stop motion
+      if (!job.lease_lost) {
+        const auto it = parked.find(job.session->id());
+        if (it != parked.end()) {  // this client's previous reply is outstanding: keep its order
+          it->second.push_back(std::move(job));
+          continue;
+        }
+        parked.emplace(job.session->id(), std::deque<Job>{});
+      }
     }
     if (job.lease_lost) {
       try {
@@ -855,23 +913,40 @@ void WebServer::Impl::worker_loop() {
       }
       continue;
     }
-    // Run even if the client is already gone (an estop followed by a disconnect still counts).
-    json r;
+    // Run even if the client is already gone (a reset followed by a disconnect still counts).
+    // The reply may come later, from a station thread (finish_job).
+    auto shared = std::make_shared<Job>(std::move(job));
     try {
-      r = station.handle(job.message);
+      station.handle_async(shared->message, shared->epoch, [this, shared, gate = gate](json r) {
+        std::lock_guard lk(gate->mu);
+        if (gate->open) finish_job(*shared, std::move(r));
+      });
     } catch (const std::exception& e) {
       ++c_errors;
-      r = make_reply(nullptr, false, "device", std::string("station error: ") + e.what());
+      finish_job(*shared, make_reply(nullptr, false, "device", std::string("station error: ") + e.what()));
     }
-    if (!r.is_object()) r = make_reply(nullptr, false, "device", "station returned a non-object reply");
-    if (!r.contains("type")) r["type"] = "reply";
-    if (job.id)
-      r["id"] = *job.id;
-    else
-      r.erase("id");
-    ++c_forwarded;
-    job.session->post_reply(std::make_shared<const std::string>(to_text(r)), job.t_in);
   }
+}
+
+void WebServer::Impl::finish_job(const Job& job, json r) {
+  if (!r.is_object()) r = make_reply(nullptr, false, "device", "station returned a non-object reply");
+  if (!r.contains("type")) r["type"] = "reply";
+  if (job.id)
+    r["id"] = *job.id;
+  else
+    r.erase("id");
+  ++c_forwarded;
+  job.session->post_reply(std::make_shared<const std::string>(to_text(r)), job.t_in);
+  {
+    // The client's parked messages go back to the front, in their order.
+    std::lock_guard lk(q_mu);
+    const auto it = parked.find(job.session->id());
+    if (it != parked.end()) {
+      for (auto p = it->second.rbegin(); p != it->second.rend(); ++p) queue.push_front(std::move(*p));
+      parked.erase(it);
+    }
+  }
+  q_cv.notify_one();
 }
 
 std::optional<fs::path> WebServer::Impl::resolve_static(const std::string& path, bool& is_root_page) const {
@@ -918,6 +993,7 @@ json WebServer::Impl::stats_json() const {
             {"states_sent", c_states_sent.load()}, {"states_skipped", c_states_skipped.load()},
             {"messages_in", c_messages_in.load()}, {"messages_forwarded", c_forwarded.load()},
             {"errors", c_errors.load()},           {"http_requests", c_http.load()},
+            {"estops", c_estops.load()},
             {"telemetry_hz", opt.telemetry_hz},    {"lease_holder", current_holder() ? json(current_holder()) : json(nullptr)}};
   return j;
 }
@@ -1120,6 +1196,14 @@ void WebServer::Impl::stop() {
   }
   q_cv.notify_all();
   if (worker.joinable()) worker.join();
+  {
+    std::lock_guard lk(gate->mu);  // no station thread posts to a session from here on
+    gate->open = false;
+  }
+  {
+    std::lock_guard lk(q_mu);
+    parked.clear();
+  }
   bool lost = false;
   {
     std::lock_guard lk(mu);

@@ -11,10 +11,13 @@
 //   ...
 //   server.stop();                                  // also done by the destructor
 //
-// Threads: two I/O threads (sessions on strands), one worker thread that calls
-// StationApi::handle() and StationApi::on_lease_lost() one at a time in arrival order (an `estop`
-// goes to the front of the queue). StationApi::welcome/state/state_seq/scene/scene_version are
-// called from the I/O threads.
+// Threads: two I/O threads (sessions on strands); an `estop` is handled right there, on its
+// connection's strand (StationApi::estop_now latches at once and never blocks), from any client,
+// whatever other fields or id it has, and voids every message received before it that has not
+// run yet. One worker thread passes the other messages to StationApi::handle_async() and
+// on_lease_lost() in arrival order; a reply may come later from a station thread (arm, sessions),
+// and a client's later messages wait for it, so each client's messages keep their order.
+// StationApi::welcome/state/state_seq/scene/scene_version/estop_epoch are called from the I/O threads.
 #pragma once
 
 #include <chrono>

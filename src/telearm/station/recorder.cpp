@@ -20,8 +20,10 @@ CREATE TABLE IF NOT EXISTS samples (
 CREATE INDEX IF NOT EXISTS samples_by_session ON samples(session, t_s);
 CREATE TABLE IF NOT EXISTS events (
   session INTEGER NOT NULL REFERENCES sessions(id), t_s REAL NOT NULL, kind TEXT NOT NULL, detail TEXT NOT NULL);
+CREATE INDEX IF NOT EXISTS events_by_session ON events(session, t_s);
 CREATE TABLE IF NOT EXISTS link_stats (
   session INTEGER NOT NULL REFERENCES sessions(id), t_s REAL NOT NULL, json TEXT NOT NULL);
+CREATE INDEX IF NOT EXISTS link_stats_by_session ON link_stats(session, t_s);
 )sql";
 
 void exec(sqlite3* db, const char* sql, const std::string& what) {

@@ -21,6 +21,22 @@ constexpr double kDeg = M_PI / 180;
 
 json vec(const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); }
 
+// Bounded numbers (a keep-out sphere of radius 1e20 mm would stop nothing: its surface is beyond
+// every double step; a point 1e300 mm away breaks the distance arithmetic).
+Eigen::Vector3d position(JsonFields& r, const std::string& key) {
+  const Eigen::Vector3d p = r.vec3(key);
+  for (int i = 0; i < 3; ++i)
+    if (std::abs(p[i]) > Scene::kMaxCoordinate_mm)
+      fail(r.where(), fmt::format("\"{}\"[{}] = {} is outside ±{} mm (the station's workspace bound)", key, i, p[i], Scene::kMaxCoordinate_mm));
+  return p;
+}
+
+double size(JsonFields& r, const std::string& key) {
+  const double v = r.positive(key);
+  if (v > Scene::kMaxSize_mm) fail(r.where(), fmt::format("\"{}\" = {} exceeds {} mm", key, v, Scene::kMaxSize_mm));
+  return v;
+}
+
 }  // namespace
 
 const char* to_string(SceneItemKind k) noexcept {
@@ -45,10 +61,13 @@ SceneItem Scene::item_from_json(const json& item, const std::string& where) {
   const std::string kind = r.string("kind");
   if (kind == "keep_out_sphere") {
     out.kind = SceneItemKind::keep_out_sphere;
-    out.fixture = motion::KeepOutSphere{r.vec3("center_mm"), r.positive("radius_mm")};
+    out.fixture = motion::KeepOutSphere{position(r, "center_mm"), size(r, "radius_mm")};
   } else if (kind == "keep_out_box" || kind == "keep_in_box") {
     Eigen::Vector3d lo, hi;
     r.box(lo, hi);
+    for (int i = 0; i < 3; ++i)
+      if (std::abs(lo[i]) > kMaxCoordinate_mm || std::abs(hi[i]) > kMaxCoordinate_mm)
+        fail(where, fmt::format("\"min_mm\"/\"max_mm\"[{}] = {}/{} is outside ±{} mm", i, lo[i], hi[i], kMaxCoordinate_mm));
     if (kind == "keep_out_box") {
       out.kind = SceneItemKind::keep_out_box;
       out.fixture = motion::KeepOutBox{lo, hi};
@@ -58,10 +77,10 @@ SceneItem Scene::item_from_json(const json& item, const std::string& where) {
     }
   } else if (kind == "plane") {
     out.kind = SceneItemKind::plane;
-    out.fixture = motion::PlaneFixture{r.vec3("point_mm"), r.unit("normal")};
+    out.fixture = motion::PlaneFixture{position(r, "point_mm"), r.unit("normal")};
   } else if (kind == "line") {
     out.kind = SceneItemKind::line;
-    out.fixture = motion::LineFixture{r.vec3("point_mm"), r.unit("direction")};
+    out.fixture = motion::LineFixture{position(r, "point_mm"), r.unit("direction")};
   } else if (kind == "object") {
     out.kind = SceneItemKind::object;
     motion::VirtualObject& o = out.object;
@@ -69,21 +88,23 @@ SceneItem Scene::item_from_json(const json& item, const std::string& where) {
     if (shape == "box") {
       o.shape = motion::ObjectShape::box;
       o.size_mm = r.vec3("size_mm");
-      if (!(o.size_mm.minCoeff() > 0)) fail(where, "\"size_mm\": expected three positive edge lengths");
+      if (!(o.size_mm.minCoeff() > 0 && o.size_mm.maxCoeff() <= kMaxSize_mm))
+        fail(where, fmt::format("\"size_mm\": expected three edge lengths in (0, {}] mm, got [{}, {}, {}]", kMaxSize_mm, o.size_mm.x(), o.size_mm.y(), o.size_mm.z()));
     } else if (shape == "sphere") {
       o.shape = motion::ObjectShape::sphere;
-      o.size_mm = Eigen::Vector3d::Constant(r.positive("radius_mm"));
+      o.size_mm = Eigen::Vector3d::Constant(size(r, "radius_mm"));
     } else if (shape == "cylinder") {
       o.shape = motion::ObjectShape::cylinder;
-      const double radius = r.positive("radius_mm");
-      o.size_mm = Eigen::Vector3d(radius, radius, r.positive("height_mm"));
+      const double radius = size(r, "radius_mm");
+      o.size_mm = Eigen::Vector3d(radius, radius, size(r, "height_mm"));
     } else {
       fail(where, fmt::format("\"shape\": expected box, sphere or cylinder, got \"{}\"", shape));
     }
     const Eigen::Vector3d zyx = r.vec3("zyx_deg");
+    if (zyx.cwiseAbs().maxCoeff() > 360) fail(where, fmt::format("\"zyx_deg\": expected angles within ±360 deg, got [{}, {}, {}]", zyx[0], zyx[1], zyx[2]));
     o.T_base_object = Eigen::Isometry3d::Identity();
     o.T_base_object.linear() = rotation_from_zyx({zyx[0] * kDeg, zyx[1] * kDeg, zyx[2] * kDeg});
-    o.T_base_object.translation() = r.vec3("position_mm");
+    o.T_base_object.translation() = position(r, "position_mm");
   } else {
     fail(where, fmt::format("\"kind\": expected keep_out_sphere, keep_out_box, keep_in_box, plane, line or object, got \"{}\"", kind));
   }
@@ -159,6 +180,7 @@ Scene Scene::from_json(const json& doc, const std::string& source) {
   if (!doc.contains("items") || !doc["items"].is_array()) fail(source, "\"items\": expected an array");
   Scene scene;
   const json& items = doc["items"];
+  if (items.size() > kMaxItems) fail(source, fmt::format("\"items\": at most {} items, got {}", kMaxItems, items.size()));
   for (size_t i = 0; i < items.size(); ++i) {
     std::string where = fmt::format("{}: items[{}]", source, i);
     if (items[i].is_object() && items[i].contains("id") && items[i]["id"].is_string()) where += fmt::format(" (\"{}\")", items[i]["id"].get<std::string>());
@@ -199,6 +221,8 @@ void Scene::save(const std::string& path) const {
 }
 
 std::string Scene::add(SceneItem item) {
+  if (items_.size() >= kMaxItems)
+    throw std::invalid_argument(fmt::format("scene: full ({} items, the limit); remove some first", kMaxItems));
   if (item.id.empty()) {
     do {
       item.id = fmt::format("{}{}", item.kind == SceneItemKind::object ? "object" : "item", next_id_++);

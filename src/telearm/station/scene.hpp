@@ -26,9 +26,16 @@ struct SceneItem {
 
 class Scene {
  public:
+  /// Bounds on what a scene may hold: every client receives the whole scene on each change, and
+  /// numbers beyond these are typing errors or attacks (docs/api.md "Scene").
+  static constexpr std::size_t kMaxItems = 256;
+  static constexpr double kMaxCoordinate_mm = 10000;  // |x|, |y|, |z| of every point
+  static constexpr double kMaxSize_mm = 5000;         // radii, heights, edge lengths
+
   /// Throws std::invalid_argument naming the item (index or id) and the field for unknown keys,
   /// missing fields, wrong types, non-finite numbers, non-positive sizes, zero normals or
-  /// directions, min > max, and duplicate ids.
+  /// directions, min > max, duplicate ids, coordinates beyond kMaxCoordinate_mm, sizes beyond
+  /// kMaxSize_mm, and more than kMaxItems items.
   static Scene from_json(const nlohmann::json& doc, const std::string& source = "scene");
   static Scene load(const std::string& path);  // throws std::runtime_error naming the file
   nlohmann::json to_json() const;
@@ -38,7 +45,8 @@ class Scene {
   static SceneItem item_from_json(const nlohmann::json& item, const std::string& where);
   static nlohmann::json item_to_json(const SceneItem& item);
 
-  /// Returns the id (a fresh one when the item has none). Throws on a duplicate id.
+  /// Returns the id (a fresh one when the item has none). Throws std::invalid_argument on a
+  /// duplicate id and when the scene already holds kMaxItems.
   std::string add(SceneItem item);
   /// Throws std::out_of_range naming the id when it does not exist.
   void update(const std::string& id, SceneItem item);

@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <future>
 #include <stdexcept>
 
 namespace telearm::station {
@@ -57,6 +58,38 @@ struct CommandError : std::runtime_error {
   CommandError(std::string c, const std::string& what) : std::runtime_error(what), code(std::move(c)) {}
   std::string code;
 };
+
+// Jobs waiting for the device or storage thread before new ones are refused as busy.
+constexpr std::size_t kMaxQueuedJobs = 32;
+
+// Messages that change nothing: they still run after a later e-stop (every other message
+// received before an e-stop is void).
+bool read_only(const std::string& type) {
+  return type == "hello" || type == "heartbeat" || type == "sessions" || type == "calibration_get";
+}
+
+[[noreturn]] void voided(const std::string& type) {
+  throw CommandError("voided", fmt::format("{}: voided by an e-stop that arrived after it (nothing was done)", type));
+}
+
+// Runs `f` and turns its outcome into the reply object (never throws for bad input).
+template <class F>
+json reply_from(const json& id, F&& f) {
+  json r;
+  try {
+    r = f();
+    r["ok"] = true;
+  } catch (const CommandError& e) {
+    r = {{"ok", false}, {"code", e.code}, {"error", e.what()}};
+  } catch (const std::out_of_range& e) {
+    r = {{"ok", false}, {"code", "not_found"}, {"error", e.what()}};
+  } catch (const std::exception& e) {
+    r = {{"ok", false}, {"code", "bad_message"}, {"error", e.what()}};
+  }
+  r["type"] = "reply";
+  if (!id.is_null()) r["id"] = id;
+  return r;
+}
 
 const std::vector<std::string> kModes = {"direct", "inverse", "restricted", "constrained", "trajectory"};
 
@@ -189,7 +222,8 @@ json health_json(const StationSnapshot& s) {
         {"link_losses", b.link.link_losses},
         {"device_crc_errors", b.link.device_crc_errors}}},
       {"control",
-       {{"overruns", s.overruns},
+       {{"rate_hz", s.rate_hz},
+        {"overruns", s.overruns},
         {"ticks", s.ticks},
         {"cycle_p99_us", s.cycle_p99_us},
         {"cycle_max_us", s.cycle_max_us},
@@ -251,9 +285,20 @@ Station::Station(RobotModel model, Calibration calibration, std::unique_ptr<Robo
   work_.dof = dof_;
   snap_ = work_;
   if (!options_.recording_db.empty()) recorder_ = std::make_unique<Recorder>(options_.recording_db);
+  device_jobs_ = std::make_unique<JobThread>(kMaxQueuedJobs);
+  storage_jobs_ = std::make_unique<JobThread>(kMaxQueuedJobs);
+  estop_thread_ = std::thread([this] { estop_loop(); });
 }
 
-Station::~Station() { stop(); }
+Station::~Station() {
+  stop();
+  {
+    std::lock_guard lock(estop_req_mu_);
+    estop_thread_stop_ = true;  // an e-stop still requested is sent first
+  }
+  estop_cv_.notify_all();
+  if (estop_thread_.joinable()) estop_thread_.join();
+}
 
 double Station::now_s() const { return std::chrono::duration<double>(Clock::now() - t0_).count(); }
 
@@ -272,6 +317,10 @@ void Station::start(std::chrono::milliseconds connect_timeout) {
 }
 
 void Station::stop() {
+  // Device and storage work first: an `arm` still waiting must not complete after the disarm
+  // below (queued jobs are answered "station stopping").
+  device_jobs_->stop();
+  storage_jobs_->stop();
   if (!running_.exchange(false)) return;
   if (control_.joinable()) control_.join();
   snap_cv_.notify_all();
@@ -326,6 +375,8 @@ void Station::control_loop() {
     ++cycle_n_;
     work_.cycle_max_us = std::max(work_.cycle_max_us, cycle_us);
     if (cycle_n_ % 100 == 0) {
+      if (cycle_n_ > 100) work_.rate_hz = 100 / std::chrono::duration<double>(woke - rate_window_start_).count();
+      rate_window_start_ = woke;
       work_.cycle_p99_us = percentile(cycle_us_, cycle_n_, 0.99);
       work_.jitter_p99_us = percentile(jitter_us_, cycle_n_, 0.99);
     }
@@ -699,8 +750,11 @@ void Station::scene_changed() {
   scene_version_.fetch_add(1);
 }
 
-void Station::post_input(const motion::OperatorInput& in) {
+void Station::post_input(const motion::OperatorInput& in, std::uint64_t epoch) {
   std::lock_guard lock(inbox_mu_);
+  // Under inbox_mu_: an e-stop bumps the epoch before its post_stop takes this lock, so an input
+  // posted after that stop sees the new epoch, and one posted before is cleared by it.
+  if (epoch != estop_epoch_.load()) voided("motion input");
   inbox_.input = in;
   inbox_.has_input = true;
 }
@@ -715,34 +769,180 @@ void Station::post_stop() {
 void Station::on_lease_lost() { post_stop(); }
 
 json Station::handle(const json& message) {
-  json id = nullptr;
-  if (message.is_object() && message.contains("id")) id = message["id"];
-  auto finish = [&](json r) {
-    r["type"] = "reply";
-    if (!id.is_null()) r["id"] = id;
-    return r;
-  };
-  try {
-    if (!message.is_object()) throw std::invalid_argument(fmt::format("expected a JSON object with a \"type\", got {}", message.type_name()));
-    const auto t = message.find("type");
-    if (t == message.end() || !t->is_string()) throw std::invalid_argument("expected a string field \"type\" (docs/api.md lists the messages)");
-    json r = dispatch(t->get<std::string>(), message);
-    r["ok"] = true;
-    return finish(std::move(r));
-  } catch (const CommandError& e) {
-    return finish({{"ok", false}, {"code", e.code}, {"error", e.what()}});
-  } catch (const std::out_of_range& e) {
-    return finish({{"ok", false}, {"code", "not_found"}, {"error", e.what()}});
-  } catch (const std::exception& e) {
-    return finish({{"ok", false}, {"code", "bad_message"}, {"error", e.what()}});
+  std::promise<json> reply;
+  std::future<json> f = reply.get_future();
+  handle_async(message, estop_epoch_.load(), [&reply](json r) { reply.set_value(std::move(r)); });
+  return f.get();  // every path calls done exactly once (JobThread answers cancelled jobs too)
+}
+
+std::uint64_t Station::estop_now(EstopConfirmed confirmed) {
+  std::uint64_t epoch = 0;
+  {
+    std::lock_guard lock(estop_mu_);
+    estop_latched_ = true;  // the control loop sends nothing more from its next tick
+    epoch = ++estop_epoch_;  // everything received before now is void
+  }
+  post_stop();
+  {
+    std::lock_guard lock(estop_req_mu_);
+    estop_requested_ = true;
+    if (confirmed) estop_confirmations_.push_back(std::move(confirmed));
+  }
+  estop_cv_.notify_one();
+  return epoch;
+}
+
+void Station::estop_loop() {
+  std::unique_lock lock(estop_req_mu_);
+  for (;;) {
+    estop_cv_.wait(lock, [&] { return estop_requested_ || estop_thread_stop_; });
+    if (!estop_requested_) return;
+    estop_requested_ = false;
+    std::vector<EstopConfirmed> confirmations;
+    confirmations.swap(estop_confirmations_);
+    lock.unlock();
+    // Straight to the backend: no device_mu_ (an arm or reset waiting for the device holds it),
+    // and the backend writes ESTOP ahead of anything queued.
+    const BackendResult r = backend_->estop();
+    (r.ok ? estops_confirmed_ : estops_unconfirmed_).fetch_add(1);
+    const std::string why = r.ok ? std::string() : "e-stop is latched in the station, but the device did not confirm it: " + r.message;
+    for (const EstopConfirmed& c : confirmations) c(r.ok, why);
+    {
+      std::lock_guard rec(recorder_mu_);
+      if (recorder_ && recording_) recorder_->record_event(now_s() - recording_t0_.load(), "estop", r.ok ? "confirmed" : r.message);
+    }
+    lock.lock();
   }
 }
 
-json Station::dispatch(const std::string& type, const json& m) {
-  JsonFields f(m, type, {"type", "id", "t_s"});
+void Station::handle_async(const json& message, std::uint64_t epoch, std::function<void(json)> done) {
+  json id = nullptr;
+  if (message.is_object() && message.contains("id")) id = message["id"];
+  std::string type;
+  const json parsed = reply_from(id, [&]() -> json {
+    if (!message.is_object()) throw std::invalid_argument(fmt::format("expected a JSON object with a \"type\", got {}", message.type_name()));
+    const auto t = message.find("type");
+    if (t == message.end() || !t->is_string()) throw std::invalid_argument("expected a string field \"type\" (docs/api.md lists the messages)");
+    type = t->get<std::string>();
+    return json::object();
+  });
+  if (type.empty()) return done(parsed);
+
+  // The e-stop is accepted whatever else the message holds (extra fields, any id): refusing it
+  // over a detail would leave the arm moving. Its reply comes when the device has answered.
+  if (type == "estop") {
+    auto shared_done = std::make_shared<std::function<void(json)>>(std::move(done));
+    estop_now([id, shared_done](bool ok, const std::string& why) {
+      json r = {{"type", "reply"}, {"ok", ok}, {"latched", true}};
+      if (!ok) {
+        r["code"] = "device";
+        r["error"] = why;
+      }
+      if (!id.is_null()) r["id"] = id;
+      (*shared_done)(std::move(r));
+    });
+    return;
+  }
+  if (epoch != estop_epoch_.load() && !read_only(type)) return done(reply_from(id, [&]() -> json { voided(type); }));
+
+  // What the operator did, while recording (motion inputs are in the samples already).
+  if (type == "arm" || type == "disarm" || type == "reset" || type == "mode" || type == "stop" || type.rfind("scene_", 0) == 0 ||
+      type == "grasp" || type == "release" || type == "play" || type == "replay") {
+    std::lock_guard lock(recorder_mu_);
+    if (recorder_ && recording_) recorder_->record_event(now_s() - recording_t0_.load(), type, message.dump(-1, ' ', false, json::error_handler_t::replace));
+  }
+
+  // Slow work goes to its own thread; the reply follows from there.
+  const bool device = type == "arm" || type == "disarm" || type == "reset";
+  const bool storage = type == "sessions" || type == "replay" || type == "calibration_save";
+  if (device || storage) {
+    // Check the fields here, so a bad message is answered at once and never queued.
+    json checked = reply_from(id, [&]() -> json {
+      JsonFields f(message, type, {"type", "id", "t_s"});
+      if (type == "replay") {
+        f.integer_in("session", 1, INT64_MAX);
+        f.number_or("speed", 1, 0.05, 2);
+      }
+      f.finish();
+      return json::object();
+    });
+    if (!checked["ok"].get<bool>()) return done(std::move(checked));
+    auto shared_done = std::make_shared<std::function<void(json)>>(std::move(done));
+    const bool queued = (device ? device_jobs_ : storage_jobs_)->post([this, id, type, message, epoch, shared_done](bool run) {
+      if (!run) {
+        (*shared_done)(reply_from(id, [&]() -> json { throw CommandError("busy", fmt::format("{}: the station is stopping", type)); }));
+        return;
+      }
+      (*shared_done)(reply_from(id, [&] { return device_command_or_storage(type, message, epoch); }));
+    });
+    if (!queued)
+      (*shared_done)(reply_from(id, [&]() -> json {
+        throw CommandError("busy", fmt::format("{}: {} commands are already waiting (or the station is stopping); try again", type, kMaxQueuedJobs));
+      }));
+    return;
+  }
+  done(reply_from(id, [&] { return dispatch(type, message, epoch); }));
+}
+
+json Station::device_command(const std::string& type, std::uint64_t epoch) {
   auto device_result = [&](const BackendResult& r, const std::string& what) {
     if (!r.ok) throw CommandError("device", fmt::format("{}: {}", what, r.message));
   };
+  if (type == "disarm") post_stop();
+  std::lock_guard lock(device_mu_);
+  // Queued behind another device command: an e-stop may have come meanwhile.
+  if (epoch != estop_epoch_.load()) voided(type);
+  if (type == "reset") {
+    const StationState s = snapshot().state;
+    if (s != StationState::estop && s != StationState::link_lost)
+      throw CommandError("bad_state", fmt::format("reset leaves ESTOP or LINK_LOST; the station is {}", to_string(s)));
+    const BackendResult r = backend_->reset();
+    bool overtaken = false;
+    {
+      std::lock_guard e(estop_mu_);
+      overtaken = estop_epoch_.load() != epoch;
+      if (!overtaken && r.ok) estop_latched_ = false;
+    }
+    if (overtaken) {
+      // An e-stop came while the device was resetting: it stands. The device may have seen
+      // RESET after ESTOP (or a retransmitted RESET), so it is sent ESTOP again, from here, in
+      // order before any later device command.
+      backend_->estop();
+      voided(type);
+    }
+    device_result(r, "reset");
+    wait_for([](const StationSnapshot& x) { return x.state != StationState::estop; }, std::chrono::milliseconds(500));
+    return json::object();
+  }
+  if (type == "arm") {
+    const StationState s = snapshot().state;
+    if (estop_latched_ || s == StationState::estop) throw CommandError("bad_state", "the station is in ESTOP: reset it first (reset never arms)");
+    if (s == StationState::connecting || backend_->status().device == DeviceStatus::disconnected)
+      throw CommandError("bad_state", fmt::format("the device is not connected ({})", backend_->last_error()));
+    post_stop();  // no motion input survives into the armed state
+    const BackendResult r = backend_->arm();
+    if (estop_epoch_.load() != epoch) {
+      backend_->estop();  // the device may have taken ARM after the ESTOP: e-stop it again
+      voided(type);
+    }
+    device_result(r, "arm");
+    // Reply once the control loop runs armed, so the next message (a motion) is accepted.
+    wait_for([](const StationSnapshot& x) { return x.state == StationState::armed || x.state == StationState::hold || x.state == StationState::moving; },
+             std::chrono::milliseconds(500));
+    return json::object();
+  }
+  // disarm
+  device_result(backend_->disarm(), "disarm");
+  return json::object();
+}
+
+json Station::device_command_or_storage(const std::string& type, const json& m, std::uint64_t epoch) {
+  if (type == "arm" || type == "disarm" || type == "reset") return device_command(type, epoch);
+  return storage_command(type, m, epoch);
+}
+
+json Station::dispatch(const std::string& type, const json& m, std::uint64_t epoch) {
+  JsonFields f(m, type, {"type", "id", "t_s"});
   if (type == "hello") {
     f.number_in("api", 1, 1);
     f.finish();
@@ -753,63 +953,13 @@ json Station::dispatch(const std::string& type, const json& m) {
     f.finish();
     return json::object();
   }
-  // What the operator did, while recording (motion inputs are in the samples already).
-  if (type == "arm" || type == "disarm" || type == "reset" || type == "mode" || type == "stop" || type.rfind("scene_", 0) == 0 ||
-      type == "grasp" || type == "release" || type == "play" || type == "replay") {
-    std::lock_guard lock(recorder_mu_);
-    if (recorder_ && recording_) recorder_->record_event(now_s() - recording_t0_.load(), type, m.dump());
-  }
-  if (type == "estop") {
-    f.finish();
-    estop_latched_ = true;  // the control loop stops sending at its next tick
-    post_stop();
-    const BackendResult r = backend_->estop();
-    {
-      std::lock_guard lock(recorder_mu_);
-      if (recorder_ && recording_) recorder_->record_event(now_s() - recording_t0_.load(), "estop", r.ok ? "confirmed" : r.message);
-    }
-    device_result(r, "e-stop is latched in the station, but the device did not confirm it");
-    return json::object();
-  }
-  if (type == "reset") {
-    f.finish();
-    std::lock_guard lock(device_mu_);
-    const StationState s = snapshot().state;
-    if (s != StationState::estop && s != StationState::link_lost)
-      throw CommandError("bad_state", fmt::format("reset leaves ESTOP or LINK_LOST; the station is {}", to_string(s)));
-    const BackendResult r = backend_->reset();
-    device_result(r, "reset");
-    estop_latched_ = false;
-    wait_for([](const StationSnapshot& x) { return x.state != StationState::estop; }, std::chrono::milliseconds(500));
-    return json::object();
-  }
-  if (type == "arm") {
-    f.finish();
-    std::lock_guard lock(device_mu_);
-    const StationState s = snapshot().state;
-    if (estop_latched_ || s == StationState::estop) throw CommandError("bad_state", "the station is in ESTOP: reset it first (reset never arms)");
-    if (s == StationState::connecting || backend_->status().device == DeviceStatus::disconnected)
-      throw CommandError("bad_state", fmt::format("the device is not connected ({})", backend_->last_error()));
-    post_stop();  // no motion input survives into the armed state
-    device_result(backend_->arm(), "arm");
-    // Reply once the control loop runs armed, so the next message (a motion) is accepted.
-    wait_for([](const StationSnapshot& x) { return x.state == StationState::armed || x.state == StationState::hold || x.state == StationState::moving; },
-             std::chrono::milliseconds(500));
-    return json::object();
-  }
-  if (type == "disarm") {
-    f.finish();
-    post_stop();
-    std::lock_guard lock(device_mu_);
-    device_result(backend_->disarm(), "disarm");
-    return json::object();
-  }
   if (type == "mode") {
     const Mode mode = mode_from(f.choice("mode", kModes));
     f.finish();
     Mode previous;
     {
       std::lock_guard lock(inbox_mu_);
+      if (epoch != estop_epoch_.load()) voided(type);
       previous = inbox_.mode;
       inbox_.mode = mode;
       if (previous == Mode::trajectory && mode != Mode::trajectory) inbox_.play = Inbox::PlayCommand::stop;
@@ -821,11 +971,11 @@ json Station::dispatch(const std::string& type, const json& m) {
     return json::object();
   }
   if (type == "joint_target" || type == "joint_jog" || type == "tool_pose" || type == "tool_twist" || type == "stop" || type == "gripper")
-    return motion_command(type, m);
+    return motion_command(type, m, epoch);
   if (type.rfind("scene_", 0) == 0 || type == "grasp" || type == "release") return scene_command(type, m);
-  if (type.rfind("waypoint", 0) == 0 || type == "play" || type == "pause" || type == "resume" || type == "replay")
-    return trajectory_command(type, m);
-  if (type == "record" || type == "sessions") return recording_command(type, m);
+  if (type.rfind("waypoint", 0) == 0 || type == "play" || type == "pause" || type == "resume")
+    return trajectory_command(type, m, epoch);
+  if (type == "record") return recording_command(type, m);
   if (type.rfind("calibration_", 0) == 0) return calibration_command(type, m);
   throw std::invalid_argument(fmt::format("unknown message type \"{}\" (docs/api.md lists the messages)", type));
 }
@@ -841,18 +991,6 @@ json Station::calibration_command(const std::string& type, const json& m) {
     JsonFields(m, type, {"type", "id", "t_s"}).finish();
     return {{"calibration", calibration_.to_json()}, {"procedure", pending()},
             {"save_path", options_.calibration_path.empty() ? json(nullptr) : json(options_.calibration_path)}};
-  }
-  if (type == "calibration_save") {
-    JsonFields(m, type, {"type", "id", "t_s"}).finish();
-    if (options_.calibration_path.empty())
-      throw CommandError("bad_state", "calibration_save: this station has no calibration file to write (start it with --calibration-out FILE)");
-    try {
-      save_calibration(calib_proc_.calibration(), options_.calibration_path);
-    } catch (const std::runtime_error& e) {
-      throw CommandError("device", fmt::format("calibration_save: {}", e.what()));
-    }
-    return {{"path", options_.calibration_path},
-            {"note", fmt::format("saved; the running station keeps its calibration until it is started again with --calibration {}", options_.calibration_path)}};
   }
   JsonFields f(m, type, {"type", "id", "t_s"});
   const int joint = static_cast<int>(f.integer_in("joint", 0, dof_ - 1));
@@ -895,7 +1033,7 @@ void Station::check_joint_deg(const std::string& where, size_t joint, double deg
     throw std::invalid_argument(fmt::format("{}: \"deg\"[{}] = {} is outside the joint's range [{:.2f}, {:.2f}] deg", where, joint, deg, lo, hi));
 }
 
-json Station::motion_command(const std::string& type, const json& m) {
+json Station::motion_command(const std::string& type, const json& m, std::uint64_t epoch) {
   JsonFields f(m, type, {"type", "id", "t_s"});
   const size_t n = static_cast<size_t>(dof_);
   motion::OperatorInput in;
@@ -909,6 +1047,7 @@ json Station::motion_command(const std::string& type, const json& m) {
     const double open = f.number_in("open", 0, 1);
     f.finish();
     std::lock_guard lock(inbox_mu_);
+    if (epoch != estop_epoch_.load()) voided(type);
     inbox_.gripper_open = open;
     return json::object();
   }
@@ -955,7 +1094,7 @@ json Station::motion_command(const std::string& type, const json& m) {
     throw CommandError("bad_state", fmt::format("{} needs the {} mode (the station is in {})", type,
                                                 joint_input ? "direct" : "inverse, restricted or constrained", to_string(mode)));
   in.refuse_out_of_reach = mode == Mode::inverse;
-  post_input(in);
+  post_input(in, epoch);
   return json::object();
 }
 
@@ -1022,12 +1161,13 @@ json Station::scene_command(const std::string& type, const json& m) {
   return reply;
 }
 
-json Station::trajectory_command(const std::string& type, const json& m) {
+json Station::trajectory_command(const std::string& type, const json& m, std::uint64_t epoch) {
   JsonFields f(m, type, {"type", "id", "t_s"});
   const size_t n = static_cast<size_t>(dof_);
   if (type == "pause" || type == "resume") {
     f.finish();
     std::lock_guard lock(inbox_mu_);
+    if (epoch != estop_epoch_.load()) voided(type);
     inbox_.play = type == "pause" ? Inbox::PlayCommand::pause : Inbox::PlayCommand::resume;
     return json::object();
   }
@@ -1083,43 +1223,22 @@ json Station::trajectory_command(const std::string& type, const json& m) {
     return {{"waypoints", list}};
   }
 
-  // play / replay: build the plan here (allocates), hand it to the control loop.
+  // play: build the plan here (allocates), hand it to the control loop.
   const StationSnapshot s = snapshot();
   auto plan = std::make_shared<Plan>();
-  double speed = 1;
-  if (type == "replay") {
-    const std::int64_t session = f.integer_in("session", 1, INT64_MAX);
-    speed = f.number_or("speed", 1, 0.05, 2);
-    f.finish();
-    if (options_.recording_db.empty()) throw CommandError("bad_state", "replay: this station has no recording database (--db FILE)");
-    std::vector<RecordedSample> samples;
-    {
-      std::lock_guard lock(recorder_mu_);
-      if (recorder_) recorder_->flush();
-    }
-    RecordingStore store(options_.recording_db);
-    samples = store.samples(session);  // throws std::invalid_argument naming the known ids
-    if (samples.size() < 2) throw CommandError("bad_state", fmt::format("replay: session {} has {} samples", session, samples.size()));
-    if (samples.front().dof != dof_) throw CommandError("bad_state", fmt::format("replay: session {} has {} joints, the model {}", session, samples.front().dof, dof_));
-    plan->kind = Plan::Kind::recorded;
-    // Start from where the arm is: the first sample is reached by a joint move first.
-    const double t_first = samples.front().t_s;
-    for (const RecordedSample& r : samples) {
-      plan->sample_t.push_back(r.t_s - t_first);
-      std::array<double, kMaxDof> q{};
-      for (size_t i = 0; i < n; ++i) q[i] = std::clamp(r.q_commanded_rad[i], servo_->lower(static_cast<int>(i)), servo_->upper(static_cast<int>(i)));
-      plan->sample_q.push_back(q);
-    }
-    plan->duration_s = plan->sample_t.back();
-    plan->count = static_cast<int>(samples.size());
-  } else {  // play
-    speed = f.number_or("speed", 1, 0.05, 2);
-    f.finish();
+  const double speed = f.number_or("speed", 1, 0.05, 2);
+  // "space" names the kind of waypoints to play (the UI's selector); it must match them.
+  const std::string space = f.has("space") ? f.choice("space", {"joint", "task"}) : "";
+  f.finish();
+  {
     std::lock_guard lock(waypoints_mu_);
     if (waypoints_.empty()) throw CommandError("bad_state", "play: no waypoints (waypoint_add or waypoints_set first)");
     const bool task = !waypoints_.front().joint;
     for (const Waypoint& w : waypoints_)
       if (w.joint == task) throw CommandError("bad_state", "play: mixing joint and task waypoints; use one kind per trajectory");
+    if (!space.empty() && (space == "task") != task)
+      throw CommandError("bad_state", fmt::format("play: \"space\" is {}, but the waypoints are {} waypoints; add {} waypoints or play with \"space\":\"{}\"",
+                                                  space, task ? "task" : "joint", space, task ? "task" : "joint"));
     plan->count = static_cast<int>(waypoints_.size());
     double t = 0;
     if (!task) {
@@ -1156,23 +1275,25 @@ json Station::trajectory_command(const std::string& type, const json& m) {
     }
     plan->duration_s = t;
   }
-  if (s.state != StationState::armed && s.state != StationState::hold && s.state != StationState::moving)
-    throw CommandError("bad_state", fmt::format("{}: the station is {}; arm it first", type, to_string(s.state)));
-  {
-    std::lock_guard lock(inbox_mu_);
-    inbox_.mode = Mode::trajectory;
-    inbox_.has_input = false;
-    inbox_.plan = std::move(plan);
-    inbox_.play = Inbox::PlayCommand::start;
-    inbox_.play_speed = speed;
-  }
+  start_plan(type, std::move(plan), speed, epoch);
   return json::object();
 }
 
-json Station::recording_command(const std::string& type, const json& m) {
-  JsonFields f(m, type, {"type", "id", "t_s"});
+void Station::start_plan(const std::string& type, std::shared_ptr<Plan> plan, double speed, std::uint64_t epoch) {
+  const StationState state = snapshot().state;
+  if (state != StationState::armed && state != StationState::hold && state != StationState::moving)
+    throw CommandError("bad_state", fmt::format("{}: the station is {}; arm it first", type, to_string(state)));
+  std::lock_guard lock(inbox_mu_);
+  if (epoch != estop_epoch_.load()) voided(type);
+  inbox_.mode = Mode::trajectory;
+  inbox_.has_input = false;
+  inbox_.plan = std::move(plan);
+  inbox_.play = Inbox::PlayCommand::start;
+  inbox_.play_speed = speed;
+}
+
+json Station::storage_command(const std::string& type, const json& m, std::uint64_t epoch) {
   if (type == "sessions") {
-    f.finish();
     if (options_.recording_db.empty()) return {{"sessions", json::array()}};
     {
       std::lock_guard lock(recorder_mu_);
@@ -1184,6 +1305,55 @@ json Station::recording_command(const std::string& type, const json& m) {
       list.push_back({{"id", i.id}, {"started_utc", i.started_utc}, {"samples", i.samples}, {"events", i.events}, {"duration_s", i.duration_s}, {"note", i.note}, {"model", i.model}, {"robot", i.robot}});
     return {{"sessions", list}};
   }
+  if (type == "calibration_save") {
+    if (options_.calibration_path.empty())
+      throw CommandError("bad_state", "calibration_save: this station has no calibration file to write (start it with --calibration-out FILE)");
+    Calibration pending;
+    {
+      std::lock_guard lock(calib_mu_);
+      pending = calib_proc_.calibration();
+    }
+    try {
+      save_calibration(pending, options_.calibration_path);
+    } catch (const std::runtime_error& e) {
+      throw CommandError("device", fmt::format("calibration_save: {}", e.what()));
+    }
+    return {{"path", options_.calibration_path},
+            {"note", fmt::format("saved; the running station keeps its calibration until it is started again with --calibration {}", options_.calibration_path)}};
+  }
+  // replay: load the session here (SQLite), then hand the plan to the loop.
+  const size_t n = static_cast<size_t>(dof_);
+  JsonFields f(m, type, {"type", "id", "t_s"});
+  const std::int64_t session = f.integer_in("session", 1, INT64_MAX);
+  const double speed = f.number_or("speed", 1, 0.05, 2);
+  f.finish();
+  if (options_.recording_db.empty()) throw CommandError("bad_state", "replay: this station has no recording database (--db FILE)");
+  {
+    std::lock_guard lock(recorder_mu_);
+    if (recorder_) recorder_->flush();
+  }
+  RecordingStore store(options_.recording_db);
+  const std::vector<RecordedSample> samples = store.samples(session);  // throws std::invalid_argument naming the known ids
+  if (samples.size() < 2) throw CommandError("bad_state", fmt::format("replay: session {} has {} samples", session, samples.size()));
+  if (samples.front().dof != dof_) throw CommandError("bad_state", fmt::format("replay: session {} has {} joints, the model {}", session, samples.front().dof, dof_));
+  auto plan = std::make_shared<Plan>();
+  plan->kind = Plan::Kind::recorded;
+  // Start from where the arm is: the first sample is reached by a joint move first.
+  const double t_first = samples.front().t_s;
+  for (const RecordedSample& r : samples) {
+    plan->sample_t.push_back(r.t_s - t_first);
+    std::array<double, kMaxDof> q{};
+    for (size_t i = 0; i < n; ++i) q[i] = std::clamp(r.q_commanded_rad[i], servo_->lower(static_cast<int>(i)), servo_->upper(static_cast<int>(i)));
+    plan->sample_q.push_back(q);
+  }
+  plan->duration_s = plan->sample_t.back();
+  plan->count = static_cast<int>(samples.size());
+  start_plan(type, std::move(plan), speed, epoch);
+  return json::object();
+}
+
+json Station::recording_command(const std::string& type, const json& m) {
+  JsonFields f(m, type, {"type", "id", "t_s"});
   const std::string action = f.choice("action", {"start", "stop"});
   const std::string note = f.string_or("note", "");
   f.finish();

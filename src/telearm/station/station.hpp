@@ -9,8 +9,15 @@
 //    or I/O: it only try-locks the inbox (a contended tick reuses the last intent) and copies
 //    plain data. It allocates only when the operator edits the scene (new fixtures).
 //  - any number of command threads (the server's worker, the script runner, tests) call
-//    handle(): they parse and validate, build trajectories, and post intent to the inbox; the
-//    blocking device commands (arm, disarm, e-stop, reset) run on the caller's thread, bounded.
+//    handle() / handle_async(): they parse and validate, build trajectories, and post intent
+//    to the inbox. Slow work never runs there: arm, disarm and reset go to the device thread
+//    (they wait for the device), `sessions`, `replay` loading and `calibration_save` to the
+//    storage thread; their replies come from there (handle() waits for them).
+//  - the e-stop (estop_now, from any thread, e.g. the server's I/O strand): latches the station
+//    and bumps the e-stop epoch at once, then the e-stop thread sends the device ESTOP — never
+//    behind device_mu_ or a queued command. Every message stamped with an older epoch that has
+//    not run yet is void (reply code "voided"); a reset or arm that was talking to the device
+//    when the e-stop came does not clear the latch and sends the device ESTOP again.
 //  - readers (server push, script output) copy the latest snapshot under a short mutex.
 //
 // State machine: CONNECTING -> IDLE <-> ARMED -> MOVING <-> HOLD; ESTOP from anywhere, latched
@@ -25,6 +32,7 @@
 #include "telearm/motion/trajectory.hpp"
 #include "telearm/server/station_api.hpp"
 #include "telearm/station/calibration.hpp"
+#include "telearm/station/job_thread.hpp"
 #include "telearm/station/robot_backend.hpp"
 #include "telearm/station/scene.hpp"
 
@@ -93,6 +101,7 @@ struct StationSnapshot {
   std::int64_t recording_session = 0;
   std::uint64_t overruns = 0, ticks = 0;
   double cycle_p99_us = 0, cycle_max_us = 0, jitter_p99_us = 0;
+  double rate_hz = 0;                // measured over the last 100 cycles (0 until then)
   std::uint64_t pulses_refused = 0;  // commanded q outside what the calibration can send
   struct Transition {
     double t_s = 0;
@@ -126,6 +135,9 @@ class Station final : public server::StationApi {
   std::uint64_t scene_version() override;
   nlohmann::json handle(const nlohmann::json& message) override;
   void on_lease_lost() override;
+  std::uint64_t estop_epoch() override { return estop_epoch_.load(); }
+  std::uint64_t estop_now(EstopConfirmed confirmed) override;
+  void handle_async(const nlohmann::json& message, std::uint64_t epoch, std::function<void(nlohmann::json)> done) override;
 
   [[nodiscard]] StationSnapshot snapshot() const;
   /// Waits until a snapshot newer than now satisfies pred (or the timeout passes).
@@ -154,16 +166,26 @@ class Station final : public server::StationApi {
 
   void control_loop();
   void tick(double now_s, double dt_s);
-  nlohmann::json dispatch(const std::string& type, const nlohmann::json& m);
-  nlohmann::json motion_command(const std::string& type, const nlohmann::json& m);
+  nlohmann::json dispatch(const std::string& type, const nlohmann::json& m, std::uint64_t epoch);
+  /// arm / disarm / reset, on the device thread; `epoch` is the message's arrival stamp.
+  nlohmann::json device_command(const std::string& type, std::uint64_t epoch);
+  /// sessions / replay / calibration_save, on the storage thread.
+  nlohmann::json storage_command(const std::string& type, const nlohmann::json& m, std::uint64_t epoch);
+  nlohmann::json device_command_or_storage(const std::string& type, const nlohmann::json& m, std::uint64_t epoch);
+  nlohmann::json motion_command(const std::string& type, const nlohmann::json& m, std::uint64_t epoch);
   /// Throws std::invalid_argument naming `where` when deg is outside the joint's range.
   void check_joint_deg(const std::string& where, std::size_t joint, double deg) const;
   nlohmann::json scene_command(const std::string& type, const nlohmann::json& m);
-  nlohmann::json trajectory_command(const std::string& type, const nlohmann::json& m);
+  nlohmann::json trajectory_command(const std::string& type, const nlohmann::json& m, std::uint64_t epoch);
+  /// Hands a prepared plan to the control loop (mode trajectory), unless an e-stop came since
+  /// `epoch` or the station is not armed.
+  void start_plan(const std::string& type, std::shared_ptr<Plan> plan, double speed, std::uint64_t epoch);
   nlohmann::json recording_command(const std::string& type, const nlohmann::json& m);
   nlohmann::json calibration_command(const std::string& type, const nlohmann::json& m);
-  void post_input(const motion::OperatorInput& in);
+  /// Posts a motion input; throws CommandError "voided" when an e-stop came since `epoch`.
+  void post_input(const motion::OperatorInput& in, std::uint64_t epoch);
   void post_stop();
+  void estop_loop();  // the e-stop thread: ESTOP to the device, confirmations, the event
   void scene_changed();  // with scene_mu_ held: new fixtures to the inbox, version++
   double now_s() const;
 
@@ -186,6 +208,7 @@ class Station final : public server::StationApi {
   Eigen::VectorXd plan_q_, plan_qd_, plan_qdd_;
   std::array<double, 512> cycle_us_{}, jitter_us_{};
   std::size_t cycle_n_ = 0;
+  std::chrono::steady_clock::time_point rate_window_start_{};
   StationSnapshot work_;
 
   mutable std::mutex inbox_mu_;
@@ -215,15 +238,30 @@ class Station final : public server::StationApi {
   std::mutex calib_mu_;
   CalibrationProcedure calib_proc_{Calibration{}};  // guarded by calib_mu_
 
-  std::mutex device_mu_;  // one device command at a time
+  std::mutex device_mu_;  // one device command at a time (the device thread; never the e-stop)
+  // The e-stop: latched and counted together under estop_mu_ (a reset clears the latch only if
+  // no e-stop came while it ran); the epoch is read lock-free by everyone who stamps messages.
+  std::mutex estop_mu_;
   std::atomic<bool> estop_latched_{false};
-  std::atomic<bool> armed_by_operator_{false};
+  std::atomic<std::uint64_t> estop_epoch_{0};
+  // Requests for the e-stop thread (it sends ESTOP and calls the confirmations).
+  std::mutex estop_req_mu_;
+  std::condition_variable estop_cv_;
+  bool estop_requested_ = false, estop_thread_stop_ = false;
+  std::vector<EstopConfirmed> estop_confirmations_;
+  std::atomic<std::uint64_t> estops_confirmed_{0}, estops_unconfirmed_{0};
+  std::thread estop_thread_;
 
   std::mutex recorder_mu_;
   std::unique_ptr<Recorder> recorder_;
   std::atomic<bool> recording_{false};
   std::atomic<std::int64_t> recording_session_{0};
   std::atomic<double> recording_t0_{0};
+
+  // Slow work off the caller's thread, each in arrival order: device commands (arm, disarm,
+  // reset wait for the device) and storage (SQLite scans, replay loading, calibration saves).
+  // Created last, stopped first (stop() and the destructor).
+  std::unique_ptr<JobThread> device_jobs_, storage_jobs_;
 
   std::atomic<bool> running_{false};
   std::thread control_;

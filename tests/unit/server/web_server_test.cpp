@@ -348,7 +348,7 @@ TEST(WebServerWs, OnlyTheHolderIsForwardedButEstopFromAnyone) {
   r = other->wait_reply("e1");
   ASSERT_TRUE(r);
   EXPECT_TRUE((*r)["ok"].get<bool>());
-  EXPECT_EQ((*r)["handled"], "estop");
+  EXPECT_TRUE((*r)["latched"].get<bool>());  // answered by the server once latched (StationApi::estop_now)
   other->send({{"type", "sessions"}, {"id", "s1"}});  // read-only queries need no lease
   r = other->wait_reply("s1");
   ASSERT_TRUE(r);

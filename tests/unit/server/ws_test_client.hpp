@@ -71,6 +71,8 @@ inline unsigned upgrade_status(unsigned short port, const std::string& target, H
 
 class WsClient {
  public:
+  bool parse_big = false;  ///< parse messages over 8 KiB too (else they arrive as {"type":"big"})
+
   /// Connects and upgrades; returns 101 on success, else the HTTP status of the refusal (0 = I/O error).
   unsigned connect(unsigned short port, const std::string& target, const Headers& headers = {}) {
     beast::get_lowest_layer(ws_).connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
@@ -164,8 +166,8 @@ class WsClient {
         cv_.notify_all();
         return;
       }
-      // Big states are not parsed (keeps the slow-client test cheap under ASan).
-      if (n > 8192) {
+      // Big states are not parsed (keeps the slow-client test cheap under ASan) unless asked.
+      if (n > 8192 && !parse_big) {
         inbox_.push_back(json{{"type", "big"}, {"bytes", n}});
       } else {
         json j = json::parse(beast::buffers_to_string(buf_.data()), nullptr, false);
