@@ -186,8 +186,23 @@ void add_station_commands(CLI::App& app) {
     if (!(s->linger_s >= 0 && s->linger_s <= 3600)) throw std::invalid_argument(fmt::format("--linger-s: expected 0..3600, got {}", s->linger_s));
     auto st = make_station(s->station);
     st->start();
-    station::ScriptRunner runner(*st, {s->state_hz, s->linger_s});
-    const station::ScriptSummary sum = runner.run(std::cin, std::cout);
+    // Whatever ends the run, the station stops (and so disarms) before the process exits.
+    auto fatal = [&](const char* what) {
+      st->stop();
+      std::fprintf(stderr, "telearm script: stopped (the arm was disarmed) after a fatal error: %s\n", what);
+      throw CLI::RuntimeError(3);
+    };
+    station::ScriptSummary sum;
+    try {
+      station::ScriptRunner runner(*st, {s->state_hz, s->linger_s});
+      sum = runner.run(std::cin, std::cout);
+    } catch (const std::exception& e) {
+      fatal(e.what());
+    } catch (...) {
+      fatal("an unknown exception");
+    }
+    // A read error on stdin looks like its end to the stream; stdio still knows.
+    if (std::ferror(stdin)) fatal("reading stdin failed");
     st->stop();
     std::fprintf(stderr, "telearm script: %d lines, %d errors\n", sum.lines, sum.errors);
     if (sum.errors > 0) throw CLI::RuntimeError(1);

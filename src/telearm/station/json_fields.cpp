@@ -16,7 +16,12 @@ namespace {
 }
 std::string shown(const json& v) {
   std::string s = v.dump();
-  if (s.size() > 40) s = s.substr(0, 37) + "...";
+  if (s.size() > 40) {
+    // Cut between characters: half a UTF-8 character would make the error text unprintable.
+    std::size_t cut = 37;
+    while (cut > 0 && (static_cast<unsigned char>(s[cut]) & 0xC0) == 0x80) --cut;
+    s = s.substr(0, cut) + "...";
+  }
   return fmt::format("{} {}", v.type_name(), s);
 }
 }  // namespace

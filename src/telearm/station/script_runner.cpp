@@ -1,16 +1,20 @@
 #include "telearm/station/script_runner.hpp"
 
 #include "telearm/station/json_fields.hpp"
+#include "telearm/station/script_line.hpp"
 
 #include <fmt/format.h>
 
 #include <cmath>
 #include <condition_variable>
 #include <deque>
+#include <exception>
 #include <istream>
 #include <mutex>
+#include <memory>
 #include <optional>
 #include <ostream>
+#include <stdexcept>
 #include <thread>
 
 namespace telearm::station {
@@ -20,40 +24,73 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-// Lines are read on their own thread so states keep flowing while stdin is quiet.
+// Lines are read on their own thread so states keep flowing while stdin is quiet. The thread
+// owns its state through a shared_ptr: when an exception unwinds the runner while the thread is
+// still blocked in a read (a terminal or a pipe that stays open), the thread is detached rather
+// than joined, so the caller can stop (disarm) the station and exit instead of hanging.
 class LineQueue {
  public:
-  explicit LineQueue(std::istream& in) : reader_([this, &in] {
-      std::string line;
-      while (std::getline(in, line)) {
-        std::lock_guard lock(mu_);
-        lines_.push_back(std::move(line));
-        cv_.notify_all();
+  explicit LineQueue(std::istream& in) : shared_(std::make_shared<Shared>()), unwinding_at_start_(std::uncaught_exceptions()) {
+    reader_ = std::thread([shared = shared_, &in] {
+      std::exception_ptr failure;
+      try {
+        ScriptLineRead line;
+        while (read_script_line(in, line)) {
+          std::lock_guard lock(shared->mu);
+          shared->lines.push_back(std::move(line));
+          shared->cv.notify_all();
+          line = ScriptLineRead{};
+        }
+        if (in.bad()) throw std::runtime_error("reading the script's input failed (stream error)");
+      } catch (...) {
+        failure = std::current_exception();
       }
-      std::lock_guard lock(mu_);
-      eof_ = true;
-      cv_.notify_all();
-    }) {}
-  ~LineQueue() { reader_.join(); }
+      std::lock_guard lock(shared->mu);
+      shared->eof = true;
+      shared->failure = failure;
+      shared->cv.notify_all();
+    });
+  }
+  ~LineQueue() {
+    if (std::uncaught_exceptions() > unwinding_at_start_)
+      reader_.detach();
+    else
+      reader_.join();
+  }
+  LineQueue(const LineQueue&) = delete;
+  LineQueue& operator=(const LineQueue&) = delete;
   // A line, or nullopt at the deadline; `eof` tells when nothing more will come.
-  std::optional<std::string> pop(Clock::time_point deadline, bool& eof) {
-    std::unique_lock lock(mu_);
-    cv_.wait_until(lock, deadline, [&] { return !lines_.empty() || eof_; });
-    eof = eof_ && lines_.empty();
-    if (lines_.empty()) return std::nullopt;
-    std::string s = std::move(lines_.front());
-    lines_.pop_front();
+  std::optional<ScriptLineRead> pop(Clock::time_point deadline, bool& eof) {
+    std::unique_lock lock(shared_->mu);
+    shared_->cv.wait_until(lock, deadline, [&] { return !shared_->lines.empty() || shared_->eof; });
+    eof = shared_->eof && shared_->lines.empty();
+    if (shared_->lines.empty()) return std::nullopt;
+    ScriptLineRead s = std::move(shared_->lines.front());
+    shared_->lines.pop_front();
     return s;
+  }
+  // Why the input ended early (an exception in the reader), if it did.
+  std::exception_ptr failure() {
+    std::lock_guard lock(shared_->mu);
+    return shared_->failure;
   }
 
  private:
-  std::mutex mu_;
-  std::condition_variable cv_;
-  std::deque<std::string> lines_;
-  bool eof_ = false;
+  struct Shared {
+    std::mutex mu;
+    std::condition_variable cv;
+    std::deque<ScriptLineRead> lines;
+    bool eof = false;
+    std::exception_ptr failure;
+  };
+  std::shared_ptr<Shared> shared_;
+  int unwinding_at_start_;
   std::thread reader_;
 };
 
+// A duration from seconds that the caller has bounded (t_s, wait, linger, the state period: all
+// far below the ~292 years a nanosecond duration holds).
+Clock::duration seconds(double s) { return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s)); }
 
 }  // namespace
 
@@ -62,8 +99,10 @@ ScriptRunner::ScriptRunner(Station& station, ScriptOptions options) : station_(s
 ScriptSummary ScriptRunner::run(std::istream& in, std::ostream& out) {
   ScriptSummary summary;
   const Clock::time_point t0 = Clock::now();
-  const auto period = options_.state_hz > 0 ? std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / options_.state_hz))
-                                            : Clock::duration::max() / 4;
+  // A period over a day is as good as none (and 1 / a tiny rate would overflow a duration).
+  const double period_s = options_.state_hz > 0 ? 1.0 / options_.state_hz : HUGE_VAL;
+  const auto period = period_s <= 86400 ? seconds(period_s) : Clock::duration::max() / 4;
+  const double linger_s = options_.linger_s >= 0 ? std::min(options_.linger_s, 3600.0) : 0.0;  // also NaN
   Clock::time_point next_state = t0 + period;
   std::uint64_t last_seq = 0;
   double last_t = 0;
@@ -71,7 +110,7 @@ ScriptSummary ScriptRunner::run(std::istream& in, std::ostream& out) {
     const StationSnapshot s = station_.snapshot();
     if (!force && s.seq == last_seq) return;
     last_seq = s.seq;
-    out << Station::state_to_json(s, station_.model()).dump() << '\n';
+    out << Station::state_to_json(s, station_.model()).dump(-1, ' ', false, json::error_handler_t::replace) << '\n';
     out.flush();
   };
   // Runs until `until` (or pred), reporting states at the configured rate.
@@ -94,31 +133,39 @@ ScriptSummary ScriptRunner::run(std::istream& in, std::ostream& out) {
   auto reply = [&](json r, int line) {
     r["line"] = line;
     if (!r.value("ok", false)) ++summary.errors;
-    out << r.dump() << '\n';
+    // replace: an error text quoting bad input must not turn into an exception here.
+    out << r.dump(-1, ' ', false, json::error_handler_t::replace) << '\n';
     out.flush();
   };
 
   LineQueue lines(in);
   bool eof = false;
   while (!eof) {
-    std::optional<std::string> text;
+    std::optional<ScriptLineRead> text;
     while (!text && !eof) {  // keep reporting while waiting for input
       text = lines.pop(std::min(next_state, Clock::now() + std::chrono::milliseconds(50)), eof);
       report_if_due();
     }
     if (!text) break;
     const int line = ++summary.lines;
-    if (text->find_first_not_of(" \t\r") == std::string::npos) {
+    auto bad_line = [&](const std::string& what) {
+      reply({{"type", "reply"}, {"ok", false}, {"code", "bad_message"}, {"error", fmt::format("line {}: {}", line, what)}}, line);
+    };
+    if (text->too_long) {  // read to its end and dropped by the reader; only its head is here
+      bad_line(script_line_too_long(text->bytes, text->text).error);
+      continue;
+    }
+    if (text->text.find_first_not_of(" \t\r") == std::string::npos) {
       reply({{"type", "reply"}, {"ok", true}, {"note", "empty line"}}, line);
       continue;
     }
-    json msg;
-    try {
-      msg = json::parse(*text);
-    } catch (const json::parse_error& e) {
-      reply({{"type", "reply"}, {"ok", false}, {"code", "bad_message"}, {"error", fmt::format("line {}: not JSON ({})", line, e.what())}}, line);
+    std::string why;
+    std::optional<json> decoded = decode_script_line(text->text, why);
+    if (!decoded) {
+      bad_line(why);
       continue;
     }
+    json msg = std::move(*decoded);
     json id = msg.is_object() && msg.contains("id") ? msg["id"] : json(nullptr);
     auto error = [&](const std::string& code, const std::string& what) {
       json r = {{"type", "reply"}, {"ok", false}, {"code", code}, {"error", what}};
@@ -127,27 +174,27 @@ ScriptSummary ScriptRunner::run(std::istream& in, std::ostream& out) {
     };
     // The time stamp: apply at t0 + t_s (lines must not go back in time).
     if (msg.is_object() && msg.contains("t_s")) {
-      const json& t = msg["t_s"];
-      if (!t.is_number() || !std::isfinite(t.get<double>()) || t.get<double>() < 0) {
-        error("bad_message", fmt::format("line {}: \"t_s\": expected seconds since the script started (a number >= 0), got {}", line, t.dump()));
+      const std::optional<double> t = script_time_s(msg["t_s"], why);
+      if (!t) {
+        error("bad_message", fmt::format("line {}: {}", line, why));
         continue;
       }
-      const double ts = t.get<double>();
+      const double ts = *t;
       if (ts < last_t) {
         error("bad_message", fmt::format("line {}: \"t_s\" = {} goes back in time (the previous line had {})", line, ts, last_t));
         continue;
       }
       last_t = ts;
-      run_until(t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(ts)), nullptr);
+      run_until(t0 + seconds(ts), nullptr);
     }
     const std::string type = msg.is_object() && msg.contains("type") && msg["type"].is_string() ? msg["type"].get<std::string>() : "";
     if (type == "wait" || type == "wait_until") {
       try {
         JsonFields f(msg, type, {"type", "id", "t_s"});
         if (type == "wait") {
-          const double s = f.number_in("s", 0, 3600);
+          const double s = f.number_in("s", 0, 3600);  // bounded: a duration holds it
           f.finish();
-          run_until(Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s)), nullptr);
+          run_until(Clock::now() + seconds(s), nullptr);
           json r = {{"type", "reply"}, {"ok", true}};
           if (!id.is_null()) r["id"] = id;
           reply(r, line);
@@ -169,7 +216,7 @@ ScriptSummary ScriptRunner::run(std::istream& in, std::ostream& out) {
         const std::uint64_t after = station_.snapshot().seq + 1;
         // Settled must hold for 50 ms: one quiet cycle between two moving ones is not rest.
         std::optional<Clock::time_point> quiet_since;
-        const bool ok = run_until(begun + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(timeout)), [&] {
+        const bool ok = run_until(begun + seconds(timeout), [&] {
           const StationSnapshot s = station_.snapshot();
           if (s.seq <= after) return false;
           if (want_state && *want_state != to_string(s.state)) return false;
@@ -195,8 +242,10 @@ ScriptSummary ScriptRunner::run(std::istream& in, std::ostream& out) {
     }
     reply(station_.handle(msg), line);
   }
-  run_until(Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(options_.linger_s)), nullptr);
+  run_until(Clock::now() + seconds(linger_s), nullptr);
   emit_state(true);
+  // The lines that came were all answered; an input that broke off is still an error of the run.
+  if (const std::exception_ptr failure = lines.failure()) std::rethrow_exception(failure);
   return summary;
 }
 

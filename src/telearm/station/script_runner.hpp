@@ -28,7 +28,9 @@ class ScriptRunner {
  public:
   ScriptRunner(Station& station, ScriptOptions options = {});
   /// Runs to the end of `in`. Every input line gets exactly one reply line with its "line"
-  /// number; a bad line gets an error reply, changes nothing, and the script goes on.
+  /// number; a bad line gets an error reply, changes nothing, and the script goes on: also a
+  /// line that is not JSON, not UTF-8, too long, too deep or out of range (script_line.hpp).
+  /// Throws, after the final state, when reading `in` failed; the caller stops the station.
   ScriptSummary run(std::istream& in, std::ostream& out);
 
  private:
