@@ -1,5 +1,5 @@
 # tests/fuzz: libFuzzer targets (clang only, so the `asan` preset: ASan + UBSan + fuzzer).
-# Each runs as a ctest labelled `fuzz` for a bounded time over a seed corpus of valid frames
+# Each runs as a ctest labelled `fuzz` for a bounded time over a seed corpus of valid inputs
 # that telearm_fuzz_seeds writes at test time (fixture fuzz_corpus); libFuzzer prints the
 # execution count ("Done N runs", stat::number_of_executed_units) in the test log (ctest -V).
 if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
@@ -38,3 +38,8 @@ endfunction()
 
 telearm_fuzzer(telearm_fuzz_protocol fuzz_protocol_parser.cpp protocol telearm_protocol)
 telearm_fuzzer(telearm_fuzz_firmware fuzz_firmware_core.cpp firmware telearm_firmware_host)
+# The decoder's source is compiled into the fuzzer itself (the same file telearm_station builds),
+# so libFuzzer's coverage instrumentation reaches it; a library would come uninstrumented.
+telearm_fuzzer(telearm_fuzz_script fuzz_script_line.cpp script nlohmann_json::nlohmann_json fmt::fmt)
+target_sources(telearm_fuzz_script PRIVATE ${PROJECT_SOURCE_DIR}/src/telearm/station/script_line.cpp)
+target_include_directories(telearm_fuzz_script PRIVATE ${PROJECT_SOURCE_DIR}/src)

@@ -1,7 +1,8 @@
 // Writes the seed corpora of the fuzz targets: for the protocol parser every sample frame, back
 // to back and alone; for the firmware core, command sessions (arm, move, heartbeats, e-stop,
-// reset, config, legacy probe) behind each scenario byte. Run by ctest before the fuzzers
-// (fixture fuzz_corpus), so the corpus always matches the current codec.
+// reset, config, legacy probe) behind each scenario byte; for the script line decoder, operator
+// messages from docs/api.md and one line of each bad class it refuses. Run by ctest before the
+// fuzzers (fixture fuzz_corpus), so the corpus always matches the current codec.
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
@@ -46,7 +47,8 @@ int main(int argc, char** argv) {
   const fs::path root = argv[1];
   const fs::path parser_seeds = root / "seeds" / "protocol";
   const fs::path core_seeds = root / "seeds" / "firmware";
-  for (const auto& d : {parser_seeds, core_seeds, root / "work" / "protocol", root / "work" / "firmware"}) {
+  const fs::path script_seeds = root / "seeds" / "script";
+  for (const auto& d : {parser_seeds, core_seeds, script_seeds, root / "work" / "protocol", root / "work" / "firmware", root / "work" / "script"}) {
     fs::create_directories(d);
   }
 
@@ -113,7 +115,30 @@ int main(int argc, char** argv) {
       write(core_seeds, name + "_" + std::to_string(scenario), input);
     }
   }
-  std::printf("wrote %d parser seeds and %zu firmware sessions under %s\n", n + 1,
-              sessions.size() * 4, root.c_str());
+  // Script lines (docs/api.md), good and bad; a file is one line as the runner hands it over.
+  std::string nested;
+  nested.append(70, '[').append(70, ']');
+  std::string e_acute = "{\"type\":\"heartbeat\",\"note\":\"";
+  for (int i = 0; i < 60; ++i) e_acute += "\xc3\xa9";
+  const std::vector<std::pair<std::string, std::string>> lines = {
+      {"arm", R"({"type":"arm","id":1})"},
+      {"joint_target", R"({"type":"joint_target","deg":[20,80,10,90,0],"t_s":0.5})"},
+      {"tool_pose", R"({"type":"tool_pose","position_mm":[200,0,150],"zyx_deg":[0,-90,0],"id":"p1"})"},
+      {"wait", R"({"type":"wait","s":1.5})"},
+      {"wait_until", R"({"type":"wait_until","state":"HOLD","timeout_s":5})"},
+      {"scene_add", R"({"type":"scene_add","item":{"kind":"keep_out_box","min_mm":[100,-50,0],"max_mm":[150,50,80]}})"},
+      {"waypoints_set", R"({"type":"waypoints_set","waypoints":[{"deg":[0,90,0,90,0]},{"position_mm":[200,0,150],"zyx_deg":[0,0,0]}]})"},
+      {"record", "{\"type\":\"record\",\"action\":\"start\",\"note\":\"\u00e9t\u00e9 \xf0\x9f\x98\x80 \\ud83d\\ude00\"}"},
+      {"overflow", R"({"type":"joint_target","deg":[1e999,80,10,90,0]})"},
+      {"nan", R"({"type":"joint_target","deg":[NaN,-Infinity,10,90,0]})"},
+      {"bad_utf8", "{\"type\":\"record\",\"note\":\"\xff\xfe\xc3\"}"},
+      {"deep", nested},
+      {"t_s_huge", R"({"type":"heartbeat","t_s":1e10})"},
+      {"cut_multibyte", e_acute},
+      {"not_json", "not json {\"type\":"},
+  };
+  for (const auto& [name, text] : lines) write(script_seeds, name, Bytes(text.begin(), text.end()));
+  std::printf("wrote %d parser seeds, %zu firmware sessions and %zu script lines under %s\n", n + 1,
+              sessions.size() * 4, lines.size(), root.c_str());
   return 0;
 }

@@ -133,6 +133,11 @@ ScriptLineCheck check_script_line(std::string_view line) {
                                                              line.size(), excerpt_near(line, i)));
     i += n;
   }
+  // nlohmann takes a NUL byte for the end of the input and would ignore what follows it; in a
+  // string a raw NUL is not JSON either.
+  if (const std::size_t nul = line.find('\0'); nul != std::string_view::npos)
+    return refuse(ScriptLineProblem::not_json, fmt::format("expected JSON text (no NUL bytes), got a NUL byte at byte {} of {}: '{}'", nul,
+                                                           line.size(), excerpt_near(line, nul)));
   // Depth and literals outside strings, in one pass over the text (the parser never sees a line
   // deeper than kMaxScriptDepth, so nothing downstream recurses further than that).
   bool in_string = false, escaped = false;

@@ -36,8 +36,8 @@ struct ScriptLineCheck {
   [[nodiscard]] bool ok() const { return problem == ScriptLineProblem::none; }
 };
 
-/// The checks before parsing, on the raw text only (never recursive): the size limit, UTF-8,
-/// bracket depth outside strings, and NaN / Infinity literals outside strings.
+/// The checks before parsing, on the raw text only (never recursive): the size limit, UTF-8, no
+/// NUL byte, bracket depth outside strings, and NaN / Infinity literals outside strings.
 ScriptLineCheck check_script_line(std::string_view line);
 
 /// The refusal of a line of `bytes` bytes (over kMaxScriptLineBytes) that began with `head`.
