@@ -118,6 +118,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::size_t max = size > 0 ? data[0] % 96 : 0;
   const std::string e = st::script_excerpt(line, max);
   INVARIANT(printable(e), "excerpt not valid UTF-8 (max %zu)", max);
+  INVARIANT(e.size() <= max + 32, "excerpt of %zu bytes for max %zu", e.size(), max);  // "... (N bytes)"
   check_reader(line);
   return 0;
 }

@@ -51,14 +51,15 @@ std::string excerpt_of(std::string_view text, std::size_t max_bytes, std::size_t
   std::size_t i = 0;
   while (i < text.size()) {
     const std::size_t n = utf8_sequence(text, i);
-    const std::size_t take = n > 0 ? n : 1;
-    if (i + take > max_bytes) break;  // never half a character
     const unsigned b = byte_at(text, i);
-    if (n == 0 || (n == 1 && (b < 0x20 || b == 0x7F)))
+    const bool escape = n == 0 || (n == 1 && (b < 0x20 || b == 0x7F));
+    // The limit is on what is written (an escape is 4 bytes), and never half a character.
+    if (out.size() + (escape ? 4 : n) > max_bytes) break;
+    if (escape)
       out += fmt::format("\\x{:02x}", b);
     else
       out.append(text.substr(i, n));
-    i += take;
+    i += escape ? 1 : n;
   }
   if (i < text.size()) out += fmt::format("... ({} bytes)", total_bytes);
   return out;

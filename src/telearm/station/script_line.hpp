@@ -49,8 +49,8 @@ std::optional<nlohmann::json> decode_script_line(std::string_view line, std::str
                                                  ScriptLineProblem* problem = nullptr);
 
 /// `text` quoted for an error message: valid UTF-8 as it is, any other byte (and control
-/// characters) as \xNN, cut to at most `max_bytes` of input on a character boundary with
-/// "... (N bytes)" after a cut. The result is always valid UTF-8.
+/// characters) as \xNN, cut on a character boundary to at most `max_bytes` written, with
+/// "... (N bytes)" (N: the whole text's size) after a cut. The result is always valid UTF-8.
 std::string script_excerpt(std::string_view text, std::size_t max_bytes = kScriptExcerptBytes);
 
 /// The "t_s" field: seconds since the script started, a finite number in [0, kMaxScriptTimeS].

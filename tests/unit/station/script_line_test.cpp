@@ -87,6 +87,11 @@ TEST(ScriptLine, NotJsonSaysWhatCame) {
   expect_refused(R"({"type":"arm")", ScriptLineProblem::not_json, R"('{"type":"arm"')");
   expect_refused(R"({"type":"arm"} trailing)", ScriptLineProblem::not_json, "trailing");
   expect_refused("", ScriptLineProblem::not_json, "''");
+  // nlohmann alone stops at a NUL byte and would take this line for {"type":"arm"}.
+  const std::string nul("{\"type\":\"arm\"}\0{\"type\":\"estop\"", 30);
+  ASSERT_TRUE(json::accept(nul.begin(), nul.end()));
+  expect_refused(nul, ScriptLineProblem::not_json, "NUL byte at byte 14 of 30");
+  expect_refused(std::string("{\"x\":\"a\0b\"}", 11), ScriptLineProblem::not_json, "\\x00");
 }
 
 TEST(ScriptLine, NumbersBeyondDoubleRangeAreRefused) {
@@ -154,6 +159,10 @@ TEST(ScriptLine, ExcerptsCutOnCharacterBoundaries) {
   const std::string long_e = script_excerpt(concat({std::string(300, 'x'), std::string(100, '\xc3')}));
   EXPECT_EQ(long_e, std::string(80, 'x') + "... (400 bytes)");
   EXPECT_EQ(script_excerpt("a\tb\x01\xff"), "a\\x09b\\x01\\xff");
+  // The limit is on what is written: escapes count 4 bytes each.
+  std::string escaped;
+  for (int i = 0; i < 20; ++i) escaped += "\\xff";
+  EXPECT_EQ(script_excerpt(std::string(200, '\xff')), escaped + "... (200 bytes)");
   // A long multi-byte string in a line that is not JSON: the quoted part stays whole characters.
   std::string e_acute;
   for (int i = 0; i < 300; ++i) e_acute += "é";
