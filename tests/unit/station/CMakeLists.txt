@@ -16,5 +16,6 @@ telearm_test(telearm_station_core_tests LABELS unit SOURCES station_test.cpp LIB
 telearm_test(telearm_station_urdf_tests LABELS unit SOURCES station_urdf_test.cpp LIBS telearm_station telearm_backends telearm_kinematics fmt::fmt)
 target_compile_definitions(telearm_station_urdf_tests PRIVATE TELEARM_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
 
-# The `telearm script` line decoder (script_line.hpp): every bad line class, the reader's limit.
-telearm_test(telearm_script_line_tests LABELS unit SOURCES script_line_test.cpp LIBS telearm_station)
+# `telearm script`: the line decoder (script_line.hpp; every bad line class, the reader's limit)
+# and ScriptRunner on the sim backend.
+telearm_test(telearm_script_line_tests LABELS unit SOURCES script_line_test.cpp script_runner_test.cpp LIBS telearm_station telearm_backends)
