@@ -3,6 +3,8 @@
 
 #include <fcntl.h>
 #include <poll.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -14,6 +16,10 @@ FdTransport::FdTransport(int fd, std::string description) : fd_(fd), description
   // Non-blocking, so a write to a stalled peer can be bounded by poll rather than hang.
   const int flags = fcntl(fd, F_GETFL);
   if (flags >= 0) fcntl(fd, F_SETFL, flags | O_NONBLOCK);
+  // A write to a socket whose peer is gone raises SIGPIPE, which would kill a process that did
+  // not ignore it; send(MSG_NOSIGNAL) turns it into EPIPE, a link loss like any other.
+  struct stat st{};
+  is_socket_ = fstat(fd, &st) == 0 && S_ISSOCK(st.st_mode);
 }
 
 FdTransport::~FdTransport() { close(); }
@@ -29,7 +35,8 @@ void FdTransport::write(std::span<const std::uint8_t> bytes) {
   while (done < bytes.size()) {
     const int fd = fd_.load();
     if (fd < 0) throw TransportError(description_ + ": closed");
-    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+    const ssize_t n = is_socket_ ? ::send(fd, bytes.data() + done, bytes.size() - done, MSG_NOSIGNAL)
+                                 : ::write(fd, bytes.data() + done, bytes.size() - done);
     if (n > 0) {
       done += static_cast<std::size_t>(n);
       stalled_ms = 0;

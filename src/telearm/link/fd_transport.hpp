@@ -1,7 +1,9 @@
 // fd_transport.hpp — Transport over a POSIX file descriptor (serial tty, pty, socket).
 //
 // Reads use poll() with the caller's deadline; POLLHUP/POLLERR, EIO and end-of-file all mean the
-// peer is gone (a pty whose simulator exited, a USB adapter unplugged) and raise TransportError.
+// peer is gone (a pty whose simulator exited, a USB adapter unplugged) and raise TransportError,
+// as does a failed write (EIO on a hung-up tty, EPIPE on a socket): the session treats each as a
+// link loss at once.
 #pragma once
 
 #include <atomic>
@@ -30,6 +32,7 @@ class FdTransport : public Transport {
  private:
   std::atomic<int> fd_;
   std::string description_;
+  bool is_socket_ = false;  // write with send(MSG_NOSIGNAL)
 };
 
 }  // namespace telearm::link

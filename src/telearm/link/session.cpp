@@ -149,12 +149,18 @@ CommandResult Session::estop() { return wait(submit(proto::MsgType::kEstop), pro
 CommandResult Session::reset() { return wait(submit(proto::MsgType::kReset), proto::MsgType::kReset); }
 
 CommandResult Session::arm() {
-  const std::uint64_t gen = generation();
+  std::uint64_t gen = 0, disarms = 0;
+  {
+    std::lock_guard lock(mu_);
+    gen = generation_;
+    disarms = disarm_epoch_;
+  }
   CommandResult r = wait(submit(proto::MsgType::kArm), proto::MsgType::kArm);
   if (r.ok()) {
     std::lock_guard lock(mu_);
-    // An ACK from an older connection does not arm the new one.
-    if (generation_ == gen && state_ == LinkState::kConnected) armed_ = true;
+    // An ACK from an older connection does not arm the new one, and a DISARM/ESTOP/RESET
+    // submitted meanwhile (it went out after this ARM) wins even if the ACK was first.
+    if (generation_ == gen && disarm_epoch_ == disarms && state_ == LinkState::kConnected) armed_ = true;
   }
   return r;
 }
@@ -203,10 +209,7 @@ bool Session::wait_telemetry(const std::function<bool(const proto::Telemetry&)>&
   return ok;
 }
 
-LinkState Session::state() const {
-  std::lock_guard lock(mu_);
-  return state_;
-}
+LinkState Session::state() const { return state_.load(); }
 std::string Session::last_error() const {
   std::lock_guard lock(mu_);
   return last_error_;
@@ -271,18 +274,44 @@ std::future<CommandResult> Session::enqueue(proto::MsgType type, const Encoder& 
   refused.type = type;
   refused.status = CommandResult::Status::kRefused;
   const bool handshake = type == proto::MsgType::kIdentify;
+  const bool estop = type == proto::MsgType::kEstop;
+  // Commands an ESTOP submitted after them voids (see supersede_before_estop).
+  const bool voided_by_estop =
+      type == proto::MsgType::kArm || type == proto::MsgType::kReset || type == proto::MsgType::kSetTargets;
+  const std::uint64_t estops_at_submit = estop_epoch_;
+  if (type == proto::MsgType::kDisarm || estop || type == proto::MsgType::kReset) {
+    // From the moment it is submitted (before any wait), whatever the reply: this session no
+    // longer claims the device is armed, and an ARM acknowledged meanwhile does not re-arm it.
+    armed_ = false;
+    ++disarm_epoch_;
+  }
+  if (estop) ++estop_epoch_;
   if (!internal) {
     if (state_ == LinkState::kIncompatible) {
       refused.message = type_name(type) + " refused: " + last_error_;
       return ready(refused);
     }
-    // Bounded wait for the link and for a window slot: a caller never queues without limit.
+    // A target for a link that is down is stale: the reconnected device is disarmed and would
+    // refuse it, and waiting here would hold the caller (the backend's sender) for command_timeout.
+    if (type == proto::MsgType::kSetTargets && state_ != LinkState::kConnected) {
+      refused.status = CommandResult::Status::kLinkDown;
+      refused.message = "SET_TARGETS: link " + to_string(state_) +
+                        (last_error_.empty() ? std::string() : " (" + last_error_ + ")");
+      return ready(refused);
+    }
+    // Bounded wait for the link and for a window slot: a caller never queues without limit. An
+    // ESTOP takes no slot: a silent device with retransmitting requests must not hold it back.
     const auto deadline = Clock::now() + opt_.command_timeout;
+    auto has_room = [&] { return estop || in_flight_.size() < opt_.max_in_flight; };
     cv_.wait_until(lock, deadline, [&] {
-      return stop_ || state_ == LinkState::kIncompatible ||
-             (state_ == LinkState::kConnected && in_flight_.size() < opt_.max_in_flight);
+      return stop_ || state_ == LinkState::kIncompatible || (voided_by_estop && estop_epoch_ != estops_at_submit) ||
+             (state_ == LinkState::kConnected && has_room());
     });
-    if (state_ != LinkState::kConnected || in_flight_.size() >= opt_.max_in_flight) {
+    if (voided_by_estop && estop_epoch_ != estops_at_submit) {
+      refused.message = type_name(type) + " superseded by an ESTOP submitted while it waited; not sent";
+      return ready(refused);
+    }
+    if (state_ != LinkState::kConnected || !has_room()) {
       refused.status = state_ == LinkState::kConnected ? CommandResult::Status::kTimeout : CommandResult::Status::kLinkDown;
       refused.message = type_name(type) + ": link " + to_string(state_) +
                         (state_ == LinkState::kConnected ? std::string(", send window full") : std::string()) +
@@ -294,8 +323,18 @@ std::future<CommandResult> Session::enqueue(proto::MsgType type, const Encoder& 
     refused.message = "link down";
     return ready(refused);
   }
+  // Only ESTOP and internal requests (heartbeat, handshake, post-reconnect DISARM, each bounded by
+  // max_tries) go past max_in_flight, so this bound is never reached in practice; it keeps the SEQ
+  // search below finite.
+  if (in_flight_.size() >= 255) {
+    refused.status = CommandResult::Status::kTimeout;
+    refused.message = type_name(type) + ": 255 requests unacknowledged, no free sequence number";
+    return ready(refused);
+  }
+  // Under mu_ from here to the write: the I/O thread cannot retransmit a voided request first.
+  if (estop) supersede_before_estop();
 
-  // Never reuse a SEQ that is still waiting for its reply (at most max_in_flight are).
+  // Never reuse a SEQ that is still waiting for its reply.
   while (in_flight_.count(next_seq_)) ++next_seq_;
   const std::uint8_t seq = next_seq_++;
   std::uint8_t buf[proto::kMaxFrameSize];
@@ -314,12 +353,25 @@ std::future<CommandResult> Session::enqueue(proto::MsgType type, const Encoder& 
   auto fut = req.promise.get_future();
   const std::vector<std::uint8_t> bytes = req.frame;
   in_flight_.emplace(seq, std::move(req));
-  if (type == proto::MsgType::kDisarm || type == proto::MsgType::kEstop || type == proto::MsgType::kReset) {
-    armed_ = false;  // whatever the reply, this session no longer claims the device is armed
-  }
   if (type == proto::MsgType::kHeartbeat) ++stats_.heartbeats;
   write_locked(bytes, lock);
   return fut;
+}
+
+void Session::supersede_before_estop() {
+  // Their first transmission went out before this ESTOP (the byte stream keeps the order), so the
+  // device sees them first; a retransmission would come after it — a RESET would clear the latch,
+  // an ARM or a target would follow a lost ESTOP frame. Complete them now instead.
+  std::vector<std::uint8_t> seqs;
+  for (const auto& [seq, req] : in_flight_)
+    if (req.type == proto::MsgType::kArm || req.type == proto::MsgType::kReset || req.type == proto::MsgType::kSetTargets)
+      seqs.push_back(seq);
+  for (auto seq : seqs) {
+    CommandResult r;
+    r.status = CommandResult::Status::kRefused;
+    r.message = type_name(in_flight_.at(seq).type) + " superseded by ESTOP (not retransmitted after it)";
+    complete(seq, r);
+  }
 }
 
 bool Session::write_locked(const std::vector<std::uint8_t>& bytes, std::unique_lock<std::mutex>& lock) {
@@ -630,6 +682,7 @@ void Session::lose_link(const std::string& why, std::unique_lock<std::mutex>&) {
   // (the I/O thread's copy, released when its read returns) closes it.
   transport_.reset();
   ++stats_.link_losses;
+  ++disarm_epoch_;
   last_error_ = why;
   if (state_ != LinkState::kIncompatible) state_ = LinkState::kConnecting;
   armed_ = false;

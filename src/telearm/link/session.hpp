@@ -9,6 +9,12 @@
 //
 // Safety: the session never arms by itself. After any reconnection it sends DISARM (the device
 // holds its pulses) and reports armed() == false; only an explicit arm() moves the device again.
+// ESTOP is never held back: it is written at once whatever the send window holds (it may exceed
+// max_in_flight), and it supersedes every ARM, RESET and SET_TARGETS submitted before it — those
+// in flight are completed as refused (never retransmitted after it), those still waiting for a
+// window slot are refused when they wake — so nothing sent before an e-stop reaches the device
+// after it. A hang-up, end of file or write error on the transport is a link loss at once; the
+// silence timeout is only for a device that is there but mute.
 //
 // Threading: one internal I/O thread owns reading, parsing, retransmission, heartbeats and
 // reconnection. The public API is thread-safe: commands are encoded and written from the
@@ -17,6 +23,7 @@
 #pragma once
 
 #include <array>
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
@@ -106,7 +113,10 @@ class Session {
   DeviceInfo wait_connected(std::chrono::milliseconds timeout);
 
   // Asynchronous commands: the future is always completed (ACK, NACK, timeout after max_tries,
-  // link down, or refused locally), never abandoned.
+  // link down, or refused locally), never abandoned. A command waits (bounded by command_timeout)
+  // for a free window slot and for a link that is reconnecting; SET_TARGETS does not wait for a
+  // reconnection (the reconnected device is disarmed and would refuse it) and ESTOP never waits
+  // for a window slot.
   std::future<CommandResult> submit_targets(const proto::SetTargets& targets);
   std::future<CommandResult> submit(proto::MsgType type);  // HEARTBEAT, ARM, DISARM, ESTOP, RESET
 
@@ -128,7 +138,7 @@ class Session {
                       std::chrono::milliseconds timeout, TelemetrySnapshot* last = nullptr,
                       Clock::time_point after = Clock::time_point{});
 
-  [[nodiscard]] LinkState state() const;
+  [[nodiscard]] LinkState state() const;           // lock-free (status paths may poll it)
   [[nodiscard]] std::string last_error() const;   // why the link is not connected, if it is not
   [[nodiscard]] std::optional<DeviceInfo> device() const;
   [[nodiscard]] std::uint64_t generation() const;  // 1 after the first handshake, +1 per reconnect
@@ -157,6 +167,7 @@ class Session {
   std::future<CommandResult> enqueue(proto::MsgType type, const Encoder& encode, bool internal,
                                      std::unique_lock<std::mutex>& lock);
   bool write_locked(const std::vector<std::uint8_t>& bytes, std::unique_lock<std::mutex>& lock);
+  void supersede_before_estop();  // mu_ held: completes in-flight ARM/RESET/SET_TARGETS as refused
   CommandResult wait(std::future<CommandResult> f, proto::MsgType type);
 
   void io_loop();
@@ -174,7 +185,8 @@ class Session {
   mutable std::mutex mu_;
   std::condition_variable cv_;            // state, telemetry, window changes
   std::shared_ptr<Transport> transport_;  // null while disconnected
-  LinkState state_ = LinkState::kConnecting;
+  // Written under mu_; atomic so state() never waits for a caller that holds mu_ across a write.
+  std::atomic<LinkState> state_{LinkState::kConnecting};
   std::string last_error_;
   bool stop_ = false;
   bool armed_ = false;
@@ -182,6 +194,8 @@ class Session {
   std::string drop_reason_;
   std::uint8_t next_seq_ = 0;
   std::uint64_t generation_ = 0;
+  std::uint64_t estop_epoch_ = 0;   // +1 per ESTOP submitted: ARM/RESET/SET_TARGETS older than it are void
+  std::uint64_t disarm_epoch_ = 0;  // +1 per DISARM/ESTOP/RESET submitted and per link loss
   std::optional<DeviceInfo> device_;
   std::map<std::uint8_t, Request> in_flight_;
   std::optional<std::uint8_t> identify_seq_;

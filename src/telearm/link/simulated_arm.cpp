@@ -1,6 +1,8 @@
 // simulated_arm.cpp — fork/exec of telearm-avrsim, its ready line, stdout draining, shutdown.
 #include "telearm/link/simulated_arm.hpp"
 
+#include "telearm/link/serial_transport.hpp"
+
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -128,18 +130,36 @@ void SimulatedArm::drain() {
   }
 }
 
+std::optional<std::string> SimulatedArm::reap_locked(bool wait) const {
+  if (exit_reason_ || pid_ <= 0) return exit_reason_;
+  int status = 0;
+  const pid_t r = waitpid(pid_, &status, wait ? 0 : WNOHANG);
+  if (r == 0) return std::nullopt;  // still running
+  std::string how;
+  if (r < 0) how = std::string("cannot be waited for: ") + std::strerror(errno);
+  else if (WIFSIGNALED(status)) how = "exited (signal " + std::to_string(WTERMSIG(status)) + ")";
+  else if (WIFEXITED(status)) how = "exited (status " + std::to_string(WEXITSTATUS(status)) + ")";
+  else how = "exited";
+  exit_reason_ = "telearm-avrsim (pid " + std::to_string(pid_) + ") " + how;
+  return exit_reason_;
+}
+
+std::optional<std::string> SimulatedArm::exited() const {
+  std::lock_guard lock(status_mu_);
+  return reap_locked(false);
+}
+
 SimulatedArm::~SimulatedArm() {
-  if (pid_ > 0) {
-    kill(pid_, SIGTERM);
-    int status = 0;
-    bool reaped = false;
-    for (int i = 0; i < 200 && !reaped; ++i) {
-      if (waitpid(pid_, &status, WNOHANG) == pid_) reaped = true;
-      else usleep(10000);
-    }
-    if (!reaped) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, &status, 0);
+  {
+    // Only a child not yet reaped is signalled: a reaped pid may already be someone else's.
+    std::lock_guard lock(status_mu_);
+    if (pid_ > 0 && !reap_locked(false)) {
+      kill(pid_, SIGTERM);
+      for (int i = 0; i < 200 && !reap_locked(false); ++i) usleep(10000);
+      if (!exit_reason_) {
+        kill(pid_, SIGKILL);
+        reap_locked(true);
+      }
     }
   }
   stop_ = true;
@@ -147,6 +167,28 @@ SimulatedArm::~SimulatedArm() {
   if (stdin_fd_ >= 0) close(stdin_fd_);
   if (stdout_fd_ >= 0) close(stdout_fd_);
   if (!stderr_path_.empty()) unlink(stderr_path_.c_str());
+}
+
+TransportFactory simulated_arm_factory(const std::shared_ptr<SimulatedArm>& arm, unsigned baud) {
+  return [weak = std::weak_ptr<SimulatedArm>(arm), baud]() -> std::unique_ptr<Transport> {
+    const auto sim = weak.lock();
+    if (!sim) throw TransportError("simulated arm stopped; restart the station");
+    auto refuse = [&](const std::string& why) {
+      return TransportError(why + "; its pty " + sim->pty() +
+                            " is not reopened (it may belong to another program now): restart the station");
+    };
+    if (auto why = sim->exited()) throw refuse(*why);
+    auto t = std::make_unique<SerialTransport>(sim->pty(), baud);
+    // Alive before and after the open: it holds its master for life and an unreaped pid is not
+    // reused, so the pty we opened is its own. (The kernel closes a dying process's files just
+    // before it becomes reapable; another program would have to get the freed pty number inside
+    // that instant, and we to open it then, for this to miss.)
+    if (auto why = sim->exited()) {
+      t->close();
+      throw refuse(*why);
+    }
+    return t;
+  };
 }
 
 std::string find_avrsim_exe(const std::string& self_exe) {

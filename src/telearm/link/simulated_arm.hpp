@@ -1,15 +1,25 @@
 // simulated_arm.hpp — starts `telearm-avrsim` (the real firmware ELF in simavr) as a child
 // process for `--robot avrsim`, reads the pty path from its first JSON line, keeps draining its
 // stdout (optionally into a log file), and stops it when destroyed.
+//
+// A pty number is reused by the kernel as soon as its master closes: once the simulator died,
+// its /dev/pts/N may belong to another program (another simulator) moments later. So the link
+// to a simulated arm is opened only through simulated_arm_factory, which refuses for good once
+// the child has exited, rather than by path.
 #pragma once
 
 #include <sys/types.h>
 
 #include <atomic>
 #include <chrono>
+#include <memory>
+#include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
+
+#include "telearm/link/transport.hpp"
 
 namespace telearm::link {
 
@@ -34,9 +44,16 @@ class SimulatedArm {
   [[nodiscard]] const std::string& pty() const { return pty_; }
   [[nodiscard]] pid_t pid() const { return pid_; }
 
+  // Empty while the child runs; once it has exited (reaped here, waitpid WNOHANG) the reason,
+  // e.g. "telearm-avrsim (pid 1234) exited (signal 9)". Thread-safe.
+  [[nodiscard]] std::optional<std::string> exited() const;
+
  private:
   void drain();
+  std::optional<std::string> reap_locked(bool wait) const;  // status_mu_ held
   pid_t pid_ = -1;
+  mutable std::mutex status_mu_;
+  mutable std::optional<std::string> exit_reason_;  // set once the child is reaped (pid no longer ours)
   int stdout_fd_ = -1;
   int stdin_fd_ = -1;
   std::string stderr_path_;
@@ -46,6 +63,13 @@ class SimulatedArm {
   std::atomic<bool> stop_{false};
   std::thread drainer_;
 };
+
+// Opens the arm's pty for a Session, at `baud` (ignored by a pty). Throws TransportError —
+// "telearm-avrsim (pid N) exited (signal 9); its pty /dev/pts/M is not reopened (it may belong to
+// another program now): restart the station" — once the child has exited (checked before and
+// after the open, so a pty that changed hands in between is closed again unused), or when the
+// SimulatedArm is gone. Holds only a weak reference.
+TransportFactory simulated_arm_factory(const std::shared_ptr<SimulatedArm>& arm, unsigned baud);
 
 // Locates telearm-avrsim and the firmware ELF for a program at `self_exe`: the environment
 // (TELEARM_AVRSIM, TELEARM_FIRMWARE_ELF) first, then the build-tree layout next to the program,

@@ -59,7 +59,11 @@ std::unique_ptr<RobotBackend> make_avrsim_backend(const BackendOptions& options)
     so.ready_timeout = std::max(timeout, std::chrono::milliseconds(1000));
     auto arm = std::make_shared<link::SimulatedArm>(so);
     SessionDevice d;
-    d.open = link::serial_factory(arm->pty(), options.serial_baud);
+    // Never by path alone: once this child died its pty number may be another simulator's. The
+    // factory refuses from then on, so the session stays disconnected (the Station shows
+    // LINK_LOST) and last_error() says the simulator exited and the station must be restarted.
+    d.open = link::simulated_arm_factory(arm, options.serial_baud);
+    d.pid = arm->pid();
     d.description = "avrsim " + arm->pty() + " (" + so.firmware_elf + ")";
     d.keep_alive = arm;
     return d;

@@ -57,6 +57,7 @@ SessionBackend::~SessionBackend() {
   }
   pending_cv_.notify_all();
   if (sender_.joinable()) sender_.join();
+  live_session_.store(nullptr);
   session_.reset();  // before the device it talks to
   device_ = SessionDevice{};
 }
@@ -100,8 +101,10 @@ void SessionBackend::connect(std::chrono::milliseconds timeout) {
     session.reset();
     fail(dev.description + ": " + e.what());
   }
+  device_pid_.store(dev.pid);
   device_ = std::move(dev);
   session_ = std::move(session);
+  live_session_.store(session_.get());
   firmware_ = info.name + " " + std::to_string(info.fw_major) + "." + std::to_string(info.fw_minor) + "." +
               std::to_string(info.fw_patch);
   refresh_status();
@@ -187,10 +190,17 @@ void SessionBackend::refresh_status() {
   const auto tel = session_->telemetry();
   s.generation = session_->generation();
   s.link = session_->stats();
-  bool armed = false;
+  // session_->armed() is read outside refresh_mu_ (it takes the session's lock); a command that
+  // started or was submitted since the epoch was read makes this reading stale, so it stores false.
+  std::uint64_t epoch = 0;
   {
     std::lock_guard refresh_lock(refresh_mu_);
-    armed = state == link::LinkState::kConnected && session_->armed();
+    epoch = disarm_epoch_;
+  }
+  bool armed = state == link::LinkState::kConnected && session_->armed();
+  {
+    std::lock_guard refresh_lock(refresh_mu_);
+    armed = armed && disarming_ == 0 && disarm_epoch_ == epoch;
     armed_.store(armed, std::memory_order_release);
   }
   if (tel) {
@@ -224,6 +234,15 @@ void SessionBackend::refresh_status() {
 BackendStatus SessionBackend::status() const {
   std::lock_guard lock(status_mu_);
   BackendStatus s = snapshot_;
+  // The link state is live too: a hang-up shows at once, whatever the sender is doing (the
+  // snapshot is rebuilt by the sender, which may be waiting on a target's reply).
+  if (const link::Session* session = live_session_.load()) {
+    const link::LinkState state = session->state();  // an atomic load: no lock, no allocation
+    if (state != link::LinkState::kConnected) {
+      s.device = state == link::LinkState::kIncompatible ? DeviceStatus::incompatible : DeviceStatus::disconnected;
+      s.outputs_on = false;
+    }
+  }
   // The counters are live (the snapshot may be up to kStatusRefresh old).
   counters_.copy_to(s);
   s.last_clamp_mask = clamp_mask_.load();
@@ -241,18 +260,27 @@ BackendResult SessionBackend::run_command(link::proto::MsgType type, const char*
   if (type == proto::MsgType::kArm) {
     r = session_->arm();  // the session marks itself armed only on this connection's ACK
   } else {
-    std::future<link::CommandResult> fut;
     {
-      // Under refresh_mu_, so a concurrent refresh_status cannot store armed_ = true from a
-      // session.armed() it read before this command was written (the session clears it on submit).
+      // From here until the session has the command, no refresh_status may store armed_ = true
+      // from a session.armed() read before it (the session clears it when the command is
+      // submitted, before any wait for the link or a window slot).
       std::lock_guard refresh_lock(refresh_mu_);
+      ++disarming_;
+      ++disarm_epoch_;
       armed_.store(false);
       {
         std::lock_guard lock(pending_mu_);
         if (has_pending_) counters_.skipped.fetch_add(1);  // a target stored before this command must not follow it
         has_pending_ = false;
       }
-      fut = session_->submit(type);
+    }
+    // Not under refresh_mu_: DISARM and RESET may wait here for a window slot (bounded), and an
+    // ESTOP from another thread must not wait for them. ESTOP itself never waits for a slot.
+    std::future<link::CommandResult> fut = session_->submit(type);
+    {
+      std::lock_guard refresh_lock(refresh_mu_);
+      --disarming_;
+      ++disarm_epoch_;
     }
     if (fut.wait_for(options_.command_timeout + 500ms) == std::future_status::ready) {
       r = fut.get();

@@ -59,6 +59,18 @@ class FirmwareOnSocket {
   }
   proto::DeviceState state() { return with_device([](auto& fw, auto&) { return fw.state(); }); }
 
+  // The device end goes away as a dying simulator's pty master does: the host reads end of file
+  // at once, and no further open succeeds (unplugged_).
+  void hang_up() {
+    unplugged_ = true;
+    ::shutdown(dev_fd_, SHUT_RDWR);
+  }
+  // The device stops reading: host writes fail with EPIPE, while its replies may still come.
+  void stop_reading() { ::shutdown(dev_fd_, SHUT_RD); }
+  // The device stops processing and answering (a SIGSTOPped simulator): bytes still go into the
+  // socket buffer, nothing comes back.
+  std::atomic<bool> mute_{false};
+
   std::atomic<bool> unplugged_{false};
 
  private:
@@ -66,6 +78,10 @@ class FirmwareOnSocket {
     using namespace std::chrono;
     const auto t0 = steady_clock::now();
     while (!stop_) {
+      if (mute_) {
+        std::this_thread::sleep_for(microseconds(500));
+        continue;
+      }
       std::uint8_t buf[256];
       const ssize_t n = ::recv(dev_fd_, buf, sizeof buf, MSG_DONTWAIT);
       std::vector<std::uint8_t> tx;

@@ -1,10 +1,14 @@
 // session_test.cpp — Session against the real firmware core over a socketpair (label unit):
 // handshake, version mismatch, arm / SET_TARGETS / ACK, NACK when not armed, retransmission of a
-// dropped frame, bounded failure, heartbeat keeping the watchdog fed, e-stop latch, config, and
-// reconnection that never re-arms.
+// dropped frame, bounded failure, heartbeat keeping the watchdog fed, e-stop latch, config,
+// reconnection that never re-arms, a hang-up or write error seen at once (a mute device only after
+// the silence timeout), and ESTOP never held by the send window nor followed by older requests.
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <future>
+#include <mutex>
+#include <thread>
 
 #include "session_device_rig.hpp"
 #include "telearm/link/session.hpp"
@@ -27,6 +31,71 @@ proto::SetTargets targets(std::initializer_list<std::uint16_t> us) {
 
 bool is_type(std::span<const std::uint8_t> frame, proto::MsgType type) {
   return frame.size() > 3 && frame[3] == static_cast<std::uint8_t>(type);
+}
+
+// Every frame the host wrote (a write is one frame: the session writes whole frames), in order.
+struct WireLog {
+  struct Entry {
+    proto::MsgType type;
+    std::uint8_t seq;
+    link::Clock::time_point at;
+  };
+  std::mutex mu;
+  std::vector<Entry> frames;
+  std::vector<Entry> snapshot() {
+    std::lock_guard lock(mu);
+    return frames;
+  }
+  int count(proto::MsgType type) {
+    int n = 0;
+    for (const auto& e : snapshot()) n += e.type == type;
+    return n;
+  }
+};
+
+class RecordingTransport : public link::Transport {
+ public:
+  RecordingTransport(std::unique_ptr<link::Transport> inner, WireLog& log) : inner_(std::move(inner)), log_(log) {}
+  void write(std::span<const std::uint8_t> bytes) override {
+    inner_->write(bytes);
+    if (bytes.size() > 3) {
+      std::lock_guard lock(log_.mu);
+      log_.frames.push_back({static_cast<proto::MsgType>(bytes[3]), bytes[2], link::Clock::now()});
+    }
+  }
+  std::size_t read_some(std::span<std::uint8_t> b, std::chrono::milliseconds t) override { return inner_->read_some(b, t); }
+  void close() override { inner_->close(); }
+  [[nodiscard]] std::string describe() const override { return "recording(" + inner_->describe() + ")"; }
+
+ private:
+  std::unique_ptr<link::Transport> inner_;
+  WireLog& log_;
+};
+
+template <class Pred>
+bool eventually(Pred pred, std::chrono::milliseconds timeout) {
+  const auto deadline = link::Clock::now() + timeout;
+  while (!pred()) {
+    if (link::Clock::now() >= deadline) return false;
+    std::this_thread::sleep_for(1ms);
+  }
+  return true;
+}
+
+double ms_since(link::Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(link::Clock::now() - t0).count();
+}
+
+// A device that stops answering must not end the link during these tests (only the hang-up
+// tests end it, and they must do so long before this), nor may a retransmitted request give up.
+SessionOptions patient() {
+  SessionOptions opt;
+  opt.silence_timeout = 10s;
+  opt.command_timeout = 5s;
+  opt.max_tries = 1000;
+  opt.heartbeat_period = 10s;  // no heartbeats: only the test's requests occupy the window
+  opt.max_in_flight = 4;
+  return opt;
 }
 
 TEST(Session, HandshakeIdentifiesTheFirmwareAndLeavesItDisarmed) {
@@ -237,6 +306,173 @@ TEST(Session, CommandsWhileTheDeviceIsGoneFailWithinTheTimeout) {
   dev.unplugged_ = false;
   EXPECT_NO_THROW(s.wait_connected(3s));
   EXPECT_FALSE(s.armed());
+}
+
+TEST(Session, EstopIsWrittenAtOnceWhileTheWindowIsFullOfRequestsADeviceNeverAnswers) {
+  FirmwareOnSocket dev;
+  WireLog wire;
+  auto open = [&, inner = dev.factory()]() -> std::unique_ptr<link::Transport> {
+    return std::make_unique<RecordingTransport>(inner(), wire);
+  };
+  const SessionOptions opt = patient();
+  Session s(open, opt);
+  s.wait_connected(2s);
+  ASSERT_TRUE(s.arm().ok());
+  dev.mute_ = true;  // from here on nothing is acknowledged: every request retransmits
+  auto arm = s.submit(proto::MsgType::kArm);
+  std::vector<std::future<CommandResult>> targets_in_flight;
+  for (int i = 0; i < 3; ++i) targets_in_flight.push_back(s.submit_targets(targets({static_cast<std::uint16_t>(1400 + i)})));
+  // The window (4) is full: a fifth request waits for a slot instead of going out.
+  auto fifth = std::async(std::launch::async, [&] { return s.submit(proto::MsgType::kConfigGet).get(); });
+  ASSERT_TRUE(eventually([&] { return wire.count(proto::MsgType::kArm) >= 3; }, 2s)) << "ARM is not being retransmitted";
+  EXPECT_EQ(wire.count(proto::MsgType::kConfigGet), 0) << "the window was not full";
+
+  const auto t0 = link::Clock::now();
+  auto estop = s.submit(proto::MsgType::kEstop);
+  const double submit_ms = ms_since(t0);
+  const auto frames = wire.snapshot();
+  ASSERT_FALSE(frames.empty());
+  EXPECT_EQ(frames.back().type, proto::MsgType::kEstop) << "ESTOP not on the wire when submit() returned";
+  std::printf("ESTOP written %.2f ms after submit with a full window (command_timeout %lld ms)\n", submit_ms,
+              static_cast<long long>(opt.command_timeout.count()));
+  EXPECT_LT(submit_ms, 100.0);
+  const double written_ms = std::chrono::duration<double, std::milli>(frames.back().at - t0).count();
+  EXPECT_LT(written_ms, 100.0);
+  // Its SEQ is none of the requests it overtook (all of them still unanswered when it went out).
+  const std::uint8_t estop_seq = frames.back().seq;
+  for (std::size_t i = 0; i + 1 < frames.size(); ++i) {
+    if (frames[i].type == proto::MsgType::kArm || frames[i].type == proto::MsgType::kSetTargets) {
+      EXPECT_NE(frames[i].seq, estop_seq) << "SEQ reused while in flight";
+    }
+  }
+
+  // The ARM and the targets it overtook are completed at once as superseded, not left to retransmit.
+  ASSERT_EQ(arm.wait_for(100ms), std::future_status::ready);
+  const CommandResult a = arm.get();
+  EXPECT_EQ(a.status, CommandResult::Status::kRefused) << a.message;
+  EXPECT_NE(a.message.find("superseded by ESTOP"), std::string::npos) << a.message;
+  for (auto& f : targets_in_flight) {
+    ASSERT_EQ(f.wait_for(100ms), std::future_status::ready);
+    EXPECT_EQ(f.get().status, CommandResult::Status::kRefused);
+  }
+  EXPECT_FALSE(s.armed());
+  dev.mute_ = false;
+  ASSERT_EQ(estop.wait_for(3s), std::future_status::ready);
+  EXPECT_TRUE(estop.get().ok());
+  EXPECT_EQ(dev.state(), proto::DeviceState::kEstop);
+  EXPECT_TRUE(fifth.get().ok()) << "the request that waited for a slot goes out once there is one";
+}
+
+TEST(Session, NoArmResetOrTargetIsRetransmittedAfterAnEstop) {
+  FirmwareOnSocket dev;
+  WireLog wire;
+  auto open = [&, inner = dev.factory()]() -> std::unique_ptr<link::Transport> {
+    return std::make_unique<RecordingTransport>(inner(), wire);
+  };
+  Session s(open, patient());
+  s.wait_connected(2s);
+  ASSERT_TRUE(s.arm().ok());
+  ASSERT_TRUE(s.estop().ok());
+  ASSERT_EQ(dev.state(), proto::DeviceState::kEstop);
+  // A silent device (e.g. a stopped process: its input still buffers) with RESET and ARM
+  // retransmitting, then an ESTOP: the device must end latched. Every copy of RESET it
+  // receives clears the latch, so one that went out after the ESTOP would leave it DISARMED.
+  dev.mute_ = true;
+  auto reset = s.submit(proto::MsgType::kReset);
+  auto arm = s.submit(proto::MsgType::kArm);
+  auto target = s.submit_targets(targets({1300}));
+  ASSERT_TRUE(eventually([&] { return wire.count(proto::MsgType::kReset) >= 3; }, 2s));
+  auto estop = s.submit(proto::MsgType::kEstop);
+  // Several retransmission timeouts of the ESTOP: the older requests (sent earlier, on the same
+  // timeout) would have been retransmitted at least twice in this time.
+  ASSERT_TRUE(eventually([&] { return wire.count(proto::MsgType::kEstop) >= 2 + 3; }, 3s));
+  const auto frames = wire.snapshot();
+  // The ESTOP under test is the first one after the RESET went out (the earlier one latched it).
+  std::size_t first_reset = frames.size();
+  for (std::size_t i = 0; i < frames.size(); ++i)
+    if (frames[i].type == proto::MsgType::kReset) {
+      first_reset = i;
+      break;
+    }
+  ASSERT_LT(first_reset, frames.size());
+  std::size_t estop_at = frames.size();
+  for (std::size_t i = first_reset; i < frames.size(); ++i)
+    if (frames[i].type == proto::MsgType::kEstop) {
+      estop_at = i;
+      break;
+    }
+  ASSERT_LT(estop_at, frames.size());
+  int after = 0;
+  for (std::size_t i = estop_at + 1; i < frames.size(); ++i) {
+    EXPECT_TRUE(frames[i].type == proto::MsgType::kEstop) << "frame type 0x" << std::hex
+                                                           << static_cast<unsigned>(frames[i].type) << " after the ESTOP";
+    ++after;
+  }
+  EXPECT_GE(after, 2) << "the ESTOP itself is retransmitted until answered";
+  for (auto* f : {&reset, &arm, &target}) {
+    ASSERT_EQ(f->wait_for(100ms), std::future_status::ready);
+    const CommandResult r = f->get();
+    EXPECT_EQ(r.status, CommandResult::Status::kRefused) << r.message;
+  }
+  dev.mute_ = false;  // the device now reads the whole backlog in order
+  ASSERT_EQ(estop.wait_for(3s), std::future_status::ready);
+  EXPECT_TRUE(estop.get().ok());
+  ASSERT_TRUE(eventually([&] { return s.stats().acks >= 3; }, 2s));
+  ASSERT_TRUE(s.wait_telemetry([](const proto::Telemetry&) { return true; }, 1s, nullptr, link::Clock::now()));
+  EXPECT_EQ(dev.state(), proto::DeviceState::kEstop) << "a RESET sent before the ESTOP reached the device after it";
+}
+
+TEST(Session, AHangUpIsALinkLossAtOnceNotAfterTheSilenceTimeout) {
+  FirmwareOnSocket dev;
+  Session s(dev.factory(), patient());
+  s.wait_connected(2s);
+  ASSERT_TRUE(s.arm().ok());
+  const auto t0 = link::Clock::now();
+  dev.hang_up();
+  ASSERT_TRUE(eventually([&] { return s.state() != link::LinkState::kConnected; }, 5s));
+  const double lost_ms = ms_since(t0);
+  std::printf("hang-up seen after %.2f ms (silence timeout 10000 ms)\n", lost_ms);
+  EXPECT_LT(lost_ms, 100.0);
+  EXPECT_FALSE(s.armed());
+  EXPECT_EQ(s.last_error().find("silent"), std::string::npos) << s.last_error();
+  EXPECT_EQ(s.stats().link_losses, 1u);
+  // A target for the lost link fails at once, not after command_timeout (5 s here).
+  const auto t1 = link::Clock::now();
+  const CommandResult r = s.set_targets(targets({1300}));
+  EXPECT_EQ(r.status, CommandResult::Status::kLinkDown) << r.message;
+  EXPECT_LT(ms_since(t1), 100.0);
+}
+
+TEST(Session, AWriteErrorIsALinkLossAtOnce) {
+  FirmwareOnSocket dev;
+  Session s(dev.factory(), patient());
+  s.wait_connected(2s);
+  ASSERT_TRUE(s.arm().ok());
+  dev.unplugged_ = true;
+  dev.stop_reading();  // EPIPE on the next write (and no SIGPIPE killing the process)
+  const auto t0 = link::Clock::now();
+  const CommandResult r = s.set_targets(targets({1300}));
+  EXPECT_EQ(r.status, CommandResult::Status::kLinkDown) << r.message;
+  EXPECT_LT(ms_since(t0), 100.0);
+  EXPECT_NE(s.state(), link::LinkState::kConnected);
+  EXPECT_FALSE(s.armed());
+  EXPECT_NE(s.last_error().find("write"), std::string::npos) << s.last_error();
+}
+
+TEST(Session, AMuteButPresentDeviceIsLostOnlyAfterTheSilenceTimeout) {
+  FirmwareOnSocket dev;
+  SessionOptions opt;
+  opt.silence_timeout = 400ms;
+  Session s(dev.factory(), opt);
+  s.wait_connected(2s);
+  const auto t0 = link::Clock::now();
+  dev.mute_ = true;  // as a SIGSTOPped simulator: the descriptor stays open, nothing answers
+  ASSERT_TRUE(eventually([&] { return s.state() != link::LinkState::kConnected; }, 3s));
+  const double lost_ms = ms_since(t0);
+  EXPECT_GE(lost_ms, 350.0) << "lost before the silence timeout";
+  EXPECT_NE(s.last_error().find("silent"), std::string::npos) << s.last_error();
+  dev.mute_ = false;
+  EXPECT_NO_THROW(s.wait_connected(3s)) << "a device that speaks again is reconnected";
 }
 
 }  // namespace
