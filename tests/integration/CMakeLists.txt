@@ -97,6 +97,12 @@ if(TELEARM_FIRMWARE_ELF)
     TELEARM_AVRSIM_EXE="$<TARGET_FILE:telearm-avrsim>" TELEARM_FIRMWARE_ELF="${TELEARM_FIRMWARE_ELF}"
     THESIS_FIRMWARE_ELF="${THESIS_FIRMWARE_ELF}")
   add_dependencies(telearm_backend_contract_avrsim_tests telearm-avrsim telearm_firmware telearm_thesis_fixture)
+  # An avrsim backend whose simulator is killed: the loss seen at once, the dead pty never reopened.
+  telearm_test(link_backend_avrsim_loss_test LABELS integration
+    SOURCES link_backend_avrsim_loss_test.cpp
+    LIBS telearm_avrsim_testkit telearm_backends)
+  target_compile_definitions(link_backend_avrsim_loss_test PRIVATE ${link_defs})
+  add_dependencies(link_backend_avrsim_loss_test telearm-avrsim telearm_firmware)
   # The thesis's obstacle experiment through `telearm script --robot avrsim`, checked on the
   # pulses simavr measured.
   telearm_test(station_obstacle_avrsim_test LABELS integration
