@@ -9,3 +9,9 @@ target_include_directories(telearm_protocol_tests PRIVATE ${PROJECT_SOURCE_DIR}/
 telearm_test(telearm_session_tests LABELS unit
   SOURCES session_test.cpp
   LIBS telearm_link telearm_firmware_host)
+
+# station::SessionBackend (the RobotBackend over a Session) against the same firmware core: e-stop
+# against a waiting command, hang-up seen in status().
+telearm_test(telearm_session_backend_tests LABELS unit
+  SOURCES session_backend_test.cpp
+  LIBS telearm_backends telearm_firmware_host)

@@ -1,7 +1,8 @@
 // session_device_rig.hpp — the real firmware core (firmware/core on firmware/hal/host) running in
 // a thread on the far end of a socketpair, in wall-clock time, so Session unit tests talk to the
 // same state machine, watchdog and rate limiter that run on the ATmega328P. Hooks let a test
-// rewrite device replies (e.g. claim another protocol version) and drop host writes.
+// rewrite device replies (e.g. claim another protocol version), drop or record host writes, mute
+// the device or hang up its end.
 #pragma once
 
 #include <sys/socket.h>
@@ -11,6 +12,7 @@
 #include <chrono>
 #include <functional>
 #include <mutex>
+#include <span>
 #include <thread>
 #include <vector>
 
@@ -152,6 +154,45 @@ class DroppingTransport : public link::Transport {
  private:
   std::unique_ptr<link::Transport> inner_;
   Predicate drop_;
+};
+
+// Every frame the host wrote (a write is one frame: the session writes whole frames), in order.
+struct WireLog {
+  struct Entry {
+    proto::MsgType type;
+    std::uint8_t seq;
+    std::chrono::steady_clock::time_point at;
+  };
+  std::mutex mu;
+  std::vector<Entry> frames;
+  std::vector<Entry> snapshot() {
+    std::lock_guard lock(mu);
+    return frames;
+  }
+  int count(proto::MsgType type) {
+    int n = 0;
+    for (const auto& e : snapshot()) n += e.type == type;
+    return n;
+  }
+};
+
+class RecordingTransport : public link::Transport {
+ public:
+  RecordingTransport(std::unique_ptr<link::Transport> inner, WireLog& log) : inner_(std::move(inner)), log_(log) {}
+  void write(std::span<const std::uint8_t> bytes) override {
+    inner_->write(bytes);
+    if (bytes.size() > 3) {
+      std::lock_guard lock(log_.mu);
+      log_.frames.push_back({static_cast<proto::MsgType>(bytes[3]), bytes[2], std::chrono::steady_clock::now()});
+    }
+  }
+  std::size_t read_some(std::span<std::uint8_t> b, std::chrono::milliseconds t) override { return inner_->read_some(b, t); }
+  void close() override { inner_->close(); }
+  [[nodiscard]] std::string describe() const override { return "recording(" + inner_->describe() + ")"; }
+
+ private:
+  std::unique_ptr<link::Transport> inner_;
+  WireLog& log_;
 };
 
 }  // namespace telearm::testing

@@ -33,45 +33,6 @@ bool is_type(std::span<const std::uint8_t> frame, proto::MsgType type) {
   return frame.size() > 3 && frame[3] == static_cast<std::uint8_t>(type);
 }
 
-// Every frame the host wrote (a write is one frame: the session writes whole frames), in order.
-struct WireLog {
-  struct Entry {
-    proto::MsgType type;
-    std::uint8_t seq;
-    link::Clock::time_point at;
-  };
-  std::mutex mu;
-  std::vector<Entry> frames;
-  std::vector<Entry> snapshot() {
-    std::lock_guard lock(mu);
-    return frames;
-  }
-  int count(proto::MsgType type) {
-    int n = 0;
-    for (const auto& e : snapshot()) n += e.type == type;
-    return n;
-  }
-};
-
-class RecordingTransport : public link::Transport {
- public:
-  RecordingTransport(std::unique_ptr<link::Transport> inner, WireLog& log) : inner_(std::move(inner)), log_(log) {}
-  void write(std::span<const std::uint8_t> bytes) override {
-    inner_->write(bytes);
-    if (bytes.size() > 3) {
-      std::lock_guard lock(log_.mu);
-      log_.frames.push_back({static_cast<proto::MsgType>(bytes[3]), bytes[2], link::Clock::now()});
-    }
-  }
-  std::size_t read_some(std::span<std::uint8_t> b, std::chrono::milliseconds t) override { return inner_->read_some(b, t); }
-  void close() override { inner_->close(); }
-  [[nodiscard]] std::string describe() const override { return "recording(" + inner_->describe() + ")"; }
-
- private:
-  std::unique_ptr<link::Transport> inner_;
-  WireLog& log_;
-};
-
 template <class Pred>
 bool eventually(Pred pred, std::chrono::milliseconds timeout) {
   const auto deadline = link::Clock::now() + timeout;
