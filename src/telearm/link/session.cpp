@@ -285,7 +285,10 @@ std::future<CommandResult> Session::enqueue(proto::MsgType type, const Encoder& 
     armed_ = false;
     ++disarm_epoch_;
   }
-  if (estop) ++estop_epoch_;
+  if (estop) {
+    ++estop_epoch_;
+    cv_.notify_all();  // requests it voids that wait for a slot give up now, not at their deadline
+  }
   if (!internal) {
     if (state_ == LinkState::kIncompatible) {
       refused.message = type_name(type) + " refused: " + last_error_;

@@ -12,7 +12,7 @@
 // ESTOP is never held back: it is written at once whatever the send window holds (it may exceed
 // max_in_flight), and it supersedes every ARM, RESET and SET_TARGETS submitted before it — those
 // in flight are completed as refused (never retransmitted after it), those still waiting for a
-// window slot are refused when they wake — so nothing sent before an e-stop reaches the device
+// window slot are refused at once — so nothing sent before an e-stop reaches the device
 // after it. A hang-up, end of file or write error on the transport is a link loss at once; the
 // silence timeout is only for a device that is there but mute.
 //
