@@ -138,8 +138,113 @@ const char* mime_type(const fs::path& p) {
   if (ext == ".dae") return "model/vnd.collada+xml";
   if (ext == ".txt") return "text/plain; charset=utf-8";
   if (ext == ".woff2") return "font/woff2";
+  if (ext == ".obj") return "model/obj";
+  if (ext == ".glb") return "model/gltf-binary";
+  if (ext == ".gltf") return "model/gltf+json";
+  if (ext == ".ktx2") return "image/ktx2";
+  if (ext == ".webp") return "image/webp";
   return "application/octet-stream";
 }
+
+// ---------------------------------------------------------------------------------------------
+// Access limits (docs/api.md "Access"): connection accounting, the Host header, the file types of
+// the extra static roots.
+
+constexpr std::chrono::milliseconds kAcceptBackoffMin{50}, kAcceptBackoffMax{1000};
+constexpr std::size_t kMaxRefusing = 16;  // 503s being written at once; beyond, a refused socket is cut
+constexpr std::chrono::seconds kWriteTimeout{60};  // one response (a large mesh to a slow client)
+// Closing a socket with unread input sends a TCP reset, which can destroy the response still in
+// the client's buffer (a 413 while it is sending its body): after the last response the server
+// stops sending and reads what comes for at most this long / this much.
+constexpr std::chrono::seconds kLingerTime{1};
+constexpr std::size_t kLingerBytes = 1U << 20U;
+constexpr std::size_t kHeaderLimitBytes = 16 * 1024, kBodyLimitBytes = 16 * 1024;
+
+// An IPv4 client of an IPv6 listener (::ffff:a.b.c.d) counts as its IPv4 address.
+net::ip::address client_address(const net::ip::address& a) {
+  if (a.is_v6() && a.to_v6().is_v4_mapped()) return net::ip::make_address_v4(net::ip::v4_mapped, a.to_v6());
+  return a;
+}
+
+std::string lowercase(std::string_view s) {
+  std::string out(s);
+  std::transform(out.begin(), out.end(), out.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return out;
+}
+
+// Client-supplied text for a message: at most 100 characters, control bytes as '?'.
+std::string printable(std::string_view s) {
+  std::string out(s.substr(0, 100));
+  for (char& c : out)
+    if (static_cast<unsigned char>(c) < 0x20 || static_cast<unsigned char>(c) >= 0x7f) c = '?';
+  if (s.size() > 100) out += "...";
+  return out;
+}
+
+// A Host header value: name (lowercase; an IPv6 literal without its brackets) and optional port.
+struct HostPort {
+  std::string name;
+  bool bracketed = false;
+  std::optional<unsigned> port;
+};
+
+std::optional<HostPort> parse_host(std::string_view h) {
+  HostPort out;
+  std::string_view rest;
+  if (!h.empty() && h.front() == '[') {
+    const auto close = h.find(']');
+    if (close == std::string_view::npos) return std::nullopt;
+    out.name = lowercase(h.substr(1, close - 1));
+    out.bracketed = true;
+    rest = h.substr(close + 1);
+  } else {
+    const auto colon = h.find(':');
+    out.name = lowercase(h.substr(0, colon));
+    rest = colon == std::string_view::npos ? std::string_view{} : h.substr(colon);
+  }
+  if (out.name.empty()) return std::nullopt;
+  if (!rest.empty()) {
+    if (rest.front() != ':' || rest.size() < 2 || rest.size() > 6) return std::nullopt;
+    unsigned v = 0;
+    for (const char c : rest.substr(1)) {
+      if (c < '0' || c > '9') return std::nullopt;
+      v = v * 10 + static_cast<unsigned>(c - '0');
+    }
+    if (v > 65535) return std::nullopt;
+    out.port = v;
+  }
+  return out;
+}
+
+// The IP address a Host names literally (dotted IPv4, or bracketed IPv6); nullopt for a DNS name.
+std::optional<net::ip::address> host_ip(const HostPort& h) {
+  beast::error_code ec;
+  net::ip::address a;
+  if (h.bracketed)
+    a = net::ip::make_address_v6(h.name, ec);
+  else
+    a = net::ip::make_address_v4(h.name, ec);  // inet_pton: dotted quad only ("127.1" is a name)
+  if (ec) return std::nullopt;
+  return a;
+}
+
+// Extra static roots (add_static_root, e.g. the URDF's folder at /meshes/) serve these only: the
+// folder also holds the .urdf, launch files and scripts.
+constexpr std::string_view kMeshTypes = ".stl .dae .obj .ply .glb .gltf .bin .png .jpg .jpeg .ktx2 .webp";
+
+bool is_mesh_type(std::string_view filename) {
+  const auto dot = filename.rfind('.');
+  if (dot == std::string_view::npos || dot == 0) return false;
+  const std::string ext = lowercase(filename.substr(dot));
+  for (std::string_view list = kMeshTypes; !list.empty();) {
+    const auto sp = list.find(' ');
+    if (list.substr(0, sp) == ext) return true;
+    list = sp == std::string_view::npos ? std::string_view{} : list.substr(sp + 1);
+  }
+  return false;
+}
+
+// ---------------------------------------------------------------------------------------------
 
 std::string_view sv(beast::string_view s) { return {s.data(), s.size()}; }
 
@@ -282,6 +387,7 @@ struct WebServer::Impl {
   }
   void on_ws_closed(std::uint64_t id);
   void remove_ws_entry(std::uint64_t id) {
+    conn_release_ws(id);  // connection limits
     std::lock_guard lk(mu);
     ws_sessions.erase(id);
   }
@@ -332,7 +438,8 @@ struct WebServer::Impl {
   bool origin_allowed(std::string_view origin) const {
     return std::find(allowed_origins.begin(), allowed_origins.end(), origin) != allowed_origins.end();
   }
-  std::optional<fs::path> resolve_static(const std::string& path, bool& is_root_page) const;
+  /// `refused` (if given) gets the 404 text when an extra root refuses the file type.
+  std::optional<fs::path> resolve_static(const std::string& path, bool& is_root_page, std::string* refused = nullptr) const;
   json stats_json() const;
   // The station's welcome, typed; a station that throws or answers a non-object counts as an
   // error and yields a bare welcome rather than a dropped client.
@@ -347,6 +454,37 @@ struct WebServer::Impl {
     w["type"] = "welcome";
     return w;
   }
+
+  // --- Connection limits, accept back-off, Host check (docs/api.md "Access") ------------------
+  // Every accepted socket holds one slot (in the total and for its client address) until it
+  // closes: ~HttpSession releases it, or after the upgrade ~WsSession (through remove_ws_entry).
+  // conn_mu is taken alone (never with mu held inside it).
+  std::mutex conn_mu;
+  std::size_t conn_open = 0;
+  std::size_t conn_refusing = 0;
+  std::map<net::ip::address, std::size_t> conn_by_address;
+  std::map<std::uint64_t, net::ip::address> conn_ws;  // upgraded connections, by WsSession id
+  std::atomic<std::uint64_t> c_refused{0}, c_accept_errors{0}, c_timeouts{0};
+  std::optional<net::steady_timer> accept_timer;  // server strand
+  std::chrono::milliseconds accept_backoff{0};
+  net::ip::address listen_address;
+  bool any_ip_host = false;  // listening on 0.0.0.0 or ::
+
+  /// Empty = admitted (counted until conn_release), else why not (the 503 text).
+  std::string conn_admit(const net::ip::address& a);
+  void conn_release(const net::ip::address& a);
+  void conn_adopt_ws(std::uint64_t ws_id, const net::ip::address& a);
+  void conn_release_ws(std::uint64_t ws_id);
+  bool conn_refusal_begin();  ///< false = kMaxRefusing refusals are already being written
+  void conn_refusal_end();
+  void on_accept_error(beast::error_code ec);
+  void host_check_init(const net::ip::address& listen);
+  std::string accepted_hosts() const;
+  /// Empty = the Host header names this station; else the refusal text.
+  std::string host_problem(std::string_view host) const;
+  /// Duplicate Host/Origin, missing or wrong Host: the status and text to refuse with.
+  std::optional<std::pair<http::status, std::string>> header_refusal(const http::request<http::string_body>& req) const;
+  // ---------------------------------------------------------------------------------------------
 };
 
 namespace {
@@ -621,11 +759,26 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
  public:
   HttpSession(WebServer::Impl& srv, tcp::socket&& socket, std::uint64_t id)
       : srv_(srv), stream_(std::move(socket)), id_(id) {}
-  ~HttpSession() { srv_.remove_http(id_); }
+  ~HttpSession() {
+    if (slot_) srv_.conn_release(*slot_);
+    if (refusing_) srv_.conn_refusal_end();
+    srv_.remove_http(id_);
+  }
+
+  /// The connection-limit slot (conn_admit) this connection holds until it closes.
+  void hold_slot(net::ip::address a) { slot_ = std::move(a); }
 
   void run() {
     srv_.add_http(id_, shared_from_this());
     net::dispatch(stream_.get_executor(), beast::bind_front_handler(&HttpSession::do_read, shared_from_this()));
+  }
+  /// Over a connection limit (conn_refusal_begin done): 503 without reading a request, then close.
+  void run_refused(std::string text) {
+    refusing_ = true;
+    srv_.add_http(id_, shared_from_this());
+    net::dispatch(stream_.get_executor(), [self = shared_from_this(), text = std::move(text)]() mutable {
+      self->reply_and_close(http::status::service_unavailable, std::move(text));
+    });
   }
   void post_close() {
     net::post(stream_.get_executor(), [self = shared_from_this()] { self->stream_.close(); });
@@ -635,9 +788,11 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   void do_read() {
     if (srv_.stopping) return stream_.close();
     parser_.emplace();
-    parser_->header_limit(16 * 1024);
-    parser_->body_limit(16 * 1024);
-    stream_.expires_after(std::chrono::seconds(30));
+    parser_->header_limit(kHeaderLimitBytes);
+    parser_->body_limit(kBodyLimitBytes);
+    // The whole request within header_timeout, counted from the connection or the last response:
+    // an idle or slowly dribbling connection (authenticated or not) holds its slot no longer.
+    stream_.expires_after(std::max(srv_.opt.header_timeout, std::chrono::milliseconds(1)));
     http::async_read(stream_, buf_, *parser_, beast::bind_front_handler(&HttpSession::on_read, shared_from_this()));
   }
 
@@ -646,9 +801,56 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
       return;
     }
+    if (ec == beast::error::timeout) {
+      ++srv_.c_timeouts;  // the stream has closed the socket
+      return;
+    }
+    // Answered rather than reset, so the client sees why (then closed: the rest of the request is
+    // not read as a next one).
+    if (ec == http::error::body_limit)
+      return reply_and_close(http::status::payload_too_large,
+                             "413 request body larger than " + std::to_string(kBodyLimitBytes) + " bytes\n");
+    if (ec == http::error::header_limit)
+      return reply_and_close(http::status::request_header_fields_too_large,
+                             "431 request header larger than " + std::to_string(kHeaderLimitBytes) + " bytes\n");
+    if (ec && ec.category() == http::make_error_code(http::error::bad_target).category() && ec != http::error::partial_message)
+      return reply_and_close(http::status::bad_request, "400 malformed HTTP request: " + ec.message() + "\n");
     if (ec) return;
     ++srv_.c_http;
     handle(parser_->release());
+  }
+
+  // A plain-text error with `Connection: close`, for when there is no usable request.
+  void reply_and_close(http::status status, std::string text) {
+    ++srv_.c_errors;
+    set_cookie_ = false;
+    http::response<http::string_body> res{status, 11};
+    finish_headers(res, 11, false);
+    res.set(http::field::content_type, "text/plain; charset=utf-8");
+    res.set(http::field::cache_control, "no-store");
+    if (status == http::status::service_unavailable) res.set(http::field::retry_after, "1");
+    res.body() = std::move(text);
+    res.prepare_payload();
+    send(std::move(res));
+  }
+
+  // After the last response: stop sending, then read and discard what still comes (an oversized
+  // body, a pipelined request) until the client closes, for at most kLingerTime / kLingerBytes.
+  void linger() {
+    beast::error_code ec;
+    stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+    if (ec) return;  // ~HttpSession closes the socket
+    buf_.clear();
+    lingered_ = 0;
+    stream_.expires_after(kLingerTime);
+    do_drain();
+  }
+  void do_drain() {
+    stream_.async_read_some(buf_.prepare(kReadChunk), [self = shared_from_this()](beast::error_code ec, std::size_t n) {
+      self->lingered_ += n;
+      if (ec || self->lingered_ > kLingerBytes) return;  // closed, timed out, or too much: ~HttpSession closes
+      self->do_drain();
+    });
   }
 
   template <class Body>
@@ -667,12 +869,10 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   void send(http::response<Body>&& res) {
     auto sp = std::make_shared<http::response<Body>>(std::move(res));
     const bool close = sp->need_eof();
+    stream_.expires_after(kWriteTimeout);
     http::async_write(stream_, *sp, [self = shared_from_this(), sp, close](beast::error_code ec, std::size_t) {
       if (ec) return;
-      if (close) {
-        self->stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
-        return;
-      }
+      if (close) return self->linger();
       self->do_read();
     });
   }
@@ -695,6 +895,9 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
 
   void handle(http::request<http::string_body> req) {
     set_cookie_ = false;
+    // Host and Origin headers (DNS rebinding, ambiguous duplicates): before the token, for plain
+    // requests and the upgrade alike.
+    if (auto why = srv_.header_refusal(req)) return refuse(req, why->first, std::move(why->second));
     const std::string_view target = sv(req.target());
     const auto qpos = target.find('?');
     const std::string_view raw_path = target.substr(0, qpos);
@@ -723,7 +926,10 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       if (origin != req.end() && !srv_.origin_allowed(sv(origin->value())))
         return refuse(req, http::status::forbidden, "403 foreign Origin: " + std::string(sv(origin->value())) + "\n");
       stream_.expires_never();
-      auto ws = std::make_shared<WsSession>(srv_, stream_.release_socket(), srv_.new_id());
+      const std::uint64_t ws_id = srv_.new_id();
+      auto ws = std::make_shared<WsSession>(srv_, stream_.release_socket(), ws_id);
+      if (slot_) srv_.conn_adopt_ws(ws_id, *slot_);  // the connection keeps its slot as a WebSocket
+      slot_.reset();
       ws->run(std::move(req));
       return;
     }
@@ -741,10 +947,11 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       return send_text(req, http::status::ok, to_text(w) + "\n", "application/json");
     }
     bool root_page = false;
-    const auto file = srv_.resolve_static(*path, root_page);
+    std::string type_refused;
+    const auto file = srv_.resolve_static(*path, root_page, &type_refused);
     if (!file) {
       if (root_page) return send_text(req, http::status::ok, kNotBuiltPage, "text/html; charset=utf-8");
-      return send_text(req, http::status::not_found, "404 not found\n");
+      return send_text(req, http::status::not_found, type_refused.empty() ? std::string("404 not found\n") : type_refused);
     }
     beast::error_code ec;
     http::file_body::value_type body;
@@ -778,6 +985,10 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   beast::flat_buffer buf_;
   std::optional<http::request_parser<http::string_body>> parser_;
   bool set_cookie_ = false;
+  // connection limits
+  std::optional<net::ip::address> slot_;
+  bool refusing_ = false;
+  std::size_t lingered_ = 0;
 };
 
 }  // namespace
@@ -874,7 +1085,105 @@ void WebServer::Impl::worker_loop() {
   }
 }
 
-std::optional<fs::path> WebServer::Impl::resolve_static(const std::string& path, bool& is_root_page) const {
+// ---------------------------------------------------------------------------------------------
+// Connection limits and the Host check (see the block at the end of Impl)
+
+std::string WebServer::Impl::conn_admit(const net::ip::address& a) {
+  std::lock_guard lk(conn_mu);
+  const std::size_t total = std::max<std::size_t>(1, opt.max_connections);
+  const std::size_t per_address = std::max<std::size_t>(1, opt.max_connections_per_address);
+  if (conn_open >= total) return "503 too many connections: " + std::to_string(total) + " open (max_connections); try again later\n";
+  std::size_t& mine = conn_by_address[a];
+  if (mine >= per_address)
+    return "503 too many connections from " + a.to_string() + ": " + std::to_string(per_address) +
+           " open (max_connections_per_address); try again later\n";
+  ++mine;
+  ++conn_open;
+  return {};
+}
+
+void WebServer::Impl::conn_release(const net::ip::address& a) {
+  std::lock_guard lk(conn_mu);
+  if (conn_open > 0) --conn_open;
+  const auto it = conn_by_address.find(a);
+  if (it != conn_by_address.end() && --it->second == 0) conn_by_address.erase(it);
+}
+
+void WebServer::Impl::conn_adopt_ws(std::uint64_t ws_id, const net::ip::address& a) {
+  std::lock_guard lk(conn_mu);
+  conn_ws[ws_id] = a;
+}
+
+void WebServer::Impl::conn_release_ws(std::uint64_t ws_id) {
+  std::optional<net::ip::address> a;
+  {
+    std::lock_guard lk(conn_mu);
+    const auto it = conn_ws.find(ws_id);
+    if (it == conn_ws.end()) return;
+    a = it->second;
+    conn_ws.erase(it);
+  }
+  conn_release(*a);
+}
+
+bool WebServer::Impl::conn_refusal_begin() {
+  std::lock_guard lk(conn_mu);
+  if (conn_refusing >= kMaxRefusing) return false;
+  ++conn_refusing;
+  return true;
+}
+
+void WebServer::Impl::conn_refusal_end() {
+  std::lock_guard lk(conn_mu);
+  if (conn_refusing > 0) --conn_refusing;
+}
+
+void WebServer::Impl::host_check_init(const net::ip::address& listen) {
+  listen_address = listen;
+  any_ip_host = listen.is_unspecified();
+}
+
+std::string WebServer::Impl::accepted_hosts() const {
+  const std::string p = ":" + std::to_string(port);
+  std::string s = "localhost" + p + ", 127.0.0.1" + p;
+  if (listen_address.is_v6()) s += ", [::1]" + p;
+  if (!any_ip_host && !listen_address.is_loopback()) s += ", " + url_host + p;
+  if (any_ip_host) s += " or any IP address" + p + " (listening on all interfaces; DNS names other than localhost are refused)";
+  if (port == 80) s += " (the port may be left out)";
+  return s;
+}
+
+std::string WebServer::Impl::host_problem(std::string_view host) const {
+  bool ok = false;
+  if (const auto h = parse_host(host); h && (h->port ? *h->port == port : port == 80)) {
+    if (!h->bracketed && h->name == "localhost") {
+      ok = true;
+    } else if (const auto ip = host_ip(*h)) {
+      // A DNS name is what a rebinding page sends; a literal address cannot be rebound.
+      ok = any_ip_host || *ip == listen_address || *ip == net::ip::address(net::ip::address_v4::loopback()) ||
+           (listen_address.is_v6() && *ip == net::ip::address(net::ip::address_v6::loopback()));
+    }
+  }
+  if (ok) return {};
+  return "421 wrong Host '" + printable(host) + "': this station answers to " + accepted_hosts() + "\n";
+}
+
+std::optional<std::pair<http::status, std::string>> WebServer::Impl::header_refusal(const http::request<http::string_body>& req) const {
+  // Two of either: which one a check, a proxy or a browser would use is not defined.
+  if (req.count(http::field::host) > 1) return std::pair{http::status::forbidden, std::string("403 more than one Host header\n")};
+  if (req.count(http::field::origin) > 1) return std::pair{http::status::forbidden, std::string("403 more than one Origin header\n")};
+  const auto host = req.find(http::field::host);
+  if (host == req.end()) {
+    if (req.version() < 11) return std::nullopt;  // HTTP/1.0 needs none; browsers always send one
+    return std::pair{http::status::bad_request, "400 missing Host header (HTTP/1.1 needs one): this station answers to " + accepted_hosts() + "\n"};
+  }
+  if (std::string why = host_problem(sv(host->value())); !why.empty()) return std::pair{http::status::misdirected_request, std::move(why)};
+  return std::nullopt;
+}
+
+// ---------------------------------------------------------------------------------------------
+
+std::optional<fs::path> WebServer::Impl::resolve_static(const std::string& path, bool& is_root_page, std::string* refused) const {
   is_root_page = path == "/" || path == "/index.html";
   if (path.empty() || path.front() != '/' || path.find('\\') != std::string::npos) return std::nullopt;
   Root root;
@@ -886,6 +1195,16 @@ std::optional<fs::path> WebServer::Impl::resolve_static(const std::string& path,
     if (!best) return std::nullopt;
     root = *best;
   }
+  // Extra roots serve mesh and texture files only (kMeshTypes): by the requested name, before
+  // the file system is touched, and by the file it resolves to (a symlink).
+  const bool typed = root.prefix != "/";
+  const auto type_refused = [&] {
+    if (refused)
+      *refused = "404 " + root.prefix + " serves only mesh and texture files (" + std::string(kMeshTypes) + "), not '" +
+                 printable(path.substr(path.rfind('/') + 1)) + "'\n";
+    return std::nullopt;
+  };
+  if (typed && !is_mesh_type(std::string_view(path).substr(path.rfind('/') + 1))) return type_refused();
   std::error_code ec;
   const fs::path base = fs::canonical(root.dir, ec);
   if (ec) return std::nullopt;
@@ -909,6 +1228,7 @@ std::optional<fs::path> WebServer::Impl::resolve_static(const std::string& path,
     if (ec || !inside(base, c)) return std::nullopt;
   }
   if (!fs::is_regular_file(c, ec)) return std::nullopt;
+  if (typed && !is_mesh_type(c.filename().string())) return type_refused();
   is_root_page = false;
   return c;
 }
@@ -960,6 +1280,7 @@ unsigned short WebServer::Impl::start() {
   const std::string p = ":" + std::to_string(port);
   allowed_origins = {"http://127.0.0.1" + p, "http://localhost" + p, "http://" + host + p};
   if (addr.is_v6()) allowed_origins.push_back("http://[::1]" + p);
+  host_check_init(addr);
 
   try {
     last_scene_version = station.scene_version();
@@ -1002,14 +1323,44 @@ void WebServer::Impl::do_accept() {
 
 void WebServer::Impl::on_accept(beast::error_code ec, tcp::socket socket) {
   if (ec == net::error::operation_aborted || stopping) return;
-  if (ec) {
-    ++c_errors;
-  } else {
-    beast::error_code ignore;
+  if (ec) return on_accept_error(ec);
+  accept_backoff = std::chrono::milliseconds(0);
+  beast::error_code ignore;
+  const tcp::endpoint remote = socket.remote_endpoint(ignore);
+  if (!ignore) {  // else the peer is gone already
     socket.set_option(tcp::no_delay(true), ignore);
-    std::make_shared<HttpSession>(*this, std::move(socket), new_id())->run();
+    const net::ip::address who = client_address(remote.address());
+    std::string refusal = conn_admit(who);
+    if (refusal.empty()) {
+      auto s = std::make_shared<HttpSession>(*this, std::move(socket), new_id());
+      s->hold_slot(who);
+      s->run();
+    } else {
+      ++c_refused;
+      if (conn_refusal_begin()) {
+        std::make_shared<HttpSession>(*this, std::move(socket), new_id())->run_refused(std::move(refusal));
+      } else {
+        ++c_errors;
+        socket.close(ignore);
+      }
+    }
   }
   do_accept();
+}
+
+// EMFILE/ENFILE leave the connection in the backlog, so accepting again at once fails at once
+// (a core spinning while nothing is served): wait 50 ms, doubling to 1 s, until an accept works.
+void WebServer::Impl::on_accept_error(beast::error_code ec) {
+  ++c_errors;
+  ++c_accept_errors;
+  const bool first = accept_backoff.count() == 0;
+  accept_backoff = std::clamp(accept_backoff * 2, kAcceptBackoffMin, kAcceptBackoffMax);
+  if (first) std::cerr << "telearm server: accept failed (" << ec.message() << "); retrying with a back-off up to 1 s\n";
+  if (!accept_timer) accept_timer.emplace(*strand);
+  accept_timer->expires_after(accept_backoff);
+  accept_timer->async_wait([this](beast::error_code e) {
+    if (!e) do_accept();
+  });
 }
 
 void WebServer::Impl::schedule_tick() {
@@ -1091,6 +1442,7 @@ void WebServer::Impl::stop() {
   net::post(*strand, [this] {
     beast::error_code ec;
     acceptor->close(ec);
+    if (accept_timer) accept_timer->cancel();
     tick_timer->cancel();
     lease_timer->cancel();
   });
@@ -1136,6 +1488,7 @@ void WebServer::Impl::stop() {
   // Everything bound to the io_context goes before it; pending handlers (and the sessions they
   // own) are destroyed with it.
   acceptor.reset();
+  accept_timer.reset();
   tick_timer.reset();
   lease_timer.reset();
   strand.reset();
@@ -1181,6 +1534,13 @@ ServerCounters WebServer::counters() const {
   c.messages_forwarded = i.c_forwarded;
   c.errors = i.c_errors;
   c.http_requests = i.c_http;
+  {
+    std::lock_guard lk(impl_->conn_mu);
+    c.connections = i.conn_open;
+  }
+  c.connections_refused = i.c_refused;
+  c.accept_errors = i.c_accept_errors;
+  c.timeouts = i.c_timeouts;
   std::vector<double> v;
   {
     std::lock_guard lk(i.lat_mu);

@@ -37,6 +37,12 @@ struct ServerOptions {
   std::size_t max_message_bytes = 65536;          ///< larger client messages get `bad_message`
   std::size_t max_send_queue = 64;  ///< replies/welcome/scene/lease queued per client before it is closed
   std::size_t max_pending_per_client = 16;  ///< forwarded messages awaiting the worker; then reading pauses
+  // --- connection limits (docs/api.md "Access")
+  std::size_t max_connections = 64;              ///< open TCP connections, HTTP and WebSocket; more get 503
+  std::size_t max_connections_per_address = 16;  ///< the same, per client IP address
+  /// A request (header and its <= 16 KiB body) must arrive within this after the connection opens
+  /// or the previous response; otherwise the connection is closed (also bounds keep-alive idling).
+  std::chrono::milliseconds header_timeout{5000};
 };
 
 struct ServerCounters {
@@ -48,6 +54,11 @@ struct ServerCounters {
   std::uint64_t messages_forwarded = 0;  ///< passed to StationApi::handle()
   std::uint64_t errors = 0;           ///< bad messages, refused requests, I/O errors, queue overflows
   std::uint64_t http_requests = 0;
+  // --- connection limits
+  std::uint64_t connections = 0;          ///< TCP connections open now (HTTP and WebSocket)
+  std::uint64_t connections_refused = 0;  ///< over max_connections(_per_address): 503 and closed
+  std::uint64_t accept_errors = 0;        ///< failed accepts (EMFILE, ...); each waits a back-off before the next
+  std::uint64_t timeouts = 0;             ///< connections closed for no request within header_timeout
   /// Input-to-reply-written latency of the last (up to) 4096 replies, in milliseconds.
   double reply_p50_ms = 0;
   double reply_p99_ms = 0;
