@@ -1,8 +1,18 @@
 // WebServer over real loopback sockets with a Beast client and a fake StationApi: access rules
-// (token, cookie, Origin), static files, the control lease, forwarding, bad input, the state push
-// and its latest-value behaviour with slow clients, and shutdown.
+// (token, cookie, Origin, Host), static files, the control lease, forwarding, bad input, the state
+// push and its latest-value behaviour with slow clients, connection limits and timeouts, and
+// shutdown.
 #include <gtest/gtest.h>
 
+#include <arpa/inet.h>
+#include <fcntl.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/resource.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <filesystem>
 #include <fstream>
 
@@ -77,6 +87,135 @@ struct UiDir {
   fs::path base, root;
 };
 
+// A raw TCP connection (POSIX) for what Beast's client will not send (duplicate headers, no Host,
+// oversized requests) and for reads with deadlines. `to` and `from` are IP literals.
+class Raw {
+ public:
+  explicit Raw(unsigned short port, const std::string& to = "127.0.0.1", const std::string& from = {}) {
+    const bool v6 = to.find(':') != std::string::npos;
+    fd_ = ::socket(v6 ? AF_INET6 : AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    if (fd_ < 0) return;
+    if (!from.empty()) {
+      sockaddr_in a{};
+      a.sin_family = AF_INET;
+      ::inet_pton(AF_INET, from.c_str(), &a.sin_addr);
+      if (::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
+        close();
+        return;
+      }
+    }
+    if (!connect_to(port, to)) close();
+  }
+  /// An unconnected IPv4 socket (connect_to later).
+  Raw() : fd_(::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0)) {}
+  ~Raw() { close(); }
+  Raw(const Raw&) = delete;
+  Raw& operator=(const Raw&) = delete;
+
+  bool connect_to(unsigned short port, const std::string& to = "127.0.0.1") {
+    if (to.find(':') != std::string::npos) {
+      sockaddr_in6 a{};
+      a.sin6_family = AF_INET6;
+      a.sin6_port = htons(port);
+      ::inet_pton(AF_INET6, to.c_str(), &a.sin6_addr);
+      return ::connect(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
+    }
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_port = htons(port);
+    ::inet_pton(AF_INET, to.c_str(), &a.sin_addr);
+    return ::connect(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
+  }
+  bool ok() const { return fd_ >= 0; }
+  void close() {
+    if (fd_ >= 0) ::close(fd_);
+    fd_ = -1;
+  }
+
+  bool send(const std::string& s) {
+    std::size_t done = 0;
+    while (done < s.size()) {
+      const ssize_t n = ::send(fd_, s.data() + done, s.size() - done, MSG_NOSIGNAL);
+      if (n <= 0) return false;
+      done += static_cast<std::size_t>(n);
+    }
+    return true;
+  }
+
+  /// Reads until the peer closes (FIN or reset) or the timeout; `closed()` says which.
+  std::string read_until_close(std::chrono::milliseconds timeout) {
+    const auto end = std::chrono::steady_clock::now() + timeout;
+    while (!closed_ && read_some(end)) {
+    }
+    return std::exchange(in_, {});
+  }
+  /// true when the peer closed within the timeout (anything it sent is discarded).
+  bool wait_closed(std::chrono::milliseconds timeout) {
+    read_until_close(timeout);
+    return closed_;
+  }
+  /// One response: the head, then Content-Length bytes of body (none without the header, e.g. 101).
+  /// Empty when the connection closed or the timeout passed first.
+  std::string read_response(std::chrono::milliseconds timeout = 3000ms) {
+    const auto end = std::chrono::steady_clock::now() + timeout;
+    for (;;) {
+      if (const auto head_end = in_.find("\r\n\r\n"); head_end != std::string::npos) {
+        std::size_t length = 0;
+        std::string head = in_.substr(0, head_end);
+        std::transform(head.begin(), head.end(), head.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+        if (const auto cl = head.find("\r\ncontent-length:"); cl != std::string::npos) length = std::stoul(head.substr(cl + 17));
+        if (in_.size() >= head_end + 4 + length) {
+          std::string r = in_.substr(0, head_end + 4 + length);
+          in_.erase(0, r.size());
+          return r;
+        }
+      }
+      if (closed_ || !read_some(end)) return {};
+    }
+  }
+  bool closed() const { return closed_; }
+
+ private:
+  // Waits for input until `end`; false on timeout.
+  bool read_some(std::chrono::steady_clock::time_point end) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(end - std::chrono::steady_clock::now()).count();
+    if (left <= 0) return false;
+    pollfd p{fd_, POLLIN, 0};
+    if (::poll(&p, 1, static_cast<int>(left)) <= 0) return false;
+    char buf[65536];
+    const ssize_t n = ::recv(fd_, buf, sizeof buf, 0);
+    if (n <= 0) {
+      closed_ = true;  // EOF or reset
+      return true;
+    }
+    in_.append(buf, static_cast<std::size_t>(n));
+    return true;
+  }
+  int fd_ = -1;
+  std::string in_;
+  bool closed_ = false;
+};
+
+unsigned status_of(const std::string& response) {
+  if (response.rfind("HTTP/1.", 0) != 0 || response.size() < 12) return 0;
+  return static_cast<unsigned>(std::stoul(response.substr(9, 3)));
+}
+
+std::string body_of(const std::string& response) {
+  const auto p = response.find("\r\n\r\n");
+  return p == std::string::npos ? std::string{} : response.substr(p + 4);
+}
+
+// One raw request on a fresh connection; the response (empty on close/timeout).
+std::string raw_request(unsigned short port, const std::string& request, const std::string& to = "127.0.0.1") {
+  Raw r(port, to);
+  if (!r.ok() || !r.send(request)) return {};
+  return r.read_response();
+}
+
+const std::string kUpgradeHeaders =
+    "Connection: Upgrade\r\nUpgrade: websocket\r\nSec-WebSocket-Version: 13\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n";
+
 // --- access -------------------------------------------------------------------------------------
 
 TEST(WebServerAccess, HttpNeedsTheToken) {
@@ -150,6 +289,90 @@ TEST(WebServerAccess, RandomTokenIsInTheUrl) {
   EXPECT_NE(s2.token(), s.token());
 }
 
+// A GET of `target` with the given header lines ("Name: value\r\n" each).
+std::string raw_get(const std::string& target, const std::string& header_lines, const std::string& version = "1.1") {
+  return "GET " + target + " HTTP/" + version + "\r\n" + header_lines + "\r\n";
+}
+
+TEST(WebServerAccess, HostHeaderIsChecked) {
+  Rig rig;
+  const std::string p = std::to_string(rig.port), t = "/api/welcome?token=" + kToken;
+  for (const std::string& host : std::vector<std::string>{"localhost:" + p, "LocalHost:" + p, "127.0.0.1:" + p}) {
+    EXPECT_EQ(status_of(raw_request(rig.port, raw_get(t, "Host: " + host + "\r\n"))), 200U) << host;
+  }
+  // DNS rebinding: a page of evil.example whose name now resolves to 127.0.0.1 sends its own name.
+  for (const std::string& host : std::vector<std::string>{"evil.example:" + p, "evil.example", "localhost.:" + p, "127.0.0.1:1", "127.0.0.1",
+                                 "127.1:" + p, "192.168.1.5:" + p, "[::1]:" + p, "localhost:" + p + "x", ":" + p, ""}) {
+    const auto r = raw_request(rig.port, raw_get(t, "Host: " + host + "\r\n"));
+    EXPECT_EQ(status_of(r), 421U) << "'" << host << "'";
+    EXPECT_NE(body_of(r).find("wrong Host '" + host + "'"), std::string::npos) << body_of(r);
+    EXPECT_NE(body_of(r).find("localhost:" + p), std::string::npos) << body_of(r);
+  }
+  // Refused before the token is looked at, and for the WebSocket upgrade too.
+  EXPECT_EQ(status_of(raw_request(rig.port, raw_get("/", "Host: evil.example:" + p + "\r\n"))), 421U);
+  EXPECT_EQ(status_of(raw_request(rig.port, raw_get("/ws?token=" + kToken, "Host: evil.example:" + p + "\r\n" + kUpgradeHeaders))), 421U);
+  EXPECT_EQ(status_of(raw_request(rig.port, raw_get("/ws?token=" + kToken, "Host: localhost:" + p + "\r\n" + kUpgradeHeaders))), 101U);
+  // HTTP/1.1 needs a Host; HTTP/1.0 does not.
+  const auto missing = raw_request(rig.port, raw_get(t, ""));
+  EXPECT_EQ(status_of(missing), 400U);
+  EXPECT_NE(body_of(missing).find("missing Host"), std::string::npos) << body_of(missing);
+  EXPECT_EQ(status_of(raw_request(rig.port, raw_get(t, "", "1.0"))), 200U);
+  // Two Host headers: which one counts is not defined.
+  const auto two = raw_request(rig.port, raw_get(t, "Host: 127.0.0.1:" + p + "\r\nHost: evil.example\r\n"));
+  EXPECT_EQ(status_of(two), 403U);
+  EXPECT_NE(body_of(two).find("more than one Host"), std::string::npos) << body_of(two);
+}
+
+TEST(WebServerAccess, OnAllInterfacesAnyAddressIsAHostButNoOtherName) {
+  ServerOptions o;
+  o.listen = "0.0.0.0";
+  Rig rig(o);
+  const std::string p = std::to_string(rig.port), t = "/api/welcome?token=" + kToken;
+  for (const std::string& host : std::vector<std::string>{"192.168.77.1:" + p, "10.0.0.1:" + p, "localhost:" + p, "127.0.0.1:" + p, "[fd00::2]:" + p})
+    EXPECT_EQ(status_of(raw_request(rig.port, raw_get(t, "Host: " + host + "\r\n"))), 200U) << host;
+  for (const std::string& host : std::vector<std::string>{"evil.example:" + p, "192.168.77.1.nip.io:" + p, "192.168.77.1:1"}) {
+    const auto r = raw_request(rig.port, raw_get(t, "Host: " + host + "\r\n"));
+    EXPECT_EQ(status_of(r), 421U) << host;
+    EXPECT_NE(body_of(r).find("any IP address:" + p), std::string::npos) << body_of(r);
+  }
+}
+
+TEST(WebServerAccess, Ipv6ListenerAcceptsBracketedLoopback) {
+  FakeStationApi st;
+  ServerOptions o;
+  o.listen = "::1";
+  o.port = 0;
+  o.token = kToken;
+  WebServer s(o, st);
+  unsigned short port = 0;
+  try {
+    port = s.start();
+  } catch (const std::runtime_error& e) {
+    GTEST_SKIP() << "no IPv6 loopback here: " << e.what();
+  }
+  const std::string p = std::to_string(port), t = "/api/welcome?token=" + kToken;
+  for (const std::string& host : std::vector<std::string>{"[::1]:" + p, "[0:0:0:0:0:0:0:1]:" + p, "localhost:" + p, "127.0.0.1:" + p})
+    EXPECT_EQ(status_of(raw_request(port, raw_get(t, "Host: " + host + "\r\n"), "::1")), 200U) << host;
+  for (const std::string& host : std::vector<std::string>{"[fd00::2]:" + p, "evil.example:" + p, "::1:" + p, "[::1:" + p})
+    EXPECT_EQ(status_of(raw_request(port, raw_get(t, "Host: " + host + "\r\n"), "::1")), 421U) << host;
+}
+
+TEST(WebServerAccess, DuplicateOriginIsRefused) {
+  Rig rig;
+  const std::string p = std::to_string(rig.port), host = "Host: 127.0.0.1:" + p + "\r\n";
+  const std::string good = "Origin: http://127.0.0.1:" + p + "\r\n", evil = "Origin: http://evil.example\r\n";
+  const std::string ws = "/ws?token=" + kToken;
+  EXPECT_EQ(status_of(raw_request(rig.port, raw_get(ws, host + kUpgradeHeaders + good))), 101U);
+  EXPECT_EQ(status_of(raw_request(rig.port, raw_get(ws, host + kUpgradeHeaders + evil))), 403U);
+  // Before, only the first was checked: an allowed one ahead of a foreign one passed.
+  for (const std::string& origins : std::vector<std::string>{good + evil, evil + good, good + good}) {
+    const auto r = raw_request(rig.port, raw_get(ws, host + kUpgradeHeaders + origins));
+    EXPECT_EQ(status_of(r), 403U) << origins;
+    EXPECT_NE(body_of(r).find("more than one Origin"), std::string::npos) << body_of(r);
+  }
+  EXPECT_EQ(status_of(raw_request(rig.port, raw_get("/api/welcome?token=" + kToken, host + good + evil))), 403U);
+}
+
 // --- HTTP ---------------------------------------------------------------------------------------
 
 TEST(WebServerHttp, StaticFilesHaveTheirContentTypes) {
@@ -212,6 +435,50 @@ TEST(WebServerHttp, ExtraStaticRootAndWelcome) {
   EXPECT_EQ(j["type"], "welcome");
   EXPECT_EQ(j["model"]["name"], "fake6");
   EXPECT_TRUE(j["server"].contains("clients"));
+}
+
+// The URDF's folder (served at /meshes/) also holds the .urdf and maybe scripts: only mesh and
+// texture types come out of an extra root; the UI root serves whatever it holds.
+TEST(WebServerHttp, ExtraRootsServeOnlyMeshAndTextureTypes) {
+  UiDir ui;
+  const fs::path m = ui.base / "meshes";
+  fs::create_directories(m / "visual");
+  UiDir::write(m / "robot.urdf", "<robot name=\"r\"/>");
+  UiDir::write(m / "PART.STL", "solid part");
+  UiDir::write(m / "tex.PNG", "png");
+  UiDir::write(m / "arm.glb", "glb");
+  UiDir::write(m / "visual" / "link.dae", "<COLLADA/>");
+  UiDir::write(m / "run.sh", "#!/bin/sh");
+  UiDir::write(m / "noext", "x");
+  UiDir::write(m / "index.html", "<html>meshes</html>");
+  fs::create_symlink(m / "robot.urdf", m / "alias.stl");
+  ServerOptions o;
+  o.static_dir = ui.root.string();
+  Rig rig(o);
+  rig.server->add_static_root("/meshes/", m.string());
+  const std::string q = "?token=" + kToken;
+  const std::vector<std::pair<std::string, std::string>> served = {
+      {"link1.stl", "model/stl"}, {"PART.STL", "model/stl"}, {"tex.PNG", "image/png"}, {"arm.glb", "model/gltf-binary"},
+      {"visual/link.dae", "model/vnd.collada+xml"}};
+  for (const auto& [file, type] : served) {
+    const auto r = http_get(rig.port, "/meshes/" + file + q);
+    EXPECT_EQ(r.status, 200U) << file;
+    EXPECT_EQ(r.content_type, type) << file;
+  }
+  for (const std::string& file : std::vector<std::string>{"robot.urdf", "run.sh", "noext", "alias.stl", "", "visual/", "index.html"}) {
+    const auto r = http_get(rig.port, "/meshes/" + file + q);
+    EXPECT_EQ(r.status, 404U) << file;
+    EXPECT_EQ(r.body.find("<robot"), std::string::npos) << file;
+    EXPECT_EQ(r.body.find("#!/bin/sh"), std::string::npos) << file;
+  }
+  const auto urdf = http_get(rig.port, "/meshes/robot.urdf" + q);
+  EXPECT_NE(urdf.body.find("only mesh and texture files"), std::string::npos) << urdf.body;
+  EXPECT_NE(urdf.body.find(".stl"), std::string::npos) << urdf.body;
+  EXPECT_NE(urdf.body.find("'robot.urdf'"), std::string::npos) << urdf.body;
+  // The UI root keeps serving every type it has.
+  EXPECT_EQ(http_get(rig.port, "/data.json" + q).status, 200U);
+  EXPECT_EQ(http_get(rig.port, "/app.js" + q).status, 200U);
+  EXPECT_EQ(http_get(rig.port, "/" + q).body, "<html>index</html>");
 }
 
 TEST(WebServerHttp, WithoutTheUiAPlainPageSaysSo) {
@@ -491,6 +758,212 @@ TEST(WebServerPush, ANonReadingClientFloodingRequestsIsClosed) {
   std::this_thread::sleep_for(300ms);
   EXPECT_GE(good->count_type("big"), 5U);
   EXPECT_FALSE(good->closed());
+}
+
+// --- limits and timeouts -------------------------------------------------------------------------
+
+TEST(WebServerLimits, ConnectionsOverTheLimitGet503AndTheServerRecovers) {
+  ServerOptions o;
+  o.max_connections = 4;
+  o.max_connections_per_address = 100;
+  o.header_timeout = 30s;  // the idle ones stay for the whole test
+  Rig rig(o);
+  auto ws = rig.client();  // a WebSocket holds a connection too
+  std::vector<std::unique_ptr<Raw>> idle;
+  for (int i = 0; i < 3; ++i) idle.push_back(std::make_unique<Raw>(rig.port));
+  ASSERT_TRUE(eventually([&] { return rig.server->counters().connections == 4U; })) << rig.server->counters().connections;
+  for (int i = 0; i < 5; ++i) {
+    Raw extra(rig.port);
+    ASSERT_TRUE(extra.ok());
+    const std::string r = extra.read_until_close(3000ms);
+    EXPECT_TRUE(extra.closed()) << i;
+    EXPECT_EQ(status_of(r), 503U) << r;
+    EXPECT_NE(r.find("Retry-After: 1"), std::string::npos) << r;
+    EXPECT_NE(r.find("4 open (max_connections)"), std::string::npos) << r;
+  }
+  EXPECT_EQ(rig.server->counters().connections_refused, 5U);
+  EXPECT_EQ(rig.server->counters().connections, 4U);
+  WsClient refused;
+  EXPECT_NE(refused.connect(rig.port, rig.ws_target()), 101U);  // an authenticated client too, while full
+  ws->send({{"type", "heartbeat"}, {"id", 1}});  // the open WebSocket is unaffected
+  EXPECT_TRUE(ws->wait_reply(1));
+  idle.clear();
+  ASSERT_TRUE(eventually([&] { return rig.server->counters().connections == 1U; })) << rig.server->counters().connections;
+  auto again = rig.client();
+  again->send({{"type", "heartbeat"}, {"id", 2}});
+  EXPECT_TRUE(again->wait_reply(2));
+  ws.reset();
+  again.reset();
+  EXPECT_TRUE(eventually([&] { return rig.server->counters().connections == 0U; })) << rig.server->counters().connections;
+}
+
+TEST(WebServerLimits, ThePerAddressLimitCountsEachClientAddress) {
+  ServerOptions o;
+  o.max_connections = 100;
+  o.max_connections_per_address = 2;
+  o.header_timeout = 30s;
+  Rig rig(o);
+  Raw a(rig.port), b(rig.port);
+  ASSERT_TRUE(eventually([&] { return rig.server->counters().connections == 2U; }));
+  Raw c(rig.port);
+  const std::string r = c.read_until_close(3000ms);
+  EXPECT_EQ(status_of(r), 503U) << r;
+  EXPECT_NE(r.find("from 127.0.0.1: 2 open (max_connections_per_address)"), std::string::npos) << r;
+  // Another client address (127.0.0.2 is loopback too) is not limited by 127.0.0.1's connections.
+  Raw d(rig.port, "127.0.0.1", "127.0.0.2");
+  ASSERT_TRUE(d.ok());
+  ASSERT_TRUE(d.send(raw_get("/api/welcome?token=" + kToken, "Host: 127.0.0.1:" + std::to_string(rig.port) + "\r\n")));
+  EXPECT_EQ(status_of(d.read_response()), 200U);
+  EXPECT_EQ(rig.server->counters().connections_refused, 1U);
+}
+
+namespace {
+std::size_t open_fds() {
+  std::size_t n = 0;
+  for ([[maybe_unused]] const auto& e : fs::directory_iterator("/proc/self/fd")) ++n;
+  return n;
+}
+double cpu_seconds() {
+  rusage u{};
+  ::getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+// RLIMIT_NOFILE lowered for the scope, and the fds that fill the table up to it.
+struct FdTableFull {
+  explicit FdTableFull(rlim_t limit) {
+    ::getrlimit(RLIMIT_NOFILE, &saved);
+    rlimit low = saved;
+    low.rlim_cur = limit;
+    lowered = ::setrlimit(RLIMIT_NOFILE, &low) == 0;
+    const int null_fd = ::open("/dev/null", O_RDONLY | O_CLOEXEC);
+    if (null_fd >= 0) fillers.push_back(null_fd);
+    for (int fd; null_fd >= 0 && (fd = ::dup(null_fd)) >= 0;) fillers.push_back(fd);
+    full = errno == EMFILE;
+  }
+  void release() {
+    for (const int fd : fillers) ::close(fd);
+    fillers.clear();
+    ::setrlimit(RLIMIT_NOFILE, &saved);
+  }
+  ~FdTableFull() { release(); }
+  rlimit saved{};
+  bool lowered = false, full = false;
+  std::vector<int> fillers;
+};
+}  // namespace
+
+// At the file-descriptor limit a connection waits in the backlog and every accept fails with
+// EMFILE: the server waits between tries (50 ms doubling to 1 s) instead of spinning, and serves
+// the connection once descriptors are free again.
+TEST(WebServerLimits, AtTheFdLimitAcceptBacksOffAndRecovers) {
+  ServerOptions o;
+  o.telemetry_hz = 1;
+  Rig rig(o);
+  Raw waiting;  // its descriptor exists before the table is filled
+  ASSERT_TRUE(waiting.ok());
+  FdTableFull table(static_cast<rlim_t>(open_fds() + 16));
+  ASSERT_TRUE(table.lowered && table.full) << "could not fill the descriptor table (" << table.fillers.size() << " fillers)";
+  ASSERT_TRUE(waiting.connect_to(rig.port));  // handshake done by the kernel; accept() has no fd for it
+  ASSERT_TRUE(eventually([&] { return rig.server->counters().accept_errors >= 1U; }, 3000ms));
+  const auto errors0 = rig.server->counters().accept_errors;
+  const double cpu0 = cpu_seconds();
+  const auto t0 = std::chrono::steady_clock::now();
+  // The measurement interval (no condition to wait for: nothing should happen in it).
+  std::this_thread::sleep_for(1000ms);
+  const double cpu_s = cpu_seconds() - cpu0;
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const auto retries = rig.server->counters().accept_errors - errors0;
+  EXPECT_LT(cpu_s, 0.2 * wall_s) << "the process used " << cpu_s << " s of CPU in " << wall_s << " s at the fd limit";
+  EXPECT_LE(retries, 8U) << "accept retried " << retries << " times in " << wall_s << " s";
+  EXPECT_GE(retries, 1U) << "accept stopped trying";
+  EXPECT_EQ(rig.server->counters().connections, 0U);
+  table.release();
+  // Within the back-off (at most 1 s) the waiting connection is accepted and served.
+  ASSERT_TRUE(waiting.send(raw_get("/api/welcome?token=" + kToken, "Host: 127.0.0.1:" + std::to_string(rig.port) + "\r\n")));
+  EXPECT_EQ(status_of(waiting.read_response(5000ms)), 200U);
+  auto c = rig.client();
+  c->send({{"type", "heartbeat"}, {"id", 1}});
+  EXPECT_TRUE(c->wait_reply(1));
+}
+
+TEST(WebServerLimits, SilentAndIdleConnectionsAreClosedAfterTheHeaderTimeout) {
+  EXPECT_LE(ServerOptions{}.header_timeout, 5000ms);
+  ServerOptions o;
+  o.header_timeout = 300ms;
+  Rig rig(o);
+  // Connected, sends nothing.
+  Raw silent(rig.port);
+  auto t0 = std::chrono::steady_clock::now();
+  EXPECT_TRUE(silent.wait_closed(3000ms));
+  auto dt = std::chrono::steady_clock::now() - t0;
+  EXPECT_GE(dt, 250ms) << "closed before the timeout";
+  EXPECT_TRUE(eventually([&] { return rig.server->counters().timeouts >= 1U; }));
+  // Keep-alive: one request answered, then idle.
+  Raw ka(rig.port);
+  ASSERT_TRUE(ka.send(raw_get("/api/welcome?token=" + kToken, "Host: 127.0.0.1:" + std::to_string(rig.port) + "\r\n")));
+  const auto r = ka.read_response();
+  ASSERT_EQ(status_of(r), 200U);
+  EXPECT_EQ(r.find("Connection: close"), std::string::npos);
+  t0 = std::chrono::steady_clock::now();
+  EXPECT_TRUE(ka.wait_closed(3000ms));
+  EXPECT_GE(std::chrono::steady_clock::now() - t0, 250ms);
+  // A header dribbled a byte at a time never completes: closed all the same.
+  Raw slow(rig.port);
+  ASSERT_TRUE(slow.send("GET / HTTP/1.1\r\n"));
+  t0 = std::chrono::steady_clock::now();
+  bool closed = false;
+  while (!closed && std::chrono::steady_clock::now() - t0 < 3000ms) {
+    slow.send("X");
+    closed = slow.wait_closed(50ms);
+  }
+  dt = std::chrono::steady_clock::now() - t0;
+  EXPECT_TRUE(closed);
+  EXPECT_LT(dt, 2000ms);
+  // Connections still work.
+  EXPECT_EQ(http_get(rig.port, "/?token=" + kToken).status, 200U);
+}
+
+TEST(WebServerLimits, OversizedRequestsGet413And431NotAReset) {
+  Rig rig;
+  const std::string host = "Host: 127.0.0.1:" + std::to_string(rig.port) + "\r\n";
+  {
+    Raw c(rig.port);
+    ASSERT_TRUE(c.send("POST /api/welcome?token=" + kToken + " HTTP/1.1\r\n" + host + "Content-Length: 100000\r\n\r\n" +
+                       std::string(100000, 'b')));
+    const std::string r = c.read_until_close(3000ms);
+    EXPECT_TRUE(c.closed());
+    EXPECT_EQ(status_of(r), 413U) << r.substr(0, 200);
+    EXPECT_NE(r.find("Connection: close"), std::string::npos) << r;
+    EXPECT_NE(body_of(r).find("larger than 16384 bytes"), std::string::npos) << r;
+  }
+  {
+    Raw c(rig.port);  // chunked: the size is only known while reading
+    std::string chunks;
+    for (int i = 0; i < 8; ++i) chunks += "1000\r\n" + std::string(4096, 'c') + "\r\n";
+    ASSERT_TRUE(c.send("POST /x?token=" + kToken + " HTTP/1.1\r\n" + host + "Transfer-Encoding: chunked\r\n\r\n" + chunks + "0\r\n\r\n"));
+    EXPECT_EQ(status_of(c.read_until_close(3000ms)), 413U);
+  }
+  {
+    Raw c(rig.port);
+    ASSERT_TRUE(c.send("GET /?token=" + kToken + " HTTP/1.1\r\n" + host + "X-Pad: " + std::string(20000, 'h') + "\r\n\r\n"));
+    const std::string r = c.read_until_close(3000ms);
+    EXPECT_TRUE(c.closed());
+    EXPECT_EQ(status_of(r), 431U) << r.substr(0, 200);
+    EXPECT_NE(r.find("Connection: close"), std::string::npos) << r;
+    EXPECT_NE(body_of(r).find("header larger than 16384 bytes"), std::string::npos) << r;
+  }
+  {
+    Raw c(rig.port);
+    ASSERT_TRUE(c.send("GARBAGE\r\n\r\n"));
+    const std::string r = c.read_until_close(3000ms);
+    EXPECT_EQ(status_of(r), 400U) << r;
+    EXPECT_NE(body_of(r).find("malformed HTTP request"), std::string::npos) << r;
+  }
+  // Within the limits the request is read and answered on its merits.
+  const auto small = raw_request(rig.port, "POST /api/welcome?token=" + kToken + " HTTP/1.1\r\n" + host + "Content-Length: 100\r\n\r\n" +
+                                               std::string(100, 'b'));
+  EXPECT_EQ(status_of(small), 405U);
+  EXPECT_EQ(status_of(raw_request(rig.port, raw_get("/?token=" + kToken, host + "X-Pad: " + std::string(8000, 'h') + "\r\n"))), 200U);
 }
 
 // --- shutdown -----------------------------------------------------------------------------------
