@@ -459,7 +459,7 @@ struct WebServer::Impl {
   // Every accepted socket holds one slot (in the total and for its client address) until it
   // closes: ~HttpSession releases it, or after the upgrade ~WsSession (through remove_ws_entry).
   // conn_mu is taken alone (never with mu held inside it).
-  std::mutex conn_mu;
+  mutable std::mutex conn_mu;
   std::size_t conn_open = 0;
   std::size_t conn_refusing = 0;
   std::map<net::ip::address, std::size_t> conn_by_address;
@@ -1535,7 +1535,7 @@ ServerCounters WebServer::counters() const {
   c.errors = i.c_errors;
   c.http_requests = i.c_http;
   {
-    std::lock_guard lk(impl_->conn_mu);
+    std::lock_guard lk(i.conn_mu);
     c.connections = i.conn_open;
   }
   c.connections_refused = i.c_refused;
