@@ -1085,6 +1085,56 @@ void WebServer::Impl::worker_loop() {
   }
 }
 
+std::optional<fs::path> WebServer::Impl::resolve_static(const std::string& path, bool& is_root_page, std::string* refused) const {
+  is_root_page = path == "/" || path == "/index.html";
+  if (path.empty() || path.front() != '/' || path.find('\\') != std::string::npos) return std::nullopt;
+  Root root;
+  {
+    std::lock_guard lk(roots_mu);
+    const Root* best = nullptr;
+    for (const auto& r : roots)
+      if (path.compare(0, r.prefix.size(), r.prefix) == 0 && (!best || r.prefix.size() > best->prefix.size())) best = &r;
+    if (!best) return std::nullopt;
+    root = *best;
+  }
+  // Extra roots serve mesh and texture files only (kMeshTypes): by the requested name, before
+  // the file system is touched, and by the file it resolves to (a symlink).
+  const bool typed = root.prefix != "/";
+  const auto type_refused = [&] {
+    if (refused)
+      *refused = "404 " + root.prefix + " serves only mesh and texture files (" + std::string(kMeshTypes) + "), not '" +
+                 printable(path.substr(path.rfind('/') + 1)) + "'\n";
+    return std::nullopt;
+  };
+  if (typed && !is_mesh_type(std::string_view(path).substr(path.rfind('/') + 1))) return type_refused();
+  std::error_code ec;
+  const fs::path base = fs::canonical(root.dir, ec);
+  if (ec) return std::nullopt;
+  fs::path p = base;
+  std::string_view rest = std::string_view(path).substr(root.prefix.size());
+  bool last_was_dir = rest.empty();
+  while (!rest.empty()) {
+    const auto slash = rest.find('/');
+    const std::string_view seg = rest.substr(0, slash);
+    rest = slash == std::string_view::npos ? std::string_view{} : rest.substr(slash + 1);
+    last_was_dir = slash != std::string_view::npos && rest.empty();
+    if (seg.empty() || seg == ".") continue;
+    if (seg.front() == '.') return std::nullopt;  // "..", dotfiles
+    p /= std::string(seg);
+  }
+  if (last_was_dir) p /= "index.html";
+  fs::path c = fs::canonical(p, ec);  // resolves symlinks: one that points out of the root fails below
+  if (ec || !inside(base, c)) return std::nullopt;
+  if (fs::is_directory(c, ec)) {
+    c = fs::canonical(c / "index.html", ec);
+    if (ec || !inside(base, c)) return std::nullopt;
+  }
+  if (!fs::is_regular_file(c, ec)) return std::nullopt;
+  if (typed && !is_mesh_type(c.filename().string())) return type_refused();
+  is_root_page = false;
+  return c;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Connection limits and the Host check (see the block at the end of Impl)
 
@@ -1182,56 +1232,6 @@ std::optional<std::pair<http::status, std::string>> WebServer::Impl::header_refu
 }
 
 // ---------------------------------------------------------------------------------------------
-
-std::optional<fs::path> WebServer::Impl::resolve_static(const std::string& path, bool& is_root_page, std::string* refused) const {
-  is_root_page = path == "/" || path == "/index.html";
-  if (path.empty() || path.front() != '/' || path.find('\\') != std::string::npos) return std::nullopt;
-  Root root;
-  {
-    std::lock_guard lk(roots_mu);
-    const Root* best = nullptr;
-    for (const auto& r : roots)
-      if (path.compare(0, r.prefix.size(), r.prefix) == 0 && (!best || r.prefix.size() > best->prefix.size())) best = &r;
-    if (!best) return std::nullopt;
-    root = *best;
-  }
-  // Extra roots serve mesh and texture files only (kMeshTypes): by the requested name, before
-  // the file system is touched, and by the file it resolves to (a symlink).
-  const bool typed = root.prefix != "/";
-  const auto type_refused = [&] {
-    if (refused)
-      *refused = "404 " + root.prefix + " serves only mesh and texture files (" + std::string(kMeshTypes) + "), not '" +
-                 printable(path.substr(path.rfind('/') + 1)) + "'\n";
-    return std::nullopt;
-  };
-  if (typed && !is_mesh_type(std::string_view(path).substr(path.rfind('/') + 1))) return type_refused();
-  std::error_code ec;
-  const fs::path base = fs::canonical(root.dir, ec);
-  if (ec) return std::nullopt;
-  fs::path p = base;
-  std::string_view rest = std::string_view(path).substr(root.prefix.size());
-  bool last_was_dir = rest.empty();
-  while (!rest.empty()) {
-    const auto slash = rest.find('/');
-    const std::string_view seg = rest.substr(0, slash);
-    rest = slash == std::string_view::npos ? std::string_view{} : rest.substr(slash + 1);
-    last_was_dir = slash != std::string_view::npos && rest.empty();
-    if (seg.empty() || seg == ".") continue;
-    if (seg.front() == '.') return std::nullopt;  // "..", dotfiles
-    p /= std::string(seg);
-  }
-  if (last_was_dir) p /= "index.html";
-  fs::path c = fs::canonical(p, ec);  // resolves symlinks: one that points out of the root fails below
-  if (ec || !inside(base, c)) return std::nullopt;
-  if (fs::is_directory(c, ec)) {
-    c = fs::canonical(c / "index.html", ec);
-    if (ec || !inside(base, c)) return std::nullopt;
-  }
-  if (!fs::is_regular_file(c, ec)) return std::nullopt;
-  if (typed && !is_mesh_type(c.filename().string())) return type_refused();
-  is_root_page = false;
-  return c;
-}
 
 json WebServer::Impl::stats_json() const {
   json j = {{"clients", c_clients.load()},         {"clients_total", c_clients_total.load()},
