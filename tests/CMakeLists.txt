@@ -1,6 +1,7 @@
 # Test suites, labelled for ctest -L: unit, cli, integration (real firmware in simavr), fuzz,
 # e2e (the browser UI in headless chromium against telearm run), security (attacks and device
 # faults replayed against telearm run).
+add_subdirectory(unit/api)
 add_subdirectory(unit/kinematics)
 add_subdirectory(unit/motion)
 add_subdirectory(unit/station)

@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   telearm::cli::add_link_commands(app);
   telearm::cli::add_station_commands(app);
   telearm::cli::add_calibrate_command(app);
+  telearm::cli::add_api_commands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,5 +1,6 @@
 #include "telearm/station/station.hpp"
 
+#include "telearm/api/messages.hpp"
 #include "telearm/kinematics/forward_kinematics.hpp"
 #include "telearm/kinematics/rotation.hpp"
 #include "telearm/station/json_fields.hpp"
@@ -61,12 +62,6 @@ struct CommandError : std::runtime_error {
 
 // Jobs waiting for the device or storage thread before new ones are refused as busy.
 constexpr std::size_t kMaxQueuedJobs = 32;
-
-// Messages that change nothing: they still run after a later e-stop (every other message
-// received before an e-stop is void).
-bool read_only(const std::string& type) {
-  return type == "hello" || type == "heartbeat" || type == "sessions" || type == "calibration_get";
-}
 
 [[noreturn]] void voided(const std::string& type) {
   throw CommandError("voided", fmt::format("{}: voided by an e-stop that arrived after it (nothing was done)", type));
@@ -828,9 +823,17 @@ void Station::handle_async(const json& message, std::uint64_t epoch, std::functi
   });
   if (type.empty()) return done(parsed);
 
+  const api::MessageSpec* spec = api::find(type);
+  if (!spec)
+    return done(reply_from(id, [&]() -> json {
+      throw std::invalid_argument(fmt::format("unknown message type \"{}\" (docs/api.md lists the messages)", type));
+    }));
+  if (spec->runs == api::Runs::script)
+    return done(reply_from(id, [&]() -> json { throw std::invalid_argument(fmt::format("{}: only `telearm script` knows this message", type)); }));
+
   // The e-stop is accepted whatever else the message holds (extra fields, any id): refusing it
   // over a detail would leave the arm moving. Its reply comes when the device has answered.
-  if (type == "estop") {
+  if (spec->runs == api::Runs::urgent) {
     auto shared_done = std::make_shared<std::function<void(json)>>(std::move(done));
     estop_now([id, shared_done](bool ok, const std::string& why) {
       json r = {{"type", "reply"}, {"ok", ok}, {"latched", true}};
@@ -843,7 +846,14 @@ void Station::handle_async(const json& message, std::uint64_t epoch, std::functi
     });
     return;
   }
-  if (epoch != estop_epoch_.load() && !read_only(type)) return done(reply_from(id, [&]() -> json { voided(type); }));
+  if (epoch != estop_epoch_.load() && !spec->read_only) return done(reply_from(id, [&]() -> json { voided(type); }));
+  // Every field by the registry: names, kinds, ranges (the handlers then read valid fields).
+  if (json bad = reply_from(id, [&]() -> json {
+        api::check(*spec, message, dof_);
+        return json::object();
+      });
+      !bad["ok"].get<bool>())
+    return done(std::move(bad));
 
   // What the operator did, while recording (motion inputs are in the samples already).
   if (type == "arm" || type == "disarm" || type == "reset" || type == "mode" || type == "stop" || type.rfind("scene_", 0) == 0 ||
@@ -852,21 +862,10 @@ void Station::handle_async(const json& message, std::uint64_t epoch, std::functi
     if (recorder_ && recording_) recorder_->record_event(now_s() - recording_t0_.load(), type, message.dump(-1, ' ', false, json::error_handler_t::replace));
   }
 
-  // Slow work goes to its own thread; the reply follows from there.
-  const bool device = type == "arm" || type == "disarm" || type == "reset";
-  const bool storage = type == "sessions" || type == "replay" || type == "calibration_save";
-  if (device || storage) {
-    // Check the fields here, so a bad message is answered at once and never queued.
-    json checked = reply_from(id, [&]() -> json {
-      JsonFields f(message, type, {"type", "id", "t_s"});
-      if (type == "replay") {
-        f.integer_in("session", 1, INT64_MAX);
-        f.number_or("speed", 1, 0.05, 2);
-      }
-      f.finish();
-      return json::object();
-    });
-    if (!checked["ok"].get<bool>()) return done(std::move(checked));
+  // Slow work goes to its own thread (the fields were checked above, so a bad message is
+  // answered at once and never queued); the reply follows from there.
+  const bool device = spec->runs == api::Runs::device;
+  if (device || spec->runs == api::Runs::storage) {
     auto shared_done = std::make_shared<std::function<void(json)>>(std::move(done));
     const bool queued = (device ? device_jobs_ : storage_jobs_)->post([this, id, type, message, epoch, shared_done](bool run) {
       if (!run) {
