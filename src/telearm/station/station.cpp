@@ -893,7 +893,8 @@ json Station::device_command(const std::string& type, std::uint64_t epoch) {
   if (epoch != estop_epoch_.load()) voided(type);
   if (type == "reset") {
     const StationState s = snapshot().state;
-    if (s != StationState::estop && s != StationState::link_lost)
+    // The latch counts even before the loop's next snapshot shows ESTOP (an e-stop just now).
+    if (!estop_latched_.load() && s != StationState::estop && s != StationState::link_lost)
       throw CommandError("bad_state", fmt::format("reset leaves ESTOP or LINK_LOST; the station is {}", to_string(s)));
     const BackendResult r = backend_->reset();
     bool overtaken = false;
@@ -943,7 +944,7 @@ json Station::device_command_or_storage(const std::string& type, const json& m, 
 json Station::dispatch(const std::string& type, const json& m, std::uint64_t epoch) {
   JsonFields f(m, type, {"type", "id", "t_s"});
   if (type == "hello") {
-    f.number_in("api", 1, 1);
+    if (f.has("api")) f.number_in("api", 1, 1);  // optional, as the server's own hello
     f.finish();
     return {{"welcome", welcome()}};
   }
