@@ -1,0 +1,98 @@
+// Internal to the Station's own files (station.cpp: lifecycle and the control loop;
+// station_commands.cpp: every message; station_json.cpp: what the station says — state, welcome,
+// scene): the shared helpers and the prepared-trajectory type. Not part of any API.
+#pragma once
+
+#include "telearm/kinematics/rotation.hpp"
+#include "telearm/station/station.hpp"
+
+#include <fmt/format.h>
+
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace telearm::station {
+namespace detail {
+
+using nlohmann::json;
+inline constexpr double kDeg = M_PI / 180;
+
+// A refused command: `code` is the API's error code (docs/api.md).
+struct CommandError : std::runtime_error {
+  CommandError(std::string c, const std::string& what) : std::runtime_error(what), code(std::move(c)) {}
+  std::string code;
+};
+
+// Jobs waiting for the device or storage thread before new ones are refused as busy.
+constexpr std::size_t kMaxQueuedJobs = 32;
+
+[[noreturn]] inline void voided(const std::string& type) {
+  throw CommandError("voided", fmt::format("{}: voided by an e-stop that arrived after it (nothing was done)", type));
+}
+
+// Runs `f` and turns its outcome into the reply object (never throws for bad input).
+template <class F>
+json reply_from(const json& id, F&& f) {
+  json r;
+  try {
+    r = f();
+    r["ok"] = true;
+  } catch (const CommandError& e) {
+    r = {{"ok", false}, {"code", e.code}, {"error", e.what()}};
+  } catch (const std::out_of_range& e) {
+    r = {{"ok", false}, {"code", "not_found"}, {"error", e.what()}};
+  } catch (const std::exception& e) {
+    r = {{"ok", false}, {"code", "bad_message"}, {"error", e.what()}};
+  }
+  r["type"] = "reply";
+  if (!id.is_null()) r["id"] = id;
+  return r;
+}
+
+inline const std::vector<std::string> kModes = {"direct", "inverse", "restricted", "constrained", "trajectory"};
+
+inline Mode mode_from(const std::string& s) {
+  for (size_t i = 0; i < kModes.size(); ++i)
+    if (kModes[i] == s) return static_cast<Mode>(i);
+  return Mode::direct;
+}
+
+inline json vec3(const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); }
+
+inline Eigen::Isometry3d iso(const Pose3x4& p) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) T.linear()(r, c) = p.m[static_cast<size_t>(4 * r + c)];
+    T.translation()[r] = p.m[static_cast<size_t>(4 * r + 3)];
+  }
+  return T;
+}
+
+inline json zyx_deg(const Eigen::Matrix3d& R) {
+  const ZyxAngles a = zyx_from_rotation(R);
+  return json::array({a.yaw_rad / kDeg, a.pitch_rad / kDeg, a.roll_rad / kDeg});
+}
+
+inline json pose_json(const Eigen::Isometry3d& T) { return {{"position_mm", vec3(T.translation())}, {"zyx_deg", zyx_deg(T.linear())}}; }
+
+// The device, link and control counters of a snapshot: part of every state, and what the
+// recorder keeps once a second as link statistics (station_json.cpp).
+json health_json(const StationSnapshot& s);
+
+}  // namespace detail
+
+// A prepared trajectory: joint-space segments, task-space lines, or a recorded session's samples.
+struct Station::Plan {
+  enum class Kind { joint, task, recorded } kind = Kind::joint;
+  std::vector<motion::JointMove> joint_moves;
+  std::vector<motion::TaskLine> task_lines;
+  std::optional<motion::SquadPath> orientation;  // task: SQUAD through every waypoint's orientation
+  std::vector<double> start_s;  // per segment
+  std::vector<double> sample_t;                     // recorded
+  std::vector<std::array<double, kMaxDof>> sample_q;  // recorded
+  double duration_s = 0;
+  int count = 0;  // waypoints or samples
+};
+
+}  // namespace telearm::station

@@ -1,0 +1,244 @@
+// station_json.cpp — what the Station says: the state document (docs/api.md "state"), its
+// health counters, the welcome (model, joints, visuals) and the scene with the carried object.
+#include "telearm/station/station.hpp"
+
+#include "telearm/kinematics/forward_kinematics.hpp"
+#include "telearm/station/recorder.hpp"
+#include "telearm/station/station_internal.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace telearm::station {
+
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+using namespace detail;
+
+namespace {
+
+// The URL a mesh file is served at (`telearm run` serves the URDF's directory under /meshes/):
+// package://NAME/rest -> /meshes/rest (the URDF's directory stands in for every package root),
+// a relative path -> /meshes/path; absolute paths, file:// and other schemes, and paths with
+// ".." have no URL (null): they are outside what is served.
+json mesh_url(const std::string& path) {
+  std::string rel = path;
+  if (rel.rfind("package://", 0) == 0) {
+    const size_t slash = rel.find('/', 10);
+    if (slash == std::string::npos) return nullptr;
+    rel = rel.substr(slash + 1);
+  } else if (rel.find("://") != std::string::npos) {
+    return nullptr;
+  }
+  if (rel.empty() || rel.front() == '/' || rel.find("..") != std::string::npos) return nullptr;
+  return "/meshes/" + rel;
+}
+
+const char* shape_kind_name(ShapeKind k) {
+  switch (k) {
+    case ShapeKind::box: return "box";
+    case ShapeKind::cylinder: return "cylinder";
+    case ShapeKind::sphere: return "sphere";
+    case ShapeKind::mesh: return "mesh";
+  }
+  return "?";
+}
+
+json row_major_3x4(const Eigen::Isometry3d& T) {
+  json m = json::array();
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) m.push_back(T.linear()(r, c));
+    m.push_back(T.translation()[r]);
+  }
+  return m;
+}
+
+// The model's visual shapes for the UI, each on a state frame (frames_commanded index: frame f
+// is T_base_link[f], which is where LinkGeometry::frame points; shapes on frames the state
+// does not carry are left out).
+json visuals_json(const RobotModel& model, int state_frames) {
+  json out = json::array();
+  for (const LinkGeometry& g : model.link_geometry()) {
+    if (g.frame < 0 || g.frame + 1 >= state_frames) continue;  // the last state frame is the tool
+    for (const Shape& sh : g.visuals) {
+      json v = {{"frame", g.frame}, {"link", g.link_name}, {"T_frame_shape", row_major_3x4(g.T_frame_link * sh.T_link_shape)},
+                {"kind", shape_kind_name(sh.kind)}, {"material", sh.material}};
+      switch (sh.kind) {
+        case ShapeKind::box: v["size_mm"] = vec3(sh.box_size_mm); break;
+        case ShapeKind::cylinder:
+          v["radius_mm"] = sh.radius_mm;
+          v["length_mm"] = sh.length_mm;
+          break;
+        case ShapeKind::sphere: v["radius_mm"] = sh.radius_mm; break;
+        case ShapeKind::mesh:
+          v["mesh_url"] = mesh_url(sh.mesh_path);
+          v["mesh_path"] = sh.mesh_path;
+          v["scale"] = vec3(sh.mesh_scale);
+          break;
+      }
+      out.push_back(std::move(v));
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+// The device, link and control counters of a snapshot: part of every state, and what the
+// recorder keeps once a second as link statistics.
+json detail::health_json(const StationSnapshot& s) {
+  const BackendStatus& b = s.backend;
+  json pulses = json::array(), commanded = json::array();
+  for (size_t c = 0; c < b.current_us.size(); ++c) {
+    pulses.push_back(b.current_us[c]);
+    commanded.push_back(b.commanded_us[c]);
+  }
+  const double age = std::isfinite(b.telemetry_age_s) ? b.telemetry_age_s : -1;
+  return {
+      {"device",
+       {{"status", to_string(b.device)},
+        {"pulses_us", pulses},
+        {"commanded_us", commanded},
+        {"outputs_on", b.outputs_on},
+        {"telemetry_age_s", age},
+        {"clamp_mask", b.last_clamp_mask},
+        {"targets_sent", b.targets_sent},
+        {"targets_skipped", b.targets_skipped},
+        {"targets_refused", b.targets_refused}}},
+      {"link",
+       {{"rtt_p50_ms", b.link.rtt.p50_ms},
+        {"rtt_p99_ms", b.link.rtt.p99_ms},
+        {"frames_sent", b.link.frames_sent},
+        {"frames_received", b.link.frames_received},
+        {"retransmits", b.link.retransmits},
+        {"crc_errors", b.link.host_crc_errors},
+        {"timeouts", b.link.timeouts},
+        {"link_losses", b.link.link_losses},
+        {"device_crc_errors", b.link.device_crc_errors}}},
+      {"control",
+       {{"rate_hz", s.rate_hz},
+        {"overruns", s.overruns},
+        {"ticks", s.ticks},
+        {"cycle_p99_us", s.cycle_p99_us},
+        {"cycle_max_us", s.cycle_max_us},
+        {"jitter_p99_us", s.jitter_p99_us},
+        {"pulses_refused", s.pulses_refused}}}
+  };
+}
+
+json Station::state() {
+  json j = state_to_json(snapshot(), model_);
+  std::lock_guard lock(scene_mu_);
+  j["grasped"] = grasped_id_.empty() ? json(nullptr) : json(grasped_id_);
+  return j;
+}
+
+json Station::state_to_json(const StationSnapshot& s, const RobotModel& model) {
+  const size_t n = static_cast<size_t>(s.dof);
+  json qc = json::array(), qm = json::array();
+  for (size_t i = 0; i < n; ++i) {
+    qc.push_back(s.q_commanded_rad[i] / kDeg);
+    qm.push_back(s.q_measured_rad[i] / kDeg);
+  }
+  json fc = json::array(), fm = json::array();
+  for (int f = 0; f < s.frame_count; ++f) {
+    fc.push_back(s.frames_commanded[static_cast<size_t>(f)].m);
+    fm.push_back(s.frames_measured[static_cast<size_t>(f)].m);
+  }
+  const Eigen::Isometry3d T = iso(s.T_base_tool_commanded);
+  json tool = pose_json(T);
+  const ZyxAngles ap = approach_angles_from_rotation(T.linear());
+  tool["approach_deg"] = json::array({ap.yaw_rad / kDeg, ap.pitch_rad / kDeg});
+  // Frame 3 (the elbow frame, thesis Fig. 4.4e): the tool seen from it.
+  if (s.frame_count > 4) tool["frame3"] = pose_json(iso(s.frames_commanded[3]).inverse() * T);
+  tool["n"] = vec3(T.linear().col(0));
+  tool["s"] = vec3(T.linear().col(1));
+  tool["a"] = vec3(T.linear().col(2));
+  const NodeLines nl = node_lines(T.linear());
+  tool["node_N"] = vec3(nl.N);
+  tool["node_L"] = vec3(nl.L);
+  (void)model;
+  json j = {
+      {"type", "state"},
+      {"seq", s.seq},
+      {"t_s", s.t_s},
+      {"state", to_string(s.state)},
+      {"mode", to_string(s.mode)},
+      {"step", motion::to_string(s.step)},
+      {"q_commanded_deg", qc},
+      {"q_measured_deg", qm},
+      {"measured_valid", s.measured_valid},
+      {"gripper_open", s.gripper_open},
+      {"tool", tool},
+      {"tool_measured", pose_json(iso(s.T_base_tool_measured))},
+      {"frames_commanded", fc},
+      {"frames_measured", fm},
+      {"reachability", telearm::to_string(s.reachability)},
+      {"residual_mm", s.residual_mm},
+      {"residual_deg", s.residual_rad / kDeg},
+      {"speed_scale", s.speed_scale},
+      {"manipulability", s.manipulability},
+      {"recording", {{"active", s.recording}, {"session", s.recording ? json(s.recording_session) : json(nullptr)}}},
+      {"trajectory",
+       {{"state", to_string(s.playback)},
+        {"index", s.playback_index},
+        {"count", s.playback_count},
+        {"speed", s.playback_speed},
+        {"t_s", s.playback_t_s},
+        {"duration_s", s.playback_duration_s}}},
+  };
+  j.update(health_json(s));
+  return j;
+}
+
+json Station::welcome() {
+  json joints = json::array();
+  const Eigen::VectorXd home = model_.home();
+  for (int i = 0; i < dof_; ++i)
+    joints.push_back({{"name", model_.actuated_joint(i).name},
+                      {"min_deg", servo_->lower(i) / kDeg},
+                      {"max_deg", servo_->upper(i) / kDeg},
+                      {"home_deg", home[i] / kDeg},
+                      {"frame", model_.joint_index(i)}});
+  const int frames = snapshot().frame_count;
+  json links = json::array();
+  for (int f = 0; f + 1 < frames; ++f) links.push_back({{"from", f}, {"to", f + 1}, {"radius_mm", options_.limits.link_radius_mm}});
+  json w = {{"type", "welcome"},
+            {"api", 1},
+            {"model", {{"name", model_.name()}, {"dof", dof_}, {"joints", joints}, {"gripper", calibration_.gripper_channel >= 0}, {"links", links},
+                       {"visuals", visuals_json(model_, frames)}}},
+            {"scene", scene()},
+            {"robot", options_.robot.empty() ? backend_->describe() : options_.robot},
+            {"backend", backend_->describe()},
+            {"firmware", backend_->firmware()},
+            {"telemetry_hz", options_.telemetry_hz},
+            {"rate_hz", options_.rate_hz},
+            {"modes", kModes},
+            {"recording_available", recorder_ != nullptr}};
+  {
+    std::lock_guard lock(scene_mu_);
+    w["grasped"] = grasped_id_.empty() ? json(nullptr) : json(grasped_id_);
+  }
+  return w;
+}
+
+json Station::scene() {
+  std::lock_guard lock(scene_mu_);
+  json doc = scene_.to_json();
+  if (!grasped_id_.empty()) {  // the carried object where the tool has it now
+    const Eigen::Isometry3d T = iso(snapshot().T_base_tool_commanded) * T_tool_grasped_;
+    for (json& item : doc["items"])
+      if (item["id"] == grasped_id_) {
+        item["position_mm"] = vec3(T.translation());
+        item["zyx_deg"] = zyx_deg(T.linear());
+      }
+  }
+  return doc;
+}
+
+std::uint64_t Station::scene_version() { return scene_version_.load(); }
+
+}  // namespace telearm::station
