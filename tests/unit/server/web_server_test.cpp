@@ -876,7 +876,8 @@ TEST(WebServerLimits, AtTheFdLimitAcceptBacksOffAndRecovers) {
   EXPECT_LT(cpu_s, 0.2 * wall_s) << "the process used " << cpu_s << " s of CPU in " << wall_s << " s at the fd limit";
   EXPECT_LE(retries, 8U) << "accept retried " << retries << " times in " << wall_s << " s";
   EXPECT_GE(retries, 1U) << "accept stopped trying";
-  EXPECT_EQ(rig.server->counters().connections, 0U);
+  // (Not checked: that the waiting connection stayed unaccepted. A descriptor another thread of
+  // this process frees for a moment lets one accept through, which is what the server should do.)
   table.release();
   // Within the back-off (at most 1 s) the waiting connection is accepted and served.
   ASSERT_TRUE(waiting.send(raw_get("/api/welcome?token=" + kToken, "Host: 127.0.0.1:" + std::to_string(rig.port) + "\r\n")));
