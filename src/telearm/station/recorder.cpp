@@ -69,7 +69,7 @@ std::string utc_now() {
 }  // namespace
 
 Recorder::Recorder(const std::string& path, std::size_t queue_capacity, double commit_period_s)
-    : capacity_(queue_capacity), commit_period_s_(commit_period_s) {
+    : capacity_(std::max<std::size_t>(1, queue_capacity)), commit_period_s_(commit_period_s), ring_(capacity_) {
   db_ = open_db(path, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX);
   try {
     // WAL: readers never block the writer, and a crash mid-transaction leaves the last
@@ -121,7 +121,17 @@ bool Recorder::push(Item&& item) noexcept {
 
 bool Recorder::record(const RecordedSample& s) noexcept {
   if (session_ == 0) return false;
-  return push(Item{Item::Kind::sample, session_, s, {}, {}});
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (ring_count_ >= ring_.size()) {
+      ++dropped_;
+      return false;
+    }
+    ring_[(ring_head_ + ring_count_) % ring_.size()] = Sample{session_, s};
+    ++ring_count_;
+  }
+  wake_.notify_one();
+  return true;
 }
 
 bool Recorder::record_event(double t_s, const std::string& kind, const std::string& detail) noexcept {
@@ -162,41 +172,54 @@ void Recorder::writer_loop() {
   Statement ins_stats(db_, "INSERT INTO link_stats(session, t_s, json) VALUES(?, ?, ?)");
   bool in_tx = false;
   auto tx_started = std::chrono::steady_clock::now();
+  auto begin = [&] {
+    if (in_tx) return;
+    sqlite3_exec(db_, "BEGIN", nullptr, nullptr, nullptr);
+    in_tx = true;
+    tx_started = std::chrono::steady_clock::now();
+  };
   auto commit = [&] {
     if (in_tx) sqlite3_exec(db_, "COMMIT", nullptr, nullptr, nullptr);
     in_tx = false;
   };
+  std::vector<Sample> samples;  // the writer's copy of the ring, allocated once
+  samples.reserve(ring_.size());
   std::unique_lock<std::mutex> lock(mutex_);
   while (true) {
-    wake_.wait_for(lock, std::chrono::duration<double>(commit_period_s_), [&] { return stop_ || !queue_.empty(); });
+    wake_.wait_for(lock, std::chrono::duration<double>(commit_period_s_), [&] { return stop_ || !queue_.empty() || ring_count_ > 0; });
     std::deque<Item> batch;
     batch.swap(queue_);
+    // Every sample recorded before a flush mark in `batch` is in the ring now: a flush still
+    // waits for everything queued before it.
+    samples.clear();
+    for (; ring_count_ > 0; --ring_count_, ring_head_ = (ring_head_ + 1) % ring_.size()) samples.push_back(ring_[ring_head_]);
     const bool stopping = stop_;
     lock.unlock();
     std::uint64_t flushes = 0;
+    for (const Sample& smp : samples) {
+      begin();
+      sqlite3_stmt* st = ins_sample.s;
+      const RecordedSample& s = smp.sample;
+      const int bytes = s.dof * static_cast<int>(sizeof(double));
+      sqlite3_bind_int64(st, 1, smp.session);
+      sqlite3_bind_double(st, 2, s.t_s);
+      sqlite3_bind_int(st, 3, s.mode);
+      sqlite3_bind_int(st, 4, s.dof);
+      sqlite3_bind_blob(st, 5, s.q_commanded_rad.data(), bytes, SQLITE_TRANSIENT);
+      sqlite3_bind_blob(st, 6, s.q_measured_rad.data(), bytes, SQLITE_TRANSIENT);
+      sqlite3_bind_blob(st, 7, s.tool_pose.data(), static_cast<int>(sizeof s.tool_pose), SQLITE_TRANSIENT);
+      if (sqlite3_step(st) == SQLITE_DONE) ++written_;
+      else ++dropped_;
+      sqlite3_reset(st);
+    }
     for (Item& it : batch) {
       if (it.kind == Item::Kind::flush) {
         ++flushes;
         continue;
       }
-      if (!in_tx) {
-        sqlite3_exec(db_, "BEGIN", nullptr, nullptr, nullptr);
-        in_tx = true;
-        tx_started = std::chrono::steady_clock::now();
-      }
+      begin();
       sqlite3_stmt* st = nullptr;
-      if (it.kind == Item::Kind::sample) {
-        st = ins_sample.s;
-        const RecordedSample& s = it.sample;
-        const int bytes = s.dof * static_cast<int>(sizeof(double));
-        sqlite3_bind_int64(st, 1, it.session);
-        sqlite3_bind_double(st, 2, s.t_s);
-        sqlite3_bind_int(st, 3, s.mode);
-        sqlite3_bind_int(st, 4, s.dof);
-        sqlite3_bind_blob(st, 5, s.q_commanded_rad.data(), bytes, SQLITE_TRANSIENT);
-        sqlite3_bind_blob(st, 6, s.q_measured_rad.data(), bytes, SQLITE_TRANSIENT);
-        sqlite3_bind_blob(st, 7, s.tool_pose.data(), static_cast<int>(sizeof s.tool_pose), SQLITE_TRANSIENT);
-      } else if (it.kind == Item::Kind::event) {
+      if (it.kind == Item::Kind::event) {
         st = ins_event.s;
         sqlite3_bind_int64(st, 1, it.session);
         sqlite3_bind_double(st, 2, it.sample.t_s);
@@ -219,7 +242,7 @@ void Recorder::writer_loop() {
       flush_done_ += flushes;
       flushed_.notify_all();
     }
-    if (stopping && queue_.empty()) break;
+    if (stopping && queue_.empty() && ring_count_ == 0) break;
   }
   lock.unlock();
   commit();

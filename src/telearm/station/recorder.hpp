@@ -50,7 +50,8 @@ class Recorder {
 
   /// Starts a new session (ends the previous one); returns its id.
   std::int64_t begin_session(const std::string& model, const std::string& robot, const std::string& note = "");
-  /// Never blocks on I/O; false (and counted) when the queue is full.
+  /// Never blocks on I/O and never allocates (a ring preallocated for queue_capacity samples:
+  /// the control loop calls it); false (and counted) when the ring is full.
   bool record(const RecordedSample& s) noexcept;
   bool record_event(double t_s, const std::string& kind, const std::string& detail) noexcept;
   bool record_link_stats(double t_s, const std::string& json) noexcept;
@@ -62,12 +63,16 @@ class Recorder {
 
  private:
   struct Item {
-    enum class Kind { sample, event, link_stats, flush } kind;
+    enum class Kind { event, link_stats, flush } kind;  // samples have their own ring
     std::int64_t session;
     RecordedSample sample;
     std::string a, b;
   };
   bool push(Item&& item) noexcept;
+  struct Sample {
+    std::int64_t session = 0;
+    RecordedSample sample;
+  };
   void writer_loop();
 
   sqlite3* db_ = nullptr;
@@ -75,7 +80,9 @@ class Recorder {
   double commit_period_s_;
   std::mutex mutex_;
   std::condition_variable wake_, flushed_;
-  std::deque<Item> queue_;
+  std::deque<Item> queue_;             // events, link statistics, flush marks (allocate: not the loop)
+  std::vector<Sample> ring_;           // samples: capacity_ slots, allocated once
+  std::size_t ring_head_ = 0, ring_count_ = 0;
   bool stop_ = false;
   std::uint64_t flush_requested_ = 0, flush_done_ = 0;
   std::atomic<std::int64_t> session_{0};

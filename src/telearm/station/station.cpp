@@ -99,7 +99,7 @@ Station::Station(RobotModel model, Calibration calibration, std::unique_ptr<Robo
   servo_->set_fixtures(scene_.fixtures(false));
   plan_q_ = plan_qd_ = plan_qdd_ = Eigen::VectorXd::Zero(dof_);
   work_.dof = dof_;
-  snap_ = work_;
+  snap_.store(work_);
   if (!options_.recording_db.empty()) recorder_ = std::make_unique<Recorder>(options_.recording_db);
   device_jobs_ = std::make_unique<JobThread>(kMaxQueuedJobs);
   storage_jobs_ = std::make_unique<JobThread>(kMaxQueuedJobs);
@@ -400,10 +400,7 @@ void Station::tick(double now, double dt) {
   work_.playback_count = plan_ ? plan_->count : 0;
   work_.recording = recording_.load();
   work_.recording_session = recording_session_.load();
-  {
-    std::lock_guard lock(snap_mu_);
-    snap_ = work_;
-  }
+  snap_.store(work_);  // wait-free: the loop never waits for a reader
   snap_cv_.notify_all();
 
   // 7. Recorder (a bounded queue; a full queue drops and counts, never blocks).
@@ -427,20 +424,23 @@ void Station::tick(double now, double dt) {
 }
 
 StationSnapshot Station::snapshot() const {
-  std::lock_guard lock(snap_mu_);
-  return snap_;
+  return snap_.load();
 }
 
 bool Station::wait_for(const std::function<bool(const StationSnapshot&)>& pred, std::chrono::milliseconds timeout) const {
   const auto until = Clock::now() + timeout;
+  // The mutex only parks waiters: the loop notifies without it, so a wake-up it misses is
+  // caught at the next cycle's notify (or the timeout).
   std::unique_lock lock(snap_mu_);
-  const std::uint64_t after = snap_.seq;
-  return snap_cv_.wait_until(lock, until, [&] { return snap_.seq > after && pred(snap_); });
+  const std::uint64_t after = snap_.load().seq;
+  return snap_cv_.wait_until(lock, until, [&] {
+    const StationSnapshot s = snap_.load();
+    return s.seq > after && pred(s);
+  });
 }
 
 std::uint64_t Station::state_seq() {
-  std::lock_guard lock(snap_mu_);
-  return snap_.seq;
+  return snap_.load().seq;
 }
 
 void Station::scene_changed() {

@@ -18,7 +18,8 @@
 //    behind device_mu_ or a queued command. Every message stamped with an older epoch that has
 //    not run yet is void (reply code "voided"); a reset or arm that was talking to the device
 //    when the e-stop came does not clear the latch and sends the device ESTOP again.
-//  - readers (server push, script output) copy the latest snapshot under a short mutex.
+//  - readers (server push, script output) copy the latest snapshot from a seqlock: the control
+//    loop publishes it wait-free and never waits for a reader.
 //
 // State machine: CONNECTING -> IDLE <-> ARMED -> MOVING <-> HOLD; ESTOP from anywhere, latched
 // until `reset`; LINK_LOST when the device is gone or its watchdog fired — the station never
@@ -35,6 +36,7 @@
 #include "telearm/station/job_thread.hpp"
 #include "telearm/station/robot_backend.hpp"
 #include "telearm/station/scene.hpp"
+#include "telearm/station/seqlock.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -77,7 +79,7 @@ struct StationOptions {
 
 constexpr int kMaxFrames = kMaxDof + 2;  // base, every link frame, tool
 
-/// What the control loop publishes every cycle: plain data, copied under a mutex.
+/// What the control loop publishes every cycle: plain data (trivially copyable: a seqlock copies it).
 struct StationSnapshot {
   std::uint64_t seq = 0;
   double t_s = 0;
@@ -214,9 +216,11 @@ class Station final : public server::StationApi {
   mutable std::mutex inbox_mu_;
   Inbox inbox_;
 
+  // The published snapshot: the control loop stores it wait-free, readers copy it (seqlock);
+  // the mutex and condition variable only park wait_for() callers between publications.
+  Seqlock<StationSnapshot> snap_;
   mutable std::mutex snap_mu_;
   mutable std::condition_variable snap_cv_;
-  StationSnapshot snap_;
 
   mutable std::mutex scene_mu_;
   Scene scene_;
