@@ -27,7 +27,8 @@ let selectedJoint = 0;
 let selectedItem: string | null = null;
 
 interface TelearmGlobal { readonly lastState: StateMsg | null; readonly welcome: Welcome | null; readonly fps: number; readonly drawsPerS: number; readonly frameMs: number; readonly statesPerS: number; readonly stateCount: number;
-  readonly scene: SceneDoc; readonly log: unknown[]; readonly connected: boolean; send(msg: Msg): Promise<Reply>; toScreen(p: number[]): number[];
+  readonly scene: SceneDoc; readonly log: unknown[]; readonly notes: Note[]; readonly connected: boolean; send(msg: Msg): Promise<Reply>; toScreen(p: number[]): number[];
+  drawnItemPosition(id: string): number[] | null;
   readonly visuals: VisualsStatus & { capsules: number; balls: number }; visualBox(i: number, arm?: 'measured' | 'commanded'): ShapeBox | null }
 const api: TelearmGlobal = {
   get lastState() { return conn.lastState; },
@@ -39,6 +40,10 @@ const api: TelearmGlobal = {
   get stateCount() { return conn.stateCount; },
   get scene() { return scene; },
   get log() { return conn.log; },
+  /** Every note the messages panel showed (it keeps only the latest 8): for tests failing on any error. */
+  get notes() { return notes; },
+  /** Where the 3D view draws a scene item (mm): a grasped object follows the tool. */
+  drawnItemPosition: (id: string) => view.drawnItemPosition(id),
   get connected() { return conn.connected; },
   send: (msg: Msg) => conn.send(msg),
   /** Screen position (CSS px, page coordinates) of a model-frame point (mm): for tests driving the gizmo. */
@@ -51,7 +56,11 @@ const api: TelearmGlobal = {
 (window as unknown as { telearm: TelearmGlobal }).telearm = api;
 
 // ---------------------------------------------------------------- messages (replies, errors)
+interface Note { t: number; kind: 'info' | 'error'; text: string }
+const notes: Note[] = [];
 function note(text: string, kind: 'info' | 'error' = 'info'): void {
+  notes.push({ t: performance.now(), kind, text });
+  if (notes.length > 500) notes.splice(0, notes.length - 500);
   const box = $('messages');
   const el = document.createElement('div');
   el.className = `msg ${kind}`;
@@ -404,22 +413,23 @@ conn.onScene = (doc) => {
 };
 
 // ---------------------------------------------------------------- waypoints
-const waypoints: string[] = [];
-function renderWaypoints(): void {
+// The list as the station's reply has it (docs/api.md: waypoint_add answers with every waypoint).
+type WaypointJson = { deg?: number[]; position_mm?: number[]; zyx_deg?: number[] };
+function renderWaypoints(list: WaypointJson[]): void {
   const ol = $('wp-list');
   ol.innerHTML = '';
-  waypoints.forEach((w, i) => { const li = document.createElement('li'); li.textContent = w; li.dataset.testid = `wp-${i}`; ol.appendChild(li); });
+  list.forEach((w, i) => {
+    const li = document.createElement('li');
+    li.textContent = w.deg ? `q (${vec(w.deg, 0)})°` : `p (${vec(w.position_mm, 0)}) mm, zyx (${vec(w.zyx_deg, 0)})°`;
+    li.dataset.testid = `wp-${i}`;
+    ol.appendChild(li);
+  });
 }
 $('wp-add').onclick = async () => {
-  const st = conn.lastState;
-  const space = $<HTMLSelectElement>('wp-space').value;
-  const r = await send({ type: 'waypoint_add', space });
-  if (r.ok && st) {
-    waypoints.push(space === 'joint' ? `q (${vec(st.q_commanded_deg, 0)})°` : `p (${vec(st.tool?.position_mm, 0)}) mm, zyx (${vec(st.tool?.zyx_deg, 0)})°`);
-    renderWaypoints();
-  }
+  const r = await send({ type: 'waypoint_add', space: $<HTMLSelectElement>('wp-space').value });
+  if (r.ok) renderWaypoints((r.waypoints as WaypointJson[] | undefined) ?? []);
 };
-$('wp-clear').onclick = async () => { const r = await send({ type: 'waypoints_clear' }); if (r.ok) { waypoints.length = 0; renderWaypoints(); } };
+$('wp-clear').onclick = async () => { const r = await send({ type: 'waypoints_clear' }); if (r.ok) renderWaypoints([]); };
 $('wp-play').onclick = () => void send({ type: 'play', speed: Number($<HTMLInputElement>('wp-speed').value), space: $<HTMLSelectElement>('wp-space').value });
 $('wp-pause').onclick = () => void send({ type: 'pause' });
 $('wp-resume').onclick = () => void send({ type: 'resume' });
@@ -508,11 +518,31 @@ function gamepadAxes(): number[] | null {
   return null;
 }
 
+/** Why jog input would be refused now (the station answers each of 25 inputs a second), or null. */
+function jogBlocked(st: StateMsg): string | null {
+  if (!st.lease?.you) return 'jog: you do not hold the control lease (press Take)';
+  if (!['ARMED', 'MOVING', 'HOLD'].includes(st.state)) return `jog: the station is ${st.state}; arm it first`;
+  if (st.mode === 'trajectory') return 'jog: the trajectory mode drives the arm; press Stop or pick another mode to jog';
+  return null;
+}
+let jogBlockedNoted = false;
+
 function jogTick(): void {
-  if (!conn.lastState) return;
+  const st = conn.lastState;
+  if (!st) return;
   const lin = Number($<HTMLInputElement>('jog-lin').value), ang = Number($<HTMLInputElement>('jog-ang').value);
   const direct = currentMode() === 'direct';
   const pad = gamepadAxes();
+  // Held back, not sent to be refused: one note per press instead of an error 25 times a second.
+  const blocked = jogBlocked(st);
+  if (blocked) {
+    const wants = held.size > 0 || (pad !== null && pad.some((v) => v !== 0));
+    if (wants && !jogBlockedNoted) note(blocked);
+    jogBlockedNoted = wants;
+    jogWasActive = false;
+    return;
+  }
+  jogBlockedNoted = false;
   const arrows = ['arrowup', 'arrowright'].filter((k) => held.has(k)).length - ['arrowdown', 'arrowleft'].filter((k) => held.has(k)).length;
   if (direct) {
     const padJ = pad ? pad[0] : 0;

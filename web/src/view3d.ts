@@ -168,6 +168,9 @@ export class View3D {
   private labels: JointLabel[] = [];
   private tmpM = new THREE.Matrix4();
   private grasped: string | null = null;
+  // The grasped object's pose in the commanded tool frame: the station pushes no scene while it
+  // carries an object (only on grasp and release), so the view carries it with the tool itself.
+  private graspOffset: THREE.Matrix4 | null = null;
   private meshCache = new MeshCache();
   private visuals: RobotVisuals | null = null;
   /** A URDF mesh could not be drawn (its frame shows a capsule instead): main.ts puts up a note. */
@@ -342,6 +345,7 @@ export class View3D {
   update(st: StateMsg, jointNames: string[]): void {
     this.lastState = st;
     this.lastJointNames = jointNames;
+    if (this.grasped) this.carryGrasped();
     const fm = st.frames_measured, fc = st.frames_commanded;
     if (this.measured && fm) this.measured.update(fm);
     if (this.commanded && fc) { this.commanded.group.visible = this.overlays.ghost; this.commanded.update(fc); }
@@ -472,8 +476,31 @@ export class View3D {
   setGrasped(id: string | null): void {
     if (id === this.grasped) return;
     this.grasped = id;
+    this.graspOffset = null;
     for (const [iid, e] of this.items) this.applyItem(e.obj, e.item, iid === id);
+    this.carryGrasped();
     this.dirty = true;
+  }
+
+  /** Where the view draws a scene item now (model frame, mm): a carried object follows the tool. */
+  drawnItemPosition(id: string): number[] | null {
+    const e = this.items.get(id);
+    return e ? e.obj.position.toArray() : null;
+  }
+
+  /** Puts the grasped object at the commanded tool frame times its grasp offset. */
+  private carryGrasped(): void {
+    const e = this.grasped ? this.items.get(this.grasped) : undefined;
+    const fc = this.lastState?.frames_commanded;
+    const tool = fc && fc.length ? fc[fc.length - 1] : null;
+    if (!e || !tool) return;
+    const T = frameMatrix(tool, new THREE.Matrix4());
+    if (!this.graspOffset) { e.obj.updateMatrix(); this.graspOffset = T.clone().invert().multiply(e.obj.matrix); }
+    T.multiply(this.graspOffset);
+    const s = e.obj.scale.clone();
+    T.decompose(e.obj.position, e.obj.quaternion, new THREE.Vector3());
+    e.obj.scale.copy(s);
+    e.obj.updateMatrix();
   }
 
   setScene(doc: SceneDoc): void {
