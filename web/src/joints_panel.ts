@@ -1,0 +1,73 @@
+// "Joints": one slider per joint (joint_target, direct mode) with commanded / measured read-outs,
+// and the gripper. The selected joint is the one the arrow keys and the gamepad jog.
+import type { App } from './app';
+import { $, fmt } from './ui';
+import type { StateMsg, Welcome } from './types';
+
+export class JointsPanel {
+  /** The joint the arrows and the gamepad jog in direct mode (keys 1–9 or a click select it). */
+  selected = 0;
+  private sliders: HTMLInputElement[] = [];
+  private sliderActive = -1;
+
+  constructor(private readonly app: App) {
+    $<HTMLInputElement>('gripper').addEventListener('input', (e) => {
+      app.motion.push({ type: 'gripper', open: Number((e.target as HTMLInputElement).value) });
+    });
+  }
+
+  get count(): number { return this.sliders.length; }
+
+  /** On every welcome: one row per joint of the model. */
+  onWelcome(w: Welcome): void {
+    const { app } = this;
+    const box = $('joints');
+    box.innerHTML = '';
+    this.sliders = [];
+    w.model.joints.forEach((j, i) => {
+      const row = document.createElement('div');
+      row.className = 'joint';
+      row.dataset.testid = `joint-row-${i}`;
+      row.title = `${j.name}: ${j.min_deg}° … ${j.max_deg}° (key ${i + 1} selects it in direct mode, arrows jog it)`;
+      const label = document.createElement('span');
+      label.className = 'jname';
+      label.textContent = `${i + 1} ${j.name}`;
+      const s = document.createElement('input');
+      s.type = 'range'; s.min = String(j.min_deg); s.max = String(j.max_deg); s.step = '0.5';
+      s.value = String(j.home_deg);
+      s.dataset.testid = `joint-slider-${i}`;
+      s.id = `joint-slider-${i}`;
+      const val = document.createElement('span');
+      val.className = 'jval';
+      val.dataset.testid = `joint-value-${i}`;
+      s.addEventListener('pointerdown', () => { this.sliderActive = i; });
+      s.addEventListener('focus', () => { this.sliderActive = i; });
+      s.addEventListener('blur', () => { if (this.sliderActive === i) this.sliderActive = -1; });
+      s.addEventListener('pointerup', () => { app.motion.flush(); });
+      s.addEventListener('input', () => {
+        this.sliderActive = i;
+        this.selected = i;
+        app.ensureMode('joint');
+        const deg = this.sliders.map((x, k) => (k === i ? Number(s.value) : app.conn.lastState?.q_commanded_deg?.[k] ?? Number(x.value)));
+        app.motion.push({ type: 'joint_target', deg });
+      });
+      s.addEventListener('change', () => { app.motion.flush(); });
+      row.append(label, s, val);
+      row.onclick = () => { this.selected = i; };
+      box.appendChild(row);
+      this.sliders.push(s);
+    });
+    $('gripper-row').hidden = !w.model.gripper;
+  }
+
+  render(st: StateMsg): void {
+    this.sliders.forEach((s, i) => {
+      const qc = st.q_commanded_deg?.[i], qm = st.q_measured_deg?.[i];
+      if (i !== this.sliderActive && qc !== undefined) s.value = String(qc);
+      const row = s.parentElement!;
+      row.classList.toggle('selected', i === this.selected && st.mode === 'direct');
+      (row.lastElementChild as HTMLElement).textContent = `${fmt(qc)} / ${fmt(qm)}`;
+    });
+    if (st.gripper_open !== undefined) $('gripper-val').textContent = st.gripper_open.toFixed(2);
+  }
+}
