@@ -3,6 +3,7 @@
 import { spawn } from 'node:child_process';
 import { createRequire } from 'node:module';
 import fs from 'node:fs';
+import os from 'node:os';
 import path from 'node:path';
 import readline from 'node:readline';
 import { fileURLToPath, pathToFileURL } from 'node:url';
@@ -98,15 +99,35 @@ export function lastPulses(logFile) {
   return null;
 }
 
+/**
+ * Run as root, chromium raises its own main, IO, GPU and compositor threads to nice -8: its
+ * software WebGL then outruns the station and the simulator on a busy 2-core machine, the
+ * firmware's 250 ms link watchdog fires and the station goes LINK_LOST mid-test. So, as root,
+ * chromium starts through setpriv without CAP_SYS_NICE and stays at the priority it was given,
+ * like the station's. (Not root: it cannot raise its priority anyway.)
+ */
+function chromiumLauncher() {
+  if (process.getuid?.() !== 0 || !fs.existsSync('/usr/bin/setpriv')) return chromiumPath;
+  const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'telearm-chromium-'));
+  const wrapper = path.join(dir, 'chromium');
+  fs.writeFileSync(wrapper, `#!/bin/sh\nexec /usr/bin/setpriv --bounding-set -sys_nice --inh-caps -sys_nice -- ${JSON.stringify(chromiumPath)} "$@"\n`, { mode: 0o755 });
+  process.on('exit', () => fs.rmSync(dir, { recursive: true, force: true }));
+  return wrapper;
+}
+
 export async function launchBrowser() {
   const pw = await loadPlaywright();
   if (!fs.existsSync(chromiumPath)) throw new Error(`no chromium at ${chromiumPath}`);
-  return pw.chromium.launch({ executablePath: chromiumPath, headless: true, args: chromiumArgs });
+  return pw.chromium.launch({ executablePath: chromiumLauncher(), headless: true, args: chromiumArgs });
 }
 
-/** Opens the UI in a fresh context and waits for welcome + state. */
-export async function openUi(browser, url, { viewport = { width: 1400, height: 900 }, consoleLog = null } = {}) {
+/**
+ * Opens the UI in a fresh context and waits for welcome + state. `initScript`: a function run in
+ * the page before its own scripts (e.g. installSyntheticGamepad).
+ */
+export async function openUi(browser, url, { viewport = { width: 1400, height: 900 }, consoleLog = null, initScript = null } = {}) {
   const context = await browser.newContext({ viewport });
+  if (initScript) await context.addInitScript(initScript);
   const page = await context.newPage();
   if (consoleLog) {
     page.on('console', (m) => { if (m.type() === 'error') consoleLog.push(`console.${m.type()}: ${m.text()}`); });
@@ -116,4 +137,32 @@ export async function openUi(browser, url, { viewport = { width: 1400, height: 9
   if (!resp || resp.status() !== 200) throw new Error(`GET ${url} → ${resp && resp.status()}`);
   await page.waitForFunction(() => window.telearm && window.telearm.welcome && window.telearm.lastState, null, { timeout: 15000 });
   return { context, page };
+}
+
+/**
+ * An init script (openUi's initScript): navigator.getGamepads returns one connected pad,
+ * window.__pad, whose axes the test sets with setGamepadAxes. Chromium headless has no gamepad.
+ */
+export function installSyntheticGamepad() {
+  const pad = { id: 'telearm-e2e synthetic pad', index: 0, connected: true, mapping: 'standard', timestamp: 0,
+    axes: [0, 0, 0, 0], buttons: [], vibrationActuator: null };
+  window.__pad = pad;
+  Object.defineProperty(navigator, 'getGamepads', { configurable: true, value: () => [pad, null, null, null] });
+}
+
+export const setGamepadAxes = (page, axes) =>
+  page.evaluate((axes) => { window.__pad.axes = axes; window.__pad.timestamp = performance.now(); }, axes);
+
+/**
+ * Every error the page showed or got: error notes of the messages panel (window.telearm.notes,
+ * which keeps what the 8-line panel dropped), failed replies in the Connection's log, and the
+ * console's errors and page errors (consoleLog, as openUi collects them).
+ */
+export async function pageErrors(page, consoleLog = []) {
+  const got = await page.evaluate(() => ({
+    notes: window.telearm.notes.filter((n) => n.kind === 'error').map((n) => `note: ${n.text}`),
+    panel: [...document.querySelectorAll('#messages .msg.error')].map((e) => `panel: ${e.textContent}`),
+    replies: window.telearm.log.filter((e) => e.reply && !e.reply.ok).map((e) => `reply to ${JSON.stringify(e.sent)}: ${e.reply.code} ${e.reply.error ?? ''}`),
+  }));
+  return [...got.notes, ...got.panel, ...got.replies, ...consoleLog];
 }

@@ -9,7 +9,7 @@ import fs from 'node:fs';
 import http from 'node:http';
 import os from 'node:os';
 import path from 'node:path';
-import { startStation, launchBrowser, openUi, lastPulses, sleep, repoRoot, webDir } from './lib.mjs';
+import { startStation, launchBrowser, openUi, lastPulses, sleep, repoRoot, webDir, installSyntheticGamepad, setGamepadAxes, pageErrors } from './lib.mjs';
 
 const artifacts = process.env.TELEARM_E2E_ARTIFACTS ?? path.join(repoRoot, 'build', 'e2e-artifacts');
 fs.mkdirSync(artifacts, { recursive: true });
@@ -36,7 +36,7 @@ function e2e(name, fn, { timeout = 60000, stationArgs = [] } = {}) {
     const station = await startStation({ name: slug, artifacts, extra });
     const pages = [];
     const consoleLog = [];
-    const open = async (url = station.url) => { const r = await openUi(browser, url, { consoleLog }); pages.push(r.page); return r; };
+    const open = async (url = station.url, opts = {}) => { const r = await openUi(browser, url, { consoleLog, ...opts }); pages.push(r.page); return r; };
     try {
       await fn({ station, open, consoleLog, shot: (page, tag) => page.screenshot({ path: path.join(artifacts, `${slug}${tag ? '-' + tag : ''}.png`) }) });
     } catch (e) {
@@ -59,7 +59,8 @@ async function waitFor(page, fn, arg, timeout = 10000, what = 'condition') {
     await page.waitForFunction(fn, arg, { timeout, polling: 10 });
   } catch (e) {
     const st = await state(page).catch(() => null);
-    throw new Error(`timed out after ${timeout} ms waiting for ${what}; station state ${st?.state}, mode ${st?.mode}, step ${st?.step}, device ${st?.device?.status}\n${e.message}`);
+    throw new Error(`timed out after ${timeout} ms waiting for ${what}; station state ${st?.state}, mode ${st?.mode}, step ${st?.step}, device ${st?.device?.status}, ` +
+      `link ${JSON.stringify(st?.link)}\n${e.message}`);
   }
 }
 const waitStationState = (page, s, timeout = 10000) =>
@@ -91,7 +92,11 @@ async function waitSettled(page, target = null, timeout = 10000) {
     const same = w.q && w.q.every((q, i) => Math.abs(q - st.q_commanded_deg[i]) < 0.05);
     if (!ok || !same) { w.q = st.q_commanded_deg.slice(); w.since = performance.now(); return false; }
     return performance.now() - w.since > 200;
-  }, target, { timeout, polling: 20 });
+  }, target, { timeout, polling: 20 }).catch(async (e) => {
+    const st = await state(page).catch(() => null);
+    throw new Error(`not settled${target ? ' at ' + target.map((v) => v.toFixed(1)) : ''} within ${timeout} ms: station ${st?.state}, mode ${st?.mode}, step ${st?.step}, ` +
+      `q commanded ${st?.q_commanded_deg?.map((v) => v.toFixed(1))}, measured ${st?.q_measured_deg?.map((v) => v.toFixed(1))}\n${e.message}`);
+  });
 }
 
 async function jointTarget(page, deg) {
@@ -400,7 +405,7 @@ e2e('a second browser context cannot take control while the lease is held', asyn
   assert.ok(bStop.ok, `B's estop: ${JSON.stringify(bStop)}`);
 });
 
-e2e('calibration panel: two references find a reversed base, Save writes the file; scenes save and load', async ({ station, open, shot }) => {
+e2e('calibration panel: two references find a reversed base, Save writes the file; scenes save and load', async ({ station, open, consoleLog, shot }) => {
   const { page } = await open();
   await arm(page);
   await setMode(page, 'direct');
@@ -446,6 +451,9 @@ e2e('calibration panel: two references find a reversed base, Save writes the fil
   await waitFor(page, () => window.telearm.scene.items.length === 0, null, 5000, 'the sphere removed');
   await tid(page, 'scene-load').setInputFiles(file);
   await waitFor(page, (id) => window.telearm.scene.items.length === 1 && window.telearm.scene.items[0].id === id, id, 5000, 'the scene loaded back');
+  // Up to here nothing was refused; what follows is the one deliberately bad action.
+  const errors = await pageErrors(page, consoleLog);
+  assert.deepEqual(errors, [], `calibration and scene files showed errors:\n${errors.join('\n')}`);
   // A bad file is refused with a message naming the field, and the scene is unchanged.
   const bad = path.join(artifacts, 'scene-bad.json');
   fs.writeFileSync(bad, JSON.stringify({ version: 1, items: [{ kind: 'keep_out_sphere', center_mm: [0, 0, 0], radius_mm: -5 }] }));
@@ -453,6 +461,383 @@ e2e('calibration panel: two references find a reversed base, Save writes the fil
   await waitFor(page, () => /radius_mm/.test(document.querySelector('[data-testid="messages"]').textContent), null, 5000, 'the refusal naming radius_mm');
   assert.equal((await page.evaluate(() => window.telearm.scene.items.length)), 1);
 }, { timeout: 90000 });
+
+// ------------------------------------------------------------------ the clean tour
+// One station (with its own --db, so recordings work) and every panel pressed as a new user
+// would: no note, reply or console line of the tour may be an error or a timeout. What each
+// control did is checked on the station's state (window.telearm.lastState), not on the page's
+// own read-outs.
+
+/** Sets a range input the way dragging it does (value, then input and change events). */
+async function setRange(page, id, v) {
+  await page.evaluate(([id, v]) => {
+    const el = document.querySelector(`[data-testid="${id}"]`);
+    el.value = String(v);
+    el.dispatchEvent(new Event('input', { bubbles: true }));
+    el.dispatchEvent(new Event('change', { bubbles: true }));
+  }, [id, v]);
+}
+
+/** Opens a collapsed <details> panel by its summary, as a user would. */
+async function openPanel(page, title) {
+  const d = page.locator('details', { has: page.locator('summary', { hasText: title }) });
+  if (!(await d.evaluate((e) => e.open))) await d.locator('summary').click();
+}
+
+/**
+ * Watches in the page, every 10 ms, for the joints (what: 'joints', tolerances in deg) or the
+ * tool point (what: 'tool', in mm) to come within tolerance of each target in turn: the
+ * commanded ones within `tolCommanded` (the player's output passes through every waypoint; the
+ * page sees only the states it gets, at most 50 a second and fewer on a busy machine) and
+ * the measured ones within `tolMeasured` (the arm follows it: the measured joints lag the
+ * commanded by the servo's and the telemetry's delay, and the player does not dwell at a
+ * waypoint between two segments).
+ */
+async function watchReach(page, targets, what, tolCommanded, tolMeasured) {
+  await page.evaluate(([targets, what, tols]) => {
+    clearInterval(window.__reach?.timer);
+    const w = window.__reach = { targets, series: [0, 1].map(() => ({ reached: [], best: targets.map(() => Infinity) })), timer: 0 };
+    w.timer = setInterval(() => {
+      const st = window.telearm.lastState;
+      if (!st) return;
+      [[st.q_commanded_deg, st.frames_commanded], [st.q_measured_deg, st.frames_measured]].forEach(([q, frames], m) => {
+        const s = w.series[m], k = s.reached.length;
+        if (k >= targets.length) return;
+        const f = frames.at(-1);
+        const d = what === 'joints' ? Math.max(...targets[k].map((v, i) => Math.abs(v - q[i]))) : Math.hypot(...targets[k].map((v, i) => v - f[[3, 7, 11][i]]));
+        s.best[k] = Math.min(s.best[k], d);
+        if (d < tols[m]) s.reached.push(performance.now());
+      });
+    }, 10);
+  }, [targets, what, [tolCommanded, tolMeasured]]);
+}
+const reachedCount = (page) => page.evaluate(() => Math.max(...window.__reach.series.map((s) => s.reached.length)));
+async function waitReached(page, n, timeout, what) {
+  try {
+    await page.waitForFunction((n) => window.__reach.series.every((s) => s.reached.length >= n), n, { timeout, polling: 20 });
+  } catch {
+    const w = await page.evaluate(() => ({ series: window.__reach.series, st: window.telearm.lastState }));
+    const [c, m] = w.series.map((s) => `reached ${s.reached.length} of ${n}, closest per target ${s.best.map((b) => b.toFixed(2))}`);
+    assert.fail(`${what} in ${timeout} ms: commanded ${c}; measured ${m}; ` +
+      `station ${w.st.state}, mode ${w.st.mode}, trajectory ${JSON.stringify(w.st.trajectory)}, q measured ${w.st.q_measured_deg.map((v) => v.toFixed(1))}`);
+  }
+}
+
+/**
+ * Clicks a button from inside the page as soon as the commanded joints are more than `deg` from
+ * `from` (a click through the browser's input takes a round trip the player does not wait for).
+ */
+async function clickWhenMoved(page, testid, from, deg, what, timeout = 5000) {
+  await page.evaluate(([testid, from, deg, timeout]) => new Promise((resolve, reject) => {
+    const t0 = performance.now();
+    const check = () => {
+      const st = window.telearm.lastState;
+      if (st.trajectory.state === 'playing' && Math.max(...st.q_commanded_deg.map((q, i) => Math.abs(q - from[i]))) > deg) {
+        document.querySelector(`[data-testid="${testid}"]`).click();
+        return resolve();
+      }
+      if (performance.now() - t0 > timeout) return reject(new Error(`no move of ${deg}° while playing within ${timeout} ms: ${JSON.stringify(st.trajectory)}`));
+      setTimeout(check, 2);
+    };
+    check();
+  }), [testid, from, deg, timeout]).catch((e) => assert.fail(`${what}: ${e.message}`));
+}
+
+const maxAbsDiff = (a, b) => Math.max(...a.map((v, i) => Math.abs(v - b[i])));
+const commandedTool = (st) => { const f = st.frames_commanded.at(-1); return [f[3], f[7], f[11]]; };
+
+/** Waits for until(lastState, start) in the page: passed as source text, so `until` may be built here. */
+const waitUntilState = (page, until, start, timeout, what) =>
+  waitFor(page, `(${until.toString()})(window.telearm.lastState, ${JSON.stringify(start)})`, null, timeout, what);
+
+/**
+ * Holds `keys` down until the state meets `until` (a page function of (st, start)), within
+ * `timeout`, from the arm at rest; returns the state when pressed and when released.
+ */
+async function holdKeys(page, keys, until, what, timeout = 4000) {
+  await waitSettled(page);  // the last jog's deceleration is not this one's motion
+  const start = await state(page);
+  for (const k of keys) await page.keyboard.down(k);
+  try {
+    await waitUntilState(page, until, start, timeout, what);
+  } finally {
+    for (const k of keys) await page.keyboard.up(k);
+  }
+  return { start, end: await state(page) };
+}
+
+/** Like holdKeys, with the synthetic gamepad's axes deflected instead; they return to 0 after. */
+async function holdPad(page, axes, until, what, timeout = 4000) {
+  await waitSettled(page);
+  const start = await state(page);
+  await setGamepadAxes(page, axes);
+  try {
+    await waitUntilState(page, until, start, timeout, what);
+  } finally {
+    await setGamepadAxes(page, [0, 0, 0, 0]);
+  }
+  return { start, end: await state(page) };
+}
+
+const OFFSETS_C = { base: 10, shoulder: -25, elbow: 25, wrist_pitch: -25, tool_roll: -10 };
+
+e2e('clean tour: every panel pressed, Play and Replay move the arm, no error anywhere', async ({ station, open, consoleLog, shot }) => {
+  // 3D at half the pixel ratio (?pr=0.5): the tour checks no pixels, and software WebGL at full
+  // size takes the CPU the simulator and the station need on a 2-core machine.
+  const lowRes = `${station.url}&pr=0.5`;
+  const { page } = await open(lowRes, { initScript: installSyntheticGamepad });
+  try { await tour(page); } catch (e) {
+    e.message += `\nstate changes: ${JSON.stringify(await page.evaluate(() => window.__hist).catch(() => null))}`;
+    throw e;
+  }
+  async function tour(page) {
+  // The station's state changes, for the failure message (a LINK_LOST says when and how).
+  await page.evaluate(() => {
+    window.__hist = [];
+    let last = '';
+    setInterval(() => {
+      const st = window.telearm.lastState, k = `${st.state}|${st.device?.status}`;
+      if (k !== last) { last = k; window.__hist.push({ t_s: st.t_s, state: st.state, device: st.device?.status, age_s: st.device?.telemetry_age_s, link: st.link }); }
+    }, 20);
+  });
+  const welcome = await page.evaluate(() => window.telearm.welcome);
+  const home = welcome.model.joints.map((j) => j.home_deg);
+  const qA = nearHome(welcome, OFFSETS_A), qB = nearHome(welcome, OFFSETS_B), qC = nearHome(welcome, OFFSETS_C);
+  await arm(page);
+  await setMode(page, 'direct');
+  assert.match(await tid(page, 'gamepad').innerText(), /telearm-e2e synthetic pad/, 'the page reads the synthetic gamepad');
+
+  // ---- waypoints in joint space: A and B, then Play from home at speed 2 with pause and resume.
+  step('waypoints (joint)');
+  await openPanel(page, 'Waypoints');
+  await tid(page, 'wp-space').selectOption('joint');
+  await jointTarget(page, qA);
+  await tid(page, 'wp-add').click();
+  await jointTarget(page, qB);
+  await tid(page, 'wp-add').click();
+  await waitFor(page, () => document.querySelectorAll('[data-testid="wp-list"] li').length === 2, null, 5000, 'two waypoints listed');
+  assert.match(await tid(page, 'wp-1').innerText(), /^q \(/);
+  await jointTarget(page, home);
+  await watchReach(page, [qA, qB], 'joints', 1.5, 3);
+  await tid(page, 'wp-play').click();
+  await clickWhenMoved(page, 'wp-pause', home, 3, 'pause while moving off home');
+  assert.equal((await state(page)).mode, 'trajectory');
+  assert.equal((await state(page)).trajectory.speed, 1);
+  await waitFor(page, () => window.telearm.lastState.trajectory.state === 'paused', null, 3000, 'the player paused');
+  await waitSettled(page);
+  const paused = await state(page);
+  assert.equal(paused.trajectory.state, 'paused');
+  assert.ok(maxAbsDiff(paused.q_measured_deg, qA) > 2, `paused at A already: ${paused.q_measured_deg}`);
+  assert.equal(await reachedCount(page), 0, `pause came after A: paused at ${paused.q_commanded_deg.map((v) => v.toFixed(1))}, A ${qA}, trajectory ${JSON.stringify(paused.trajectory)}`);
+  await tid(page, 'wp-resume').click();
+  await waitFor(page, () => window.telearm.lastState.trajectory.state === 'playing', null, 3000, 'the player resumed');
+  await waitReached(page, 2, 15000, 'Play through joint waypoints A, B');
+  await waitFor(page, () => window.telearm.lastState.trajectory.state !== 'playing', null, 5000, 'the player done');
+  await waitSettled(page, qB);
+  // Play again from B (to A first) at speed 2 and stop it on the way with ■.
+  await setRange(page, 'wp-speed', 2);
+  assert.equal(await tid(page, 'wp-speed-val').innerText(), '2.00');
+  await watchReach(page, [qA], 'joints', 1.5, 3);
+  await tid(page, 'wp-play').click();
+  await clickWhenMoved(page, 'wp-stop', qB, 3, '■ while moving off B');
+  assert.equal((await state(page)).trajectory.speed, 2, 'the speed slider sets the playback speed');
+  await waitFor(page, () => window.telearm.lastState.trajectory.state === 'idle' && window.telearm.lastState.state === 'HOLD', null, 3000, 'stopped: player idle, station HOLD');
+  await waitSettled(page);
+  assert.equal(await reachedCount(page), 0, '■ stopped the arm before A');
+
+  // ---- recording: record a move to C (from where ■ stopped the arm).
+  step('recording');
+  await setMode(page, 'direct');
+  await tid(page, 'record-toggle').click();
+  await waitFor(page, () => window.telearm.lastState.recording?.active === true, null, 3000, 'recording');
+  const session = (await state(page)).recording.session;
+  await waitFor(page, (n) => document.querySelector('[data-testid="record-toggle"]').textContent.includes(`Stop rec (${n})`), session, 3000, 'the button offering to stop');
+  await jointTarget(page, qC);
+  await tid(page, 'record-toggle').click();
+  await waitFor(page, () => window.telearm.lastState.recording?.active === false, null, 3000, 'recording stopped');
+
+  // ---- waypoints in task space: the tool poses at A and B, played from C.
+  step('waypoints (task)');
+  await tid(page, 'wp-clear').click();
+  await waitFor(page, () => document.querySelectorAll('[data-testid="wp-list"] li').length === 0, null, 3000, 'the list cleared');
+  await tid(page, 'wp-space').selectOption('task');
+  const poses = [];
+  for (const q of [qA, qB]) {
+    await jointTarget(page, q);
+    poses.push(commandedTool(await state(page)));
+    await tid(page, 'wp-add').click();
+  }
+  await waitFor(page, () => document.querySelectorAll('[data-testid="wp-list"] li').length === 2, null, 5000, 'two task waypoints listed');
+  assert.match(await tid(page, 'wp-0').innerText(), /^p \(/);
+  await jointTarget(page, qC);
+  await setRange(page, 'wp-speed', 1);
+  await watchReach(page, poses, 'tool', 3, 5);
+  await tid(page, 'wp-play').click();
+  await waitReached(page, 2, 15000, 'Play through task waypoints A, B');
+  await waitFor(page, () => window.telearm.lastState.trajectory.state !== 'playing', null, 5000, 'the task player done');
+
+  // ---- replay the recording: the arm goes to where it started, then along it to C.
+  step('replay');
+  await openPanel(page, 'Recordings');
+  await tid(page, 'sessions').click();
+  await waitFor(page, (id) => !!document.querySelector(`[data-testid="session-replay-${id}"]`), session, 5000, `session ${session} listed`);
+  assert.match(await tid(page, 'session-list').innerText(), new RegExp(`#${session} .* ui`));
+  const listed = await page.evaluate((id) => window.telearm.log.filter((e) => e.sent.type === 'sessions').at(-1).reply.sessions.find((x) => x.id === id), session);
+  assert.ok(listed.samples > 50, `session ${session}: ${JSON.stringify(listed)}`);
+  // From B (where the task play ended) the replay ends where the recording did, at C. (The
+  // station does not wait at the recording's first pose: it chases the samples from where the
+  // arm is, so only the end is checked.)
+  assert.ok(maxAbsDiff((await state(page)).q_measured_deg, qC) > 20, 'the replay starts away from C');
+  await watchReach(page, [qC], 'joints', 1.5, 3);
+  await tid(page, `session-replay-${session}`).click();
+  await waitFor(page, (n) => window.telearm.lastState.trajectory.state === 'playing' && window.telearm.lastState.trajectory.count === n, listed.samples, 3000, 'the replay playing the listed samples');
+  await waitReached(page, 1, 15000, `Replay of session ${session}`);
+  await waitFor(page, () => window.telearm.lastState.trajectory.state !== 'playing', null, 5000, 'the replay done');
+
+  // ---- keyboard and gamepad jog in every mode (from C).
+  step('jog');
+  await setMode(page, 'direct');
+  await page.locator('#view').click({ position: { x: 5, y: 5 } });  // focus off the panels' inputs
+  await page.keyboard.press('1');
+  let j = await holdKeys(page, ['ArrowUp'], (st, s0) => st.q_commanded_deg[0] > s0.q_commanded_deg[0] + 4, 'direct: ↑ jogs joint 1 up');
+  assert.ok(maxAbsDiff(j.end.q_commanded_deg.slice(1), j.start.q_commanded_deg.slice(1)) < 0.5, 'direct ↑ moved only joint 1');
+  await page.keyboard.press('2');
+  j = await holdKeys(page, ['ArrowDown'], (st, s0) => st.q_commanded_deg[1] < s0.q_commanded_deg[1] - 4, 'direct: 2 then ↓ jogs joint 2 down');
+  assert.ok(Math.abs(j.end.q_commanded_deg[0] - j.start.q_commanded_deg[0]) < 0.5, 'direct ↓ moved only joint 2');
+  j = await holdPad(page, [0, -0.8, 0, 0], (st, s0) => st.q_commanded_deg[1] > s0.q_commanded_deg[1] + 4, 'direct: the left stick jogs the selected joint');
+  assert.ok(Math.abs(j.end.q_commanded_deg[0] - j.start.q_commanded_deg[0]) < 0.5, 'the stick moved only joint 2');
+  await waitSettled(page);
+  const toolAxis = (k, sign, mm) => new Function('st', 's0', `const f = st.frames_commanded.at(-1), g = s0.frames_commanded.at(-1); return ${sign} * (f[${[3, 7, 11][k]}] - g[${[3, 7, 11][k]}]) > ${mm};`);
+  const moved = (r, k) => r.end.frames_commanded.at(-1)[[3, 7, 11][k]] - r.start.frames_commanded.at(-1)[[3, 7, 11][k]];
+  await setMode(page, 'inverse');
+  j = await holdKeys(page, ['w'], toolAxis(0, 1, 8), 'inverse: W jogs the tool +x');
+  assert.ok(Math.abs(moved(j, 1)) < 4 && Math.abs(moved(j, 2)) < 4, `inverse W: y ${moved(j, 1).toFixed(1)}, z ${moved(j, 2).toFixed(1)} mm`);
+  j = await holdPad(page, [0, 0, 0, 0.8], toolAxis(2, -1, 8), 'inverse: the right stick jogs the tool -z');
+  await setMode(page, 'restricted');
+  j = await holdKeys(page, ['a'], toolAxis(1, 1, 8), 'restricted: A jogs the tool +y');
+  j = await holdPad(page, [0, 0.8, 0, 0], toolAxis(0, -1, 8), 'restricted: the left stick jogs the tool -x');
+  // A plane fixture through the tool point (normal z): constrained jogs keep the tool on it.
+  await tid(page, 'add-plane').click();
+  await waitFor(page, () => window.telearm.scene.items.some((i) => i.kind === 'plane'), null, 3000, 'the plane in the scene');
+  const plane = await page.evaluate(() => window.telearm.scene.items.find((i) => i.kind === 'plane'));
+  assert.ok(dist(plane.point_mm, commandedTool(await state(page))) < 1, 'the plane goes through the tool point');
+  await setMode(page, 'constrained');
+  j = await holdKeys(page, ['w', 'r'], toolAxis(0, 1, 8), 'constrained: W+R move the tool along the plane');
+  assert.ok(Math.abs(j.end.frames_commanded.at(-1)[11] - plane.point_mm[2]) < 1, `constrained: z left the plane: ${j.end.frames_commanded.at(-1)[11]} vs ${plane.point_mm[2]}`);
+  j = await holdPad(page, [-0.8, 0, 0, -0.8], toolAxis(1, 1, 8), 'constrained: the sticks move the tool along the plane');
+  assert.ok(Math.abs(j.end.frames_commanded.at(-1)[11] - plane.point_mm[2]) < 1, 'constrained: the stick took the tool off the plane');
+  await tid(page, `scene-delete-${plane.id}`).click();
+  await waitFor(page, () => window.telearm.scene.items.length === 0, null, 3000, 'the plane removed');
+  // In trajectory mode the player drives: jog keys are held back with a note, nothing is refused.
+  await setMode(page, 'trajectory');
+  const sent0 = await page.evaluate(() => window.telearm.log.filter((e) => e.sent.type === 'tool_twist').length);
+  await page.keyboard.down('w');
+  await waitFor(page, () => window.telearm.notes.some((n) => /trajectory mode drives/.test(n.text)), null, 3000, 'a note that jogging waits for another mode');
+  await page.keyboard.up('w');
+  assert.equal(await page.evaluate(() => window.telearm.log.filter((e) => e.sent.type === 'tool_twist').length), sent0, 'trajectory mode: no tool_twist sent');
+  assert.equal((await state(page)).mode, 'trajectory');
+
+  // ---- a keep-out box beside the tool: "Go to pose" at its centre stops at it.
+  step('keep-out box');
+  await setMode(page, 'restricted');
+  await waitSettled(page);
+  await tid(page, 'add-box').click();
+  await waitFor(page, () => window.telearm.scene.items.some((i) => i.kind === 'keep_out_box'), null, 3000, 'the box in the scene');
+  const box = await page.evaluate(() => window.telearm.scene.items.find((i) => i.kind === 'keep_out_box'));
+  await page.evaluate(() => {
+    window.__samples = [];
+    window.__sampler = setInterval(() => { const f = window.telearm.lastState.frames_measured.at(-1); window.__samples.push([f[3], f[7], f[11]]); }, 10);
+  });
+  const before = (await state(page)).tool;
+  const y0 = before.position_mm[1];
+  await enterPose(page, box.min_mm.map((v, i) => (v + box.max_mm[i]) / 2), before.zyx_deg);
+  await waitFor(page, (y0) => window.telearm.lastState.tool.position_mm[1] < y0 - 5, y0, 3000, 'the tool on its way to the box');
+  await waitSettled(page);
+  const samples = await page.evaluate(() => { clearInterval(window.__sampler); return window.__samples; });
+  const inside = samples.filter((p) => p.every((v, i) => v > box.min_mm[i] + 0.5 && v < box.max_mm[i] - 0.5));
+  const yEnd = Math.min(...samples.map((p) => p[1]));
+  assert.equal(inside.length, 0, `the tool entered the keep-out box: ${JSON.stringify(inside.slice(0, 3))} in ${JSON.stringify(box)}`);
+  assert.ok(y0 - yEnd > 30, `the tool hardly went towards the box: y ${y0.toFixed(1)} → ${yEnd.toFixed(1)} (box from ${box.max_mm[1].toFixed(1)})`);
+  // Stop ends the pose input the box is blocking: removing the box must not let it go on.
+  await tid(page, 'stop').click();
+  await waitStationState(page, 'HOLD', 3000);
+  const held0 = (await state(page)).q_commanded_deg;
+  await tid(page, `scene-delete-${box.id}`).click();
+  await waitFor(page, () => window.telearm.scene.items.length === 0, null, 3000, 'the box removed');
+  await waitSettled(page);
+  assert.ok(maxAbsDiff((await state(page)).q_commanded_deg, held0) < 0.5, 'the arm moved on after Stop and the box removed');
+
+  // ---- virtual objects: one of each shape at the tool, grasp one, carry it, release it.
+  step('objects');
+  await openPanel(page, 'Virtual objects');
+  const at = commandedTool(await state(page));
+  for (const s of ['box', 'sphere', 'cylinder']) await tid(page, `add-obj-${s}`).click();
+  await waitFor(page, () => window.telearm.scene.items.filter((i) => i.kind === 'object').length === 3, null, 3000, 'three objects');
+  const objs = await page.evaluate(() => window.telearm.scene.items);
+  assert.deepEqual(objs.map((o) => o.shape).sort(), ['box', 'cylinder', 'sphere']);
+  for (const o of objs) assert.ok(dist(o.position_mm, at) < 1, `${o.id} not at the tool`);
+  await tid(page, 'grasp').click();
+  await waitFor(page, () => document.querySelector('[data-testid="grasped"]').textContent !== 'none', null, 3000, 'an object grasped');
+  const held = await tid(page, 'grasped').innerText();
+  assert.ok(objs.some((o) => o.id === held), `grasped ${held}`);
+  await setMode(page, 'direct');
+  await jointTarget(page, qA);
+  const toolA = commandedTool(await state(page));
+  assert.ok(dist(toolA, at) > 30, 'the carry moves the tool');
+  await waitFor(page, ([id, p]) => { const d = window.telearm.drawnItemPosition(id); return d && Math.hypot(...d.map((v, i) => v - p[i])) < 2; },
+    [held, toolA], 3000, 'the view drawing the carried object at the tool');
+  await tid(page, 'release').click();
+  await waitFor(page, ([id, p]) => { const o = window.telearm.scene.items.find((i) => i.id === id); return document.querySelector('[data-testid="grasped"]').textContent === 'none' &&
+    o && Math.hypot(...o.position_mm.map((v, i) => v - p[i])) < 1; }, [held, toolA], 3000, 'the object released where the tool put it');
+  for (const o of await page.evaluate(() => window.telearm.scene.items)) if (o.id !== held) assert.ok(dist(o.position_mm, at) < 1, `${o.id} moved without being grasped`);
+
+  // ---- gripper, then the scene file: Save downloads what the station holds, Load puts it back.
+  await setRange(page, 'gripper', 0.2);
+  await waitFor(page, () => Math.abs(window.telearm.lastState.gripper_open - 0.2) < 0.02, null, 3000, 'the gripper at 0.2');
+  const [download] = await Promise.all([page.waitForEvent('download'), tid(page, 'scene-save').click()]);
+  const file = path.join(artifacts, 'tour-scene.json');
+  await download.saveAs(file);
+  const doc = JSON.parse(fs.readFileSync(file, 'utf8'));
+  assert.deepEqual(doc.items.map((i) => i.id).sort(), objs.map((o) => o.id).sort());
+  await tid(page, `scene-delete-${held}`).click();
+  await waitFor(page, () => window.telearm.scene.items.length === 2, null, 3000, 'one object deleted');
+  await tid(page, 'scene-load').setInputFiles(file);
+  await waitFor(page, (n) => window.telearm.scene.items.length === n, doc.items.length, 3000, 'the scene file loaded');
+  const back = (await page.evaluate(() => window.telearm.scene.items)).find((i) => i.id === held);
+  assert.ok(back && dist(back.position_mm, toolA) < 1, `the loaded object: ${JSON.stringify(back)}`);
+  await shot(page, 'tour');
+
+  // ---- the lease between two pages, then E-STOP from the page without it.
+  step('lease');
+  const b = await open(lowRes);
+  await waitFor(b.page, () => window.telearm.lastState?.lease?.you === false && window.telearm.lastState.lease.holder !== null, null, 5000, 'B sees A holding');
+  assert.match(await tid(b.page, 'lease-status').innerText(), /someone else/);
+  await tid(page, 'lease-release').click();
+  await waitFor(b.page, () => window.telearm.lastState.lease.holder === null, null, 3000, 'B sees nobody holding');
+  await waitFor(page, () => document.querySelector('[data-testid="lease-status"]').textContent === 'nobody', null, 3000, 'A showing nobody holding');
+  await tid(b.page, 'lease-take').click();
+  await waitFor(b.page, () => window.telearm.lastState.lease.you === true, null, 3000, 'B holding');
+  await waitFor(page, () => /someone else/.test(document.querySelector('[data-testid="lease-status"]').textContent), null, 3000, 'A sees B holding');
+  await tid(b.page, 'lease-release').click();
+  await waitFor(page, () => window.telearm.lastState.lease.holder === null, null, 3000, 'B released');
+  await tid(page, 'lease-take').click();
+  await waitFor(page, () => window.telearm.lastState.lease.you === true, null, 3000, 'A holding again');
+  await waitFor(page, () => ['ARMED', 'HOLD'].includes(window.telearm.lastState.state), null, 3000, 'still armed');
+  await tid(b.page, 'estop').click();
+  await waitFor(page, () => window.telearm.lastState.state === 'ESTOP' && window.telearm.lastState.device.status === 'estop', null, 3000, 'ESTOP from the page without the lease');
+  assert.equal((await state(b.page)).lease.you, false);
+  await tid(page, 'reset').click();
+  await tid(page, 'reset-confirm').click();
+  await waitStationState(page, 'IDLE');
+  await tid(page, 'arm').click();
+  await waitFor(page, () => ['ARMED', 'HOLD'].includes(window.telearm.lastState.state), null, 5000, 'armed after reset');
+  await tid(page, 'disarm').click();
+  await waitStationState(page, 'IDLE');
+
+  const errors = [...await pageErrors(page, consoleLog), ...await pageErrors(b.page)];
+  assert.deepEqual(errors, [], `the clean tour showed errors:\n${errors.join('\n')}`);
+  }
+}, { timeout: 150000 });
 
 // ------------------------------------------------------------------ URDF visuals (meshes served by the station)
 // Where a visual must be drawn is computed here from the files themselves (our own STL and
