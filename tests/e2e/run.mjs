@@ -730,11 +730,13 @@ e2e('clean tour: every panel pressed, Play and Replay move the arm, no error any
   await waitFor(page, () => window.telearm.scene.items.length === 0, null, 3000, 'the plane removed');
   // In trajectory mode the player drives: jog keys are held back with a note, nothing is refused.
   await setMode(page, 'trajectory');
-  const sent0 = await page.evaluate(() => window.telearm.log.filter((e) => e.sent.type === 'tool_twist').length);
+  const t0 = await page.evaluate(() => performance.now());
   await page.keyboard.down('w');
-  await waitFor(page, () => window.telearm.notes.some((n) => /trajectory mode drives/.test(n.text)), null, 3000, 'a note that jogging waits for another mode');
+  await waitFor(page, (t0) => window.telearm.notes.some((n) => n.t > t0 && n.kind === 'info' && /^jog: the trajectory mode drives/.test(n.text)), t0, 3000,
+    'a note that jogging waits for another mode');
   await page.keyboard.up('w');
-  assert.equal(await page.evaluate(() => window.telearm.log.filter((e) => e.sent.type === 'tool_twist').length), sent0, 'trajectory mode: no tool_twist sent');
+  const sent = await page.evaluate((t0) => window.telearm.log.filter((e) => e.t > t0 && e.sent.type === 'tool_twist').length, t0);
+  assert.equal(sent, 0, 'trajectory mode: no tool_twist sent');
   assert.equal((await state(page)).mode, 'trajectory');
 
   // ---- a keep-out box beside the tool: "Go to pose" at its centre stops at it.
