@@ -451,8 +451,9 @@ e2e('calibration panel: two references find a reversed base, Save writes the fil
   await waitFor(page, () => window.telearm.scene.items.length === 0, null, 5000, 'the sphere removed');
   await tid(page, 'scene-load').setInputFiles(file);
   await waitFor(page, (id) => window.telearm.scene.items.length === 1 && window.telearm.scene.items[0].id === id, id, 5000, 'the scene loaded back');
-  // Up to here nothing was refused; what follows is the one deliberately bad action.
-  const errors = await pageErrors(page, consoleLog);
+  // Up to here nothing was refused but the warning this case provokes (the reversed base); what
+  // follows is the one deliberately bad action.
+  const errors = (await pageErrors(page, consoleLog)).filter((e) => !/joint 0 turns the other way than the calibration said/.test(e));
   assert.deepEqual(errors, [], `calibration and scene files showed errors:\n${errors.join('\n')}`);
   // A bad file is refused with a message naming the field, and the scene is unchanged.
   const bad = path.join(artifacts, 'scene-bad.json');
