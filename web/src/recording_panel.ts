@@ -23,7 +23,7 @@ export class RecordingPanel {
         const b = document.createElement('button');
         b.textContent = 'replay';
         b.dataset.testid = `session-replay-${s.id}`;
-        b.onclick = () => void app.send({ type: 'replay', session: s.id, speed: 1 });
+        b.onclick = () => void app.send({ type: 'replay', session: Number(s.id), speed: 1 });
         li.appendChild(b);
         ul.appendChild(li);
       }

@@ -70,7 +70,7 @@ export class ScenePanel {
       let doc: unknown;
       try { doc = JSON.parse(await file.text()); } catch (e) { app.note(`${file.name}: not JSON (${(e as Error).message}); the scene is unchanged`, 'error'); return; }
       // The station validates every item and names the bad one; a refused file changes nothing.
-      const r = await app.send({ type: 'scene_set', scene: doc });
+      const r = await app.send({ type: 'scene_set', scene: doc as Record<string, unknown> });
       if (r.ok) app.note(`scene loaded from ${file.name}`);
     };
   }

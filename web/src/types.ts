@@ -1,3 +1,5 @@
+import type { ClientMessage } from './api_types';
+
 // Message shapes of the station API v1 (docs/api.md). Only the fields the UI reads are typed;
 // everything is optional-tolerant because a station may omit parts (e.g. legacy devices).
 
@@ -47,4 +49,7 @@ export interface StateMsg {
 
 export interface Reply { type: 'reply'; id?: number | string; ok: boolean; code?: string; error?: string; [k: string]: unknown }
 
-export type Msg = Record<string, unknown> & { type: string };
+/** What the page sends: exactly the station's messages, generated from its registry
+ *  (api_types.ts, `telearm api-schema --typescript`), so a field the station does not know is a
+ *  compile error here rather than a `bad_message` at run time. */
+export type Msg = ClientMessage;

@@ -9,7 +9,7 @@ type WaypointJson = { deg?: number[]; position_mm?: number[]; zyx_deg?: number[]
 
 export class WaypointsPanel {
   constructor(app: App) {
-    const space = () => $<HTMLSelectElement>('wp-space').value;
+    const space = () => $<HTMLSelectElement>('wp-space').value as 'joint' | 'task';
     $('wp-add').onclick = async () => {
       const r = await app.send({ type: 'waypoint_add', space: space() });
       if (r.ok) this.renderList((r.waypoints as WaypointJson[] | undefined) ?? []);
