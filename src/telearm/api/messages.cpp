@@ -273,7 +273,9 @@ bool is_envelope_field(std::string_view name) noexcept { return name == "type" |
 void check(const MessageSpec& spec, const json& m, int dof) {
   if (spec.any_fields) return;
   if (!m.is_object()) throw std::invalid_argument(fmt::format("{}: expected a JSON object, got {}", spec.type, shown(m)));
-  for (const auto& [key, value] : m.items()) {
+  for (auto item = m.begin(); item != m.end(); ++item) {
+    const std::string& key = item.key();  // not a structured binding: lambdas below capture it
+    const json& value = item.value();
     if (key == "id") {
       if (!value.is_string() && !value.is_number()) fail(spec.type, "id", fmt::format("expected a string or a number, got {}", shown(value)));
       continue;
