@@ -1,6 +1,8 @@
 # server/: the HTTP + WebSocket server of `telearm run` (docs/api.md): static UI files, the v1
 # message API on /ws, the control lease and the telemetry push, in front of a StationApi.
-add_library(telearm_server STATIC web_server.cpp)
+add_library(telearm_server STATIC
+  http_util.cpp
+  web_server.cpp)
 target_include_directories(telearm_server PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(telearm_server PUBLIC nlohmann_json::nlohmann_json Threads::Threads PRIVATE Boost::boost Boost::system)
 telearm_warnings(telearm_server)
