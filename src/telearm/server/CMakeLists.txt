@@ -2,7 +2,8 @@
 # message API on /ws, the control lease and the telemetry push, in front of a StationApi.
 add_library(telearm_server STATIC
   http_util.cpp
-  web_server.cpp)
+  web_server.cpp
+  ws_session.cpp)
 target_include_directories(telearm_server PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(telearm_server PUBLIC nlohmann_json::nlohmann_json Threads::Threads PRIVATE Boost::boost Boost::system)
 telearm_warnings(telearm_server)

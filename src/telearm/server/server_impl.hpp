@@ -2,7 +2,8 @@
 // shares (options, the io_context, the session registry and lease, the worker queue, counters),
 // and its member declarations. Which file defines what:
 //   http_util.cpp     the text helpers (namespace detail, http_util.hpp)
-//   web_server.cpp    everything else (the sessions, the lease, the worker, start/stop, the facade)
+//   ws_session.cpp    WsSession: one WebSocket client, incl. the e-stop fast path (on_estop)
+//   web_server.cpp    everything else (HttpSession, the lease, the worker, start/stop, the facade)
 //
 // Layout: one io_context on two threads. The acceptor and the two timers (telemetry tick, lease
 // check) live on the server strand; every connection lives on its own strand (the socket is

@@ -1,0 +1,294 @@
+// ws_session.cpp — the WebSocket session (see ws_session.hpp; threads: server_impl.hpp).
+#include "telearm/server/ws_session.hpp"
+
+#include "telearm/server/server_impl.hpp"
+
+#include <algorithm>
+#include <exception>
+#include <utility>
+
+namespace telearm::server::detail {
+
+WsSession::~WsSession() {
+  srv_.remove_ws_entry(id_);
+}
+
+void WsSession::run(http::request<http::string_body> req) {
+  net::dispatch(strand_, [self = shared_from_this(), req = std::move(req)]() mutable { self->do_accept(std::move(req)); });
+}
+
+void WsSession::post_control(std::shared_ptr<const std::string> text) {
+  net::post(strand_, [self = shared_from_this(), text = std::move(text)]() mutable {
+    self->send_control(Outgoing{std::move(text), std::nullopt, false});
+  });
+}
+
+void WsSession::post_state(std::shared_ptr<const std::string> text) {
+  net::post(strand_, [self = shared_from_this(), text = std::move(text)]() mutable { self->on_state(std::move(text)); });
+}
+
+void WsSession::post_reply(std::shared_ptr<const std::string> text, Clock::time_point t_in) {
+  net::post(strand_, [self = shared_from_this(), text = std::move(text), t_in]() mutable {
+    self->send_control(Outgoing{std::move(text), t_in, false});
+    if (self->pending_ > 0) --self->pending_;
+    if (self->paused_ && self->pending_ < self->srv_.opt.max_pending_per_client) {
+      self->paused_ = false;
+      self->do_read();
+    }
+  });
+}
+
+void WsSession::post_close(websocket::close_code code, std::string reason) {
+  net::post(strand_, [self = shared_from_this(), code, reason = std::move(reason)] {
+    self->begin_close(websocket::close_reason(code, reason), std::chrono::milliseconds(250));
+  });
+}
+
+void WsSession::do_accept(http::request<http::string_body> req) {
+  websocket::stream_base::timeout t{};
+  t.handshake_timeout = std::chrono::seconds(5);
+  t.idle_timeout = std::chrono::seconds(20);  // pings when idle; a peer that never answers is dropped
+  t.keep_alive_pings = true;
+  ws_.set_option(t);
+  ws_.set_option(websocket::stream_base::decorator(
+      [](websocket::response_type& res) { res.set(http::field::server, "telearm"); }));
+  // Messages above max_message_bytes are read and discarded (bad_message); only an absurd one
+  // closes the connection.
+  ws_.read_message_max(std::max<std::size_t>(16U << 20U, 16 * srv_.opt.max_message_bytes));
+  ws_.auto_fragment(false);
+  ws_.async_accept(req, beast::bind_front_handler(&WsSession::on_accept, shared_from_this()));
+}
+
+void WsSession::on_accept(beast::error_code ec) {
+  if (ec) {
+    ++srv_.c_errors;
+    return;
+  }
+  if (srv_.stopping) {
+    begin_close(websocket::close_reason(websocket::close_code::going_away, "server stopping"), std::chrono::milliseconds(250));
+    return;
+  }
+  open_ = true;
+  srv_.add_ws(id_, shared_from_this());
+  send_control(Outgoing{std::make_shared<const std::string>(to_text(welcome(nullptr))), std::nullopt, false});
+  do_read();
+}
+
+json WsSession::welcome(const json* id) {
+  json w = srv_.station_welcome();
+  w["client"] = id_;
+  if (id) w["id"] = *id;
+  return w;
+}
+
+void WsSession::do_read() {
+  if (closing_ || finished_ || paused_) return;
+  ws_.async_read_some(rbuf_, kReadChunk, beast::bind_front_handler(&WsSession::on_read, shared_from_this()));
+}
+
+void WsSession::on_read(beast::error_code ec, std::size_t) {
+  if (ec) return finish();
+  if (closing_) {
+    rbuf_.clear();
+    return;
+  }
+  if (rbuf_.size() > srv_.opt.max_message_bytes) {
+    overflow_ = true;
+    rbuf_.clear();
+  }
+  if (!ws_.is_message_done()) return do_read();
+  const bool over = overflow_;
+  overflow_ = false;
+  const auto data = rbuf_.data();
+  const std::string_view text(static_cast<const char*>(data.data()), data.size());
+  on_message(over, text);
+  rbuf_.clear();
+  do_read();
+}
+
+void WsSession::reply(const json& r, Clock::time_point t_in) {
+  send_control(Outgoing{std::make_shared<const std::string>(to_text(r)), t_in, false});
+}
+
+void WsSession::reply_error(const json* id, std::string_view code, std::string_view error, Clock::time_point t_in) {
+  ++srv_.c_errors;
+  reply(make_reply(id, false, code, error), t_in);
+}
+
+void WsSession::on_message(bool oversize, std::string_view text) {
+  const auto t_in = Clock::now();
+  ++srv_.c_messages_in;
+  srv_.note_activity(id_);  // any message from the holder keeps the lease
+  if (oversize)
+    return reply_error(nullptr, "bad_message", "message larger than " + std::to_string(srv_.opt.max_message_bytes) + " bytes", t_in);
+  json msg = json::parse(text.begin(), text.end(), nullptr, false);
+  if (msg.is_discarded()) return reply_error(nullptr, "bad_message", "malformed JSON", t_in);
+  if (!msg.is_object()) return reply_error(nullptr, "bad_message", "expected a JSON object", t_in);
+  // The e-stop first, here on the connection's strand, from anyone, whatever else the message
+  // holds (docs/api.md "E-stop"): it never waits for the worker or the device.
+  if (const auto t = msg.find("type"); t != msg.end() && t->is_string() && t->get_ref<const std::string&>() == "estop")
+    return on_estop(msg, t_in);
+  const json* id = nullptr;
+  if (const auto it = msg.find("id"); it != msg.end()) {
+    id = &*it;
+    if (!it->is_string() && !it->is_number()) return reply_error(nullptr, "bad_message", "\"id\" must be a string or a number", t_in);
+  }
+  const auto type_it = msg.find("type");
+  if (type_it == msg.end() || !type_it->is_string())
+    return reply_error(id, "bad_message", "missing or non-string \"type\"", t_in);
+  const std::string& type = type_it->get_ref<const std::string&>();
+
+  if (type == "hello") {
+    if (const auto api = msg.find("api"); api != msg.end() && !(api->is_number_integer() && api->get<long long>() == 1))
+      return reply_error(id, "bad_message", "hello: this station speaks api 1", t_in);
+    return reply(welcome(id), t_in);
+  }
+  if (type == "heartbeat") return reply(make_reply(id, true), t_in);
+  if (type == "lease") {
+    const auto action = msg.find("action");
+    if (action == msg.end() || !action->is_string())
+      return reply_error(id, "bad_message", "lease: expected \"action\": \"take\" or \"release\"", t_in);
+    if (*action == "take") {
+      const std::uint64_t other = srv_.lease_take(id_);
+      if (other != 0) return reply_error(id, "no_lease", "lease: held by client " + std::to_string(other), t_in);
+      json r = make_reply(id, true);
+      r["holder"] = id_;
+      return reply(r, t_in);
+    }
+    if (*action == "release") {
+      if (!srv_.lease_release(id_)) return reply_error(id, "no_lease", "lease: held by another client", t_in);
+      json r = make_reply(id, true);
+      r["holder"] = nullptr;
+      return reply(r, t_in);
+    }
+    return reply_error(id, "bad_message", "lease: expected \"action\": \"take\" or \"release\"", t_in);
+  }
+  // Lease-free messages (docs/api.md): estop from anyone, and the read-only queries.
+  const bool lease_free = type == "estop" || type == "sessions" || type == "calibration_get";
+  if (!lease_free && !srv_.is_holder(id_)) {
+    const std::uint64_t h = srv_.current_holder();
+    return reply_error(id, "no_lease",
+                       type + ": needs the control lease (" + (h ? "held by client " + std::to_string(h) : std::string("take it with {\"type\":\"lease\",\"action\":\"take\"}")) + ")",
+                       t_in);
+  }
+  // `sessions` scans the recordings database: one at a time per client, a few per second.
+  if (type == "sessions") {
+    if (t_in - last_sessions_ < kSessionsInterval)
+      return reply_error(id, "rate_limited",
+                         "sessions: at most one request per " + std::to_string(kSessionsInterval.count()) + " ms per client; try again shortly", t_in);
+    last_sessions_ = t_in;
+  }
+  WebServer::Impl::Job job;
+  job.session = shared_from_this();
+  if (id) job.id = *id;
+  job.message = std::move(msg);
+  job.t_in = t_in;
+  job.epoch = srv_.station.estop_epoch();  // a later e-stop voids this message if it has not run yet
+  srv_.enqueue(std::move(job));
+  if (++pending_ >= srv_.opt.max_pending_per_client) paused_ = true;  // backpressure: stop reading
+}
+
+void WsSession::on_estop(const json& msg, Clock::time_point t_in) {
+  ++srv_.c_estops;
+  const json id = msg.contains("id") ? msg["id"] : json(nullptr);  // echoed as it came, any type
+  std::weak_ptr<WsSession> weak = weak_from_this();
+  auto gate = srv_.gate;
+  try {
+    srv_.station.estop_now([weak, gate, id](bool ok, const std::string& why) {
+      // From the station's e-stop thread: the device's answer, to this client if still here.
+      json m = {{"type", "estop_confirmed"}, {"ok", ok}};
+      if (!ok) m["error"] = why;
+      if (!id.is_null()) m["id"] = id;
+      std::lock_guard lk(gate->mu);
+      if (!gate->open) return;
+      if (auto self = weak.lock()) self->post_control(std::make_shared<const std::string>(to_text(m)));
+    });
+  } catch (const std::exception& e) {
+    ++srv_.c_errors;
+    return reply(make_reply(id.is_null() ? nullptr : &id, false, "device", std::string("e-stop: ") + e.what()), t_in);
+  }
+  json r = make_reply(id.is_null() ? nullptr : &id, true);
+  r["latched"] = true;
+  reply(r, t_in);
+}
+
+void WsSession::on_state(std::shared_ptr<const std::string> text) {
+  if (!open_ || closing_) return;
+  if (pending_state_) ++srv_.c_states_skipped;  // latest value: the unsent one is replaced
+  pending_state_ = std::move(text);
+  if (writing_) {
+    // A write is in progress; the state waits in the single slot (counted as skipped when the
+    // next tick replaces it).
+    return;
+  }
+  do_write();
+}
+
+void WsSession::send_control(Outgoing out) {
+  if (!open_ || closing_) return;
+  if (ctrl_.size() >= srv_.opt.max_send_queue) {
+    ++srv_.c_errors;
+    begin_close(websocket::close_reason(websocket::close_code::policy_error, "send queue overflow (client not reading)"),
+                std::chrono::milliseconds(250));
+    return;
+  }
+  ctrl_.push_back(std::move(out));
+  do_write();
+}
+
+void WsSession::do_write() {
+  if (writing_ || closing_) return;
+  if (!ctrl_.empty()) {
+    cur_ = std::move(ctrl_.front());
+    ctrl_.pop_front();
+  } else if (pending_state_) {
+    cur_ = Outgoing{std::move(pending_state_), std::nullopt, true};
+    pending_state_.reset();
+  } else {
+    return;
+  }
+  writing_ = true;
+  ws_.text(true);
+  ws_.async_write(net::buffer(*cur_.data), beast::bind_front_handler(&WsSession::on_write, shared_from_this()));
+}
+
+void WsSession::on_write(beast::error_code ec, std::size_t) {
+  writing_ = false;
+  if (ec) {
+    cur_ = {};
+    return finish();
+  }
+  if (cur_.is_state) ++srv_.c_states_sent;
+  if (cur_.t_in) srv_.record_latency(Clock::now() - *cur_.t_in);
+  cur_ = {};
+  do_write();
+}
+
+void WsSession::begin_close(const websocket::close_reason& reason, std::chrono::milliseconds cut_after) {
+  if (closing_ || finished_) return;
+  closing_ = true;
+  ctrl_.clear();
+  pending_state_.reset();
+  kill_timer_.expires_after(cut_after);
+  kill_timer_.async_wait([self = shared_from_this()](beast::error_code ec) {
+    if (!ec) self->finish();  // the peer did not complete the close handshake in time
+  });
+  ws_.async_close(reason, [self = shared_from_this()](beast::error_code) { self->finish(); });
+}
+
+// The connection is over (read/write error, close done, or cut): release everything once.
+void WsSession::finish() {
+  if (finished_) return;
+  finished_ = true;
+  closing_ = true;
+  ctrl_.clear();
+  pending_state_.reset();
+  kill_timer_.cancel();
+  beast::get_lowest_layer(ws_).close();  // aborts whatever is still pending
+  if (open_) {
+    open_ = false;
+    srv_.on_ws_closed(id_);
+  }
+}
+
+}  // namespace telearm::server::detail
