@@ -3,7 +3,9 @@
 // and its member declarations. Which file defines what:
 //   http_util.cpp     the text helpers (namespace detail, http_util.hpp)
 //   ws_session.cpp    WsSession: one WebSocket client, incl. the e-stop fast path (on_estop)
-//   web_server.cpp    everything else (HttpSession, the lease, the worker, start/stop, the facade)
+//   http_session.cpp  HttpSession: one HTTP connection (files, /api/welcome, token, upgrade, 413/431),
+//                     Impl::resolve_static (the static roots), the Host check (Impl::header_refusal)
+//   web_server.cpp    everything else (the lease, the worker, start/stop, the accept loop, the facade)
 //
 // Layout: one io_context on two threads. The acceptor and the two timers (telemetry tick, lease
 // check) live on the server strand; every connection lives on its own strand (the socket is
