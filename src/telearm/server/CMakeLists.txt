@@ -3,6 +3,7 @@
 add_library(telearm_server STATIC
   http_session.cpp
   http_util.cpp
+  lease.cpp
   web_server.cpp
   ws_session.cpp)
 target_include_directories(telearm_server PUBLIC ${PROJECT_SOURCE_DIR}/src)

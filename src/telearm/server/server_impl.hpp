@@ -5,7 +5,8 @@
 //   ws_session.cpp    WsSession: one WebSocket client, incl. the e-stop fast path (on_estop)
 //   http_session.cpp  HttpSession: one HTTP connection (files, /api/welcome, token, upgrade, 413/431),
 //                     Impl::resolve_static (the static roots), the Host check (Impl::header_refusal)
-//   web_server.cpp    everything else (the lease, the worker, start/stop, the accept loop, the facade)
+//   lease.cpp         the session registry and the control lease (take/release/lose/broadcast, check timer)
+//   web_server.cpp    everything else (the worker, start/stop, the accept loop, the facade)
 //
 // Layout: one io_context on two threads. The acceptor and the two timers (telemetry tick, lease
 // check) live on the server strand; every connection lives on its own strand (the socket is
