@@ -1,6 +1,7 @@
 # server/: the HTTP + WebSocket server of `telearm run` (docs/api.md): static UI files, the v1
 # message API on /ws, the control lease and the telemetry push, in front of a StationApi.
 add_library(telearm_server STATIC
+  dispatch.cpp
   http_session.cpp
   http_util.cpp
   lease.cpp

@@ -6,7 +6,9 @@
 //   http_session.cpp  HttpSession: one HTTP connection (files, /api/welcome, token, upgrade, 413/431),
 //                     Impl::resolve_static (the static roots), the Host check (Impl::header_refusal)
 //   lease.cpp         the session registry and the control lease (take/release/lose/broadcast, check timer)
-//   web_server.cpp    everything else (the worker, start/stop, the accept loop, the facade)
+//   dispatch.cpp      the worker: the queue, per-client parking, finish_job, the gate
+//   web_server.cpp    start/stop, the accept loop and connection limits, the telemetry tick,
+//                     stats_json, and the WebServer facade
 //
 // Layout: one io_context on two threads. The acceptor and the two timers (telemetry tick, lease
 // check) live on the server strand; every connection lives on its own strand (the socket is
