@@ -1,5 +1,6 @@
 # server/: the HTTP + WebSocket server of `telearm run` (docs/api.md): static UI files, the v1
 # message API on /ws, the control lease and the telemetry push, in front of a StationApi.
+# Which file holds which part, and the threads: server_impl.hpp.
 add_library(telearm_server STATIC
   dispatch.cpp
   http_session.cpp

@@ -16,7 +16,7 @@
 
 namespace telearm::server {
 
-using namespace detail;  // NOLINT(google-build-using-namespace): the server's own helpers
+using namespace detail;  // the server's internal helpers and sessions (http_util.hpp, *_session.hpp)
 
 void WebServer::Impl::worker_loop() {
   for (;;) {

@@ -15,7 +15,7 @@
 
 namespace telearm::server {
 
-using namespace detail;  // NOLINT(google-build-using-namespace): the server's own helpers
+using namespace detail;  // the server's internal helpers and sessions (http_util.hpp, *_session.hpp)
 
 std::vector<std::shared_ptr<WsSession>> WebServer::Impl::ws_snapshot_locked() const {
   std::vector<std::shared_ptr<WsSession>> out;

@@ -238,7 +238,8 @@ struct WebServer::Impl {
   // --- Connection limits, accept back-off, Host check (docs/api.md "Access") ------------------
   // Every accepted socket holds one slot (in the total and for its client address) until it
   // closes: ~HttpSession releases it, or after the upgrade ~WsSession (through remove_ws_entry).
-  // conn_mu is taken alone (never with mu held inside it).
+  // conn_mu is taken alone (never with mu held inside it). Defined in web_server.cpp (limits,
+  // back-off) and http_session.cpp (the Host check).
   mutable std::mutex conn_mu;
   std::size_t conn_open = 0;
   std::size_t conn_refusing = 0;

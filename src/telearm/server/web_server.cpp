@@ -1,37 +1,32 @@
-// web_server.cpp — Boost.Beast HTTP + WebSocket server for the station (see web_server.hpp).
-// Threads, strands and who owns what: server_impl.hpp (WebServer::Impl), which also lists which
-// file holds which part of the server.
+// web_server.cpp — Boost.Beast HTTP + WebSocket server for the station (see web_server.hpp):
+// start/stop (the io_context and its two I/O threads, the worker thread, the orderly shutdown),
+// the accept loop with its connection limits and back-off, the telemetry tick (state and scene
+// push, server strand), stats_json, and the WebServer facade. Threads, strands and who owns what:
+// server_impl.hpp (WebServer::Impl), which also lists which file holds which part of the server.
 #include "telearm/server/web_server.hpp"
 
-#include "telearm/server/http_util.hpp"
 #include "telearm/server/http_session.hpp"
+#include "telearm/server/http_util.hpp"
 #include "telearm/server/server_impl.hpp"
 #include "telearm/server/ws_session.hpp"
 
-#include <boost/asio.hpp>
-#include <boost/beast/core.hpp>
-#include <boost/beast/http.hpp>
-#include <boost/beast/websocket.hpp>
-
 #include <algorithm>
-#include <atomic>
-#include <condition_variable>
-#include <deque>
+#include <chrono>
+#include <exception>
 #include <filesystem>
 #include <iostream>
-#include <map>
+#include <memory>
 #include <mutex>
 #include <optional>
-#include <random>
 #include <stdexcept>
-#include <string_view>
+#include <string>
 #include <thread>
 #include <utility>
 #include <vector>
 
 namespace telearm::server {
 
-using namespace detail;  // NOLINT(google-build-using-namespace): the server's own helpers
+using namespace detail;  // the server's internal helpers and sessions (http_util.hpp, *_session.hpp)
 
 namespace {
 
