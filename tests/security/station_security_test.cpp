@@ -42,10 +42,17 @@ json newest_state(WsClient& c, std::chrono::milliseconds timeout = 2s) {
   return last ? *last : json();
 }
 
-// Waits until a state satisfying pred arrives; returns it (null on timeout).
+// Takes this client's states in the order they came until one satisfies pred; returns it (null
+// on timeout). The states before it are consumed, so the next call looks only at later ones.
 json wait_state(WsClient& c, const std::function<bool(const json&)>& pred, std::chrono::milliseconds timeout) {
-  const auto r = c.wait_for([&](const json& j) { return j.value("type", "") == "state" && pred(j); }, timeout);
-  return r ? *r : json();
+  const auto until = Clock::now() + timeout;
+  for (;;) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(until - Clock::now());
+    if (left.count() <= 0) return json();
+    const auto s = c.wait_type("state", left);
+    if (!s) return json();
+    if (pred(*s)) return *s;
+  }
 }
 
 json welcome_of(const RunningStation& st) {
@@ -242,7 +249,8 @@ TEST(Security, TheSimulatorDyingIsLinkLostAtOnceAndItsPtyIsNeverReopened) {
   const json jog = request(*a, {{"type", "joint_jog"}, {"deg_s", joints_with(w, 10)}});
   EXPECT_FALSE(jog.value("ok", true)) << jog.dump();
   // It never connects again (the dead child's pty path may belong to another simulator later).
-  EXPECT_TRUE(wait_state(*a, [](const json& s) { return s["state"] != "LINK_LOST"; }, 2500ms).is_null());
+  const json other = wait_state(*a, [](const json& s) { return s["state"] != "LINK_LOST"; }, 2500ms);
+  EXPECT_TRUE(other.is_null()) << other["state"] << " " << other["device"].dump();
   const json arm = request(*a, {{"type", "arm"}});
   EXPECT_FALSE(arm.value("ok", true)) << arm.dump();
 }

@@ -1,6 +1,8 @@
 // ws_session.cpp — the WebSocket session (see ws_session.hpp; threads: server_impl.hpp).
 #include "telearm/server/ws_session.hpp"
 
+#include "telearm/api/messages.hpp"
+
 #include "telearm/server/server_impl.hpp"
 
 #include <algorithm>
@@ -126,8 +128,9 @@ void WsSession::on_message(bool oversize, std::string_view text) {
   if (!msg.is_object()) return reply_error(nullptr, "bad_message", "expected a JSON object", t_in);
   // The e-stop first, here on the connection's strand, from anyone, whatever else the message
   // holds (docs/api.md "E-stop"): it never waits for the worker or the device.
-  if (const auto t = msg.find("type"); t != msg.end() && t->is_string() && t->get_ref<const std::string&>() == "estop")
-    return on_estop(msg, t_in);
+  const api::MessageSpec* spec = nullptr;
+  if (const auto t = msg.find("type"); t != msg.end() && t->is_string()) spec = api::find(t->get_ref<const std::string&>());
+  if (spec && spec->runs == api::Runs::urgent) return on_estop(msg, t_in);
   const json* id = nullptr;
   if (const auto it = msg.find("id"); it != msg.end()) {
     id = &*it;
@@ -163,8 +166,10 @@ void WsSession::on_message(bool oversize, std::string_view text) {
     }
     return reply_error(id, "bad_message", "lease: expected \"action\": \"take\" or \"release\"", t_in);
   }
-  // Lease-free messages (docs/api.md): estop from anyone, and the read-only queries.
-  const bool lease_free = type == "estop" || type == "sessions" || type == "calibration_get";
+  // Who may send what is the registry's (src/telearm/api): unknown types need the lease too
+  // (the station then names them).
+  if (spec && spec->runs == api::Runs::script) return reply_error(id, "bad_message", type + ": only `telearm script` knows this message", t_in);
+  const bool lease_free = spec && !spec->needs_lease;
   if (!lease_free && !srv_.is_holder(id_)) {
     const std::uint64_t h = srv_.current_holder();
     return reply_error(id, "no_lease",
