@@ -1,7 +1,7 @@
 // servo_pin_monitor.hpp — watches the six servo pins of the simulated arm controller.
 //
 // Arduino pins 3, 5, 6, 9, 10, 11 (PD3, PD5, PD6, PB1, PB2, PB3) carry base, shoulder, elbow,
-// wrist pitch, wrist roll and gripper (SPEC §2). The firmware toggles them in software from a
+// wrist pitch, wrist roll and gripper (docs/thesis.md §2). The firmware toggles them in software from a
 // timer ISR, and simavr raises the IOPORT pin IRQ at each PORT write, so the CPU cycle of every
 // edge is known exactly. Hardware PWM (OCnx) would not raise those IRQs; our firmware does not
 // use it. Each pin feeds a ServoPulseMeter and, optionally, a ServoResponseModel.

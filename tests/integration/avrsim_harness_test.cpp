@@ -29,7 +29,7 @@ using Clock = std::chrono::steady_clock;
 const std::string kExe = TELEARM_AVRSIM_EXE;
 const std::string kFixture = PULSE_FIXTURE_ELF;
 
-// What the fixture generates (its kWidthTicks / FRAME_TICKS), channel order = SPEC §2 pin order.
+// What the fixture generates (its kWidthTicks / FRAME_TICKS), channel order = docs/thesis.md §2 pin order.
 constexpr double kFixturePulseUs[6] = {1000, 1100, 1200, 1300, 1400, 1500};
 constexpr double kFixturePeriodUs = 20000;
 

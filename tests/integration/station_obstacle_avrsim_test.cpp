@@ -1,4 +1,4 @@
-// The thesis's obstacle experiment (SPEC §5, experiment 4.2) on the real firmware in simavr,
+// The thesis's obstacle experiment (docs/thesis.md §5, experiment 4.2) on the real firmware in simavr,
 // driven the way an automation would: `telearm script --robot avrsim --scene FILE`. The operator
 // drags the tool along an arc straight through a keep-out sphere; the check is independent of
 // the station's own state: the pulse widths simavr measured on the firmware's servo pins are

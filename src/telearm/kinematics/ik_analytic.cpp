@@ -1,5 +1,5 @@
 // Closed-form IK for the thesis arm family. Derivation and the singular-case choices are in
-// docs/kinematics.md; the structure follows SPEC §3 (wrist centre, planar 2R, node line for the
+// docs/kinematics.md; the structure follows docs/thesis.md §3 (wrist centre, planar 2R, node line for the
 // wrist), but with atan2 everywhere and every branch kept.
 #include "telearm/kinematics/ik_analytic.hpp"
 

@@ -1,4 +1,4 @@
-// Closed-form inverse kinematics for the thesis arm family (SPEC §2-3): a vertical base axis,
+// Closed-form inverse kinematics for the thesis arm family (docs/thesis.md §2-3): a vertical base axis,
 // a planar shoulder-elbow pair and a spherical wrist, in six joints or in five with the
 // virtual forearm roll q4 locked at 0. Also the restricted workspace: an unreachable target is
 // replaced by the nearest reachable pose, and the result says how it was changed.

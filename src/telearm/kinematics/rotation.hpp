@@ -35,7 +35,7 @@ NodeLines node_lines(const Eigen::Matrix3d& R_AB) noexcept;
 
 /// The thesis's tool read-out: the approach vector a plays the role of x0 and n that of z0, i.e.
 /// the frame [a, -s, n] = Rz(yaw) Ry(-pitch) Rx(roll). yaw is the approach's azimuth, pitch its
-/// elevation (a = (cos p cos y, cos p sin y, sin p), as in SPEC §3's wrist-centre formula) and
+/// elevation (a = (cos p cos y, cos p sin y, sin p), as in docs/thesis.md §3's wrist-centre formula) and
 /// roll the rotation about a.
 ZyxAngles approach_angles_from_rotation(const Eigen::Matrix3d& R_base_tool) noexcept;
 Eigen::Matrix3d rotation_from_approach_angles(const ZyxAngles& a) noexcept;

@@ -1,4 +1,4 @@
-// The thesis's closed-form expansion of T06 for its arm (SPEC §2-3), written out in products
+// The thesis's closed-form expansion of T06 for its arm (docs/thesis.md §2-3), written out in products
 // of c_i and s_i. Independent of the matrix-product FK on purpose: thesis experiment 1 is
 // that the two agree, and the unit tests check it.
 #pragma once

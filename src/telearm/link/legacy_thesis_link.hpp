@@ -1,4 +1,4 @@
-// legacy_thesis_link.hpp — drives an unmodified thesis controller ("BotProtocol v0.2", SPEC.md
+// legacy_thesis_link.hpp — drives an unmodified thesis controller ("BotProtocol v0.2", docs/thesis.md
 // §4) so the station can run the original arm before its firmware is replaced.
 //
 // Wire: 9600 8N1; host sends 0xFA + six whole-degree bytes (base, shoulder, elbow, pitch, roll,

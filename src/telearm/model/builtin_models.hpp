@@ -1,4 +1,4 @@
-// The built-in arm models: the thesis arm (SPEC §2) with six joints, and its five-joint
+// The built-in arm models: the thesis arm (docs/thesis.md §2) with six joints, and its five-joint
 // prototype with the virtual forearm roll q4 locked at 0.
 #pragma once
 
@@ -9,7 +9,7 @@
 
 namespace telearm {
 
-/// Thesis link lengths (SPEC §2), mm.
+/// Thesis link lengths (docs/thesis.md §2), mm.
 struct ThesisArmDimensions {
   static constexpr double a2_mm = 136.3;  // upper arm
   static constexpr double a3_mm = 135.7;  // forearm

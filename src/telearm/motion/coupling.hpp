@@ -1,4 +1,4 @@
-// Virtual object coupling (SPEC §3): grasp an object with the tool and carry it. At grasp time
+// Virtual object coupling (docs/thesis.md §3): grasp an object with the tool and carry it. At grasp time
 // the object's pose relative to the tool is fixed, X = A^-1 G (column-vector convention); while
 // grasped the object is at A(t) X; on release its pose A_final X is stored.
 #pragma once

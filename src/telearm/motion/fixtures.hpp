@@ -1,4 +1,4 @@
-// Virtual fixtures on the commanded tool point (SPEC §1, §3; thesis experiment 4.2): planes and
+// Virtual fixtures on the commanded tool point (docs/thesis.md §1, §3; thesis experiment 4.2): planes and
 // lines the point must stay on, a box it must stay in, spheres and boxes it must stay out of,
 // and the capsule distances the engine uses to keep every link out too. Lengths in mm, base frame.
 //

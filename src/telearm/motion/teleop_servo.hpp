@@ -1,6 +1,6 @@
 // The teleoperation servo step: one control cycle from operator input to the next commanded
 // joint configuration, with every safety rule in the loop and nothing that blocks or allocates
-// (the Station's control thread calls it at a fixed rate; docs/kinematics.md and SPEC §1, §3).
+// (the Station's control thread calls it at a fixed rate; docs/kinematics.md and docs/thesis.md §1, §3).
 //
 //   input (joint target / joint jog / tool pose / tool twist)
 //     -> virtual fixtures on the tool point (slide, never jump)

@@ -1,7 +1,7 @@
 // Trajectories for the teleoperation engine: joint-space point-to-point moves under velocity
 // and acceleration limits (trapezoidal or quintic, every joint synchronised to the slowest),
 // task-space straight lines with quaternion SLERP, and SQUAD for smooth orientation through
-// several waypoints (the thesis's future work, SPEC §6). Times in s, angles in rad, lengths mm.
+// several waypoints (the thesis's future work, docs/thesis.md §6). Times in s, angles in rad, lengths mm.
 #pragma once
 
 #include <Eigen/Geometry>

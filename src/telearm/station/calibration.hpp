@@ -31,7 +31,7 @@ struct Calibration {
   double pulse_min_us = 544, pulse_max_us = 2400;  // servo 0 and 180 degrees (Arduino Servo map)
   int gripper_channel = 5;                 // -1 when the arm has none
 
-  /// The thesis prototype's default (SPEC §2), for thesis-6dof or thesis-5dof. Assumptions, as
+  /// The thesis prototype's default (docs/thesis.md §2), for thesis-6dof or thesis-5dof. Assumptions, as
   /// the thesis gives no per-joint map: unit scale; offsets from the vertical configuration
   /// (servo {80, 80, 38, 105, 68} <-> q = (0, 90, 0, [0], 90, 0) deg); signs +1; q4 virtual. A
   /// wrong sign shows up in `detect_reversed_joint` and is fixed in the calibration file.

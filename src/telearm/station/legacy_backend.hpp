@@ -1,4 +1,4 @@
-// legacy_backend.hpp — `legacy:DEV`: an unmodified thesis controller (SPEC §4, "BotProtocol
+// legacy_backend.hpp — `legacy:DEV`: an unmodified thesis controller (docs/thesis.md §4, "BotProtocol
 // v0.2") behind the RobotBackend interface, via link::LegacyThesisLink.
 //
 // That protocol has no telemetry, no e-stop, no disarm and no watchdog, so everything the

@@ -1,7 +1,7 @@
 // Robot backends: the one interface the Station drives every arm through, whatever carries the
 // bytes — `sim` (the firmware's own control logic running in-process), `avrsim` (the real
 // firmware ELF in simavr behind a pty), `serial:DEV` (a real board), `legacy:DEV` (an unmodified
-// thesis controller, SPEC §4). One contract test suite (tests/unit/station/robot_backend_contract)
+// thesis controller, docs/thesis.md §4). One contract test suite (tests/unit/station/robot_backend_contract)
 // runs against every backend that can run here.
 //
 // Threading: send_pulses() is for the Station's control thread — it never blocks and never

@@ -1,5 +1,5 @@
 // The Station: owns the robot model, the calibration, the scene, the robot backend and the
-// commanded / measured state, and runs the supervisory control loop (SPEC §1, §3; docs/api.md).
+// commanded / measured state, and runs the supervisory control loop (docs/thesis.md §1, §3; docs/api.md).
 //
 // Threading (docs/teleoperation.md "Station"):
 //  - one control thread at a fixed rate (default 100 Hz, up to 1 kHz): reads the backend's

@@ -1,5 +1,5 @@
 // FK checked three independent ways: the thesis's closed-form expansion (thesis experiment 1),
-// Orocos KDL on the same DH table, and hand-derived poses from SPEC §2. Plus fast_sincos.
+// Orocos KDL on the same DH table, and hand-derived poses from docs/thesis.md §2. Plus fast_sincos.
 #include "kdl_chain.hpp"
 #include "random_configs.hpp"
 
@@ -190,7 +190,7 @@ TEST(ForwardKinematics, SpecPoses) {
   const Eigen::Isometry3d Tv = tool_pose(m, as_span(home));
   EXPECT_NEAR((Tv.translation() - Eigen::Vector3d(0, 0, 400.2)).norm(), 0, 1e-12);
   EXPECT_NEAR((Tv.linear().col(2) - Eigen::Vector3d(0, 0, 1)).norm(), 0, 1e-15);
-  // SPEC §5: the thesis's printed example q = (41, 108, -140, 36, 159, -57) deg gives
+  // docs/thesis.md §5: the thesis's printed example q = (41, 108, -140, 36, 159, -57) deg gives
   // about (109.0, 130.5, 139.5) mm from the DH table.
   const std::array<double, 6> qx{41 * kDeg, 108 * kDeg, -140 * kDeg, 36 * kDeg, 159 * kDeg, -57 * kDeg};
   const Eigen::Vector3d p = tool_pose(m, qx).translation();

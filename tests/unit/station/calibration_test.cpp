@@ -22,7 +22,7 @@ constexpr double kDeg = M_PI / 180;
 TEST(Calibration, ThesisDefaultReproducesTheVerticalConfiguration) {
   for (const RobotModel& m : {thesis_6dof_model(), thesis_5dof_model()}) {
     const Calibration c = Calibration::thesis_default(m);
-    // Servo angles of the vertical configuration (SPEC §2) -> joint angles -> FK: straight up.
+    // Servo angles of the vertical configuration (docs/thesis.md §2) -> joint angles -> FK: straight up.
     const std::array<double, 5> vertical_servo{80, 80, 38, 105, 68};
     std::vector<double> q(static_cast<size_t>(m.dof()), 0.0);
     for (int i = 0, s = 0; i < m.dof(); ++i) {
