@@ -11,6 +11,7 @@
 // Target: p99 <= 5 ms in every case.
 #include <benchmark/benchmark.h>
 
+#include "big_recording.hpp"
 #include "telearm/model/builtin_models.hpp"
 #include "telearm/server/web_server.hpp"
 #include "telearm/station/recorder.hpp"
@@ -42,20 +43,7 @@ enum class Load { flood, silent_device, sessions };
 
 void run(benchmark::State& state, Load load) {
   const std::string db = (std::filesystem::temp_directory_path() / ("telearm_bench_estop_" + std::to_string(::getpid()) + ".sqlite")).string();
-  if (load == Load::sessions) {
-    Recorder rec(db);
-    for (int s = 0; s < 1000; ++s) {
-      rec.begin_session("thesis-5dof", "sim", "bench");
-      for (int k = 0; k < 20; ++k) {
-        rec.record_event(0.01 * k, "state", "ARMED -> MOVING");
-        RecordedSample r;
-        r.t_s = 0.01 * k;
-        r.dof = 5;
-        rec.record(r);
-      }
-      rec.flush();
-    }
-  }
+  if (load == Load::sessions) telearm::testing::make_big_recording(db, 1000, "sim");
   const RobotModel model = thesis_5dof_model();
   station::StationOptions so;
   if (load == Load::sessions) so.recording_db = db;

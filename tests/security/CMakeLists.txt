@@ -8,7 +8,7 @@ endif()
 telearm_test(telearm_security_tests LABELS security
   SOURCES station_security_test.cpp
   LIBS telearm_station Boost::boost Boost::system nlohmann_json::nlohmann_json)
-target_include_directories(telearm_security_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/tests/unit/server)
+target_include_directories(telearm_security_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/tests/unit/server ${PROJECT_SOURCE_DIR}/tests/support)
 target_compile_definitions(telearm_security_tests PRIVATE TELEARM_CLI="$<TARGET_FILE:telearm>"
                                                           TELEARM_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
 add_dependencies(telearm_security_tests telearm telearm-avrsim telearm_firmware)

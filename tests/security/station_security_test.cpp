@@ -4,7 +4,7 @@
 // are real signals to the simulator process.
 #include "running_station.hpp"
 
-#include "telearm/station/recorder.hpp"
+#include "big_recording.hpp"
 
 #include <gtest/gtest.h>
 
@@ -75,25 +75,9 @@ void take_lease_and_arm(WsClient& c) {
   ok(c, {{"type", "arm"}});
 }
 
-// 1000 recorded sessions with events and samples: the database the `sessions` attack used.
-void make_big_recording(const std::string& path, int sessions) {
-  Recorder rec(path);
-  for (int s = 0; s < sessions; ++s) {
-    rec.begin_session("thesis-5dof", "avrsim", "load " + std::to_string(s));
-    for (int k = 0; k < 20; ++k) {
-      rec.record_event(0.01 * k, "state", "ARMED -> MOVING");
-      RecordedSample r;
-      r.t_s = 0.01 * k;
-      r.dof = 5;
-      rec.record(r);
-    }
-    rec.flush();
-  }
-}
-
 TEST(Security, AnObserverCannotHoldOffTheEstopWithSessionsOnABigDatabase) {
   const std::string db = (std::filesystem::temp_directory_path() / ("telearm_security_big_" + std::to_string(::getpid()) + ".sqlite")).string();
-  make_big_recording(db, 1000);
+  make_big_recording(db, 1000, "avrsim");
   {
     RunOptions o;
     o.db = db;

@@ -9,6 +9,7 @@
 #include <atomic>
 #include <cstdint>
 #include <cstring>
+#include <thread>
 #include <type_traits>
 
 namespace telearm::station {
@@ -33,10 +34,13 @@ class Seqlock {
     seq_.store(s + 2, std::memory_order_release);
   }
 
-  /// Any thread. Retries while a write overlaps (a write takes well under a microsecond).
+  /// Any thread. Retries while a write overlaps (a write takes well under a microsecond); a
+  /// reader that keeps meeting one yields, so a writer preempted mid-store gets the CPU back
+  /// instead of being starved by spinning readers.
   [[nodiscard]] T load() const noexcept {
     std::array<std::uint64_t, kWords> buf;
-    for (;;) {
+    for (int tries = 0;; ++tries) {
+      if (tries > 2) std::this_thread::yield();
       const std::uint64_t s0 = seq_.load(std::memory_order_acquire);
       if (s0 & 1U) continue;
       for (std::size_t i = 0; i < kWords; ++i) buf[i] = words_[i].load(std::memory_order_relaxed);
