@@ -47,15 +47,32 @@ void WebServer::Impl::worker_loop() {
     }
     // Run even if the client is already gone (a reset followed by a disconnect still counts).
     // The reply may come later, from a station thread (finish_job).
-    auto shared = std::make_shared<Job>(std::move(job));
+    const json message = std::move(job.message);
+    const std::uint64_t epoch = job.epoch;
+    std::uint64_t ticket = 0;
+    {
+      std::lock_guard lk(q_mu);
+      ticket = ++next_ticket;
+      in_station.emplace(ticket, std::move(job));
+    }
+    auto done = [this, ticket, gate = gate](json r) {
+      std::lock_guard g(gate->mu);
+      if (!gate->open) return;
+      Job owed;
+      {
+        std::lock_guard lk(q_mu);
+        const auto it = in_station.find(ticket);
+        if (it == in_station.end()) return;
+        owed = std::move(it->second);
+        in_station.erase(it);
+      }
+      finish_job(owed, std::move(r));
+    };
     try {
-      station.handle_async(shared->message, shared->epoch, [this, shared, gate = gate](json r) {
-        std::lock_guard lk(gate->mu);
-        if (gate->open) finish_job(*shared, std::move(r));
-      });
+      station.handle_async(message, epoch, done);
     } catch (const std::exception& e) {
       ++c_errors;
-      finish_job(*shared, make_reply(nullptr, false, "device", std::string("station error: ") + e.what()));
+      done(make_reply(nullptr, false, "device", std::string("station error: ") + e.what()));
     }
   }
 }

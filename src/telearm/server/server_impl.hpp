@@ -122,6 +122,11 @@ struct WebServer::Impl {
   // database) has its later messages parked here, so each client's messages still run in the
   // order it sent them, while other clients' run meanwhile. Under q_mu.
   std::map<std::uint64_t, std::deque<Job>> parked;  // by session id; present = a reply is outstanding
+  // The jobs whose reply the station still owes, by ticket. The station's callbacks carry only
+  // the ticket, never a session: a station thread must not hold (and so maybe destroy) a session
+  // after stop() has taken the io_context away. stop() clears this before the io_context goes.
+  std::map<std::uint64_t, Job> in_station;  // under q_mu
+  std::uint64_t next_ticket = 0;            // under q_mu
   void finish_job(const Job& job, json r);
 
   // Callbacks from station threads (deferred replies, e-stop confirmations) post to sessions

@@ -324,6 +324,7 @@ void WebServer::Impl::stop() {
   {
     std::lock_guard lk(q_mu);
     parked.clear();
+    in_station.clear();  // replies still owed by the station go nowhere now
   }
   bool lost = false;
   {

@@ -856,6 +856,13 @@ struct FdTableFull {
 // EMFILE: the server waits between tries (50 ms doubling to 1 s) instead of spinning, and serves
 // the connection once descriptors are free again.
 TEST(WebServerLimits, AtTheFdLimitAcceptBacksOffAndRecovers) {
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer)
+  // The sanitizers' own runtime needs descriptors (UBSan's type checks read /proc at the limit
+  // and report a false "not an object of type" on std::thread's state): Release runs this.
+  GTEST_SKIP() << "not under the sanitizers: their runtime needs free descriptors";
+#endif
+#endif
   ServerOptions o;
   o.telemetry_hz = 1;
   Rig rig(o);
