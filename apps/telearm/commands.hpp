@@ -16,7 +16,7 @@ class Station;
 
 namespace telearm::cli {
 
-/// `fk` and `ik` (contracts in DESIGN.md and docs/kinematics.md).
+/// `fk` and `ik` (contracts in docs/kinematics.md).
 void add_kinematics_commands(CLI::App& app);
 
 /// `sessions`, `export` (recordings).

@@ -1,4 +1,4 @@
-// `telearm fk` / `telearm ik`: the JSON contracts of DESIGN.md, the batch mode, and the error
+// `telearm fk` / `telearm ik`: the JSON contracts of docs/kinematics.md, the batch mode, and the error
 // paths, through the real executable.
 #include "run_command.hpp"
 
