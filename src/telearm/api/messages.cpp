@@ -87,16 +87,6 @@ const std::vector<MessageSpec>& table() {
   return t;
 }
 
-std::string shown(const json& v) {
-  std::string s = v.dump(-1, ' ', false, json::error_handler_t::replace);
-  if (s.size() > 40) {
-    std::size_t cut = 37;
-    while (cut > 0 && (static_cast<unsigned char>(s[cut]) & 0xC0) == 0x80) --cut;  // never half a character
-    s = s.substr(0, cut) + "...";
-  }
-  return fmt::format("{} {}", v.type_name(), s);
-}
-
 [[noreturn]] void fail(std::string_view type, std::string_view field, const std::string& what) {
   throw std::invalid_argument(fmt::format("{}: \"{}\": {}", type, field, what));
 }
@@ -233,6 +223,16 @@ std::string pascal(std::string_view type) {
 }
 
 }  // namespace
+
+std::string shown(const json& v) {
+  std::string s = v.dump(-1, ' ', false, json::error_handler_t::replace);
+  if (s.size() > 40) {
+    std::size_t cut = 37;
+    while (cut > 0 && (static_cast<unsigned char>(s[cut]) & 0xC0) == 0x80) --cut;  // never half a character
+    s = s.substr(0, cut) + "...";
+  }
+  return fmt::format("{} {}", v.type_name(), s);
+}
 
 const char* to_string(Runs r) noexcept {
   switch (r) {

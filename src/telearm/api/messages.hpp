@@ -77,6 +77,10 @@ bool is_envelope_field(std::string_view name) noexcept;
 /// "TYPE: \"FIELD\": expected ..., got ..." naming the first problem. The e-stop passes always.
 void check(const MessageSpec& spec, const nlohmann::json& m, int dof);
 
+/// A value for an error message: its JSON type and at most ~40 bytes of it, cut between UTF-8
+/// characters (every "expected ..., got ..." in the station uses it).
+std::string shown(const nlohmann::json& v);
+
 /// JSON Schema (draft 2020-12) of every client message, with the registry's facts as
 /// "x-telearm-*" keywords; `dof` 0 leaves per-joint array lengths open.
 nlohmann::json schema(int dof = 0);

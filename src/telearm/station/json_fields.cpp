@@ -1,5 +1,7 @@
 #include "telearm/station/json_fields.hpp"
 
+#include "telearm/api/messages.hpp"
+
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
@@ -14,16 +16,7 @@ namespace {
 [[noreturn]] void fail(const std::string& where, const std::string& what) {
   throw std::invalid_argument(fmt::format("{}: {}", where, what));
 }
-std::string shown(const json& v) {
-  std::string s = v.dump();
-  if (s.size() > 40) {
-    // Cut between characters: half a UTF-8 character would make the error text unprintable.
-    std::size_t cut = 37;
-    while (cut > 0 && (static_cast<unsigned char>(s[cut]) & 0xC0) == 0x80) --cut;
-    s = s.substr(0, cut) + "...";
-  }
-  return fmt::format("{} {}", v.type_name(), s);
-}
+using api::shown;  // one way to quote a value in an error (src/telearm/api)
 }  // namespace
 
 JsonFields::JsonFields(const json& object, std::string where, std::set<std::string> allowed_extra)
