@@ -24,7 +24,8 @@ function(telearm_fuzzer name source corpus)
   add_executable(${name} ${source})
   target_link_libraries(${name} PRIVATE ${ARGN})
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests)
-  target_compile_options(${name} PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_compile_options(${name} PRIVATE -fsanitize=fuzzer,address,undefined
+    -fsanitize-coverage-ignorelist=${CMAKE_CURRENT_SOURCE_DIR}/harness_coverage_ignorelist.txt)
   target_link_options(${name} PRIVATE -fsanitize=fuzzer,address,undefined)
   telearm_warnings(${name})
   # First directory: the working corpus libFuzzer grows; second: the pristine seeds.
