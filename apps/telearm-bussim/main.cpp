@@ -4,8 +4,14 @@
 //   line 1: {"event":"ready","pty":"/dev/pts/N","protocol":..,"model":..,"ids":[..],"pid":..}
 //   last  : {"event":"stop","reason":..,<emulator counters>}
 // The host opens "pty" like a USB-serial adapter (the baud setting is ignored). Diagnostics go
-// to stderr; stdout carries only those JSON lines. Reference: docs/bus-servos.md.
+// to stderr; stdout carries only JSON lines. Reference: docs/bus-servos.md.
+//
+// stdin takes fault commands while it serves, one a line, named like the options (tests break
+// a working bus with them; each is answered by a {"event":"faults",...} line with the new set):
+//   drop P | corrupt P | late-ms N | silent-id ID | silent-id none | error-bits ID:BITS | clear
+// With --exit-on-stdin-eof it stops when stdin closes (a parent's pipe: it dies with its parent).
 #include <fcntl.h>
+#include <poll.h>
 #include <pty.h>
 #include <signal.h>
 #include <termios.h>
@@ -17,6 +23,8 @@
 #include <csignal>
 #include <cstdio>
 #include <cstring>
+#include <map>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <stdexcept>
@@ -29,6 +37,7 @@
 namespace {
 
 std::atomic<bool> g_stop{false};
+std::atomic<bool> g_stdin_closed{false};
 volatile std::sig_atomic_t g_signal = 0;
 void on_stop_signal(int sig) {
   g_signal = sig;
@@ -58,6 +67,66 @@ std::vector<std::uint8_t> parse_ids(const std::string& text) {
   while (std::getline(ss, item, ',')) ids.push_back(static_cast<std::uint8_t>(parse_int(item, 0, 253, "--ids entry")));
   if (ids.empty()) throw std::invalid_argument("--ids '" + text + "' (expected a list like 1,2,3)");
   return ids;
+}
+
+nlohmann::ordered_json faults_json(const telearm::bus::EmulatorOptions& o) {
+  nlohmann::ordered_json bits = nlohmann::ordered_json::object();
+  for (const auto& [id, b] : o.error_bits) bits[std::to_string(id)] = b;
+  return {{"event", "faults"},
+          {"drop", o.drop_probability},
+          {"corrupt", o.corrupt_probability},
+          {"late_ms", o.late_ms},
+          {"silent_id", o.silent_id ? nlohmann::ordered_json(*o.silent_id) : nlohmann::ordered_json(nullptr)},
+          {"error_bits", bits}};
+}
+
+void parse_error_bits(const std::string& spec, std::map<std::uint8_t, std::uint8_t>& out) {
+  const auto colon = spec.find(':');
+  if (colon == std::string::npos) throw std::invalid_argument("error-bits '" + spec + "' (expected ID:BITS, e.g. 2:0x20)");
+  const auto id = static_cast<std::uint8_t>(parse_int(spec.substr(0, colon), 0, 253, "error-bits id"));
+  const auto bits = static_cast<std::uint8_t>(parse_int(spec.substr(colon + 1), 0, 255, "error-bits bits"));
+  if (bits == 0) out.erase(id);
+  else out[id] = bits;
+}
+
+double parse_probability(const std::string& text, const std::string& what) {
+  std::size_t used = 0;
+  double v = -1;
+  try {
+    v = std::stod(text, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != text.size() || text.empty() || !(v >= 0.0 && v <= 1.0))
+    throw std::invalid_argument(what + " '" + text + "' (expected a probability 0..1)");
+  return v;
+}
+
+// One stdin command applied to `o` (the fault fields); throws std::invalid_argument naming the forms.
+void apply_command(const std::string& line, telearm::bus::EmulatorOptions& o) {
+  std::istringstream in(line);
+  std::string key, value, extra;
+  in >> key >> value >> extra;
+  if (key == "clear" && value.empty()) {
+    o.drop_probability = o.corrupt_probability = 0;
+    o.late_ms = 0;
+    o.silent_id.reset();
+    o.error_bits.clear();
+  } else if (key == "drop" && !value.empty() && extra.empty()) {
+    o.drop_probability = parse_probability(value, "drop");
+  } else if (key == "corrupt" && !value.empty() && extra.empty()) {
+    o.corrupt_probability = parse_probability(value, "corrupt");
+  } else if (key == "late-ms" && !value.empty() && extra.empty()) {
+    o.late_ms = parse_int(value, 0, 60000, "late-ms");
+  } else if (key == "silent-id" && !value.empty() && extra.empty()) {
+    if (value == "none") o.silent_id.reset();
+    else o.silent_id = static_cast<std::uint8_t>(parse_int(value, 0, 253, "silent-id"));
+  } else if (key == "error-bits" && !value.empty() && extra.empty()) {
+    parse_error_bits(value, o.error_bits);
+  } else {
+    throw std::invalid_argument("command '" + line +
+                                "' (expected: drop P | corrupt P | late-ms N | silent-id ID|none | error-bits ID:BITS | clear)");
+  }
 }
 
 }  // namespace
@@ -91,6 +160,8 @@ int main(int argc, char** argv) {
   app.add_option("--tau-s", o.time_constant_s, "Time constant of the motion toward the goal, seconds")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  bool exit_on_eof = false;
+  app.add_flag("--exit-on-stdin-eof", exit_on_eof, "Stop when stdin closes (run by a parent process)");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -102,13 +173,7 @@ int main(int argc, char** argv) {
     o.model = !model.empty() ? model : (o.protocol == telearm::bus::Protocol::feetech ? "sts3215" : "xl430-w250");
     o.ids = parse_ids(ids_text);
     if (silent_id >= 0) o.silent_id = static_cast<std::uint8_t>(silent_id);
-    for (const auto& spec : error_bits) {
-      const auto colon = spec.find(':');
-      if (colon == std::string::npos)
-        throw std::invalid_argument("--error-bits '" + spec + "' (expected ID:BITS, e.g. 2:0x20)");
-      o.error_bits[static_cast<std::uint8_t>(parse_int(spec.substr(0, colon), 0, 253, "--error-bits id"))] =
-          static_cast<std::uint8_t>(parse_int(spec.substr(colon + 1), 0, 255, "--error-bits bits"));
-    }
+    for (const auto& spec : error_bits) parse_error_bits(spec, o.error_bits);
     telearm::bus::BusEmulator emulator(o);
 
     int master = -1;
@@ -139,19 +204,59 @@ int main(int argc, char** argv) {
     std::printf("%s\n", ready.dump().c_str());
     std::fflush(stdout);
 
+    // Fault commands from stdin; its end stops the emulator when asked to.
+    std::mutex out_mu;
+    std::thread commands([&] {
+      telearm::bus::EmulatorOptions faults = o;
+      std::string line;
+      std::string pending;
+      char chunk[512];
+      while (!g_stop) {
+        pollfd pfd{STDIN_FILENO, POLLIN, 0};
+        const int r = ::poll(&pfd, 1, 50);
+        if (r <= 0) continue;
+        const ssize_t n = ::read(STDIN_FILENO, chunk, sizeof chunk);
+        if (n <= 0) {
+          if (exit_on_eof) {
+            g_stdin_closed = true;
+            g_stop = true;
+          }
+          return;
+        }
+        pending.append(chunk, static_cast<std::size_t>(n));
+        for (auto nl = pending.find('\n'); nl != std::string::npos; nl = pending.find('\n')) {
+          line = pending.substr(0, nl);
+          pending.erase(0, nl + 1);
+          if (!line.empty() && line.back() == '\r') line.pop_back();
+          if (line.empty()) continue;
+          try {
+            apply_command(line, faults);
+            emulator.set_faults(faults);
+            std::lock_guard lock(out_mu);
+            std::printf("%s\n", faults_json(faults).dump().c_str());
+            std::fflush(stdout);
+          } catch (const std::exception& e) {
+            std::fprintf(stderr, "telearm-bussim: %s\n", e.what());
+          }
+        }
+      }
+    });
     telearm::bus::EmulatorServer::serve(emulator, master, g_stop);
+    g_stop = true;
+    commands.join();
     ::close(master);
     const auto st = emulator.stats();
     const nlohmann::ordered_json stop = {{"event", "stop"},
-                                         {"reason", g_signal ? "signal" : "pty_failed"},
+                                         {"reason", g_signal ? "signal" : g_stdin_closed ? "stdin_closed" : "pty_failed"},
                                          {"instructions", st.instructions},
                                          {"bad_instructions", st.bad_instructions},
                                          {"replies", st.replies},
                                          {"dropped", st.dropped},
                                          {"corrupted", st.corrupted},
                                          {"silenced", st.silenced}};
+    std::lock_guard lock(out_mu);
     std::printf("%s\n", stop.dump().c_str());
-    return g_signal ? 0 : 1;
+    return g_signal || g_stdin_closed ? 0 : 1;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "telearm-bussim: error: %s\n", e.what());
     return 2;

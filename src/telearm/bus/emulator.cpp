@@ -499,6 +499,19 @@ void BusEmulator::power_cycle() {
   for (auto& s : servos_) s.power_cycle();
 }
 
+void BusEmulator::set_faults(const EmulatorOptions& faults) {
+  for (const double p : {faults.drop_probability, faults.corrupt_probability})
+    if (!(p >= 0.0 && p <= 1.0))
+      throw std::invalid_argument("bus emulator: probability " + std::to_string(p) + " (expected 0..1)");
+  if (faults.late_ms < 0) throw std::invalid_argument("bus emulator: late_ms must be >= 0");
+  std::lock_guard lock(mutex_);
+  options_.drop_probability = faults.drop_probability;
+  options_.corrupt_probability = faults.corrupt_probability;
+  options_.late_ms = faults.late_ms;
+  options_.silent_id = faults.silent_id;
+  options_.error_bits = faults.error_bits;
+}
+
 BusEmulator::Stats BusEmulator::stats() const {
   std::lock_guard lock(mutex_);
   return stats_;

@@ -104,6 +104,9 @@ class BusEmulator {
   void poke(std::uint8_t id, std::string_view name, std::int64_t value);
   void set_position(std::uint8_t id, double ticks);
   void power_cycle();
+  // Replaces the fault injection (drop, corrupt, late, silent servo, error bits) while serving,
+  // for tests that break a working bus; every other field of `faults` is ignored.
+  void set_faults(const EmulatorOptions& faults);
   [[nodiscard]] Stats stats() const;
   [[nodiscard]] const EmulatorOptions& options() const { return options_; }
   [[nodiscard]] const ModelInfo& model() const { return model_; }

@@ -6,10 +6,13 @@ target_include_directories(telearm_station PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(telearm_station PUBLIC telearm_api telearm_model telearm_motion telearm_backends nlohmann_json::nlohmann_json SQLite::SQLite3 Threads::Threads PRIVATE fmt::fmt)
 telearm_warnings(telearm_station)
 
-# Robot backends (robot_backend.hpp): sim (firmware core in-process), avrsim, serial:DEV, legacy:DEV.
-add_library(telearm_backends robot_backend.cpp session_backend.cpp sim_device.cpp legacy_backend.cpp)
+# Robot backends (robot_backend.hpp): sim (firmware core in-process), avrsim, serial:DEV, legacy:DEV,
+# feetech:DEV, dynamixel:DEV, bussim (bus_backend.hpp).
+add_library(telearm_backends robot_backend.cpp session_backend.cpp sim_device.cpp legacy_backend.cpp bus_backend.cpp)
 target_include_directories(telearm_backends PUBLIC ${PROJECT_SOURCE_DIR}/src)
 # telearm_firmware_host (firmware/core, header-only) is defined later in firmware/; the name
 # resolves at generate time.
-target_link_libraries(telearm_backends PUBLIC telearm_link Threads::Threads PRIVATE telearm_firmware_host)
+target_link_libraries(telearm_backends PUBLIC telearm_link telearm_bus Threads::Threads PRIVATE telearm_firmware_host)
+# `bussim` finds telearm-bussim next to the program, else in this build tree.
+target_compile_definitions(telearm_backends PRIVATE TELEARM_BUSSIM_EXE_DEFAULT="${CMAKE_BINARY_DIR}/apps/telearm-bussim/telearm-bussim")
 telearm_warnings(telearm_backends)

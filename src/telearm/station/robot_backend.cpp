@@ -1,10 +1,12 @@
 // robot_backend.cpp — DeviceStatus names and make_backend: spec string -> backend (unconnected).
 #include "telearm/station/robot_backend.hpp"
 
+#include <algorithm>
 #include <memory>
 #include <string>
 
 #include "telearm/link/serial_transport.hpp"
+#include "telearm/station/bus_backend.hpp"
 #include "telearm/link/simulated_arm.hpp"
 #include "telearm/station/session_backend.hpp"
 #include "telearm/station/sim_device.hpp"
@@ -21,6 +23,11 @@ const char* to_string(DeviceStatus s) noexcept {
     case DeviceStatus::incompatible: return "incompatible";
   }
   return "unknown";
+}
+
+const char* servo_fault_name(int bit) noexcept {
+  static const char* const names[8] = {"voltage", "angle", "overheat", "overcurrent", "bit4", "overload", "bit6", "alert"};
+  return bit >= 0 && bit < 8 ? names[bit] : "bit?";
 }
 
 std::unique_ptr<RobotBackend> make_sim_backend() {
@@ -82,6 +89,26 @@ std::unique_ptr<RobotBackend> make_serial_backend(const std::string& device, uns
   });
 }
 
+namespace {
+BusBackendOptions bus_options(bus::Protocol protocol, const BackendOptions& options) {
+  BusBackendOptions o;
+  o.protocol = protocol;
+  o.model = options.bus_model;
+  o.ids = options.bus_ids;
+  if (o.ids.empty()) {
+    const int n = std::clamp(options.bus_channels, 1, kBackendChannels);
+    for (int i = 1; i <= n; ++i) o.ids.push_back(static_cast<std::uint8_t>(i));
+  }
+  if (options.bus_center_ticks.size() > o.center_tick.size() || options.bus_dirs.size() > o.dir.size())
+    throw BackendError("bus backend: more centre ticks or directions than the " + std::to_string(kBackendChannels) + " channels");
+  std::copy(options.bus_center_ticks.begin(), options.bus_center_ticks.end(), o.center_tick.begin());
+  std::copy(options.bus_dirs.begin(), options.bus_dirs.end(), o.dir.begin());
+  o.pulse_min_us = options.pulse_min_us;
+  o.pulse_max_us = options.pulse_max_us;
+  return o;
+}
+}  // namespace
+
 std::unique_ptr<RobotBackend> make_backend(const std::string& spec, const BackendOptions& options) {
   auto device_of = [&](const char* prefix) -> std::string {
     const std::string p(prefix);
@@ -92,7 +119,17 @@ std::unique_ptr<RobotBackend> make_backend(const std::string& spec, const Backen
   if (spec == "avrsim") return make_avrsim_backend(options);
   if (auto dev = device_of("serial:"); !dev.empty()) return make_serial_backend(dev, options.serial_baud);
   if (auto dev = device_of("legacy:"); !dev.empty()) return make_legacy_backend(dev);
-  std::string message = "robot backend: expected sim, avrsim, serial:DEV or legacy:DEV (e.g. serial:/dev/ttyACM0), got '";
+  if (auto dev = device_of("feetech:"); !dev.empty())
+    return make_bus_serial_backend(dev, options.bus_baud, bus_options(bus::Protocol::feetech, options));
+  if (auto dev = device_of("dynamixel:"); !dev.empty())
+    return make_bus_serial_backend(dev, options.bus_baud, bus_options(bus::Protocol::dynamixel, options));
+  if (spec == "bussim" || spec == "bussim:feetech")
+    return make_bussim_backend(options.self_exe, options.bussim_args, bus_options(bus::Protocol::feetech, options));
+  if (spec == "bussim:dynamixel")
+    return make_bussim_backend(options.self_exe, options.bussim_args, bus_options(bus::Protocol::dynamixel, options));
+  std::string message =
+      "robot backend: expected sim, avrsim, serial:DEV, legacy:DEV, feetech:DEV, dynamixel:DEV, bussim or bussim:dynamixel "
+      "(e.g. serial:/dev/ttyACM0, feetech:/dev/ttyUSB0), got '";
   message += spec;
   message += "'";
   throw BackendError(message);

@@ -1,7 +1,9 @@
 // Robot backends: the one interface the Station drives every arm through, whatever carries the
 // bytes — `sim` (the firmware's own control logic running in-process), `avrsim` (the real
 // firmware ELF in simavr behind a pty), `serial:DEV` (a real board), `legacy:DEV` (an unmodified
-// thesis controller, docs/thesis.md §4). One contract test suite (tests/unit/station/robot_backend_contract)
+// thesis controller, docs/thesis.md §4), `feetech:DEV` / `dynamixel:DEV` (serial-bus servos
+// driven from the PC) and `bussim` (those servos emulated by telearm-bussim; bus_backend.hpp).
+// One contract test suite (tests/unit/station/robot_backend_contract)
 // runs against every backend that can run here.
 //
 // Threading: send_pulses() is for the Station's control thread — it never blocks and never
@@ -25,6 +27,7 @@
 #include <span>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace telearm::station {
 
@@ -47,6 +50,32 @@ struct BackendCapabilities {
   bool disarm = true;
 };
 
+/// A bus servo's fault bits in ServoHealth::fault_bits: the Feetech error byte's layout, onto
+/// which Dynamixel's Hardware_Error_Status is mapped (docs/bus-servos.md, "Backends").
+namespace servo_fault {
+inline constexpr std::uint8_t voltage = 0x01;      // input voltage out of range
+inline constexpr std::uint8_t angle = 0x02;        // angle sensor / encoder
+inline constexpr std::uint8_t overheat = 0x04;
+inline constexpr std::uint8_t overcurrent = 0x08;  // Feetech "overele", Dynamixel electrical shock
+inline constexpr std::uint8_t overload = 0x20;
+inline constexpr std::uint8_t alert = 0x80;        // Dynamixel alert whose cause was not read (yet)
+}  // namespace servo_fault
+/// "voltage", "angle", "overheat", "overcurrent", "overload", "alert" for bit 0..7 of
+/// servo_fault; "bitN" for the bits without a name.
+const char* servo_fault_name(int bit) noexcept;
+
+/// One bus servo as the bus backends last saw it (feetech, dynamixel, bussim); id 0 on every
+/// channel of the other backends, and on channels without a servo.
+struct ServoHealth {
+  std::uint8_t id = 0;
+  std::uint8_t fault_bits = 0;  // servo_fault bits of its latest status packet
+  bool stale = false;           // silent for longer than the backend's staleness limit
+  double silent_s = 0;          // since its last good position reply
+  std::uint64_t replies_ok = 0;  // position reads it answered
+  std::uint64_t missed = 0;      // position reads given up on after the retries
+  double load_percent = 0, voltage_v = 0, temperature_c = 0;  // from the lower-rate reads
+};
+
 /// Plain data, copied out under a mutex: no strings, no allocation.
 struct BackendStatus {
   DeviceStatus device = DeviceStatus::disconnected;
@@ -63,6 +92,9 @@ struct BackendStatus {
   std::array<std::uint16_t, kBackendChannels> acked_us{};
   std::chrono::steady_clock::time_point acked_at{};
   link::LinkStats link;               // RTT, retransmits, CRC errors (zeros where not applicable)
+  // Bus backends: per channel; bit i of the masks is channel i (fault bits set / stale).
+  std::array<ServoHealth, kBackendChannels> servos{};
+  std::uint8_t servo_fault_mask = 0, servo_stale_mask = 0;
 };
 
 /// The target counters of BackendStatus as every backend keeps them: bumped lock-free from
@@ -135,10 +167,24 @@ struct BackendOptions {
   std::string avrsim_log_path;      // avrsim: where the simulator's JSON lines go (empty: dropped)
   double avrsim_report_hz = 0;      // avrsim: measured-pulse report rate (0: none)
   unsigned serial_baud = 115200;
+  // Bus servos (feetech:DEV, dynamixel:DEV, bussim; bus_backend.hpp, docs/bus-servos.md).
+  unsigned bus_baud = 1'000'000;
+  std::string bus_model;               // empty: sts3215 (feetech), xl430-w250 (dynamixel)
+  std::vector<std::uint8_t> bus_ids;   // channel i -> bus_ids[i]; empty: 1..bus_channels
+  int bus_channels = kBackendChannels;  // servos when no ids are given (the calibration's channels)
+  std::vector<double> bus_center_ticks;  // per channel: the tick at servo 90 deg (default 2048)
+  std::vector<int> bus_dirs;             // per channel: +1, or -1 for a reversed servo
+  double pulse_min_us = 544, pulse_max_us = 2400;  // the calibration's pulse range: what a bus backend's µs mean
+  std::vector<std::string> bussim_args;  // bussim: extra telearm-bussim arguments (fault injection)
 };
 
-/// "sim" | "avrsim" | "serial:DEV" | "legacy:DEV". Throws BackendError naming the accepted forms
-/// for anything else. Does not connect.
+/// "sim" | "avrsim" | "serial:DEV" | "legacy:DEV" | "feetech:DEV" | "dynamixel:DEV" | "bussim" |
+/// "bussim:dynamixel". Throws BackendError naming the accepted forms for anything else. Does not
+/// connect.
+///
+/// What the µs mean for a bus backend (no pulse on the wire): the calibration's servo angle,
+/// servo_deg = 180 * (µs - pulse_min_us) / (pulse_max_us - pulse_min_us), sent as encoder ticks
+/// center_tick + dir * (servo_deg - 90) * 4096 / 360 (bus_backend.hpp).
 std::unique_ptr<RobotBackend> make_backend(const std::string& spec, const BackendOptions& options);
 
 /// One factory per form (what make_backend calls after parsing the spec). None connects.

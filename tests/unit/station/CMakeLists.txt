@@ -24,3 +24,15 @@ target_include_directories(telearm_station_urdf_tests SYSTEM PRIVATE ${urdfdom_I
 # `telearm script`: the line decoder (script_line.hpp; every bad line class, the reader's limit)
 # and ScriptRunner on the sim backend.
 telearm_test(telearm_script_line_tests LABELS unit SOURCES script_line_test.cpp script_runner_test.cpp LIBS telearm_station telearm_backends)
+
+# The bus-servo backend (bus_backend.hpp): tick map and seam, and the backend against the
+# in-process emulator on a pty pair (real bytes). Then the RobotBackend contract for `feetech`
+# and `dynamixel` against telearm-bussim processes (label integration: child processes, ~20 s).
+telearm_test(telearm_bus_backend_tests LABELS unit SOURCES bus_backend_test.cpp LIBS telearm_backends telearm_bus util)
+telearm_test(telearm_bus_backend_contract_tests LABELS integration
+  SOURCES robot_backend_contract.cpp ${PROJECT_SOURCE_DIR}/tests/support/allocation_counter.cpp
+  LIBS telearm_backends)
+target_include_directories(telearm_bus_backend_contract_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
+target_compile_definitions(telearm_bus_backend_contract_tests PRIVATE TELEARM_CONTRACT_BUS=1
+  TELEARM_BUSSIM_EXE="$<TARGET_FILE:telearm-bussim>")
+add_dependencies(telearm_bus_backend_contract_tests telearm-bussim)

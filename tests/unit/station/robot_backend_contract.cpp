@@ -3,6 +3,8 @@
 //   TELEARM_CONTRACT_SIM     `sim` (firmware core in-process; label unit)
 //   TELEARM_CONTRACT_AVRSIM  `avrsim` (real firmware ELF in simavr) and `legacy:PTY` against the
 //                            thesis controller re-created in simavr (label integration)
+//   TELEARM_CONTRACT_BUS     `feetech:PTY` and `bussim:dynamixel` against telearm-bussim's
+//                            emulated servos on a real pty (label integration)
 // Cases that need a capability the backend lacks (telemetry, device e-stop, fault hooks) skip.
 #include <gtest/gtest.h>
 
@@ -21,6 +23,9 @@
 
 #ifdef TELEARM_CONTRACT_AVRSIM
 #include "telearm/link/simulated_arm.hpp"
+#endif
+#ifdef TELEARM_CONTRACT_BUS
+#include "telearm/station/bus_backend.hpp"
 #endif
 
 namespace telearm::station {
@@ -390,6 +395,21 @@ std::vector<BackendCase> cases() {
                    auto backend = make_backend("legacy:" + arm->pty(), {});
                    return std::pair{std::shared_ptr<void>(arm), std::move(backend)};
                  }, 10000ms, 3});
+#endif
+#ifdef TELEARM_CONTRACT_BUS
+  // Six STS3215 on a telearm-bussim started here, opened as a serial device by path.
+  out.push_back({"feetech", [] {
+                   auto sim = std::make_shared<BusSimProcess>(
+                       TELEARM_BUSSIM_EXE, std::vector<std::string>{"--protocol", "feetech", "--ids", "1,2,3,4,5,6", "--exit-on-stdin-eof"},
+                       5000ms);
+                   auto backend = make_backend("feetech:" + sim->pty(), {});
+                   return std::pair{std::shared_ptr<void>(sim), std::move(backend)};
+                 }, 5000ms, 2});
+  // Six XL430-W250 on the telearm-bussim that the backend starts itself.
+  out.push_back({"dynamixel", [] {
+                   ::setenv("TELEARM_BUSSIM", TELEARM_BUSSIM_EXE, 1);
+                   return std::pair{std::shared_ptr<void>{}, make_backend("bussim:dynamixel", {})};
+                 }, 5000ms, 2});
 #endif
   return out;
 }
