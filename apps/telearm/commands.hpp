@@ -45,6 +45,9 @@ struct StationCliOptions {
   double rate_hz = 100;
   std::string avrsim_log;
   double avrsim_report_hz = 0;
+  // Bus servos (feetech:DEV, dynamixel:DEV, bussim): docs/bus-servos.md.
+  unsigned bus_baud = 1'000'000;
+  std::string bus_model, bus_ids, bus_centers, bus_dirs, bussim_args;
 };
 void add_station_options(CLI::App* cmd, StationCliOptions& o);
 std::unique_ptr<station::Station> make_station(const StationCliOptions& o);

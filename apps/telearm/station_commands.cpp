@@ -20,8 +20,12 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <algorithm>
+#include <cmath>
 #include <memory>
+#include <sstream>
 #include <thread>
+#include <type_traits>
 
 namespace telearm::cli {
 
@@ -51,7 +55,10 @@ Calibration load_calibration(const std::string& path, const RobotModel& model) {
 }
 
 void add_station_options(CLI::App* cmd, StationCliOptions& o) {
-  cmd->add_option("--robot", o.robot, "sim | avrsim | serial:DEV | legacy:DEV")->capture_default_str();
+  cmd->add_option("--robot", o.robot,
+                  "sim | avrsim | serial:DEV | legacy:DEV | feetech:DEV | dynamixel:DEV (bus servos, e.g. feetech:/dev/ttyUSB0) | "
+                  "bussim | bussim:dynamixel (bus servos emulated by telearm-bussim; the robot for so101 without hardware)")
+      ->capture_default_str();
   cmd->add_option("--model", o.model, kModelHelp)->capture_default_str();
   cmd->add_option("--base", o.base_link, kBaseHelp);
   cmd->add_option("--tip", o.tip_link, kTipHelp);
@@ -66,7 +73,41 @@ void add_station_options(CLI::App* cmd, StationCliOptions& o) {
   cmd->add_option("--rate-hz", o.rate_hz, "Control rate, 1..1000 Hz")->capture_default_str();
   cmd->add_option("--avrsim-log", o.avrsim_log, "avrsim: append the simulator's JSON lines (measured pulses) to this file");
   cmd->add_option("--avrsim-report-hz", o.avrsim_report_hz, "avrsim: measured-pulse lines per second in that log")->capture_default_str();
+  cmd->add_option("--bus-baud", o.bus_baud, "feetech:/dynamixel: the bus's baud rate")->capture_default_str();
+  cmd->add_option("--bus-model", o.bus_model, "Bus servo model: sts3215 (feetech default), xl330, xl430 (dynamixel default), xm430");
+  cmd->add_option("--bus-ids", o.bus_ids, "Bus servo ids by channel, comma-separated (default: 1..N for the calibration's N channels)");
+  cmd->add_option("--bus-centers", o.bus_centers, "Bus servos: per channel the tick at servo 90 deg, comma-separated (default 2048 each)");
+  cmd->add_option("--bus-dirs", o.bus_dirs, "Bus servos: per channel 1, or -1 for a servo whose ticks fall as its angle grows");
+  cmd->add_option("--bussim-args", o.bussim_args, "bussim: more telearm-bussim options, e.g. \"--drop 0.05 --seed 3\" (fault injection)");
 }
+
+namespace {
+
+// "1,2,3" -> {1, 2, 3}; `what` names the option in the message.
+template <class T>
+std::vector<T> parse_list(const std::string& text, const char* what, double lo, double hi) {
+  std::vector<T> out;
+  if (text.empty()) return out;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    std::size_t used = 0;
+    double v = 0;
+    try {
+      v = std::stod(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used == 0 || used != item.size() || !(v >= lo && v <= hi) || (std::is_integral_v<T> && v != std::floor(v)))
+      throw std::invalid_argument(fmt::format("{}: '{}' in '{}' (expected {} from {} to {}, comma-separated)", what, item, text,
+                                              std::is_integral_v<T> ? "integers" : "numbers", lo, hi));
+    out.push_back(static_cast<T>(v));
+  }
+  return out;
+}
+
+}  // namespace
+
 
 std::unique_ptr<station::Station> make_station(const StationCliOptions& o) {
   RobotModel model = load_model(o.model, {o.base_link, o.tip_link});
@@ -85,6 +126,24 @@ std::unique_ptr<station::Station> make_station(const StationCliOptions& o) {
   bo.self_exe = self_path();
   bo.avrsim_log_path = o.avrsim_log;
   bo.avrsim_report_hz = o.avrsim_report_hz;
+  // Bus servos: the calibration's channels are the servos (ids 1..N unless given), and its pulse
+  // range is what the backend's µs mean (robot_backend.hpp).
+  bo.bus_baud = o.bus_baud;
+  bo.bus_model = o.bus_model;
+  for (int id : parse_list<int>(o.bus_ids, "--bus-ids", 0, 253)) bo.bus_ids.push_back(static_cast<std::uint8_t>(id));
+  bo.bus_center_ticks = parse_list<double>(o.bus_centers, "--bus-centers", -1e6, 1e6);
+  bo.bus_dirs = parse_list<int>(o.bus_dirs, "--bus-dirs", -1, 1);
+  for (int d : bo.bus_dirs)
+    if (d == 0) throw std::invalid_argument(fmt::format("--bus-dirs: '{}' (expected 1 or -1 per channel)", o.bus_dirs));
+  int channels = cal.gripper_channel + 1;
+  for (const auto& j : cal.joints) channels = std::max(channels, j.servo_channel + 1);
+  bo.bus_channels = std::max(channels, 1);
+  bo.pulse_min_us = cal.pulse_min_us;
+  bo.pulse_max_us = cal.pulse_max_us;
+  {
+    std::istringstream args(o.bussim_args);
+    for (std::string a; args >> a;) bo.bussim_args.push_back(a);
+  }
   station::StationOptions so;
   so.rate_hz = o.rate_hz;
   so.robot = o.robot;

@@ -1,5 +1,16 @@
 # tests/integration: telearm-avrsim driven as a subprocess; real firmware in simavr (label
 # integration). Needs avr-gcc for the known-answer fixture firmware; skipped without it.
+# The Station on the SO-101 over bus servos: BusEmulator on a pty in-process, and `bussim`
+# spawning telearm-bussim (no AVR toolchain needed, so registered before the check below).
+if(TARGET telearm-bussim)
+  telearm_test(bus_station_test
+    LABELS integration
+    SOURCES bus_station_test.cpp
+    LIBS telearm_station telearm_backends telearm_bus telearm_model util)
+  add_dependencies(bus_station_test telearm-bussim)
+  target_compile_definitions(bus_station_test PRIVATE TELEARM_BUSSIM_EXE="$<TARGET_FILE:telearm-bussim>")
+endif()
+
 find_program(TELEARM_AVR_GCC avr-gcc)
 if(NOT TELEARM_AVR_GCC OR NOT TARGET telearm-avrsim)
   message(STATUS "tests/integration: avr-gcc or telearm-avrsim missing, integration tests skipped")

@@ -171,7 +171,15 @@ class BusBackend final : public RobotBackend, private BackendTestHooks {
       std::lock_guard lock(status_mu_);
       description_ = port_.description;
     }
-    const std::string why = open_and_check();
+    // Retried within the timeout: servos still powering up, or an emulator whose pty was not
+    // yet open when the first PINGs went out, answer a moment later.
+    const auto deadline = Clock::now() + timeout;
+    std::string why = open_and_check();
+    while (!why.empty() && Clock::now() + 100ms < deadline) {
+      close_port();
+      std::this_thread::sleep_for(100ms);
+      why = open_and_check();
+    }
     if (!why.empty()) {
       close_port();
       fail_connect(port_.description + ": " + why);

@@ -100,6 +100,20 @@ json detail::health_json(const StationSnapshot& s) {
     commanded.push_back(b.commanded_us[c]);
   }
   const double age = std::isfinite(b.telemetry_age_s) ? b.telemetry_age_s : -1;
+  // Bus servos, by channel (only channels with a servo; empty for the other backends): which
+  // one is silent or reports a fault, by name.
+  json servos = json::array();
+  for (size_t c = 0; c < b.servos.size(); ++c) {
+    const ServoHealth& h = b.servos[c];
+    if (h.id == 0) continue;
+    json faults = json::array();
+    for (int bit = 0; bit < 8; ++bit)
+      if (h.fault_bits & (1u << bit)) faults.push_back(servo_fault_name(bit));
+    servos.push_back({{"channel", c}, {"id", h.id}, {"faults", faults}, {"stale", h.stale},
+                      {"silent_s", std::isfinite(h.silent_s) ? h.silent_s : -1}, {"replies", h.replies_ok},
+                      {"missed", h.missed}, {"load_percent", h.load_percent}, {"voltage_v", h.voltage_v},
+                      {"temperature_c", h.temperature_c}});
+  }
   return {
       {"device",
        {{"status", to_string(b.device)},
@@ -110,7 +124,8 @@ json detail::health_json(const StationSnapshot& s) {
         {"clamp_mask", b.last_clamp_mask},
         {"targets_sent", b.targets_sent},
         {"targets_skipped", b.targets_skipped},
-        {"targets_refused", b.targets_refused}}},
+        {"targets_refused", b.targets_refused},
+        {"servos", servos}}},
       {"link",
        {{"rtt_p50_ms", b.link.rtt.p50_ms},
         {"rtt_p99_ms", b.link.rtt.p99_ms},

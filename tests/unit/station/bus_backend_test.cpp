@@ -134,7 +134,7 @@ TEST(BusBackend, ConnectNamesEveryMissingServo) {
   EmulatedBus bus(feetech_chain({1, 2, 4}));
   auto b = make_bus_backend(bus.port(), backend_options(bus::Protocol::feetech, {1, 2, 3, 4, 5}));
   try {
-    b->connect(3s);
+    b->connect(400ms);
     FAIL() << "connected with servos 3 and 5 missing";
   } catch (const BackendError& e) {
     const std::string m = e.what();
@@ -156,7 +156,7 @@ TEST(BusBackend, ConnectNamesAWrongModel) {
   bo.model = "xl430";
   auto b = make_bus_backend(bus.port(), bo);
   try {
-    b->connect(3s);
+    b->connect(400ms);
     FAIL() << "connected to XM430s configured as XL430s";
   } catch (const BackendError& e) {
     const std::string m = e.what();

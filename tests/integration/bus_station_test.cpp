@@ -1,0 +1,185 @@
+// bus_station_test.cpp — the Station driving the SO-101 (built-in `so101`, six STS3215, ids
+// 1..6, jaw on id 6) through the bus backend:
+//  - against BusEmulator served in this process on a pty (real bytes), so the servos' registers
+//    can be checked independently of what the backend reports: arm, move a joint, q_measured
+//    follows and the servo's Present_Position is where the calibration puts it; then faults
+//    (drop + corrupt, a silent servo): counted, held in LINK_LOST naming the servo in the
+//    state, never re-armed by itself, reset once it answers;
+//  - `--robot bussim` as `telearm run` builds it (make_backend spawning telearm-bussim with
+//    fault injection on its command line).
+#include <gtest/gtest.h>
+#include <pty.h>
+#include <termios.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "telearm/bus/emulator.hpp"
+#include "telearm/link/serial_transport.hpp"
+#include "telearm/model/model_file.hpp"
+#include "telearm/station/bus_backend.hpp"
+#include "telearm/station/station.hpp"
+
+namespace telearm::station {
+namespace {
+
+using namespace std::chrono_literals;
+using json = nlohmann::json;
+constexpr double kDegPerRad = 180.0 / 3.14159265358979323846;
+
+class PtyEmulator {
+ public:
+  explicit PtyEmulator(bus::EmulatorOptions o) : emulator(std::move(o)) {
+    std::array<char, 256> name{};
+    int slave = -1;
+    if (openpty(&master_, &slave, name.data(), nullptr, nullptr) != 0) throw std::runtime_error("openpty failed");
+    termios tio{};
+    tcgetattr(slave, &tio);
+    cfmakeraw(&tio);
+    tcsetattr(slave, TCSANOW, &tio);
+    ::close(slave);
+    pty = name.data();
+    server_ = std::make_unique<bus::EmulatorServer>(emulator, master_);
+  }
+  ~PtyEmulator() {
+    server_.reset();
+    ::close(master_);
+  }
+  bus::BusEmulator emulator;
+  std::string pty;
+
+ private:
+  int master_ = -1;
+  std::unique_ptr<bus::EmulatorServer> server_;
+};
+
+class BusStation : public ::testing::Test {
+ protected:
+  void start(std::unique_ptr<RobotBackend> backend) {
+    const RobotModel model = load_model("so101");
+    ASSERT_EQ(model.dof(), 5);
+    station = std::make_unique<Station>(model, Calibration::default_for(model), std::move(backend), StationOptions{});
+    station->start(5s);
+    ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::idle; }, 5s))
+        << to_string(station->snapshot().state);
+  }
+  void TearDown() override {
+    if (station) station->stop();
+  }
+  json ok(const json& m) {
+    const json r = station->handle(m);
+    EXPECT_TRUE(r.value("ok", false)) << m.dump() << " -> " << r.dump();
+    return r;
+  }
+  void arm() {
+    ok({{"type", "arm"}});
+    ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::armed; }, 3s))
+        << to_string(station->snapshot().state);
+  }
+  bool measured_at(const std::vector<double>& q_deg, std::chrono::milliseconds within) {
+    return station->wait_for([&](const StationSnapshot& x) {
+      if (!x.measured_valid || x.state == StationState::moving) return false;
+      for (size_t i = 0; i < q_deg.size(); ++i)
+        if (std::abs(x.q_measured_rad[i] * kDegPerRad - q_deg[i]) > 0.5) return false;
+      return true;
+    }, within);
+  }
+  std::unique_ptr<Station> station;
+};
+
+bus::EmulatorOptions so101_servos() {
+  bus::EmulatorOptions o;
+  o.protocol = bus::Protocol::feetech;
+  o.model = "sts3215";
+  o.ids = {1, 2, 3, 4, 5, 6};
+  o.seed = 11;
+  o.time_constant_s = 0.02;
+  return o;
+}
+
+TEST_F(BusStation, So101MovesOnEmulatedServosAndHoldsOnFaults) {
+  PtyEmulator bus(so101_servos());
+  BusBackendOptions bo;  // feetech, sts3215, ids 1..6: the so101 default
+  start(make_bus_backend({link::serial_factory(bus.pty, 1'000'000), "feetech " + bus.pty, {}}, bo));
+
+  arm();
+  const std::vector<double> q_deg = {10, -8, 12, 6, -5};
+  ok({{"type", "joint_target"}, {"deg", q_deg}});
+  ASSERT_TRUE(measured_at(q_deg, 8s)) << station->state().dump();
+  // Independently of the backend: the default calibration puts q = 0 at servo 90 deg, one servo
+  // degree per joint degree, and servo 90 deg is tick 2048; so joint 1 at 10 deg is 2048 + 10 * 4096/360.
+  for (std::size_t j = 0; j < q_deg.size(); ++j)
+    EXPECT_NEAR(static_cast<double>(bus.emulator.get(static_cast<std::uint8_t>(j + 1), "Present_Position")),
+                2048 + q_deg[j] * 4096.0 / 360.0, 1.5)
+        << "joint " << j;
+  // The jaw is id 6 and follows the gripper control.
+  const auto jaw_before = bus.emulator.get(6, "Present_Position");
+  ok({{"type", "gripper"}, {"open", 1.0}});
+  EXPECT_TRUE(station->wait_for([&](const StationSnapshot&) { return std::abs(bus.emulator.get(6, "Present_Position") - jaw_before) > 20; }, 3s));
+
+  // Dropped and corrupted status packets: counted, and the station keeps driving.
+  bus::EmulatorOptions faults = bus.emulator.options();
+  faults.drop_probability = 0.05;
+  faults.corrupt_probability = 0.05;
+  bus.emulator.set_faults(faults);
+  const std::vector<double> q2 = {-6, 5, 8, 0, 4};
+  ok({{"type", "joint_target"}, {"deg", q2}});
+  ASSERT_TRUE(measured_at(q2, 8s)) << station->state().dump();
+  EXPECT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.backend.link.timeouts > 0 && x.backend.link.host_crc_errors > 0; }, 5s));
+  json st = station->state();
+  EXPECT_GT(st["link"]["timeouts"].get<int>(), 0) << st["link"].dump();
+  EXPECT_GT(st["link"]["crc_errors"].get<int>(), 0) << st["link"].dump();
+  EXPECT_NE(to_string(station->snapshot().state), std::string("link_lost"));
+
+  // Servo 4 goes silent: LINK_LOST, the state names it, nothing re-arms when it comes back.
+  faults.drop_probability = faults.corrupt_probability = 0;
+  faults.silent_id = 4;
+  bus.emulator.set_faults(faults);
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::link_lost; }, 3s))
+      << to_string(station->snapshot().state);
+  st = station->state();
+  bool named = false;
+  for (const json& s : st["device"]["servos"])
+    if (s["id"] == 4) {
+      named = s["stale"].get<bool>();
+      EXPECT_GT(s["missed"].get<int>(), 0);
+    } else {
+      EXPECT_FALSE(s["stale"].get<bool>()) << s.dump();
+    }
+  EXPECT_TRUE(named) << st["device"].dump();
+  faults.silent_id.reset();
+  bus.emulator.set_faults(faults);
+  EXPECT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.backend.servo_stale_mask == 0; }, 3s));
+  EXPECT_FALSE(station->wait_for([](const StationSnapshot& x) { return x.state != StationState::link_lost; }, 500ms))
+      << "left LINK_LOST by itself: " << to_string(station->snapshot().state);
+  ok({{"type", "reset"}});
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::idle; }, 3s));
+  EXPECT_EQ(bus.emulator.get(1, "Torque_Enable"), 0) << "reset leaves the torque off";
+  arm();  // and the operator can go on
+}
+
+TEST_F(BusStation, RobotBussimSpawnsTheEmulatorWithFaultInjection) {
+  BackendOptions bo;
+  ::setenv("TELEARM_BUSSIM", TELEARM_BUSSIM_EXE, 1);  // as `telearm run` finds it next to itself
+  bo.bus_channels = 6;
+  bo.bussim_args = {"--drop", "0.03", "--corrupt", "0.03", "--seed", "5"};
+  start(make_backend("bussim", bo));
+  const std::string backend = station->welcome()["backend"].get<std::string>();
+  EXPECT_EQ(backend.rfind("bussim /dev/pts/", 0), 0u) << backend;
+  arm();
+  const std::vector<double> q_deg = {-12, 6, 0, 9, 3};
+  ok({{"type", "joint_target"}, {"deg", q_deg}});
+  EXPECT_TRUE(measured_at(q_deg, 8s)) << station->state().dump();
+  EXPECT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.backend.link.retransmits > 0; }, 5s));
+  const json st = station->state();
+  EXPECT_EQ(st["device"]["servos"].size(), 6u) << st["device"].dump();
+  EXPECT_EQ(st["device"]["servos"][5]["id"], 6);
+}
+
+}  // namespace
+}  // namespace telearm::station
