@@ -79,7 +79,7 @@ class BusStation : public ::testing::Test {
   void arm() {
     ok({{"type", "arm"}});
     ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::armed; }, 3s))
-        << to_string(station->snapshot().state);
+        << to_string(station->snapshot().state) << ": " << station->state()["device"].dump();
   }
   bool measured_at(const std::vector<double>& q_deg, std::chrono::milliseconds within) {
     return station->wait_for([&](const StationSnapshot& x) {
@@ -159,7 +159,9 @@ TEST_F(BusStation, So101MovesOnEmulatedServosAndHoldsOnFaults) {
       << "left LINK_LOST by itself: " << to_string(station->snapshot().state);
   ok({{"type", "reset"}});
   ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::idle; }, 3s));
-  EXPECT_EQ(bus.emulator.get(1, "Torque_Enable"), 0) << "reset leaves the torque off";
+  // A broadcast (no reply): the emulator has it a moment later.
+  EXPECT_TRUE(station->wait_for([&](const StationSnapshot&) { return bus.emulator.get(1, "Torque_Enable") == 0; }, 1s))
+      << "reset leaves the torque off";
   arm();  // and the operator can go on
 }
 

@@ -77,9 +77,9 @@ struct BusBackendOptions {
   int dynamixel_profile_acceleration = 50;  // Profile_Acceleration (214.577 rev/min² units)
   double cycle_hz = 100;              // bus control cycles per second
   int slow_read_every = 10;           // one load/voltage/temperature/error read every N cycles
-  std::chrono::milliseconds reply_timeout{10};
+  std::chrono::milliseconds reply_timeout{20};  // BusClient's default: room for a loaded host
   int max_retries = 2;
-  std::chrono::milliseconds stale_after{300};  // a servo silent this long: link_lost
+  std::chrono::milliseconds stale_after{500};  // a servo silent this long: link_lost
 };
 
 /// Where the bytes go: a fresh transport per (re)connection, and what describe() says.

@@ -280,7 +280,7 @@ TEST(BusBackend, ASilentServoHoldsTheBusNamesItAndNothingRearms) {
   bus.emulator.set_faults(faults);
   const auto t0 = Clock::now();
   ASSERT_TRUE(wait_for([&] { return b->status().device == DeviceStatus::link_lost; }, 3s));
-  EXPECT_GE(Clock::now() - t0, 250ms) << "not before the staleness limit (300 ms)";
+  EXPECT_GE(Clock::now() - t0, 450ms) << "not before the staleness limit (500 ms)";
   auto s = b->status();
   EXPECT_EQ(s.servo_stale_mask, 0b100);
   EXPECT_TRUE(s.servos[2].stale);
