@@ -32,15 +32,17 @@ export const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
  * Starts `telearm run --robot avrsim --port 0` (plus `extra` arguments) and resolves once it has
  * printed its URL. Returns { url, base, token, logFile, calibrationFile, stop() }. Its stdout/stderr go to
  * `${artifacts}/${name}.station.log`; the simulator's JSON lines to `${artifacts}/${name}.avrsim.jsonl`.
+ * `robot`: another backend (e.g. 'sim', the firmware core in-process: no simulator, no log).
  */
-export async function startStation({ name, artifacts, extra = [], timeoutMs = 30000 }) {
+export async function startStation({ name, artifacts, extra = [], timeoutMs = 30000, robot = 'avrsim' }) {
   fs.mkdirSync(artifacts, { recursive: true });
   const logFile = path.join(artifacts, `${name}.avrsim.jsonl`);
   const db = path.join(artifacts, `${name}.sqlite`);
   const calibrationFile = path.join(artifacts, `${name}.calibration.json`);
   for (const f of [logFile, db, `${db}-wal`, `${db}-shm`, calibrationFile, `${calibrationFile}.bak`]) fs.rmSync(f, { force: true });
   // The built-in calibration (never one the developer saved) and saves into the artifacts.
-  const args = ['run', '--robot', 'avrsim', '--port', '0', '--web-dir', webDir, '--avrsim-log', logFile, '--avrsim-report-hz', '50',
+  const avrsim = robot === 'avrsim' ? ['--avrsim-log', logFile, '--avrsim-report-hz', '50'] : [];
+  const args = ['run', '--robot', robot, '--port', '0', '--web-dir', webDir, ...avrsim,
     '--db', db, '--calibration', 'builtin', '--calibration-out', calibrationFile, ...extra];
   const out = fs.createWriteStream(path.join(artifacts, `${name}.station.log`));
   out.write(`$ ${telearmExe()} ${args.join(' ')}\n`);

@@ -16,7 +16,7 @@ import { OverlaysPanel } from './overlays_panel';
 import { Plots } from './plots';
 import { PosePanel } from './pose_panel';
 import { RecordingPanel } from './recording_panel';
-import type { ShapeBox, VisualsStatus } from './robot_visuals';
+import type { MeshGeometryInfo, ShapeBox, VisualsStatus } from './robot_visuals';
 import { ScenePanel } from './scene_panel';
 import { StatusPanel } from './status_panel';
 import type { Msg, Reply, SceneDoc, StateMsg, Welcome } from './types';
@@ -54,7 +54,8 @@ let fps = 0, statesPerS = 0, drawsPerS = 0, frameMs = 0;
 interface TelearmGlobal { readonly lastState: StateMsg | null; readonly welcome: Welcome | null; readonly fps: number; readonly drawsPerS: number; readonly frameMs: number; readonly statesPerS: number; readonly stateCount: number;
   readonly scene: SceneDoc; readonly log: unknown[]; readonly notes: Note[]; readonly connected: boolean; send(msg: Msg): Promise<Reply>; toScreen(p: number[]): number[];
   drawnItemPosition(id: string): number[] | null;
-  readonly visuals: VisualsStatus & { capsules: number; balls: number }; visualBox(i: number, arm?: 'measured' | 'commanded'): ShapeBox | null }
+  readonly visuals: VisualsStatus & { capsules: number; balls: number }; visualBox(i: number, arm?: 'measured' | 'commanded'): ShapeBox | null;
+  meshGeometry(i: number): MeshGeometryInfo | null; readonly renderInfo: { triangles: number; calls: number; pixelRatio: number } }
 const api: TelearmGlobal = {
   get lastState() { return conn.lastState; },
   get welcome() { return conn.welcome; },
@@ -77,6 +78,13 @@ const api: TelearmGlobal = {
   get visuals() { return view.visualsStatus; },
   /** welcome.model.visuals[i]'s drawn box in the model frame (mm): for tests checking placement. */
   visualBox: (i: number, arm: 'measured' | 'commanded' = 'measured') => view.visualBox(i, arm),
+  /** welcome.model.visuals[i]'s mesh as drawn: triangles in the file and drawn, the drawn vertices (docs/web.md). */
+  meshGeometry: (i: number) => view.meshGeometry(i),
+  /** The last 3D render's triangles and draw calls (three's renderer.info), and the canvas's pixel ratio. */
+  get renderInfo() {
+    const r = view.renderer.info.render;
+    return { triangles: r.triangles, calls: r.calls, pixelRatio: view.renderer.getPixelRatio() };
+  },
 };
 (window as unknown as { telearm: TelearmGlobal }).telearm = api;
 

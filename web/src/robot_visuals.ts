@@ -1,21 +1,55 @@
 // The shapes of a URDF model (welcome.model.visuals, docs/api.md): boxes, cylinders, spheres
 // and meshes (STL, Collada) on the state's frames, for the measured (solid) and the commanded
-// (ghost) arm. Each mesh URL is fetched and parsed once per page; the two arms share the
+// (ghost) arm. Each mesh URL is fetched and parsed once per page and simplified once (welded,
+// then meshoptimizer within a bounded error: see simplifyGeometry); the two arms share the
 // geometry and only their matrices change per state. A mesh that cannot be drawn (no URL, HTTP
 // error, parse error, no triangles) is reported once and its frame falls back to the capsule
 // that ArmDrawing draws for DH models, so the arm is never blank.
 import * as THREE from 'three';
 import { STLLoader } from 'three/examples/jsm/loaders/STLLoader.js';
 import { ColladaLoader } from 'three/examples/jsm/loaders/ColladaLoader.js';
+import { MeshoptSimplifier } from 'meshoptimizer/simplifier';
 import type { VisualInfo } from './types';
 
 export interface MeshFailure { url: string | null; path: string; link: string; reason: string }
 /** What the page exposes on window.telearm.visuals: mesh visuals, how many are drawn, which failed. */
-export interface VisualsStatus { shapes: number; meshes: number; loaded: number; pending: number; failed: MeshFailure[]; fetches: number }
-/** A shape's axis-aligned box in the model frame (mm, z up), from its transformed vertices. */
-export interface ShapeBox { min: number[]; max: number[]; visible: boolean }
+export interface VisualsStatus { shapes: number; meshes: number; loaded: number; pending: number; failed: MeshFailure[]; fetches: number;
+  /** Triangles of the loaded mesh visuals (one arm): in their files, and as drawn after simplification. */
+  triangles_file: number; triangles: number }
+/**
+ * A shape's axis-aligned box in the model frame (mm, z up), from its transformed vertices.
+ * visible: placed and loaded; drawn: also not skipped as a ghost lying on the solid arm.
+ */
+export interface ShapeBox { min: number[]; max: number[]; visible: boolean; drawn: boolean }
+/**
+ * A loaded mesh visual as drawn, for tests: its triangles (flat xyz, 9 numbers each, in the
+ * geometry's units: the file's, or metres for Collada; times 1000 * scale they are mm), how many
+ * the file had, and meshoptimizer's own error estimate (mm) if it was simplified.
+ */
+export interface MeshGeometryInfo { url: string; link: string; scale: number[]; triangles_file: number; triangles: number;
+  simplified: boolean; estimated_error_mm: number | null; note: string | null; positions: number[] }
+
+/**
+ * Simplification: a simplified mesh stays within MESH_TOLERANCE_MM (model frame) of its file: every
+ * vertex of the file lies that close to the drawn surface (tests/e2e checks it for the SO-101
+ * against its STL files). The SO-101 spans ~400 mm in a view of ~400 px at pixel ratio 1 (and
+ * headless, software-rendered pages draw at 0.4-1), so ~1 mm or more a pixel: the difference does
+ * not show. meshoptimizer's target is an error estimate from quadrics, not a distance bound: on
+ * the SO-101's 13 meshes a target of 0.5 mm keeps the file's vertices within 0.84 mm of the
+ * result, hence the two figures. Software WebGL pays ~1 ms of CPU per 1000 triangles a frame on
+ * this machine, so the bound is what buys the frame rate (docs/web.md has the figures).
+ */
+export const MESH_TOLERANCE_MM = 1.0;
+const SIMPLIFY_TARGET_MM = 0.5;
+/** `?simplify=0` draws the files' own triangles (to compare, e.g. bench/ui_fps.mjs --query simplify=0). */
+const SIMPLIFY = new URLSearchParams(globalThis.location?.search ?? '').get('simplify') !== '0';
+/** A ghost shape is not drawn where it lies on the solid one (frames this close: mm, and rotation entries). */
+const SAME_PLACE_MM = 0.05, SAME_TURN = 1e-4;
 
 type MeshResult = { ok: true; geometry: THREE.BufferGeometry } | { ok: false; reason: string };
+interface Simplified { geometry: THREE.BufferGeometry; trianglesFile: number; triangles: number; simplified: boolean;
+  estimatedErrorMm: number | null; note: string | null }
+type SimplifiedResult = ({ ok: true } & Simplified) | { ok: false; reason: string };
 
 const errText = (e: unknown) => (e instanceof Error ? e.message : String(e));
 
@@ -87,21 +121,105 @@ async function loadMesh(url: string): Promise<MeshResult> {
   geometry.computeBoundingBox();
   const bb = geometry.boundingBox!;
   if (![bb.min.x, bb.min.y, bb.min.z, bb.max.x, bb.max.y, bb.max.z].every(Number.isFinite)) return { ok: false, reason: 'vertices are not finite numbers' };
-  // Files' own normals are often zero or wrong (and Collada ones are dropped above): flat normals from the triangles.
   geometry.deleteAttribute('normal');
   geometry.deleteAttribute('color');
-  geometry.computeVertexNormals();
-  geometry.computeBoundingSphere();
   return { ok: true, geometry };
 }
 
-/** Loads each mesh URL once for the page's lifetime (a reconnect or a new welcome reuses it). */
+/**
+ * Flat triangles → fewer triangles within SIMPLIFY_TARGET_MM (`mmPerUnit`: mm per geometry unit,
+ * 1000 * the visual's scale), indexed. An STL shares no vertices, so first weld the corners that
+ * sit at the same position (meshoptimizer's position remap) into an indexed mesh of only the used
+ * vertices: a duplicate left in the vertex array would count as a seam and lock its vertex, and
+ * nothing would collapse. Then meshoptimizer's simplify with an absolute error and no triangle
+ * target (as far as the error allows). The result stays indexed: software WebGL shades each vertex
+ * once instead of three times per triangle; the solid arm's material shades it flat (face normals
+ * from the pixel's derivatives), as the flat file was drawn before (CAD parts have hard edges).
+ */
+function simplifyGeometry(raw: THREE.BufferGeometry, mmPerUnit: number): Simplified {
+  const src = raw.getAttribute('position') as THREE.BufferAttribute;
+  const n = src.count - (src.count % 3);
+  const flat = new Float32Array(n * 3);
+  for (let i = 0; i < n; i++) { flat[i * 3] = src.getX(i); flat[i * 3 + 1] = src.getY(i); flat[i * 3 + 2] = src.getZ(i); }
+  const trianglesFile = n / 3;
+  const unsimplified = (note: string): Simplified => {
+    const g = new THREE.BufferGeometry();
+    g.setAttribute('position', new THREE.BufferAttribute(flat, 3));
+    return finish(g, { trianglesFile, simplified: false, estimatedErrorMm: null, note });
+  };
+  if (!SIMPLIFY) return unsimplified('not simplified: ?simplify=0');
+  if (!MeshoptSimplifier.supported) return unsimplified('not simplified: no WebAssembly');
+  const remap = MeshoptSimplifier.generatePositionRemap(flat, 3);
+  const welded = new Uint32Array(n);
+  const verts = compactVertices(remap, flat, welded);
+  const [out, err] = MeshoptSimplifier.simplify(welded, verts, 3, 0, SIMPLIFY_TARGET_MM / mmPerUnit, ['ErrorAbsolute']);
+  // Everything collapsed (a part smaller than the error): keep the file's triangles.
+  if (out.length < 3) return unsimplified('not simplified: nothing would be left');
+  const index = new Uint32Array(out.length);
+  const positions = compactVertices(out, verts, index);
+  const g = new THREE.BufferGeometry();
+  g.setAttribute('position', new THREE.BufferAttribute(positions, 3));
+  g.setIndex(new THREE.BufferAttribute(index, 1));
+  return finish(g, { trianglesFile, simplified: true, estimatedErrorMm: err * mmPerUnit, note: null });
+}
+
+/** `refs` (vertex numbers into `from`, xyz) → `into` (the same, renumbered in first-use order); returns only the vertices used. */
+function compactVertices(refs: ArrayLike<number>, from: Float32Array, into: Uint32Array): Float32Array {
+  const slot = new Int32Array(from.length / 3).fill(-1);
+  let used = 0;
+  for (let i = 0; i < refs.length; i++) {
+    const r = refs[i];
+    if (slot[r] < 0) slot[r] = used++;
+    into[i] = slot[r];
+  }
+  const out = new Float32Array(used * 3);
+  for (let r = 0; r < slot.length; r++) {
+    const j = slot[r];
+    if (j >= 0) { out[j * 3] = from[r * 3]; out[j * 3 + 1] = from[r * 3 + 1]; out[j * 3 + 2] = from[r * 3 + 2]; }
+  }
+  return out;
+}
+
+function finish(g: THREE.BufferGeometry, rest: Omit<Simplified, 'geometry' | 'triangles'>): Simplified {
+  // Normals for completeness (smooth where indexed); the solid arm's flat shading does not read them.
+  g.computeVertexNormals();
+  g.computeBoundingBox();
+  g.computeBoundingSphere();
+  return { geometry: g, triangles: (g.index ? g.index.count : g.getAttribute('position').count) / 3, ...rest };
+}
+
+/**
+ * Loads each mesh URL once for the page's lifetime (a reconnect or a new welcome reuses it), and
+ * simplifies it once per scale (one per URL unless visuals scale the same file differently).
+ */
 export class MeshCache {
   private entries = new Map<string, Promise<MeshResult>>();
+  private simplified = new Map<string, Promise<SimplifiedResult>>();
   get fetches(): number { return this.entries.size; }
   get(url: string): Promise<MeshResult> {
     let p = this.entries.get(url);
     if (!p) { p = loadMesh(url); this.entries.set(url, p); }
+    return p;
+  }
+  /** The mesh as drawn: simplified for a visual at `mmPerUnit` mm per geometry unit. */
+  getSimplified(url: string, mmPerUnit: number): Promise<SimplifiedResult> {
+    const key = `${mmPerUnit}|${url}`;
+    let p = this.simplified.get(key);
+    if (!p) {
+      p = (async (): Promise<SimplifiedResult> => {
+        const r = await this.get(url);
+        if (!r.ok) return r;
+        try {
+          await MeshoptSimplifier.ready;
+          return { ok: true, ...simplifyGeometry(r.geometry, mmPerUnit) };
+        } catch (e) {
+          // The simplifier failed (its WebAssembly did not load?): draw the file as it is.
+          const t = r.geometry.getAttribute('position').count / 3;
+          return { ok: true, ...finish(r.geometry.clone(), { trianglesFile: t, simplified: false, estimatedErrorMm: null, note: `not simplified: ${errText(e)}` }) };
+        }
+      })();
+      this.simplified.set(key, p);
+    }
     return p;
   }
 }
@@ -119,34 +237,46 @@ interface Slot {
   local: THREE.Matrix4;
   ready: boolean;
   failed: boolean;
+  /** Once loaded: the mesh as drawn (shared with the other arm and any visual of the same file and scale). */
+  mesh?: Simplified;
 }
 
 /** One arm's shapes (solid or ghost): a Mesh per visual, placed from the state's frames. */
 export class VisualArm {
   readonly group = new THREE.Group();
   readonly meshes: THREE.Mesh[] = [];
+  /** The frame each shape was placed at by the last update (null: not placed). */
+  readonly placedAt: (number[] | null)[] = [];
   private tmp = new THREE.Matrix4();
 
-  constructor(private readonly owner: RobotVisuals, ghost: boolean) {
-    const mats = new Map<number, THREE.Material>();
-    const mat = (frame: number) => {
-      let m = mats.get(frame);
+  /**
+   * `solid`: for the ghost, the measured arm. A ghost shape whose frame equals the solid one's
+   * (holding still, the usual case) is not drawn: it would only tint the solid shape, and with
+   * heavy meshes it would double the triangles of every frame.
+   */
+  constructor(private readonly owner: RobotVisuals, ghost: boolean, private readonly solid: VisualArm | null = null) {
+    // One material per frame colour; a mesh's is shaded flat (its geometry is indexed, see simplifyGeometry).
+    const mats = new Map<string, THREE.Material>();
+    const mat = (frame: number, flat: boolean) => {
+      const key = `${frame}|${flat}`;
+      let m = mats.get(key);
       if (!m) {
         const c = COLORS[frame % COLORS.length];
         m = ghost ? new THREE.MeshBasicMaterial({ color: c, transparent: true, opacity: 0.22, depthWrite: false })
-          : new THREE.MeshStandardMaterial({ color: c, roughness: 0.55, metalness: 0.15 });
-        mats.set(frame, m);
+          : new THREE.MeshStandardMaterial({ color: c, roughness: 0.55, metalness: 0.15, flatShading: flat });
+        mats.set(key, m);
       }
       return m;
     };
     for (const s of owner.slots) {
       const k = s.info.kind;
       const geo = k === 'box' ? BOX : k === 'cylinder' ? CYLINDER : k === 'sphere' ? SPHERE : EMPTY;
-      const mesh = new THREE.Mesh(geo, mat(s.info.frame));
+      const mesh = new THREE.Mesh(geo, mat(s.info.frame, k === 'mesh'));
       mesh.matrixAutoUpdate = false;
       mesh.visible = false;
       mesh.userData.link = s.info.link;
       this.meshes.push(mesh);
+      this.placedAt.push(null);
       this.group.add(mesh);
     }
     if (ghost) this.group.renderOrder = 2;
@@ -160,8 +290,12 @@ export class VisualArm {
     const slots = this.owner.slots;
     for (let i = 0; i < slots.length; i++) {
       const s = slots[i], mesh = this.meshes[i], f = s.info.jaw ? jaw : frames[s.info.frame];
-      mesh.visible = s.ready && !!f;
-      if (!f || !mesh.visible) continue;
+      const placed = s.ready && !!f;
+      this.placedAt[i] = placed ? f! : null;
+      mesh.visible = placed;
+      if (!f || !placed) continue;
+      const under = this.solid?.placedAt[i];
+      if (under && samePlace(f, under)) mesh.visible = false;
       this.tmp.set(f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7], f[8], f[9], f[10], f[11], 0, 0, 0, 1);
       mesh.matrix.multiplyMatrices(this.tmp, s.local);
       mesh.matrixWorldNeedsUpdate = true;
@@ -176,7 +310,7 @@ export class VisualArm {
     const b = new THREE.Box3();
     const v = new THREE.Vector3();
     if (p) for (let k = 0; k < p.count; k++) b.expandByPoint(v.fromBufferAttribute(p, k).applyMatrix4(mesh.matrix));
-    return { min: b.min.toArray(), max: b.max.toArray(), visible: mesh.visible };
+    return { min: b.min.toArray(), max: b.max.toArray(), visible: this.placedAt[i] !== null, drawn: mesh.visible };
   }
 }
 
@@ -195,11 +329,14 @@ export class RobotVisuals {
 
   private async load(s: Slot, i: number): Promise<void> {
     const url = s.info.mesh_url ?? null;
-    const r: MeshResult = url ? await this.cache.get(url)
+    // Geometry units times 1000 * scale are mm (the largest scale: the error is bounded along every axis).
+    const k = 1000 * Math.max(...[0, 1, 2].map((a) => Math.abs(Number.isFinite(s.info.scale?.[a]) ? s.info.scale![a] : 1)));
+    const r: SimplifiedResult = url ? await this.cache.getSimplified(url, k > 0 ? k : 1000)
       : { ok: false, reason: 'not served by the station (absolute path, file:// or other URL, or "..": keep meshes below the URDF\'s directory)' };
     if (this.disposed) return;
     if (r.ok) {
       s.ready = true;
+      s.mesh = r;
       for (const a of this.arms) a.setGeometry(i, r.geometry);
     } else {
       s.failed = true;
@@ -210,9 +347,9 @@ export class RobotVisuals {
     this.onChange();
   }
 
-  /** A drawing for one arm; make both before the first load can finish (same tick as the constructor). */
+  /** A drawing for one arm, the solid (measured) one first; make both before the first load can finish (same tick as the constructor). */
   arm(ghost: boolean): VisualArm {
-    const a = new VisualArm(this, ghost);
+    const a = new VisualArm(this, ghost, ghost ? this.arms[0] ?? null : null);
     this.arms.push(a);
     return a;
   }
@@ -226,10 +363,41 @@ export class RobotVisuals {
   status(): VisualsStatus {
     const meshes = this.slots.filter((s) => s.info.kind === 'mesh');
     return { shapes: this.slots.length, meshes: meshes.length, loaded: meshes.filter((s) => s.ready).length,
-             pending: meshes.filter((s) => !s.ready && !s.failed).length, failed: this.failed.slice(), fetches: this.cache.fetches };
+             pending: meshes.filter((s) => !s.ready && !s.failed).length, failed: this.failed.slice(), fetches: this.cache.fetches,
+             triangles_file: meshes.reduce((t, s) => t + (s.mesh?.trianglesFile ?? 0), 0),
+             triangles: meshes.reduce((t, s) => t + (s.mesh?.triangles ?? 0), 0) };
+  }
+
+  /** Visual i as drawn (a loaded mesh), or null. */
+  meshGeometry(i: number): MeshGeometryInfo | null {
+    const s = this.slots[i];
+    if (!s?.mesh || !s.info.mesh_url) return null;
+    const m = s.mesh;
+    return { url: s.info.mesh_url, link: s.info.link, scale: s.info.scale ?? [1, 1, 1], triangles_file: m.trianglesFile, triangles: m.triangles,
+             simplified: m.simplified, estimated_error_mm: m.estimatedErrorMm, note: m.note,
+             positions: trianglePositions(m.geometry) };
   }
 
   dispose(): void { this.disposed = true; }
+}
+
+/** Two 3×4 frames (mm) within SAME_PLACE_MM and SAME_TURN of each other. */
+function samePlace(a: number[], b: number[]): boolean {
+  for (let k = 0; k < 12; k++) if (Math.abs(a[k] - b[k]) > (k % 4 === 3 ? SAME_PLACE_MM : SAME_TURN)) return false;
+  return true;
+}
+
+/** A geometry's triangles as flat xyz (9 numbers each), indexed or not. */
+function trianglePositions(g: THREE.BufferGeometry): number[] {
+  const p = g.getAttribute('position') as THREE.BufferAttribute;
+  const idx = g.index;
+  const n = idx ? idx.count : p.count;
+  const out = new Array<number>(n * 3);
+  for (let i = 0; i < n; i++) {
+    const v = idx ? idx.getX(i) : i;
+    out[i * 3] = p.getX(v); out[i * 3 + 1] = p.getY(v); out[i * 3 + 2] = p.getZ(v);
+  }
+  return out;
 }
 
 function localMatrix(v: VisualInfo): THREE.Matrix4 {

@@ -5,7 +5,7 @@
 import * as THREE from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 import { TransformControls } from 'three/examples/jsm/controls/TransformControls.js';
-import { MeshCache, RobotVisuals, type MeshFailure, type ShapeBox, type VisualArm, type VisualsStatus } from './robot_visuals';
+import { MeshCache, RobotVisuals, type MeshFailure, type MeshGeometryInfo, type ShapeBox, type VisualArm, type VisualsStatus } from './robot_visuals';
 import type { ModelInfo, SceneDoc, SceneItem, StateMsg } from './types';
 
 export const LINK_COLORS = [0x8d99ae, 0xef476f, 0xffb703, 0x06d6a0, 0x118ab2, 0x9b5de5, 0xf15bb5, 0x3a86ff];
@@ -252,12 +252,14 @@ export class View3D {
   /**
    * Dynamic resolution, once a second: a software-rendered WebGL (headless, no GPU) is fill-rate
    * bound, so below 50 fps the canvas renders at a lower pixel ratio (down to 0.4, CSS-scaled);
-   * after 5 s at >= 58 fps it steps back up, never above a ratio that was too slow.
+   * after 5 s at >= 58 fps it steps back up, never above a ratio that was too slow. "Drawing"
+   * means more than 5 draws a second, or half the frames when the page is slower than 10 fps
+   * (a page at 4 fps draws 4 times a second and needs the lower ratio most).
    */
   adaptResolution(fps: number, drawsPerS: number): void {
     if (this.fixedPixelRatio !== null) return;
     const pr = this.renderer.getPixelRatio();
-    if (fps < 50 && drawsPerS > 5 && pr > 0.4) {
+    if (fps < 50 && drawsPerS > Math.min(5, fps / 2) && pr > 0.4) {
       this.ceilingRatio = pr - 0.05;
       this.renderer.setPixelRatio(Math.max(0.4, pr * 0.75));
       this.goodSeconds = 0;
@@ -325,9 +327,12 @@ export class View3D {
 
   /** Mesh load status of the URDF visuals (zeros for a DH model) and the capsules and joint balls the solid arm shows. */
   get visualsStatus(): VisualsStatus & { capsules: number; balls: number } {
-    const s = this.visuals?.status() ?? { shapes: 0, meshes: 0, loaded: 0, pending: 0, failed: [], fetches: 0 };
+    const s = this.visuals?.status() ?? { shapes: 0, meshes: 0, loaded: 0, pending: 0, failed: [], fetches: 0, triangles_file: 0, triangles: 0 };
     return { ...s, capsules: this.measured?.capsulesShown ?? 0, balls: this.measured?.ballsShown ?? 0 };
   }
+
+  /** Visual i's mesh as drawn (triangles before and after simplification, its vertices), for tests. */
+  meshGeometry(i: number): MeshGeometryInfo | null { return this.visuals?.meshGeometry(i) ?? null; }
 
   /** Visual i's box in the model frame (mm) on the measured or the commanded arm, for tests. */
   visualBox(i: number, arm: 'measured' | 'commanded' = 'measured'): ShapeBox | null {
