@@ -10,6 +10,7 @@ import http from 'node:http';
 import os from 'node:os';
 import path from 'node:path';
 import { startStation, launchBrowser, openUi, lastPulses, sleep, repoRoot, webDir, installSyntheticGamepad, setGamepadAxes, pageErrors } from './lib.mjs';
+import { pointsToSurface } from './mesh_distance.mjs';
 
 const artifacts = process.env.TELEARM_E2E_ARTIFACTS ?? path.join(repoRoot, 'build', 'e2e-artifacts');
 fs.mkdirSync(artifacts, { recursive: true });
@@ -27,13 +28,13 @@ after(async () => { await browser?.close(); });
 /**
  * A test case with its own station; screenshots and console errors go to the artifacts folder.
  * `stationArgs`: extra `telearm run` arguments (an array, or a function called when the case
- * runs, so that skipped cases prepare nothing).
+ * runs, so that skipped cases prepare nothing); `robot`: the backend (default avrsim).
  */
-function e2e(name, fn, { timeout = 60000, stationArgs = [] } = {}) {
+function e2e(name, fn, { timeout = 60000, stationArgs = [], robot = 'avrsim' } = {}) {
   const slug = name.replace(/[^a-z0-9]+/gi, '-').replace(/^-|-$/g, '').toLowerCase();
   test(name, { timeout, skip: only && !name.includes(only) ? `TELEARM_E2E_ONLY=${only}` : false }, async () => {
     const extra = typeof stationArgs === 'function' ? stationArgs() : stationArgs;
-    const station = await startStation({ name: slug, artifacts, extra });
+    const station = await startStation({ name: slug, artifacts, extra, robot });
     const pages = [];
     const consoleLog = [];
     const open = async (url = station.url, opts = {}) => { const r = await openUi(browser, url, { consoleLog, ...opts }); pages.push(r.page); return r; };
@@ -1035,3 +1036,81 @@ function writeFallbackUrdf() {
   return file;
 }
 after(() => { if (fallbackDir) fs.rmSync(fallbackDir, { recursive: true, force: true }); });
+
+// ------------------------------------------------------------------ the SO-101's heavy meshes, simplified
+// The page simplifies every mesh once at load (web/src/robot_visuals.ts: meshoptimizer within a
+// bounded error). Checked here against the STL files themselves, in node: fewer triangles than the
+// file but some on every link, the renderer drawing fewer than the files hold, every vertex of the
+// file within SO101_TOLERANCE_MM of the drawn surface, and every drawn vertex one of the file's.
+const SO101_TOLERANCE_MM = 1.0; // the bound docs/web.md states (MESH_TOLERANCE_MM in robot_visuals.ts)
+const so101Dir = path.join(repoRoot, 'models', 'so101');
+
+/** A binary STL's triangles in mm (9 numbers each) and its distinct vertices in mm. */
+function stlMm(file, scale) {
+  const buf = fs.readFileSync(file);
+  const n = buf.readUInt32LE(80);
+  assert.equal(buf.length, 84 + 50 * n, `${file}: not a binary STL of ${n} triangles`);
+  const tris = new Float64Array(n * 9);
+  const seen = new Map();
+  for (let t = 0; t < n; t++) for (let k = 0; k < 9; k++) tris[t * 9 + k] = buf.readFloatLE(84 + 50 * t + 12 + 4 * k) * 1000 * scale[k % 3];
+  for (let i = 0; i < tris.length; i += 3) seen.set(`${tris[i]},${tris[i + 1]},${tris[i + 2]}`, i);
+  const points = new Float64Array(seen.size * 3);
+  let j = 0;
+  for (const i of seen.values()) { points[j++] = tris[i]; points[j++] = tris[i + 1]; points[j++] = tris[i + 2]; }
+  return { triangles: n, tris, points };
+}
+
+e2e('URDF meshes: the SO-101 draws its 13 STL meshes simplified, every link, within 1 mm of the files', async ({ open, shot }) => {
+  const { page } = await open();
+  await waitMeshesSettled(page, 90000);
+  const vis = await page.evaluate(() => window.telearm.visuals);
+  assert.deepEqual(vis.failed, [], `failed meshes: ${JSON.stringify(vis.failed)}`);
+  const visuals = await page.evaluate(() => window.telearm.welcome.model.visuals);
+  const meshIdx = visuals.flatMap((v, i) => (v.kind === 'mesh' ? [i] : []));
+  assert.equal(meshIdx.length, 17, 'so101_new_calib.urdf has 17 mesh visuals');
+  assert.equal(vis.loaded, 17);
+  assert.equal(vis.fetches, 13, 'one fetch per STL file');
+  // Every link with a mesh is drawn with triangles, fewer than its files'.
+  const perLink = new Map();
+  const byUrl = new Map();
+  let fileSum = 0, drawnSum = 0;
+  for (const i of meshIdx) {
+    const g = await page.evaluate((i) => { const m = window.telearm.meshGeometry(i); return m && { ...m, positions: m.positions.length }; }, i);
+    assert.ok(g, `visual ${i} (${visuals[i].link}): no geometry`);
+    const file = path.join(so101Dir, decodeURIComponent(visuals[i].mesh_url.replace(/^\/meshes\//, '')));
+    const fileTris = fs.readFileSync(file).readUInt32LE(80);
+    assert.equal(g.triangles_file, fileTris, `${path.basename(file)}: the page read ${g.triangles_file} triangles, the file has ${fileTris}`);
+    assert.ok(g.simplified, `${path.basename(file)} was not simplified: ${g.note}`);
+    assert.ok(g.triangles > 0 && g.triangles < fileTris, `${path.basename(file)}: ${g.triangles} triangles drawn of the file's ${fileTris}`);
+    assert.equal(g.positions, g.triangles * 9);
+    const l = perLink.get(g.link) ?? { drawn: 0, file: 0 };
+    l.drawn += g.triangles; l.file += fileTris;
+    perLink.set(g.link, l);
+    fileSum += fileTris; drawnSum += g.triangles;
+    if (!byUrl.has(g.url)) byUrl.set(g.url, { i, file, scale: visuals[i].scale });
+  }
+  for (const [link, l] of perLink) assert.ok(l.drawn > 0 && l.drawn < l.file, `link ${link}: ${l.drawn} triangles drawn, ${l.file} in its files`);
+  // The renderer's own count (renderer.info of the last frame): at least the solid arm's meshes
+  // (the ghost lies on it and is not drawn; the gizmo and arrows add a few), far fewer than the files.
+  await page.evaluate(() => window.telearm.send({ type: 'heartbeat' }).catch(() => null));
+  const ri = await page.evaluate(() => window.telearm.renderInfo);
+  assert.ok(ri.triangles >= drawnSum && ri.triangles < drawnSum + 5000,
+    `renderer drew ${ri.triangles} triangles a frame; the meshes as simplified have ${drawnSum} (files: ${fileSum})`);
+  assert.ok(ri.triangles < fileSum / 5, `renderer drew ${ri.triangles} triangles a frame, the files have ${fileSum}`);
+  // Shape: every vertex of each file within the bound of the drawn surface, and every drawn vertex on the file.
+  const report = [];
+  for (const [url, { i, file, scale }] of byUrl) {
+    const drawn = await page.evaluate((i) => window.telearm.meshGeometry(i).positions, i);
+    const mm = Float64Array.from(drawn, (v, k) => v * 1000 * scale[k % 3]);
+    const orig = stlMm(file, scale);
+    const away = pointsToSurface(orig.points, mm, SO101_TOLERANCE_MM);
+    assert.equal(away.over.length, 0, `${path.basename(file)}: ${away.over.length} of its ${away.checked} vertices are farther than ` +
+      `${SO101_TOLERANCE_MM} mm from the drawn surface (up to ${away.max.toFixed(3)} mm)`);
+    const onFile = pointsToSurface(mm, orig.tris, 0.001);
+    assert.equal(onFile.over.length, 0, `${path.basename(file)}: ${onFile.over.length} drawn vertices are off the file's surface (up to ${onFile.max.toFixed(3)} mm)`);
+    report.push({ file: path.basename(file), url, triangles_file: orig.triangles, triangles: drawn.length / 9, max_error_mm: Number(away.max.toFixed(3)) });
+  }
+  fs.writeFileSync(path.join(artifacts, 'so101-meshes.json'), JSON.stringify({ tolerance_mm: SO101_TOLERANCE_MM, triangles_file: fileSum,
+    triangles_drawn: drawnSum, renderer_triangles: ri.triangles, meshes: report }, null, 1) + '\n');
+  await shot(page, 'so101');
+}, { stationArgs: ['--model', 'so101'], robot: 'sim', timeout: 240000 });

@@ -35,12 +35,12 @@ export interface MeshGeometryInfo { url: string; link: string; scale: number[]; 
  * against its STL files). The SO-101 spans ~400 mm in a view of ~400 px at pixel ratio 1 (and
  * headless, software-rendered pages draw at 0.4-1), so ~1 mm or more a pixel: the difference does
  * not show. meshoptimizer's target is an error estimate from quadrics, not a distance bound: on
- * the SO-101's 13 meshes a target of 0.5 mm keeps the file's vertices within 0.84 mm of the
- * result, hence the two figures. Software WebGL pays ~1 ms of CPU per 1000 triangles a frame on
+ * the SO-101's 13 meshes a target of 0.4 mm keeps the file's vertices within 0.82 mm of the
+ * result (0.5 mm: 1.12 mm), hence the two figures. Software WebGL pays ~1 ms of CPU per 1000 triangles a frame on
  * this machine, so the bound is what buys the frame rate (docs/web.md has the figures).
  */
 export const MESH_TOLERANCE_MM = 1.0;
-const SIMPLIFY_TARGET_MM = 0.5;
+const SIMPLIFY_TARGET_MM = 0.4;
 /** `?simplify=0` draws the files' own triangles (to compare, e.g. bench/ui_fps.mjs --query simplify=0). */
 const SIMPLIFY = new URLSearchParams(globalThis.location?.search ?? '').get('simplify') !== '0';
 /** A ghost shape is not drawn where it lies on the solid one (frames this close: mm, and rotation entries). */
