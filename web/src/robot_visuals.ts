@@ -8,6 +8,7 @@
 import * as THREE from 'three';
 import { STLLoader } from 'three/examples/jsm/loaders/STLLoader.js';
 import { ColladaLoader } from 'three/examples/jsm/loaders/ColladaLoader.js';
+import { toCreasedNormals } from 'three/examples/jsm/utils/BufferGeometryUtils.js';
 import { MeshoptSimplifier } from 'meshoptimizer/simplifier';
 import type { VisualInfo } from './types';
 
@@ -41,6 +42,8 @@ export interface MeshGeometryInfo { url: string; link: string; scale: number[]; 
  */
 export const MESH_TOLERANCE_MM = 1.0;
 const SIMPLIFY_TARGET_MM = 0.4;
+/** Faces meeting at more than this keep a hard edge; below it the normals are shared (round parts shade round). */
+const CREASE_DEG = 35;
 /** `?simplify=0` draws the files' own triangles (to compare, e.g. bench/ui_fps.mjs --query simplify=0). */
 const SIMPLIFY = new URLSearchParams(globalThis.location?.search ?? '').get('simplify') !== '0';
 /** A ghost shape is not drawn where it lies on the solid one (frames this close: mm, and rotation entries). */
@@ -128,13 +131,14 @@ async function loadMesh(url: string): Promise<MeshResult> {
 
 /**
  * Flat triangles → fewer triangles within SIMPLIFY_TARGET_MM (`mmPerUnit`: mm per geometry unit,
- * 1000 * the visual's scale), indexed. An STL shares no vertices, so first weld the corners that
- * sit at the same position (meshoptimizer's position remap) into an indexed mesh of only the used
- * vertices: a duplicate left in the vertex array would count as a seam and lock its vertex, and
- * nothing would collapse. Then meshoptimizer's simplify with an absolute error and no triangle
- * target (as far as the error allows). The result stays indexed: software WebGL shades each vertex
- * once instead of three times per triangle; the solid arm's material shades it flat (face normals
- * from the pixel's derivatives), as the flat file was drawn before (CAD parts have hard edges).
+ * 1000 * the visual's scale). An STL shares no vertices, so first weld the corners that sit at the
+ * same position (meshoptimizer's position remap) into an indexed mesh of only the used vertices: a
+ * duplicate left in the vertex array would count as a seam and lock its vertex, and nothing would
+ * collapse. Then meshoptimizer's simplify with an absolute error and no triangle target (as far as
+ * the error allows). Normals: creased at CREASE_DEG, so that a cylinder left with a few wide
+ * facets still shades round while a CAD part's edges stay hard (the file's thousands of small flat
+ * facets looked smooth; a few large flat ones would not). Software WebGL's cost here is per
+ * triangle, not per vertex (indexed drawing measured no faster), so the creased copy is unindexed.
  */
 function simplifyGeometry(raw: THREE.BufferGeometry, mmPerUnit: number): Simplified {
   const src = raw.getAttribute('position') as THREE.BufferAttribute;
@@ -155,12 +159,12 @@ function simplifyGeometry(raw: THREE.BufferGeometry, mmPerUnit: number): Simplif
   const [out, err] = MeshoptSimplifier.simplify(welded, verts, 3, 0, SIMPLIFY_TARGET_MM / mmPerUnit, ['ErrorAbsolute']);
   // Everything collapsed (a part smaller than the error): keep the file's triangles.
   if (out.length < 3) return unsimplified('not simplified: nothing would be left');
-  const index = new Uint32Array(out.length);
-  const positions = compactVertices(out, verts, index);
   const g = new THREE.BufferGeometry();
-  g.setAttribute('position', new THREE.BufferAttribute(positions, 3));
-  g.setIndex(new THREE.BufferAttribute(index, 1));
-  return finish(g, { trianglesFile, simplified: true, estimatedErrorMm: err * mmPerUnit, note: null });
+  g.setAttribute('position', new THREE.BufferAttribute(verts, 3));
+  g.setIndex(new THREE.BufferAttribute(out, 1));
+  const creased = toCreasedNormals(g, THREE.MathUtils.degToRad(CREASE_DEG));
+  g.dispose();
+  return finish(creased, { trianglesFile, simplified: true, estimatedErrorMm: err * mmPerUnit, note: null });
 }
 
 /** `refs` (vertex numbers into `from`, xyz) → `into` (the same, renumbered in first-use order); returns only the vertices used. */
@@ -181,8 +185,8 @@ function compactVertices(refs: ArrayLike<number>, from: Float32Array, into: Uint
 }
 
 function finish(g: THREE.BufferGeometry, rest: Omit<Simplified, 'geometry' | 'triangles'>): Simplified {
-  // Normals for completeness (smooth where indexed); the solid arm's flat shading does not read them.
-  g.computeVertexNormals();
+  // Unindexed without normals (the file drawn as it is): flat, one normal per face.
+  if (!g.getAttribute('normal')) g.computeVertexNormals();
   g.computeBoundingBox();
   g.computeBoundingSphere();
   return { geometry: g, triangles: (g.index ? g.index.count : g.getAttribute('position').count) / 3, ...rest };
@@ -255,23 +259,21 @@ export class VisualArm {
    * heavy meshes it would double the triangles of every frame.
    */
   constructor(private readonly owner: RobotVisuals, ghost: boolean, private readonly solid: VisualArm | null = null) {
-    // One material per frame colour; a mesh's is shaded flat (its geometry is indexed, see simplifyGeometry).
-    const mats = new Map<string, THREE.Material>();
-    const mat = (frame: number, flat: boolean) => {
-      const key = `${frame}|${flat}`;
-      let m = mats.get(key);
+    const mats = new Map<number, THREE.Material>();
+    const mat = (frame: number) => {
+      let m = mats.get(frame);
       if (!m) {
         const c = COLORS[frame % COLORS.length];
         m = ghost ? new THREE.MeshBasicMaterial({ color: c, transparent: true, opacity: 0.22, depthWrite: false })
-          : new THREE.MeshStandardMaterial({ color: c, roughness: 0.55, metalness: 0.15, flatShading: flat });
-        mats.set(key, m);
+          : new THREE.MeshStandardMaterial({ color: c, roughness: 0.55, metalness: 0.15 });
+        mats.set(frame, m);
       }
       return m;
     };
     for (const s of owner.slots) {
       const k = s.info.kind;
       const geo = k === 'box' ? BOX : k === 'cylinder' ? CYLINDER : k === 'sphere' ? SPHERE : EMPTY;
-      const mesh = new THREE.Mesh(geo, mat(s.info.frame, k === 'mesh'));
+      const mesh = new THREE.Mesh(geo, mat(s.info.frame));
       mesh.matrixAutoUpdate = false;
       mesh.visible = false;
       mesh.userData.link = s.info.link;
