@@ -37,8 +37,9 @@ export interface MeshGeometryInfo { url: string; link: string; scale: number[]; 
  * headless, software-rendered pages draw at 0.4-1), so ~1 mm or more a pixel: the difference does
  * not show. meshoptimizer's target is an error estimate from quadrics, not a distance bound: on
  * the SO-101's 13 meshes a target of 0.4 mm keeps the file's vertices within 0.82 mm of the
- * result (0.5 mm: 1.12 mm), hence the two figures. Software WebGL pays ~1 ms of CPU per 1000 triangles a frame on
- * this machine, so the bound is what buys the frame rate (docs/web.md has the figures).
+ * result (0.5 mm: 1.12 mm), hence the two figures. Software WebGL pays ~1 ms of CPU per 1000
+ * triangles a frame on a 2-core machine, so the bound is what buys the frame rate (docs/web.md
+ * has the figures).
  */
 export const MESH_TOLERANCE_MM = 1.0;
 const SIMPLIFY_TARGET_MM = 0.4;
@@ -124,6 +125,8 @@ async function loadMesh(url: string): Promise<MeshResult> {
   geometry.computeBoundingBox();
   const bb = geometry.boundingBox!;
   if (![bb.min.x, bb.min.y, bb.min.z, bb.max.x, bb.max.y, bb.max.z].every(Number.isFinite)) return { ok: false, reason: 'vertices are not finite numbers' };
+  // Files' own normals are often zero or wrong (and Collada ones are dropped above): normals come
+  // from the triangles once simplified (simplifyGeometry, finish).
   geometry.deleteAttribute('normal');
   geometry.deleteAttribute('color');
   return { ok: true, geometry };
