@@ -1114,3 +1114,35 @@ e2e('URDF meshes: the SO-101 draws its 13 STL meshes simplified, every link, wit
     triangles_drawn: drawnSum, renderer_triangles: ri.triangles, meshes: report }, null, 1) + '\n');
   await shot(page, 'so101');
 }, { stationArgs: ['--model', 'so101'], robot: 'sim', timeout: 240000 });
+
+// ------------------------------------------------------------------ bus servos
+// The SO-101 on six emulated STS3215 (telearm-bussim, the Feetech protocol over a pty): the page
+// arms it, a joint and the jaw move and are measured back from the servos' Present_Position, and
+// the overload bit that servo id 3 reports (injected by the emulator) is named on its joint's row
+// (elbow_flex, channel 2) and in the counters, and on no other row.
+e2e('bus arm: the SO-101 on emulated STS3215 servos arms, moves, and shows a servo\'s overload on its joint', async ({ open, shot }) => {
+  const { page } = await open();
+  await waitFor(page, () => window.telearm.welcome?.robot?.startsWith('bussim'), null, 20000, 'welcome from the bussim backend');
+  const welcome = await page.evaluate(() => window.telearm.welcome);
+  assert.deepEqual(welcome.model.joints.map((j) => j.servo_channel), [0, 1, 2, 3, 4]);
+  assert.equal(welcome.model.gripper_channel, 5);
+  await arm(page);
+  // The fault is in every status packet of id 3, so it shows as soon as the servos are read.
+  await waitFor(page, () => document.querySelector('[data-testid="joint-fault-2"]')?.textContent === 'overload', null, 10000,
+    'overload on the elbow_flex row');
+  assert.equal(await tid(page, 'joint-fault-2').isVisible(), true);
+  for (const i of [0, 1, 3, 4]) assert.equal(await tid(page, `joint-fault-${i}`).isVisible(), false, `joint ${i} shows no fault`);
+  assert.equal(await tid(page, 'gripper-fault').isVisible(), false);
+  assert.match(await tid(page, 'counters').innerText(), /servo faults\s+id 3: overload/);
+  const target = welcome.model.joints.map((j) => j.home_deg);
+  target[0] += 20; target[3] -= 15;
+  await jointTarget(page, target);
+  const st = await state(page);
+  assert.ok(Math.abs(st.q_measured_deg[0] - target[0]) < 1, `shoulder_pan measured ${st.q_measured_deg[0]}, commanded ${target[0]}`);
+  assert.ok(st.device.servos.every((h) => h.replies > 0 && !h.stale), JSON.stringify(st.device.servos));
+  // The jaw: the gripper slider drives servo 6, and its measured angle follows.
+  const jaw0 = st.gripper_joint.measured_deg;
+  await setRange(page, 'gripper', 1);
+  await waitFor(page, (j0) => Math.abs(window.telearm.lastState.gripper_joint.measured_deg - j0) > 20, jaw0, 10000, 'the jaw measured opening');
+  await shot(page, 'bus-overload');
+}, { robot: 'bussim', stationArgs: ['--model', 'so101', '--bussim-args', '--error-bits 3:0x20'], timeout: 90000 });

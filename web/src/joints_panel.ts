@@ -2,13 +2,16 @@
 // and the gripper. The selected joint is the one the arrow keys and the gamepad jog.
 import type { App } from './app';
 import { $, fmt } from './ui';
-import type { StateMsg, Welcome } from './types';
+import type { ServoHealth, StateMsg, Welcome } from './types';
 
 export class JointsPanel {
   /** The joint the arrows and the gamepad jog in direct mode (keys 1–9 or a click select it). */
   selected = 0;
   private sliders: HTMLInputElement[] = [];
   private sliderActive = -1;
+  /** Per joint, the servo channel that drives it (welcome.model.joints[].servo_channel). */
+  private channels: number[] = [];
+  private gripperChannel = -1;
 
   constructor(private readonly app: App) {
     $<HTMLInputElement>('gripper').addEventListener('input', (e) => {
@@ -24,6 +27,8 @@ export class JointsPanel {
     const box = $('joints');
     box.innerHTML = '';
     this.sliders = [];
+    this.channels = w.model.joints.map((j) => j.servo_channel ?? -1);
+    this.gripperChannel = w.model.gripper_channel ?? -1;
     w.model.joints.forEach((j, i) => {
       const row = document.createElement('div');
       row.className = 'joint';
@@ -52,7 +57,10 @@ export class JointsPanel {
         app.motion.push({ type: 'joint_target', deg });
       });
       s.addEventListener('change', () => { app.motion.flush(); });
-      row.append(label, s, val);
+      const fault = document.createElement('span');
+      fault.className = 'jfault';
+      fault.dataset.testid = `joint-fault-${i}`;
+      row.append(label, s, val, fault);
       row.onclick = () => { this.selected = i; };
       box.appendChild(row);
       this.sliders.push(s);
@@ -74,12 +82,30 @@ export class JointsPanel {
       if (i !== this.sliderActive && qc !== undefined) s.value = String(qc);
       const row = s.parentElement!;
       row.classList.toggle('selected', i === this.selected && st.mode === 'direct');
-      (row.lastElementChild as HTMLElement).textContent = `${fmt(qc)} / ${fmt(qm)}`;
+      (row.children[2] as HTMLElement).textContent = `${fmt(qc)} / ${fmt(qm)}`;
+      showFault(row.children[3] as HTMLElement, servoOn(st, this.channels[i]));
     });
+    showFault($('gripper-fault'), servoOn(st, this.gripperChannel));
     if (st.gripper_open !== undefined) {
       const jaw = st.gripper_joint?.measured_deg ?? st.gripper_joint?.measured_mm;
       const unit = st.gripper_joint?.measured_deg !== undefined ? '°' : 'mm';
       $('gripper-val').textContent = st.gripper_open.toFixed(2) + (jaw !== undefined ? ` (${jaw.toFixed(1)}${unit})` : '');
     }
   }
+}
+
+/** The bus servo on a channel, when the backend reports servos (bus arms only). */
+function servoOn(st: StateMsg, channel: number | undefined): ServoHealth | undefined {
+  if (channel === undefined || channel < 0) return undefined;
+  return st.device?.servos?.find((h) => h.channel === channel);
+}
+
+/** A joint row's fault badge: the servo's error bits by name, or "silent" while it does not answer. */
+function showFault(el: HTMLElement, h: ServoHealth | undefined): void {
+  const words = h ? [...(h.stale ? ['silent'] : []), ...h.faults] : [];
+  const text = words.join(' ');
+  if (el.textContent !== text) el.textContent = text;
+  el.hidden = words.length === 0;
+  el.title = h ? `servo id ${h.id} (channel ${h.channel}): ${text || 'ok'}; ${h.missed} missed replies, `
+    + `${fmt(h.temperature_c, 0)} °C, ${fmt(h.voltage_v, 1)} V, load ${fmt(h.load_percent, 0)} %` : '';
 }

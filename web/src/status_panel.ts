@@ -3,6 +3,16 @@
 import { $, fmt, setHtml, vec } from './ui';
 import type { StateMsg, Welcome } from './types';
 
+/** Bus arms: one line for the servos' faults (what each one reports by id), empty when none. */
+function servoRows(st: StateMsg): [string, string][] {
+  const servos = st.device?.servos ?? [];
+  if (servos.length === 0) return [];
+  const bad = servos.filter((h) => h.stale || h.faults.length > 0)
+    .map((h) => `id ${h.id}: ${[...(h.stale ? ['silent'] : []), ...h.faults].join(' ')}`);
+  const missed = servos.reduce((n, h) => n + h.missed, 0);
+  return [['servo faults', bad.length ? bad.join(' · ') : 'none'], ['servo replies missed', String(missed)]];
+}
+
 function stateClass(s: string): string { return `pill st-${s.replace(/[^A-Z_]/gi, '')}`; }
 
 export class StatusPanel {
@@ -42,6 +52,7 @@ export class StatusPanel {
       ['telemetry age', `${fmt((st.device?.telemetry_age_s ?? NaN) * 1000, 0)} ms`],
       ['control', `${c.rate_hz ?? '–'} Hz · overruns ${c.overruns ?? '–'} · p99 ${c.cycle_p99_us ?? '–'} µs`],
       ['pulses µs', vec(st.device?.pulses_us, 0)],
+      ...servoRows(st),
       ['states/s · seq', `${statesPerS} · ${st.seq}`],
     ];
     setHtml('counters', rows.map(([k, v]) => `<tr><td>${k}</td><td>${v}</td></tr>`).join(''));

@@ -3,7 +3,10 @@ import type { ClientMessage } from './api_types';
 // Message shapes of the station API v1 (docs/api.md). Only the fields the UI reads are typed;
 // everything is optional-tolerant because a station may omit parts (e.g. legacy devices).
 
-export interface JointInfo { name: string; min_deg: number; max_deg: number; home_deg: number; frame?: number }
+/** A bus servo's health in the state (device.servos; empty for PWM backends). */
+export interface ServoHealth { channel: number; id: number; faults: string[]; stale: boolean; silent_s: number;
+  replies: number; missed: number; load_percent: number; voltage_v: number; temperature_c: number }
+export interface JointInfo { name: string; min_deg: number; max_deg: number; home_deg: number; frame?: number; servo_channel?: number }
 export interface LinkInfo { from: number; to: number; radius_mm: number }
 /** One URDF <visual> (docs/api.md, welcome): a shape at frames[frame] * T_frame_shape (mm). */
 export interface VisualInfo {
@@ -15,7 +18,7 @@ export interface VisualInfo {
 /** The model's jaw joint (docs/api.md, welcome): what the gripper command drives, closed .. open. */
 export interface GripperJointInfo { name: string; link: string; type: 'revolute' | 'prismatic'; frame: number;
   closed_deg?: number; open_deg?: number; closed_mm?: number; open_mm?: number }
-export interface ModelInfo { name: string; dof: number; joints: JointInfo[]; gripper: boolean; gripper_joint?: GripperJointInfo | null;
+export interface ModelInfo { name: string; dof: number; joints: JointInfo[]; gripper: boolean; gripper_joint?: GripperJointInfo | null; gripper_channel?: number;
   links: LinkInfo[]; visuals?: VisualInfo[] }
 
 export type SceneItem =
@@ -46,7 +49,8 @@ export interface StateMsg {
                     frame_commanded: number[]; frame_measured: number[] };
   reachability?: string; residual_mm?: number; residual_deg?: number;
   speed_scale?: number; manipulability?: number;
-  device?: { status?: string; pulses_us?: number[]; commanded_us?: number[]; outputs_on?: boolean; telemetry_age_s?: number };
+  device?: { status?: string; pulses_us?: number[]; commanded_us?: number[]; outputs_on?: boolean; telemetry_age_s?: number;
+             servos?: ServoHealth[] };
   link?: { rtt_p50_ms?: number; rtt_p99_ms?: number; frames_sent?: number; frames_received?: number; retransmits?: number;
            crc_errors?: number; timeouts?: number; device_crc_errors?: number };
   lease?: { holder: number | null; you: boolean };

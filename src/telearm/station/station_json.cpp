@@ -230,7 +230,10 @@ json Station::welcome() {
                       {"min_deg", servo_->lower(i) / kDeg},
                       {"max_deg", servo_->upper(i) / kDeg},
                       {"home_deg", home[i] / kDeg},
-                      {"frame", model_.joint_index(i)}});
+                      {"frame", model_.joint_index(i)},
+                      // The servo channel that drives it (-1: virtual), so the page can put a
+                      // bus servo's faults (state device.servos[].channel) on the joint's row.
+                      {"servo_channel", calibration_.joints[static_cast<size_t>(i)].servo_channel}});
   const int frames = snapshot().frame_count;
   json links = json::array();
   for (int f = 0; f + 1 < frames; ++f) links.push_back({{"from", f}, {"to", f + 1}, {"radius_mm", options_.limits.link_radius_mm}});
@@ -246,6 +249,7 @@ json Station::welcome() {
   api::Welcome w;
   w.model = {{"name", model_.name()}, {"dof", dof_}, {"joints", joints},
              {"gripper", calibration_.gripper_channel >= 0 || model_.gripper().has_value()}, {"gripper_joint", gripper_joint},
+             {"gripper_channel", calibration_.gripper_channel},
              {"links", links}, {"visuals", visuals_json(model_, frames)}};
   w.scene = scene();
   w.robot = options_.robot.empty() ? backend_->describe() : options_.robot;
