@@ -16,6 +16,8 @@ option(TELEARM_BUILD_FIRMWARE "Cross-compile the ATmega328P firmware with avr-gc
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(TelearmTargets)
+# bin/, share/telearm, share/doc/telearm (cmake/TelearmInstall.cmake; apps/telearm/resources.hpp)
+include(GNUInstallDirs)
 
 if(TELEARM_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
@@ -74,3 +76,5 @@ if(TELEARM_BUILD_BENCH)
 else()
   message(STATUS "telearm: benchmarks not built (TELEARM_BUILD_BENCH=OFF; scripts/bootstrap test installs what they need)")
 endif()
+# cmake --install and the .deb (make package): cmake/TelearmInstall.cmake.
+include(TelearmInstall)

@@ -71,6 +71,8 @@ if(TELEARM_BUILD_FIRMWARE)
     add_custom_target(telearm_firmware ALL DEPENDS ${fw_elf} ${fw_hex} ${fw_size})
     set(TELEARM_FIRMWARE_ELF ${fw_elf} CACHE INTERNAL "Path of the ATmega328P firmware ELF (empty: not built)")
     set_property(GLOBAL PROPERTY TELEARM_FIRMWARE_ELF ${fw_elf})
+    # The simulator runs the ELF; telearm flash writes the HEX (cmake/TelearmInstall.cmake).
+    install(FILES ${fw_elf} ${fw_hex} DESTINATION ${CMAKE_INSTALL_DATADIR}/telearm/firmware)
   else()
     message(WARNING "TELEARM_BUILD_FIRMWARE is ON but avr-g++/avr-objcopy/avr-size were not found "
                     "(install gcc-avr binutils-avr avr-libc); the firmware image is not built.")

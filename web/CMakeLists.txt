@@ -15,3 +15,5 @@ add_custom_command(
   COMMENT "Building the web UI (npm run build -> web/dist)"
   VERBATIM)
 add_custom_target(telearm_web ALL DEPENDS ${TELEARM_WEB_STAMP})
+# The built UI under share/telearm/web (cmake/TelearmInstall.cmake).
+install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/dist/ DESTINATION ${CMAKE_INSTALL_DATADIR}/telearm/web)

@@ -62,6 +62,9 @@ std::string default_calibration_path(const std::string& model_name);
 /// `telearm calibrate` (apps/telearm/calibrate_command.cpp).
 void add_calibrate_command(CLI::App& app);
 
+/// `ports`, `flash`, `doctor` (apps/telearm/devtools_commands.cpp).
+void add_devtools_commands(CLI::App& app);
+
 // api_commands.cpp: api-schema (the message registry as JSON Schema or TypeScript).
 void add_api_commands(CLI::App& app);
 
