@@ -5,14 +5,21 @@
 # make demo   the CLI tour (kinematics, firmware in simavr, one move)
 # make test   build (Release and ASan+UBSan) and run every suite
 # make bench  build and run the benchmarks (JSON to build/bench.json)
+# make install  build what runs and install it: cmake --install under PREFIX (default /usr/local;
+#               DESTDIR stages it elsewhere), GNU layout (cmake/TelearmInstall.cmake)
+# make package  the .deb (CPack) in build/: sudo apt install ./build/telearm_*.deb
 # make fuzz-long  (not CI, not part of test) every libFuzzer target to FUZZ_RUNS executions
 #                 each (default 10^7; asan preset), printing each one's count and rate
-.PHONY: run demo test test-release test-asan bench fuzz-long build build-run bootstrap bootstrap-test clean
+.PHONY: install package run demo test test-release test-asan bench fuzz-long build build-run bootstrap bootstrap-test clean
 
 # What the station needs at run time: itself, the simulator, the firmware that runs in it and the UI
 # it serves (apps/, firmware/CMakeLists.txt, web/CMakeLists.txt).
 RUN_TARGETS = telearm telearm-avrsim telearm_firmware telearm_web
 RUN_ARGS ?=
+# What the install and the .deb carry: those and the bus-servo emulator.
+INSTALL_TARGETS = $(RUN_TARGETS) telearm-bussim
+PREFIX ?= /usr/local
+DESTDIR ?=
 
 # bootstrap: deps/debian.txt and the UI's npm packages; bootstrap-test adds deps/debian-test.txt.
 bootstrap:
@@ -30,6 +37,15 @@ build-run: bootstrap
 build: bootstrap-test
 	cmake --preset release -DTELEARM_BUILD_TESTS=ON -DTELEARM_BUILD_BENCH=ON
 	cmake --build --preset release
+
+install: build-run
+	cmake --build --preset release --target $(INSTALL_TARGETS)
+	DESTDIR="$(DESTDIR)" cmake --install build/release --prefix "$(PREFIX)"
+
+package: build-run
+	cmake --build --preset release --target $(INSTALL_TARGETS)
+	cpack --config build/release/CPackConfig.cmake -B build
+	@ls build/telearm_*.deb
 
 run: build-run
 	build/release/apps/telearm/telearm run --robot avrsim $(RUN_ARGS)

@@ -39,11 +39,10 @@ set(CPACK_PACKAGE_NAME telearm)
 set(CPACK_PACKAGE_VERSION ${PROJECT_VERSION})
 set(CPACK_PACKAGE_CONTACT "telearm maintainers <telearm@localhost>")
 set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "supervisory teleoperation station for low-cost serial robot arms")
-set(CPACK_PACKAGE_DESCRIPTION
-    "Drives a hobby-servo robot arm over a checked serial link from a browser UI, with exact\n"
-    "real-time kinematics; runs the arm's real ATmega328P firmware in simavr as the default robot.\n"
-    "Includes telearm-avrsim, telearm-bussim, the firmware image and the built-in arm models.")
-string(JOIN "" CPACK_PACKAGE_DESCRIPTION ${CPACK_PACKAGE_DESCRIPTION})
+# (one string: a ';' would split it into a CMake list)
+set(CPACK_PACKAGE_DESCRIPTION "Drives a hobby-servo robot arm over a checked serial link from a browser UI, with exact
+real-time kinematics. The default robot is the arm's real ATmega328P firmware running in simavr.
+Includes telearm-avrsim, telearm-bussim, the firmware image and the built-in arm models.")
 set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
 set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
 set(CPACK_DEBIAN_PACKAGE_SECTION electronics)

@@ -5,12 +5,19 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <set>
 #include <vector>
 
 namespace telearm::cli {
 namespace {
 
 namespace fs = std::filesystem;
+
+// The variables use_installed_layout() set (reported as "installed", not as the user's choice).
+std::set<std::string>& exported() {
+  static std::set<std::string> names;
+  return names;
+}
 
 struct Candidate {
   std::string path, origin;
@@ -20,7 +27,7 @@ struct Candidate {
 // is wrong: the user asked for it, and the callers report what is missing there).
 template <typename Ok>
 ResourcePath first_of(const char* env, const std::vector<Candidate>& candidates, Ok ok) {
-  if (const char* v = std::getenv(env); v && *v) return {v, std::string("$") + env, v};
+  if (const char* v = std::getenv(env); v && *v) return {v, exported().count(env) ? "installed" : std::string("$") + env, v};
   ResourcePath r;
   for (const auto& c : candidates) {
     if (c.path.empty()) continue;
@@ -110,7 +117,7 @@ ResourcePath find_avrsim_exe() {
 void use_installed_layout() {
   if (installed_data_dir().empty()) return;
   const auto put = [](const char* name, const ResourcePath& r) {
-    if (r.origin == "installed") setenv(name, r.path.c_str(), 0);
+    if (r.origin == "installed" && setenv(name, r.path.c_str(), 0) == 0 && r.path == std::getenv(name)) exported().insert(name);
   };
   put("TELEARM_WEB_DIR", find_web_dir());
   put("TELEARM_MODELS_DIR", find_models_dir());

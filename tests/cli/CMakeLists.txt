@@ -12,3 +12,34 @@ telearm_test(telearm_station_urdf_cli_tests LABELS cli SOURCES station_urdf_cli_
 target_compile_definitions(telearm_station_urdf_cli_tests PRIVATE TELEARM_CLI="$<TARGET_FILE:telearm>"
                                                                   TELEARM_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
 add_dependencies(telearm_station_urdf_cli_tests telearm)
+
+# telearm ports / flash / doctor (apps/telearm/devtools_commands.cpp). The full tree (the UI, the
+# firmware, the simulator) adds the doctor and IDENTIFY cases; the ASan tree has no firmware.
+telearm_test(telearm_devtools_cli_tests LABELS cli SOURCES devtools_cli_test.cpp LIBS nlohmann_json::nlohmann_json)
+target_compile_definitions(telearm_devtools_cli_tests PRIVATE TELEARM_CLI="$<TARGET_FILE:telearm>")
+add_dependencies(telearm_devtools_cli_tests telearm)
+if(TELEARM_FIRMWARE_ELF)
+  string(REGEX REPLACE "\\.elf$" ".hex" telearm_fw_hex "${TELEARM_FIRMWARE_ELF}")
+  target_compile_definitions(telearm_devtools_cli_tests PRIVATE TELEARM_TEST_FIRMWARE_HEX="${telearm_fw_hex}")
+  if(TARGET telearm_web)
+    target_compile_definitions(telearm_devtools_cli_tests PRIVATE TELEARM_TEST_FULL_TREE=1
+      TELEARM_TEST_FIRMWARE_ELF="${TELEARM_FIRMWARE_ELF}" TELEARM_TEST_AVRSIM="$<TARGET_FILE:telearm-avrsim>"
+      TELEARM_TEST_WEB_DIR="${PROJECT_SOURCE_DIR}/web/dist")
+    add_dependencies(telearm_devtools_cli_tests telearm-avrsim telearm_firmware telearm_web)
+  endif()
+endif()
+
+# cmake --install into a DESTDIR and the .deb, run from there: needs everything the install
+# puts in place, so only in a tree that builds the UI and the firmware (not the ASan one).
+if(TELEARM_FIRMWARE_ELF AND TARGET telearm_web AND NOT TELEARM_SANITIZE)
+  telearm_test(telearm_install_cli_tests LABELS cli SOURCES install_cli_test.cpp LIBS telearm_kinematics nlohmann_json::nlohmann_json)
+  target_compile_definitions(telearm_install_cli_tests PRIVATE
+    TELEARM_TEST_CMAKE="${CMAKE_COMMAND}" TELEARM_TEST_BUILD_DIR="${CMAKE_BINARY_DIR}" TELEARM_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    TELEARM_TEST_VERSION="${PROJECT_VERSION}" TELEARM_TEST_WEB_DIR="${PROJECT_SOURCE_DIR}/web/dist" TELEARM_TEST_FIRMWARE_HEX="${telearm_fw_hex}")
+  # The .deb needs dpkg-deb and dpkg-shlibdeps (dpkg-dev, part of build-essential).
+  find_program(TELEARM_DPKG_SHLIBDEPS dpkg-shlibdeps)
+  if(TELEARM_DPKG_SHLIBDEPS)
+    target_compile_definitions(telearm_install_cli_tests PRIVATE TELEARM_TEST_CPACK="${CMAKE_CPACK_COMMAND}")
+  endif()
+  add_dependencies(telearm_install_cli_tests telearm telearm-avrsim telearm-bussim telearm_firmware telearm_web)
+endif()
