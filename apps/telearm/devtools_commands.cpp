@@ -437,6 +437,19 @@ void add_doctor_command(CLI::App& app) {
     else
       d.ok(fmt::format("web port: {}:{} is free", o->listen, o->port));
 
+    // Whether the browser can reach the printed link: a loopback address opens only on this
+    // machine, which is not where the browser is when this shell came over SSH.
+    const bool loopback = o->listen.rfind("127.", 0) == 0 || o->listen == "::1" || o->listen == "localhost";
+    if (const char* ssh = std::getenv("SSH_CONNECTION"); ssh && *ssh && loopback)
+      d.warn(fmt::format("browser: this shell came over SSH, and the link (http://{}:{}/...) opens only on this machine: forward it "
+                         "(ssh -L {}:127.0.0.1:{} THIS-HOST, then open the link on yours) or give telearm run --listen an address "
+                         "the browser's machine reaches",
+                         o->listen, o->port, o->port, o->port));
+    else if (loopback)
+      d.ok(fmt::format("browser: the link (http://{}:{}/...) opens in a browser on this machine", o->listen, o->port));
+    else
+      d.info(fmt::format("browser: the link uses {}: other machines reach it if their network and firewall let them", o->listen));
+
     // Serial ports (only a real arm needs one).
     const PortRoots roots = roots_with(o->sys, o->dev);
     const std::vector<SerialPort> ports = list_serial_ports(roots);

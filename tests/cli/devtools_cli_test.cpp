@@ -459,7 +459,7 @@ TEST(DoctorCli, AUiDirWithoutTheBuiltUiFailsWithTheFix) {
   EXPECT_EQ(env.r.exit_code, 1) << env.r.out;
   EXPECT_EQ(env.line_for("UI:").rfind("FAIL  UI: /nonexistent/dist from $TELEARM_WEB_DIR has no index.html: point it at a built UI", 0), 0u)
       << env.r.out;
-  EXPECT_EQ(env.lines.back(), "doctor: 1 problem to fix before telearm run works (0 warnings)") << env.r.out;
+  EXPECT_EQ(env.lines.back().rfind("doctor: 1 problem to fix before telearm run works (", 0), 0u) << env.r.out;
   const fs::path empty = temp_dir("noweb");
   const DoctorRun opt = doctor("", "--web-dir " + empty.string() + " --port " + std::to_string(free_tcp_port()));
   EXPECT_EQ(opt.r.exit_code, 1) << opt.r.out;
@@ -475,6 +475,17 @@ TEST(DoctorCli, AMissingSimulatorOrFirmwareFails) {
   const DoctorRun fw = doctor("TELEARM_FIRMWARE_ELF=/nonexistent.elf", "--port " + std::to_string(free_tcp_port()));
   EXPECT_EQ(fw.r.exit_code, 1) << fw.r.out;
   EXPECT_EQ(fw.line_for("firmware ELF:").rfind("FAIL  firmware ELF: not found (/nonexistent.elf from $TELEARM_FIRMWARE_ELF)", 0), 0u) << fw.r.out;
+}
+
+TEST(DoctorCli, OverSshTheLoopbackLinkGetsTheForwardingHint) {
+  const unsigned short port = free_tcp_port();
+  const DoctorRun local = doctor("SSH_CONNECTION=", "--port " + std::to_string(port));
+  EXPECT_EQ(local.line_for("browser:").rfind("ok    browser:", 0), 0u) << local.r.out;
+  // Addresses from the documentation range: only a string here, nothing is sent anywhere.
+  const DoctorRun ssh = doctor("SSH_CONNECTION='192.0.2.10 50000 192.0.2.20 22'", "--port " + std::to_string(port));
+  EXPECT_EQ(ssh.r.exit_code, 0) << ssh.r.out;  // a warning: the station itself is fine
+  EXPECT_EQ(ssh.line_for("browser:").rfind("warn  browser: this shell came over SSH", 0), 0u) << ssh.r.out;
+  EXPECT_NE(ssh.line_for("browser:").find("ssh -L " + std::to_string(port) + ":127.0.0.1:" + std::to_string(port)), std::string::npos) << ssh.r.out;
 }
 
 TEST(DoctorCli, AWebPortInUseFailsWithTheFix) {
