@@ -93,16 +93,17 @@ TEST_F(Installed, DoctorFindsEverythingUnderThePrefix) {
   EXPECT_NE(r.out.find("(installed layout)"), std::string::npos) << r.out;
 }
 
-TEST_F(Installed, RunServesTheInstalledUi) {
-  // A mark only the installed copy has: the page must come from the prefix.
-  const fs::path index = prefix() / "share/telearm/web/index.html";
+// telearm run --robot sim from `bin`: its link must answer with the UI under `share`, which gets
+// a mark only that copy has (so the page cannot be the build tree's).
+void expect_run_serves_its_own_ui(const fs::path& bin, const fs::path& share, const fs::path& scratch, const std::string& env) {
+  const fs::path index = share / "web/index.html";
   const std::string original = slurp(index);
   const std::string mark = "<!-- installed copy " + std::to_string(::getpid()) + " -->";
   write_file(index, original + mark);
-  Background run("env " + env() + telearm() + " run --robot sim --port 0 --calibration builtin --db " + (root_ / "rec.sqlite").string(),
-                 (root_ / "run-stderr.txt").string());
+  Background run("env " + env + (bin / "telearm").string() + " run --robot sim --port 0 --calibration builtin --db " + (scratch / "rec.sqlite").string(),
+                 (scratch / "run-stderr.txt").string());
   const std::string link = run.read_line(60s);
-  ASSERT_EQ(link.rfind("http://127.0.0.1:", 0), 0u) << "no link; stderr: " << slurp(root_ / "run-stderr.txt");
+  ASSERT_EQ(link.rfind("http://127.0.0.1:", 0), 0u) << "no link; stderr: " << slurp(scratch / "run-stderr.txt");
   const auto colon = link.rfind(':');
   const auto slash = link.find('/', colon);
   const auto port = static_cast<unsigned short>(std::stoi(link.substr(colon + 1, slash - colon - 1)));
@@ -113,9 +114,13 @@ TEST_F(Installed, RunServesTheInstalledUi) {
   EXPECT_EQ(page.status, 200);
   EXPECT_NE(page.body.find(mark), std::string::npos) << page.body.substr(0, 300);
   const std::string about = run.read_line(10s);
-  EXPECT_NE(about.find("UI " + fs::weakly_canonical(prefix() / "share/telearm/web").string()), std::string::npos) << about;
+  EXPECT_NE(about.find("UI " + fs::weakly_canonical(share / "web").string()), std::string::npos) << about;
   EXPECT_EQ(run.stop(), 0);
   write_file(index, original);
+}
+
+TEST_F(Installed, RunServesTheInstalledUi) {
+  expect_run_serves_its_own_ui(prefix() / "bin", prefix() / "share/telearm", root_, env());
 }
 
 #ifdef TELEARM_TEST_CPACK
@@ -160,6 +165,7 @@ TEST_F(Installed, TheDebHasItsFieldsAndRunsFromWhereItUnpacks) {
   EXPECT_NE(doc.out.find("ok    firmware ELF: " + fs::weakly_canonical(unpacked / "usr/share/telearm/firmware/telearm_fw.elf").string() + " (installed)"),
             std::string::npos)
       << doc.out;
+  expect_run_serves_its_own_ui(unpacked / "usr/bin", unpacked / "usr/share/telearm", root_, env());
 }
 #endif
 
