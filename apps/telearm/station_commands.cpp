@@ -101,7 +101,8 @@ std::unique_ptr<station::Station> make_station(const StationCliOptions& o) {
 
 namespace {
 
-// The built UI: --web-dir, else $TELEARM_WEB_DIR, else the source tree's web/dist.
+// The built UI: --web-dir, else $TELEARM_WEB_DIR (an installed telearm sets it to
+// PREFIX/share/telearm/web: resources.hpp), else the source tree's web/dist.
 std::string web_dir(const std::string& given) {
   if (!given.empty()) return given;
   if (const char* env = std::getenv("TELEARM_WEB_DIR"); env && *env) return env;
@@ -129,7 +130,7 @@ void add_station_commands(CLI::App& app) {
   run->add_option("--listen", rc->listen, "Address to bind (loopback by default: other machines need an explicit address)")->capture_default_str();
   run->add_option("--port", rc->port, "TCP port (0: any free port)")->capture_default_str();
   run->add_option("--token", rc->token, "Access token (default: a fresh random one per start)");
-  run->add_option("--web-dir", rc->web, "The built UI (default: web/dist of this source tree)");
+  run->add_option("--web-dir", rc->web, "The built UI (default: the installed share/telearm/web, else web/dist of this source tree)");
   run->add_option("--telemetry-hz", rc->telemetry_hz, "State push rate to the browsers")->capture_default_str();
   run->callback([rc] {
     if (!(rc->telemetry_hz >= 1 && rc->telemetry_hz <= 500))
