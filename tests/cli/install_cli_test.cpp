@@ -75,6 +75,14 @@ TEST_F(Installed, VersionAndFkRunFromThePrefix) {
   const std::vector<double> q = {10 * M_PI / 180, -20 * M_PI / 180, 30 * M_PI / 180, 40 * M_PI / 180, 50 * M_PI / 180};
   const Eigen::Isometry3d T = tool_pose(m, q);
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(j["position_mm"][i].get<double>(), T.translation()[i], 1e-9) << fk.out;
+  // The same file is in the source tree: break the installed copy, and fk must trip over it.
+  const fs::path urdf = prefix() / "share/telearm/models/so101/so101_new_calib.urdf";
+  const std::string original = slurp(urdf);
+  write_file(urdf, "not a URDF");
+  const auto broken = run_command_env(env(), telearm() + " fk --model so101 --deg 0 0 0 0 0 --json");
+  write_file(urdf, original);
+  EXPECT_NE(broken.exit_code, 0) << broken.out;
+  EXPECT_NE(broken.err.find("share/telearm/models/so101/so101_new_calib.urdf"), std::string::npos) << broken.err;
 }
 
 TEST_F(Installed, DoctorFindsEverythingUnderThePrefix) {
