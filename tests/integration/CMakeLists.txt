@@ -93,6 +93,7 @@ if(TELEARM_FIRMWARE_ELF)
   target_link_libraries(link_corruption_avrsim_test PRIVATE telearm_avrsim_testkit telearm_link util
                         GTest::gtest GTest::gtest_main)
   telearm_warnings(link_corruption_avrsim_test)
+  telearm_test_optimization(link_corruption_avrsim_test)
   gtest_discover_tests(link_corruption_avrsim_test
     PROPERTIES LABELS integration RUN_SERIAL TRUE TIMEOUT 480 DISCOVERY_TIMEOUT 60)
   target_include_directories(link_cli_avrsim_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/cli)
