@@ -11,8 +11,14 @@
 //   clear          forget the joint's references   show            print the pending calibration
 //   save           write it (--out)                quit            disarm and leave
 // The same steps are messages for the UI and scripts (docs/api.md: calibration_record, ...).
+//
+// LeRobot files (docs/bus-servos.md "LeRobot calibrations"), no arm needed:
+//   --import-lerobot FILE.json [-o OUT]   write telearm's calibration for --model (default: the saved one)
+//   --export-lerobot OUT.json             write the calibration (--calibration, else the saved one) as LeRobot's
 #include "commands.hpp"
 
+#include "telearm/model/model_file.hpp"
+#include "telearm/station/lerobot_calibration.hpp"
 #include "telearm/station/script_runner.hpp"
 #include "telearm/station/station.hpp"
 
@@ -20,6 +26,8 @@
 #include <nlohmann/json.hpp>
 
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <optional>
 #include <sstream>
@@ -163,6 +171,51 @@ class CalibrationConsole {
   bool unsaved_ = false;
 };
 
+nlohmann::json read_json_file(const std::string& path, const char* what) {
+  std::ifstream in(path);
+  if (!in) throw std::invalid_argument(fmt::format("{}: cannot open '{}'", what, path));
+  try {
+    return nlohmann::json::parse(in);
+  } catch (const nlohmann::json::parse_error& e) {
+    throw std::invalid_argument(fmt::format("{}: '{}' is not valid JSON: {}", what, path, e.what()));
+  }
+}
+
+void import_lerobot(const StationCliOptions& o, const std::string& file, std::string out) {
+  const RobotModel model = load_model(o.model, {o.base_link, o.tip_link});
+  const LerobotImport r = import_lerobot_calibration(read_json_file(file, "--import-lerobot"), model, file);
+  for (const std::string& note : r.notes) std::fprintf(stderr, "telearm calibrate: %s\n", note.c_str());
+  if (out.empty()) out = default_calibration_path(model.name());
+  save_calibration(r.calibration, out);
+  for (int i = 0; i < model.dof(); ++i) {
+    const JointCalibration& j = r.calibration.joints[static_cast<std::size_t>(i)];
+    double lo = 0, hi = 0;
+    r.calibration.joint_range_rad(i, lo, hi);
+    std::printf("%-14s <- motor %-14s id %3d  drive_mode %d  ticks %4d..%4d (mid %.1f)  joint %.1f..%.1f deg\n", model.actuated_joint(i).name.c_str(),
+                j.bus->motor.c_str(), j.bus->id, j.bus->drive_mode, j.bus->range_min_tick, j.bus->range_max_tick, j.bus->center_tick, lo / kDeg, hi / kDeg);
+  }
+  if (const auto& g = r.calibration.gripper_bus)
+    std::printf("%-14s <- motor %-14s id %3d  drive_mode %d  ticks %4d..%4d (0..100 %%)\n", "gripper", g->motor.c_str(), g->id, g->drive_mode,
+                g->range_min_tick, g->range_max_tick);
+  std::printf("wrote %s (start the station with --calibration %s)\n", out.c_str(), out.c_str());
+}
+
+void export_lerobot(const StationCliOptions& o, const std::string& out) {
+  const RobotModel model = load_model(o.model, {o.base_link, o.tip_link});
+  std::string from = o.calibration;
+  if (from.empty() && std::filesystem::exists(default_calibration_path(model.name()))) from = default_calibration_path(model.name());
+  const Calibration cal = load_calibration(from, model);
+  const LerobotExport r = export_lerobot_calibration(cal, model);
+  for (const std::string& note : r.notes) std::fprintf(stderr, "telearm calibrate: %s\n", note.c_str());
+  const std::filesystem::path target(out);
+  if (target.has_parent_path()) std::filesystem::create_directories(target.parent_path());
+  std::ofstream f(out, std::ios::trunc);
+  f << r.doc.dump(4) << "\n";
+  f.flush();
+  if (!f) throw std::runtime_error(fmt::format("--export-lerobot: cannot write '{}'", out));
+  std::printf("wrote %s: %zu motors from %s\n", out.c_str(), r.doc.size(), from.empty() || from == "builtin" ? "the built-in calibration" : from.c_str());
+}
+
 }  // namespace
 
 void add_calibrate_command(CLI::App& app) {
@@ -170,6 +223,7 @@ void add_calibrate_command(CLI::App& app) {
     StationCliOptions station;
     int joint = 0;
     double step_deg = 1;
+    std::string import_lerobot, export_lerobot, out;
   };
   auto c = std::make_shared<CalibrateCli>();
   c->station.use_saved_calibration = true;
@@ -178,7 +232,15 @@ void add_calibrate_command(CLI::App& app) {
   add_station_options(cal, c->station);
   cal->add_option("--joint", c->joint, "Joint to start with (0-based)")->capture_default_str();
   cal->add_option("--step-deg", c->step_deg, "Jog step of '+' and '-' (deg)")->capture_default_str();
+  auto* imp = cal->add_option("--import-lerobot", c->import_lerobot,
+                               "Convert a LeRobot calibration file for --model into telearm's (written to -o, default the saved calibration) and leave");
+  auto* exp = cal->add_option("--export-lerobot", c->export_lerobot,
+                              "Write the calibration (--calibration, else the saved one, else built in) as a LeRobot calibration file and leave");
+  imp->excludes(exp);
+  cal->add_option("-o,--out", c->out, "--import-lerobot: where telearm's calibration goes (default: the saved one for the model)")->needs(imp);
   cal->callback([c] {
+    if (!c->import_lerobot.empty()) return import_lerobot(c->station, c->import_lerobot, c->out);
+    if (!c->export_lerobot.empty()) return export_lerobot(c->station, c->export_lerobot);
     if (!(c->step_deg > 0 && c->step_deg <= 30)) throw std::invalid_argument(fmt::format("--step-deg: expected 0 < step <= 30, got {}", c->step_deg));
     auto st = make_station(c->station);
     if (c->joint < 0 || c->joint >= st->model().dof())

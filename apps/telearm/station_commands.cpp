@@ -6,6 +6,7 @@
 #include "telearm/model/model_file.hpp"
 #include "telearm/model/urdf_import.hpp"
 #include "telearm/server/web_server.hpp"
+#include "telearm/station/lerobot_calibration.hpp"
 #include "telearm/station/robot_backend.hpp"
 #include "telearm/station/script_runner.hpp"
 #include "telearm/station/station.hpp"
@@ -25,6 +26,7 @@
 #include <memory>
 #include <sstream>
 #include <thread>
+#include <tuple>
 #include <type_traits>
 
 namespace telearm::cli {
@@ -39,7 +41,12 @@ std::string self_path() {
 
 }  // namespace
 
-Calibration load_calibration(const std::string& path, const RobotModel& model) {
+namespace {
+
+// A telearm calibration file, or a LeRobot one (detected by its shape: lerobot_calibration.hpp),
+// imported onto the model with the same mapping as `calibrate --import-lerobot`.
+Calibration load_calibration_file(const std::string& path, const RobotModel& model, bool& lerobot) {
+  lerobot = false;
   if (path.empty() || path == "builtin") return Calibration::default_for(model);
   std::ifstream in(path);
   if (!in) throw std::invalid_argument(fmt::format("--calibration: cannot open '{}'", path));
@@ -49,9 +56,22 @@ Calibration load_calibration(const std::string& path, const RobotModel& model) {
   } catch (const nlohmann::json::parse_error& e) {
     throw std::invalid_argument(fmt::format("--calibration: '{}' is not valid JSON: {}", path, e.what()));
   }
+  if (is_lerobot_calibration(doc)) {
+    lerobot = true;
+    LerobotImport imported = import_lerobot_calibration(doc, model, path);
+    for (const std::string& note : imported.notes) std::fprintf(stderr, "telearm: %s\n", note.c_str());
+    return std::move(imported.calibration);
+  }
   Calibration cal = Calibration::from_json(doc, path);
   cal.validate(model);
   return cal;
+}
+
+}  // namespace
+
+Calibration load_calibration(const std::string& path, const RobotModel& model) {
+  bool lerobot = false;
+  return load_calibration_file(path, model, lerobot);
 }
 
 void add_station_options(CLI::App* cmd, StationCliOptions& o) {
@@ -119,7 +139,8 @@ std::unique_ptr<station::Station> make_station(const StationCliOptions& o) {
     cal_file = saved;
     std::fprintf(stderr, "telearm: calibration from %s (saved earlier; --calibration builtin ignores it)\n", saved.c_str());
   }
-  Calibration cal = load_calibration(cal_file, model);
+  bool lerobot = false;
+  Calibration cal = load_calibration_file(cal_file, model, lerobot);
   station::Scene scene;
   if (!o.scene.empty()) scene = station::Scene::load(o.scene);
   station::BackendOptions bo;
@@ -130,14 +151,21 @@ std::unique_ptr<station::Station> make_station(const StationCliOptions& o) {
   // range is what the backend's µs mean (robot_backend.hpp).
   bo.bus_baud = o.bus_baud;
   bo.bus_model = o.bus_model;
-  for (int id : parse_list<int>(o.bus_ids, "--bus-ids", 0, 253)) bo.bus_ids.push_back(static_cast<std::uint8_t>(id));
-  bo.bus_center_ticks = parse_list<double>(o.bus_centers, "--bus-centers", -1e6, 1e6);
-  bo.bus_dirs = parse_list<int>(o.bus_dirs, "--bus-dirs", -1, 1);
-  for (int d : bo.bus_dirs)
+  // The calibration's bus fields (ids, centre ticks, directions, ranges) when it has them;
+  // --bus-ids / --bus-centers / --bus-dirs override them channel by channel.
+  bus_map_into(cal, bo);
+  auto override_with = [](auto& from_calibration, const auto& given) {
+    if (from_calibration.size() < given.size()) from_calibration.resize(given.size());
+    std::copy(given.begin(), given.end(), from_calibration.begin());
+  };
+  std::vector<std::uint8_t> ids_given;
+  for (int id : parse_list<int>(o.bus_ids, "--bus-ids", 0, 253)) ids_given.push_back(static_cast<std::uint8_t>(id));
+  const std::vector<int> dirs_given = parse_list<int>(o.bus_dirs, "--bus-dirs", -1, 1);
+  for (int d : dirs_given)
     if (d == 0) throw std::invalid_argument(fmt::format("--bus-dirs: '{}' (expected 1 or -1 per channel)", o.bus_dirs));
-  int channels = cal.gripper_channel + 1;
-  for (const auto& j : cal.joints) channels = std::max(channels, j.servo_channel + 1);
-  bo.bus_channels = std::max(channels, 1);
+  override_with(bo.bus_ids, ids_given);
+  override_with(bo.bus_center_ticks, parse_list<double>(o.bus_centers, "--bus-centers", -1e6, 1e6));
+  override_with(bo.bus_dirs, dirs_given);
   bo.pulse_min_us = cal.pulse_min_us;
   bo.pulse_max_us = cal.pulse_max_us;
   {
@@ -147,9 +175,12 @@ std::unique_ptr<station::Station> make_station(const StationCliOptions& o) {
   station::StationOptions so;
   so.rate_hz = o.rate_hz;
   so.robot = o.robot;
-  so.calibration_path = !o.calibration_out.empty()                          ? o.calibration_out
-                        : !o.calibration.empty() && o.calibration != "builtin" ? o.calibration
-                                                                             : saved;
+  // The jaw's travel from its bus range (LeRobot's 0..100 %), when the calibration has one.
+  if (const auto grip = cal.gripper_servo_deg()) std::tie(so.gripper_closed_servo_deg, so.gripper_open_servo_deg) = *grip;
+  // calibration_save writes telearm's format: never over a LeRobot file.
+  so.calibration_path = !o.calibration_out.empty()                                       ? o.calibration_out
+                        : !o.calibration.empty() && o.calibration != "builtin" && !lerobot ? o.calibration
+                                                                                          : saved;
   if (!o.db.empty()) {
     const std::filesystem::path parent = std::filesystem::path(o.db).parent_path();
     if (!parent.empty()) std::filesystem::create_directories(parent);

@@ -12,3 +12,7 @@ telearm_test(telearm_station_urdf_cli_tests LABELS cli SOURCES station_urdf_cli_
 target_compile_definitions(telearm_station_urdf_cli_tests PRIVATE TELEARM_CLI="$<TARGET_FILE:telearm>"
                                                                   TELEARM_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
 add_dependencies(telearm_station_urdf_cli_tests telearm)
+# LeRobot calibration files: calibrate --import-lerobot / --export-lerobot, --calibration LEROBOT.json.
+telearm_test(telearm_lerobot_cli_tests LABELS cli SOURCES lerobot_cli_test.cpp LIBS nlohmann_json::nlohmann_json)
+target_compile_definitions(telearm_lerobot_cli_tests PRIVATE TELEARM_CLI="$<TARGET_FILE:telearm>")
+add_dependencies(telearm_lerobot_cli_tests telearm telearm-bussim)

@@ -6,7 +6,11 @@
 //    (drop + corrupt, a silent servo): counted, held in LINK_LOST naming the servo in the
 //    state, never re-armed by itself, reset once it answers;
 //  - `--robot bussim` as `telearm run` builds it (make_backend spawning telearm-bussim with
-//    fault injection on its command line).
+//    fault injection on its command line);
+//  - a LeRobot calibration (lerobot_calibration.hpp) through the same chain as `telearm run
+//    --calibration FILE`: drive_mode 1 turns the servo's ticks the other way for the same joint
+//    command, ticks are LeRobot's own (present = mid + q * 4095/360 with its Homing_Offset in the
+//    servo), and the joint limits the Station enforces are range_min/max's.
 #include <gtest/gtest.h>
 #include <pty.h>
 #include <termios.h>
@@ -16,6 +20,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <memory>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -23,6 +28,7 @@
 #include "telearm/link/serial_transport.hpp"
 #include "telearm/model/model_file.hpp"
 #include "telearm/station/bus_backend.hpp"
+#include "telearm/station/lerobot_calibration.hpp"
 #include "telearm/station/station.hpp"
 
 namespace telearm::station {
@@ -60,10 +66,10 @@ class PtyEmulator {
 
 class BusStation : public ::testing::Test {
  protected:
-  void start(std::unique_ptr<RobotBackend> backend) {
+  void start(std::unique_ptr<RobotBackend> backend, std::optional<Calibration> calibration = std::nullopt, StationOptions options = {}) {
     const RobotModel model = load_model("so101");
     ASSERT_EQ(model.dof(), 5);
-    station = std::make_unique<Station>(model, Calibration::default_for(model), std::move(backend), StationOptions{});
+    station = std::make_unique<Station>(model, calibration ? *calibration : Calibration::default_for(model), std::move(backend), options);
     station->start(5s);
     ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::idle; }, 5s))
         << to_string(station->snapshot().state);
@@ -181,6 +187,83 @@ TEST_F(BusStation, RobotBussimSpawnsTheEmulatorWithFaultInjection) {
   const json st = station->state();
   EXPECT_EQ(st["device"]["servos"].size(), 6u) << st["device"].dump();
   EXPECT_EQ(st["device"]["servos"][5]["id"], 6);
+}
+
+// LeRobot's calibration for the emulated SO-101. Homing offsets as LeRobot leaves them in the
+// servos (poked into the emulator before connect), so Present_Position is LeRobot's frame; the
+// servos start at actual tick 2048, inside every range.
+json lerobot_file(int lift_drive_mode) {
+  return json{{"shoulder_pan", {{"id", 1}, {"drive_mode", 0}, {"homing_offset", 100}, {"range_min", 900}, {"range_max", 3100}}},
+              {"shoulder_lift", {{"id", 2}, {"drive_mode", lift_drive_mode}, {"homing_offset", -150}, {"range_min", 1000}, {"range_max", 3000}}},
+              {"elbow_flex", {{"id", 3}, {"drive_mode", 0}, {"homing_offset", 60}, {"range_min", 1200}, {"range_max", 2800}}},
+              {"wrist_flex", {{"id", 4}, {"drive_mode", 0}, {"homing_offset", 0}, {"range_min", 1100}, {"range_max", 3100}}},
+              {"wrist_roll", {{"id", 5}, {"drive_mode", 0}, {"homing_offset", 0}, {"range_min", 100}, {"range_max", 3995}}},
+              {"gripper", {{"id", 6}, {"drive_mode", 0}, {"homing_offset", 30}, {"range_min", 1500}, {"range_max", 2900}}}};
+}
+
+TEST_F(BusStation, LerobotCalibrationDirectionTicksAndLimits) {
+  const RobotModel model = load_model("so101");
+  double lift_delta[2] = {0, 0};
+  for (int drive_mode : {0, 1}) {
+    SCOPED_TRACE("shoulder_lift drive_mode " + std::to_string(drive_mode));
+    const json file = lerobot_file(drive_mode);
+    const Calibration cal = import_lerobot_calibration(file, model, "lerobot.json").calibration;
+    PtyEmulator bus(so101_servos());
+    for (const auto& [name, m] : file.items()) bus.emulator.poke(m["id"].get<std::uint8_t>(), "Homing_Offset", m["homing_offset"].get<int>());
+    // The chain `telearm run --robot feetech:DEV --calibration lerobot.json` builds.
+    BackendOptions bo;
+    bus_map_into(cal, bo);
+    StationOptions so;
+    std::tie(so.gripper_closed_servo_deg, so.gripper_open_servo_deg) = *cal.gripper_servo_deg();
+    start(make_bus_backend({link::serial_factory(bus.pty, 1'000'000), "feetech " + bus.pty, {}}, bus_backend_options(bus::Protocol::feetech, bo)),
+          cal, so);
+    arm();
+    // LeRobot's reading of each servo, from its own formula (motors_bus.py, DEGREES), with
+    // drive_mode 1 read as reversed.
+    auto lerobot_deg = [&](const char* motor) {
+      const json& m = file[motor];
+      const double mid = (m["range_min"].get<double>() + m["range_max"].get<double>()) / 2;
+      const double present = static_cast<double>(bus.emulator.get(m["id"].get<std::uint8_t>(), "Present_Position"));
+      return (m["drive_mode"] == 1 ? -1 : 1) * (present - mid) * 360 / 4095;
+    };
+    const std::vector<double> q0 = {0, 0, 0, 0, 0};
+    ok({{"type", "joint_target"}, {"deg", q0}});
+    ASSERT_TRUE(measured_at(q0, 8s)) << station->state().dump();
+    const double lift0 = static_cast<double>(bus.emulator.get(2, "Present_Position"));
+    const std::vector<double> q1 = {-20, 15, 30, -25, 40};
+    ok({{"type", "joint_target"}, {"deg", q1}});
+    ASSERT_TRUE(measured_at(q1, 8s)) << station->state().dump();
+    const char* motors[] = {"shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll"};
+    for (std::size_t j = 0; j < q1.size(); ++j) EXPECT_NEAR(lerobot_deg(motors[j]), q1[j], 0.15) << motors[j];
+    lift_delta[drive_mode] = static_cast<double>(bus.emulator.get(2, "Present_Position")) - lift0;
+    EXPECT_NEAR(std::abs(lift_delta[drive_mode]), 15 * 4095.0 / 360, 1.5);
+    // LeRobot's homing offsets stayed in the servos (no travel crosses the seam).
+    EXPECT_EQ(bus.emulator.get(2, "Homing_Offset"), -150);
+    // Limits: elbow_flex's range 1200..2800 is +-800 ticks = +-70.33 deg, narrower than the
+    // URDF's +-96.8 deg: the Station takes 70 and refuses 71.
+    const double elbow_half = 800 * 360.0 / 4095;
+    EXPECT_NEAR(station->model().upper_limits()[2] * kDegPerRad, elbow_half, 1e-6);
+    EXPECT_NEAR(station->model().lower_limits()[2] * kDegPerRad, -elbow_half, 1e-6);
+    const json refused = station->handle({{"type", "joint_target"}, {"deg", {-20, 15, 71, -25, 40}}});
+    EXPECT_FALSE(refused.value("ok", true)) << refused.dump();
+    EXPECT_NE(refused.value("error", std::string()).find("outside the joint's range"), std::string::npos) << refused.dump();
+    const std::vector<double> q2 = {-20, 15, 70, -25, 40};
+    ok({{"type", "joint_target"}, {"deg", q2}});
+    ASSERT_TRUE(measured_at(q2, 8s)) << station->state().dump();
+    EXPECT_NEAR(static_cast<double>(bus.emulator.get(3, "Present_Position")), 2000 + 70 * 4095.0 / 360, 1.5);
+    // The jaw: open is range_max, closed range_min (LeRobot's 100 % and 0 %).
+    ok({{"type", "gripper"}, {"open", 1.0}});
+    EXPECT_TRUE(station->wait_for([&](const StationSnapshot&) { return std::abs(bus.emulator.get(6, "Present_Position") - 2900) <= 2; }, 3s))
+        << bus.emulator.get(6, "Present_Position");
+    ok({{"type", "gripper"}, {"open", 0.0}});
+    EXPECT_TRUE(station->wait_for([&](const StationSnapshot&) { return std::abs(bus.emulator.get(6, "Present_Position") - 1500) <= 2; }, 3s))
+        << bus.emulator.get(6, "Present_Position");
+    station->stop();
+    station.reset();
+  }
+  // The same +15 deg on shoulder_lift: ticks up with drive_mode 0, down with drive_mode 1.
+  EXPECT_GT(lift_delta[0], 100);
+  EXPECT_LT(lift_delta[1], -100);
 }
 
 }  // namespace

@@ -135,8 +135,23 @@ class BusBackend final : public RobotBackend, private BackendTestHooks {
     for (int d : o_.dir)
       if (d != 1 && d != -1) throw BackendError("bus backend: dir " + std::to_string(d) + " (expected +1 or -1)");
     n_ = o_.ids.size();
+    const double turn = model_.ticks_per_turn;
     for (std::size_t i = 0; i < kBackendChannels; ++i) {
-      maps_[i] = TickMap{o_.center_tick[i], o_.dir[i], static_cast<double>(model_.ticks_per_turn), o_.pulse_min_us, o_.pulse_max_us};
+      // Ticks given in the frame of a servo holding frame_homing_offset -> the raw frame
+      // (Feetech: Present = Actual - Offset; Dynamixel: Present = Actual + Offset).
+      const double h = o_.frame_homing_offset[i];
+      if (!std::isfinite(h)) throw BackendError("bus backend: homing offset of channel " + std::to_string(i) + " is not finite");
+      const double to_raw = o_.protocol == bus::Protocol::feetech ? h : -h;
+      maps_[i] = TickMap{o_.center_tick[i] + to_raw, o_.dir[i], turn, o_.pulse_min_us, o_.pulse_max_us};
+      lo_us_[i] = o_.pulse_min_us;
+      hi_us_[i] = o_.pulse_max_us;
+      if (std::isfinite(o_.min_tick[i]) || std::isfinite(o_.max_tick[i])) {
+        if (!(std::isfinite(o_.min_tick[i]) && std::isfinite(o_.max_tick[i]) && o_.min_tick[i] < o_.max_tick[i]))
+          throw BackendError("bus backend: tick range of channel " + std::to_string(i) + " (expected min < max, both given)");
+        const double a = maps_[i].us_from_ticks(o_.min_tick[i] + to_raw), b = maps_[i].us_from_ticks(o_.max_tick[i] + to_raw);
+        lo_us_[i] = std::min(a, b);
+        hi_us_[i] = std::max(a, b);
+      }
       goal_us_[i] = maps_[i].us_from_servo_deg(90);
       current_us_[i] = goal_us_[i];
     }
@@ -203,8 +218,9 @@ class BusBackend final : public RobotBackend, private BackendTestHooks {
         counters_.refused.fetch_add(1, std::memory_order_relaxed);
         return;
       }
-      // The servo's usable range is the calibration's 0..180 deg: outside it, clamped and reported.
-      us[i] = std::clamp(v, o_.pulse_min_us, o_.pulse_max_us);
+      // The servo's usable range is the calibration's 0..180 deg (or its bus range in ticks):
+      // outside it, clamped and reported.
+      us[i] = std::clamp(v, lo_us_[i], hi_us_[i]);
       if (us[i] != v && i < n_) mask = static_cast<std::uint8_t>(mask | (1u << i));
     }
     {
@@ -418,8 +434,8 @@ class BusBackend final : public RobotBackend, private BackendTestHooks {
       // Feetech: Present = Actual - Offset; Dynamixel: Present = Actual + Offset.
       const auto shift_of = [&](std::int64_t off) { return feetech ? static_cast<double>(off) : -static_cast<double>(off); };
       std::int64_t want_offset = *offset;
-      const double lo = std::min(m.ticks_from_us(o_.pulse_min_us), m.ticks_from_us(o_.pulse_max_us)) - shift_of(*offset);
-      const double hi = std::max(m.ticks_from_us(o_.pulse_min_us), m.ticks_from_us(o_.pulse_max_us)) - shift_of(*offset);
+      const double lo = std::min(m.ticks_from_us(lo_us_[i]), m.ticks_from_us(hi_us_[i])) - shift_of(*offset);
+      const double hi = std::max(m.ticks_from_us(lo_us_[i]), m.ticks_from_us(hi_us_[i])) - shift_of(*offset);
       if (lo < 0 || hi > turn - 1) {
         // Centre the travel in the register frame: register = raw - shift = turn / 2 at center_tick.
         double shift = std::round(m.center_tick - turn / 2);
@@ -865,6 +881,7 @@ class BusBackend final : public RobotBackend, private BackendTestHooks {
   const bus::ModelInfo& model_;
   std::size_t n_ = 0;
   std::array<TickMap, kBackendChannels> maps_{};
+  std::array<double, kBackendChannels> lo_us_{}, hi_us_{};  // per channel: the goals' clamp (servo 0..180 deg or the bus range)
 
   // Bus thread only (and connect() before the thread starts).
   BusPort port_;

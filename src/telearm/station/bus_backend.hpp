@@ -33,6 +33,7 @@
 #pragma once
 
 #include <array>
+#include <cmath>
 #include <chrono>
 #include <cstdint>
 #include <functional>
@@ -71,6 +72,13 @@ struct BusBackendOptions {
   std::vector<std::uint8_t> ids;      // channel i -> ids[i]; empty: 1..6 (at most kBackendChannels)
   std::array<double, kBackendChannels> center_tick{2048, 2048, 2048, 2048, 2048, 2048};
   std::array<int, kBackendChannels> dir{1, 1, 1, 1, 1, 1};
+  // Per channel, from the calibration's bus fields (calibration.hpp BusServoCalibration): the
+  // Homing_Offset whose Present_Position frame center_tick and the range are given in (0: the raw
+  // frame), and the allowed travel in ticks (NaN: servo 0..180 deg, the pulse range). Goals are
+  // clamped to the travel, and the seam check at connect uses it.
+  std::array<double, kBackendChannels> frame_homing_offset{0, 0, 0, 0, 0, 0};
+  std::array<double, kBackendChannels> min_tick{NAN, NAN, NAN, NAN, NAN, NAN};
+  std::array<double, kBackendChannels> max_tick{NAN, NAN, NAN, NAN, NAN, NAN};
   double pulse_min_us = 544, pulse_max_us = 2400;  // the calibration's pulse range (and the clamp)
   double max_speed_deg_per_s = 90;    // written to the servos (Feetech Goal_Velocity, Dynamixel Profile_Velocity)
   int feetech_acceleration = 50;      // STS Acceleration register (its own units; LeRobot writes 254 = none)
@@ -88,6 +96,10 @@ struct BusPort {
   std::string description;            // "feetech /dev/ttyUSB0 @1000000"
   std::shared_ptr<void> keep_alive;   // the emulator process behind a `bussim` port
 };
+
+/// The bus backend's options from BackendOptions (ids 1..bus_channels unless given; the
+/// per-channel tick map; robot_backend.cpp). Throws BackendError for more values than channels.
+BusBackendOptions bus_backend_options(bus::Protocol protocol, const BackendOptions& options);
 
 std::unique_ptr<RobotBackend> make_bus_backend(BusPort port, BusBackendOptions options);
 

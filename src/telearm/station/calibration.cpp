@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <cstdint>
 #include <set>
 #include <stdexcept>
 
@@ -33,7 +34,62 @@ void only_keys(const json& j, const std::set<std::string>& keys, const std::stri
     if (!keys.count(k)) fail(where, fmt::format("unknown key '{}'", k));
 }
 
+int integer(const json& j, const char* key, const std::string& where, long lo, long hi) {
+  if (!j.contains(key)) fail(where, fmt::format("missing field '{}' (expected an integer {}..{})", key, lo, hi));
+  const json& v = j[key];
+  if (!v.is_number_integer()) fail(where, fmt::format("field '{}' must be an integer {}..{}, got {}", key, lo, hi, v.dump()));
+  const long x = v.is_number_unsigned() ? static_cast<long>(std::min<std::uint64_t>(v.get<std::uint64_t>(), 1ul << 40)) : v.get<long>();
+  if (x < lo || x > hi) fail(where, fmt::format("field '{}' must be an integer {}..{}, got {}", key, lo, hi, x));
+  return static_cast<int>(x);
+}
+
+void check_bus(const BusServoCalibration& b, const std::string& w) {
+  if (b.id < 0 || b.id > 253) fail(w, fmt::format("bus id must be 0..253, got {}", b.id));
+  if (b.drive_mode != 0 && b.drive_mode != 1) fail(w, fmt::format("bus drive_mode must be 0 or 1, got {}", b.drive_mode));
+  if (!std::isfinite(b.center_tick)) fail(w, "bus center_tick must be finite");
+  if (b.range_min_tick < 0 || b.range_max_tick > 4095 || b.range_min_tick >= b.range_max_tick)
+    fail(w, fmt::format("bus range must satisfy 0 <= range_min_tick < range_max_tick <= 4095, got {} .. {}", b.range_min_tick, b.range_max_tick));
+}
+
 }  // namespace
+
+json BusServoCalibration::to_json() const {
+  json j{{"id", id}, {"center_tick", center_tick}, {"drive_mode", drive_mode}, {"range_min_tick", range_min_tick},
+         {"range_max_tick", range_max_tick}, {"homing_offset", homing_offset}};
+  if (!motor.empty()) j["motor"] = motor;
+  return j;
+}
+
+BusServoCalibration BusServoCalibration::from_json(const json& j, const std::string& w) {
+  if (!j.is_object()) fail(w, fmt::format("expected an object with id, center_tick, drive_mode, range_min_tick, range_max_tick, homing_offset; got {}", j.dump()));
+  only_keys(j, {"id", "center_tick", "drive_mode", "range_min_tick", "range_max_tick", "homing_offset", "motor"}, w);
+  BusServoCalibration b;
+  b.id = integer(j, "id", w, 0, 253);
+  b.center_tick = num(j, "center_tick", w);
+  b.drive_mode = integer(j, "drive_mode", w, 0, 1);
+  b.range_min_tick = integer(j, "range_min_tick", w, 0, 4095);
+  b.range_max_tick = integer(j, "range_max_tick", w, 0, 4095);
+  b.homing_offset = integer(j, "homing_offset", w, -32768, 32767);
+  if (j.contains("motor")) {
+    if (!j["motor"].is_string()) fail(w, fmt::format("field 'motor' must be a string, got {}", j["motor"].dump()));
+    b.motor = j["motor"].get<std::string>();
+  }
+  check_bus(b, w);
+  return b;
+}
+
+bool Calibration::has_bus_map() const noexcept {
+  if (gripper_bus) return true;
+  return std::any_of(joints.begin(), joints.end(), [](const JointCalibration& j) { return j.bus.has_value(); });
+}
+
+std::optional<std::pair<double, double>> Calibration::gripper_servo_deg() const noexcept {
+  if (!gripper_bus) return std::nullopt;
+  const BusServoCalibration& b = *gripper_bus;
+  const double at_min = b.servo_deg_at(b.range_min_tick), at_max = b.servo_deg_at(b.range_max_tick);
+  // LeRobot's gripper: 0 % at range_min, 100 % at range_max; drive_mode 1 reads it the other way.
+  return b.drive_mode == 1 ? std::make_pair(at_max, at_min) : std::make_pair(at_min, at_max);
+}
 
 Calibration Calibration::thesis_default(const RobotModel& model) {
   const bool five = model.dof() == 5;
@@ -94,8 +150,13 @@ void Calibration::validate(const RobotModel& m) const {
     fail(where, fmt::format("expected {} joints (model '{}'), got {}", m.dof(), m.name(), joints.size()));
   if (!(std::isfinite(pulse_min_us) && std::isfinite(pulse_max_us) && pulse_min_us < pulse_max_us))
     fail(where, fmt::format("pulse range must be finite and increasing, got {} .. {} us", pulse_min_us, pulse_max_us));
-  std::set<int> used;
+  std::set<int> used, ids;
   if (gripper_channel >= 0) used.insert(gripper_channel);
+  if (gripper_bus) {
+    if (gripper_channel < 0) fail(where, "gripper_bus is given but gripper_channel is -1 (no gripper servo)");
+    check_bus(*gripper_bus, where + " gripper_bus");
+    ids.insert(gripper_bus->id);
+  }
   if (gripper_channel < -1 || gripper_channel > 5) fail(where, fmt::format("gripper_channel must be -1 or 0..5, got {}", gripper_channel));
   for (size_t i = 0; i < joints.size(); ++i) {
     const JointCalibration& j = joints[i];
@@ -107,6 +168,11 @@ void Calibration::validate(const RobotModel& m) const {
     if (!std::isfinite(j.offset_servo_deg)) fail(w, "offset_servo_deg must be finite");
     if (!(std::isfinite(j.servo_min_deg) && std::isfinite(j.servo_max_deg) && j.servo_min_deg <= j.servo_max_deg))
       fail(w, fmt::format("servo range must satisfy min <= max, got {} .. {}", j.servo_min_deg, j.servo_max_deg));
+    if (j.bus) {
+      if (j.servo_channel < 0) fail(w, "has bus fields but no servo channel (a virtual joint)");
+      check_bus(*j.bus, w + " bus");
+      if (!ids.insert(j.bus->id).second) fail(w, fmt::format("bus id {} is used twice", j.bus->id));
+    }
   }
 }
 
@@ -165,17 +231,20 @@ json Calibration::to_json() const {
   doc["pulse_min_us"] = pulse_min_us;
   doc["pulse_max_us"] = pulse_max_us;
   doc["gripper_channel"] = gripper_channel;
+  if (gripper_bus) doc["gripper_bus"] = gripper_bus->to_json();
   json js = json::array();
-  for (const JointCalibration& j : joints)
+  for (const JointCalibration& j : joints) {
     js.push_back({{"servo_channel", j.servo_channel}, {"sign", j.sign}, {"scale", j.scale}, {"offset_servo_deg", j.offset_servo_deg},
                   {"servo_min_deg", j.servo_min_deg}, {"servo_max_deg", j.servo_max_deg}});
+    if (j.bus) js.back()["bus"] = j.bus->to_json();
+  }
   doc["joints"] = js;
   return doc;
 }
 
 Calibration Calibration::from_json(const json& doc, const std::string& source) {
   if (!doc.is_object()) fail(source, "expected a JSON object");
-  only_keys(doc, {"telearm_calibration", "model", "pulse_min_us", "pulse_max_us", "gripper_channel", "joints"}, source);
+  only_keys(doc, {"telearm_calibration", "model", "pulse_min_us", "pulse_max_us", "gripper_channel", "gripper_bus", "joints"}, source);
   if (num(doc, "telearm_calibration", source) != 1) fail(source, "field 'telearm_calibration' must be 1 (the format version)");
   Calibration c;
   if (!doc.contains("model") || !doc["model"].is_string()) fail(source, "field 'model' must be a string");
@@ -183,12 +252,13 @@ Calibration Calibration::from_json(const json& doc, const std::string& source) {
   c.pulse_min_us = num(doc, "pulse_min_us", source);
   c.pulse_max_us = num(doc, "pulse_max_us", source);
   c.gripper_channel = static_cast<int>(num(doc, "gripper_channel", source));
+  if (doc.contains("gripper_bus")) c.gripper_bus = BusServoCalibration::from_json(doc["gripper_bus"], source + ": gripper_bus");
   if (!doc.contains("joints") || !doc["joints"].is_array()) fail(source, "field 'joints' must be an array");
   size_t k = 0;
   for (const json& j : doc["joints"]) {
     const std::string w = fmt::format("{}: joints[{}]", source, k++);
     if (!j.is_object()) fail(w, "expected an object");
-    only_keys(j, {"servo_channel", "sign", "scale", "offset_servo_deg", "servo_min_deg", "servo_max_deg"}, w);
+    only_keys(j, {"servo_channel", "sign", "scale", "offset_servo_deg", "servo_min_deg", "servo_max_deg", "bus"}, w);
     JointCalibration jc;
     jc.servo_channel = static_cast<int>(num(j, "servo_channel", w));
     jc.sign = num(j, "sign", w);
@@ -196,6 +266,7 @@ Calibration Calibration::from_json(const json& doc, const std::string& source) {
     jc.offset_servo_deg = num(j, "offset_servo_deg", w);
     jc.servo_min_deg = num(j, "servo_min_deg", w);
     jc.servo_max_deg = num(j, "servo_max_deg", w);
+    if (j.contains("bus")) jc.bus = BusServoCalibration::from_json(j["bus"], w + ".bus");
     c.joints.push_back(jc);
   }
   return c;

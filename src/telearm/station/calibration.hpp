@@ -13,9 +13,32 @@
 #include <optional>
 #include <span>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace telearm {
+
+/// A bus servo's map (optional, per joint and for the gripper; docs/bus-servos.md "LeRobot
+/// calibrations"): which servo, and where its ticks sit. Ticks are in the Present_Position frame
+/// of a servo holding `homing_offset` (LeRobot's frame; the bus backend converts them to the raw
+/// frame for the protocol: Feetech Present = Actual - Offset, Dynamixel Present = Actual + Offset).
+///   tick = center_tick + dir * (servo_deg - 90) * 4096 / 360,   dir = drive_mode ? -1 : +1
+/// The bus backend clamps goals to range_min_tick..range_max_tick (the servo's allowed travel),
+/// and the command line's --bus-ids / --bus-centers / --bus-dirs override these.
+struct BusServoCalibration {
+  int id = 1;                  // bus id, 0..253
+  double center_tick = 2048;   // the tick at servo_deg 90
+  int drive_mode = 0;          // 0, or 1: reversed (ticks fall as servo_deg grows)
+  int range_min_tick = 0, range_max_tick = 4095;  // allowed travel, 0 <= min < max <= 4095
+  int homing_offset = 0;       // the Homing_Offset the ticks are read with (kept for an export)
+  std::string motor;           // the LeRobot motor name it came from (empty: the joint's name)
+
+  [[nodiscard]] int dir() const noexcept { return drive_mode == 1 ? -1 : 1; }
+  /// servo_deg at a tick (the inverse of the map above).
+  [[nodiscard]] double servo_deg_at(double tick) const noexcept { return 90.0 + dir() * (tick - center_tick) * 360.0 / 4096.0; }
+  nlohmann::json to_json() const;
+  static BusServoCalibration from_json(const nlohmann::json& j, const std::string& where);
+};
 
 struct JointCalibration {
   int servo_channel = -1;          // firmware channel 0..5, or -1 for a virtual joint (held at 0)
@@ -23,6 +46,7 @@ struct JointCalibration {
   double scale = 1;                // servo degrees per joint degree (> 0)
   double offset_servo_deg = 90;    // servo angle at q = 0
   double servo_min_deg = 0, servo_max_deg = 180;  // the servo's usable range
+  std::optional<BusServoCalibration> bus;          // a bus servo's id and tick map, when known
 };
 
 struct Calibration {
@@ -30,6 +54,7 @@ struct Calibration {
   std::vector<JointCalibration> joints;    // one per actuated joint, in model order
   double pulse_min_us = 544, pulse_max_us = 2400;  // servo 0 and 180 degrees (Arduino Servo map)
   int gripper_channel = 5;                 // -1 when the arm has none
+  std::optional<BusServoCalibration> gripper_bus;  // the gripper's bus servo (its range: closed .. open)
 
   /// The thesis prototype's default (docs/thesis.md §2), for thesis-6dof or thesis-5dof. Assumptions, as
   /// the thesis gives no per-joint map: unit scale; offsets from the vertical configuration
@@ -49,7 +74,8 @@ struct Calibration {
 
   /// Throws std::invalid_argument when the calibration does not fit the model (joint count,
   /// channels out of 0..5 or used twice, non-finite numbers, sign not +-1, scale <= 0,
-  /// min > max, pulse range not increasing).
+  /// min > max, pulse range not increasing; bus fields: id out of 0..253 or used twice,
+  /// drive_mode not 0/1, ticks out of 0..4095 or min >= max, bus fields on a virtual joint).
   void validate(const RobotModel& model) const;
 
   double servo_deg(int joint, double q_rad) const noexcept;
@@ -68,6 +94,12 @@ struct Calibration {
   /// angle q_ref_rad (e.g. the vertical pose); the servo was then at `servo_deg`. Sets the
   /// offset so that the map reproduces that pair.
   void record_offset(int joint, double q_ref_rad, double servo_deg_at_ref);
+
+  /// Does any joint or the gripper carry bus fields?
+  [[nodiscard]] bool has_bus_map() const noexcept;
+  /// The gripper's servo angles (closed, open) from gripper_bus: 0 % and 100 % of its range as
+  /// LeRobot reads them (range_min closed, range_max open; reversed with drive_mode 1).
+  [[nodiscard]] std::optional<std::pair<double, double>> gripper_servo_deg() const noexcept;
 
   nlohmann::json to_json() const;
   static Calibration from_json(const nlohmann::json& doc, const std::string& source = "calibration");

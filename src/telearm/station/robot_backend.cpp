@@ -89,8 +89,7 @@ std::unique_ptr<RobotBackend> make_serial_backend(const std::string& device, uns
   });
 }
 
-namespace {
-BusBackendOptions bus_options(bus::Protocol protocol, const BackendOptions& options) {
+BusBackendOptions bus_backend_options(bus::Protocol protocol, const BackendOptions& options) {
   BusBackendOptions o;
   o.protocol = protocol;
   o.model = options.bus_model;
@@ -103,11 +102,16 @@ BusBackendOptions bus_options(bus::Protocol protocol, const BackendOptions& opti
     throw BackendError("bus backend: more centre ticks or directions than the " + std::to_string(kBackendChannels) + " channels");
   std::copy(options.bus_center_ticks.begin(), options.bus_center_ticks.end(), o.center_tick.begin());
   std::copy(options.bus_dirs.begin(), options.bus_dirs.end(), o.dir.begin());
+  if (options.bus_homing_offsets.size() > o.frame_homing_offset.size() || options.bus_min_ticks.size() > o.min_tick.size() ||
+      options.bus_max_ticks.size() > o.max_tick.size())
+    throw BackendError("bus backend: more homing offsets or tick ranges than the " + std::to_string(kBackendChannels) + " channels");
+  std::copy(options.bus_homing_offsets.begin(), options.bus_homing_offsets.end(), o.frame_homing_offset.begin());
+  std::copy(options.bus_min_ticks.begin(), options.bus_min_ticks.end(), o.min_tick.begin());
+  std::copy(options.bus_max_ticks.begin(), options.bus_max_ticks.end(), o.max_tick.begin());
   o.pulse_min_us = options.pulse_min_us;
   o.pulse_max_us = options.pulse_max_us;
   return o;
 }
-}  // namespace
 
 std::unique_ptr<RobotBackend> make_backend(const std::string& spec, const BackendOptions& options) {
   auto device_of = [&](const char* prefix) -> std::string {
@@ -120,13 +124,13 @@ std::unique_ptr<RobotBackend> make_backend(const std::string& spec, const Backen
   if (auto dev = device_of("serial:"); !dev.empty()) return make_serial_backend(dev, options.serial_baud);
   if (auto dev = device_of("legacy:"); !dev.empty()) return make_legacy_backend(dev);
   if (auto dev = device_of("feetech:"); !dev.empty())
-    return make_bus_serial_backend(dev, options.bus_baud, bus_options(bus::Protocol::feetech, options));
+    return make_bus_serial_backend(dev, options.bus_baud, bus_backend_options(bus::Protocol::feetech, options));
   if (auto dev = device_of("dynamixel:"); !dev.empty())
-    return make_bus_serial_backend(dev, options.bus_baud, bus_options(bus::Protocol::dynamixel, options));
+    return make_bus_serial_backend(dev, options.bus_baud, bus_backend_options(bus::Protocol::dynamixel, options));
   if (spec == "bussim" || spec == "bussim:feetech")
-    return make_bussim_backend(options.self_exe, options.bussim_args, bus_options(bus::Protocol::feetech, options));
+    return make_bussim_backend(options.self_exe, options.bussim_args, bus_backend_options(bus::Protocol::feetech, options));
   if (spec == "bussim:dynamixel")
-    return make_bussim_backend(options.self_exe, options.bussim_args, bus_options(bus::Protocol::dynamixel, options));
+    return make_bussim_backend(options.self_exe, options.bussim_args, bus_backend_options(bus::Protocol::dynamixel, options));
   std::string message =
       "robot backend: expected sim, avrsim, serial:DEV, legacy:DEV, feetech:DEV, dynamixel:DEV, bussim or bussim:dynamixel "
       "(e.g. serial:/dev/ttyACM0, feetech:/dev/ttyUSB0), got '";

@@ -174,6 +174,8 @@ struct BackendOptions {
   int bus_channels = kBackendChannels;  // servos when no ids are given (the calibration's channels)
   std::vector<double> bus_center_ticks;  // per channel: the tick at servo 90 deg (default 2048)
   std::vector<int> bus_dirs;             // per channel: +1, or -1 for a reversed servo
+  std::vector<double> bus_homing_offsets;  // per channel: the Homing_Offset frame the ticks are in (default 0: raw)
+  std::vector<double> bus_min_ticks, bus_max_ticks;  // per channel: allowed travel (NaN or absent: servo 0..180 deg)
   double pulse_min_us = 544, pulse_max_us = 2400;  // the calibration's pulse range: what a bus backend's µs mean
   std::vector<std::string> bussim_args;  // bussim: extra telearm-bussim arguments (fault injection)
 };
