@@ -96,7 +96,8 @@ TEST(LerobotCli, GarbageFilesAreRefusedNamingMotorAndField) {
 }
 
 // --calibration takes the LeRobot file directly: the SO-101 on telearm-bussim moves inside
-// elbow_flex's range (+-70.33 deg from 1200..2800) and a target beyond it is refused.
+// elbow_flex's range (+-70.33 deg from 1200..2800, less the Station's 2 deg margin) and a target
+// beyond it is refused.
 TEST(LerobotCli, ScriptOnBussimWithALerobotFile) {
   const auto dir = temp_dir("script");
   std::ofstream(dir / "lerobot.json") << lerobot_file().dump();
@@ -111,7 +112,7 @@ TEST(LerobotCli, ScriptOnBussimWithALerobotFile) {
   ASSERT_EQ(replies.size(), 4u) << r.out << r.err;
   for (int i = 0; i < 3; ++i) EXPECT_TRUE(replies[static_cast<std::size_t>(i)]["ok"].get<bool>()) << replies[static_cast<std::size_t>(i)].dump();
   EXPECT_FALSE(replies[3]["ok"].get<bool>());
-  EXPECT_NE(replies[3].value("error", std::string()).find("outside the joint's range [-70.33, 70.33] deg"), std::string::npos) << replies[3].dump();
+  EXPECT_NE(replies[3].value("error", std::string()).find("outside the joint's range [-68.33, 68.33] deg"), std::string::npos) << replies[3].dump();
   ASSERT_FALSE(states.empty()) << r.out;
   EXPECT_NEAR(states.back()["q_measured_deg"][2].get<double>(), 65, 0.5) << states.back().dump();
   std::filesystem::remove_all(dir);

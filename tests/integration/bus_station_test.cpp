@@ -18,11 +18,13 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <memory>
 #include <optional>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <tuple>
 
 #include "telearm/bus/emulator.hpp"
 #include "telearm/link/serial_transport.hpp"
@@ -234,23 +236,34 @@ TEST_F(BusStation, LerobotCalibrationDirectionTicksAndLimits) {
     ok({{"type", "joint_target"}, {"deg", q1}});
     ASSERT_TRUE(measured_at(q1, 8s)) << station->state().dump();
     const char* motors[] = {"shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll"};
+    // The servos settle (first-order approach in the emulator): LeRobot reads the commanded angles.
+    station->wait_for([&](const StationSnapshot&) {
+      for (std::size_t j = 0; j < q1.size(); ++j)
+        if (std::abs(lerobot_deg(motors[j]) - q1[j]) > 0.15) return false;
+      return true;
+    }, 3s);
     for (std::size_t j = 0; j < q1.size(); ++j) EXPECT_NEAR(lerobot_deg(motors[j]), q1[j], 0.15) << motors[j];
     lift_delta[drive_mode] = static_cast<double>(bus.emulator.get(2, "Present_Position")) - lift0;
     EXPECT_NEAR(std::abs(lift_delta[drive_mode]), 15 * 4095.0 / 360, 1.5);
     // LeRobot's homing offsets stayed in the servos (no travel crosses the seam).
     EXPECT_EQ(bus.emulator.get(2, "Homing_Offset"), -150);
     // Limits: elbow_flex's range 1200..2800 is +-800 ticks = +-70.33 deg, narrower than the
-    // URDF's +-96.8 deg: the Station takes 70 and refuses 71.
+    // URDF's +-96.8 deg, so it is the joint's range; the Station keeps its margin inside it.
     const double elbow_half = 800 * 360.0 / 4095;
     EXPECT_NEAR(station->model().upper_limits()[2] * kDegPerRad, elbow_half, 1e-6);
     EXPECT_NEAR(station->model().lower_limits()[2] * kDegPerRad, -elbow_half, 1e-6);
-    const json refused = station->handle({{"type", "joint_target"}, {"deg", {-20, 15, 71, -25, 40}}});
+    const double enforced = elbow_half - so.limits.joint_margin_rad * kDegPerRad;
+    const json refused = station->handle({{"type", "joint_target"}, {"deg", {-20, 15, enforced + 0.5, -25, 40}}});
     EXPECT_FALSE(refused.value("ok", true)) << refused.dump();
-    EXPECT_NE(refused.value("error", std::string()).find("outside the joint's range"), std::string::npos) << refused.dump();
-    const std::vector<double> q2 = {-20, 15, 70, -25, 40};
+    char range[96];
+    std::snprintf(range, sizeof range, "outside the joint's range [%.2f, %.2f] deg", -enforced, enforced);
+    EXPECT_NE(refused.value("error", std::string()).find(range), std::string::npos) << refused.dump();
+    const std::vector<double> q2 = {-20, 15, enforced - 0.2, -25, 40};
     ok({{"type", "joint_target"}, {"deg", q2}});
     ASSERT_TRUE(measured_at(q2, 8s)) << station->state().dump();
-    EXPECT_NEAR(static_cast<double>(bus.emulator.get(3, "Present_Position")), 2000 + 70 * 4095.0 / 360, 1.5);
+    const double elbow_tick = 2000 + q2[2] * 4095.0 / 360;
+    station->wait_for([&](const StationSnapshot&) { return std::abs(bus.emulator.get(3, "Present_Position") - elbow_tick) <= 1.5; }, 3s);
+    EXPECT_NEAR(static_cast<double>(bus.emulator.get(3, "Present_Position")), elbow_tick, 1.5);
     // The jaw: open is range_max, closed range_min (LeRobot's 100 % and 0 %).
     ok({{"type", "gripper"}, {"open", 1.0}});
     EXPECT_TRUE(station->wait_for([&](const StationSnapshot&) { return std::abs(bus.emulator.get(6, "Present_Position") - 2900) <= 2; }, 3s))
