@@ -335,5 +335,62 @@ TEST(BusBackend, DynamixelArmsWithTheGoalAtThePresentPosition) {
   EXPECT_EQ(b->status().device, DeviceStatus::estop);
 }
 
+// The map a calibration's bus fields give (calibration.hpp BusServoCalibration, e.g. from a
+// LeRobot file): centre and range in the Present_Position frame of a servo holding a homing
+// offset, for both protocols' offset signs. The backend reads the servo where that frame puts it,
+// clamps goals to the range (and says so) and leaves the offset alone (no seam).
+TEST(BusBackend, CalibrationTickRangeAndHomingFrameOnBothProtocols) {
+  for (const bus::Protocol protocol : {bus::Protocol::feetech, bus::Protocol::dynamixel}) {
+    const bool feetech = protocol == bus::Protocol::feetech;
+    SCOPED_TRACE(feetech ? "feetech" : "dynamixel");
+    bus::EmulatorOptions eo = feetech ? feetech_chain({1}) : bus::EmulatorOptions{};
+    if (!feetech) {
+      eo.protocol = protocol;
+      eo.model = "xl430-w250";
+      eo.ids = {1};
+      eo.seed = 7;
+      eo.time_constant_s = 0.02;
+    }
+    EmulatedBus bus(eo);
+    constexpr int kOffset = 300;
+    bus.emulator.poke(1, "Homing_Offset", kOffset);
+    bus.emulator.set_position(1, 2048);  // refreshes Present_Position in the new frame
+    // Actual 2048 reads 2048 - 300 (Feetech) or 2048 + 300 (Dynamixel).
+    const double present0 = feetech ? 2048 - kOffset : 2048 + kOffset;
+    ASSERT_EQ(bus.emulator.get(1, "Present_Position"), present0);
+    BusBackendOptions o = backend_options(protocol, {1});
+    const double center = present0 - 100;  // the servo starts 100 ticks above the centre
+    o.center_tick[0] = center;
+    o.min_tick[0] = center - 500;
+    o.max_tick[0] = center + 600;
+    o.frame_homing_offset[0] = kOffset;
+    auto b = make_bus_backend(bus.port(), o);
+    b->connect(3s);  // throws BackendError naming what failed
+    EXPECT_EQ(bus.emulator.get(1, "Homing_Offset"), kOffset) << "no seam in the travel: the offset stays";
+    // Independently: servo_deg = 90 + (present - centre) * 360 / 4096.
+    const TickMap plain{};
+    const double us0 = plain.us_from_servo_deg(90 + 100 * 360.0 / 4096);
+    ASSERT_TRUE(wait_for([&] { return std::abs(b->status().current_us[0] - us0) < 0.5; }, 2s)) << b->status().current_us[0] << " vs " << us0;
+    arm(*b);
+    // A goal beyond the range (servo 180 deg = centre + 1024 ticks) stops at the range's end.
+    std::array<double, kBackendChannels> p{};
+    p.fill(1472);
+    p[0] = plain.us_from_servo_deg(180);
+    EXPECT_TRUE(wait_for([&] {
+      b->send_pulses(p);
+      return std::abs(bus.emulator.get(1, "Present_Position") - (center + 600)) <= 1;
+    }, 3s)) << bus.emulator.get(1, "Present_Position");
+    EXPECT_EQ(b->status().last_clamp_mask & 1, 1);
+    // Inside the range: servo 80 deg = centre - 10 * 4096 / 360.
+    p[0] = plain.us_from_servo_deg(80);
+    EXPECT_TRUE(wait_for([&] {
+      b->send_pulses(p);
+      return std::abs(bus.emulator.get(1, "Present_Position") - (center - 10 * 4096.0 / 360)) <= 1;
+    }, 3s)) << bus.emulator.get(1, "Present_Position");
+    EXPECT_EQ(b->status().last_clamp_mask & 1, 0);
+    b->disarm();
+  }
+}
+
 }  // namespace
 }  // namespace telearm::station
