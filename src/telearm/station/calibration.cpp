@@ -347,8 +347,11 @@ JointCalibrationFit CalibrationProcedure::record(int joint, double q_ref_rad, do
     throw std::invalid_argument(fmt::format("calibration: joint {} has no servo (a virtual joint held at 0)", joint));
   if (!std::isfinite(q_ref_rad) || std::abs(q_ref_rad / kDeg) > 360)
     throw std::invalid_argument(fmt::format("calibration: the reference angle must be finite and within +-360 deg, got {} deg", q_ref_rad / kDeg));
-  if (!std::isfinite(servo_deg) || servo_deg < 0 || servo_deg > 180)
-    throw std::invalid_argument(fmt::format("calibration: the servo angle must be within 0..180 deg, got {}", servo_deg));
+  // 0..180 for a hobby servo; a bus servo's range (e.g. from a LeRobot file) may reach past it.
+  const JointCalibration& sj = start_.joints[static_cast<size_t>(joint)];
+  const double smin = std::min(0.0, sj.servo_min_deg), smax = std::max(180.0, sj.servo_max_deg);
+  if (!std::isfinite(servo_deg) || servo_deg < smin || servo_deg > smax)
+    throw std::invalid_argument(fmt::format("calibration: the servo angle must be within {:g}..{:g} deg, got {}", smin, smax, servo_deg));
   // Recording the same reference again (within 0.5 deg) replaces it: the operator re-did it.
   std::vector<CalibrationReference> next;
   for (const CalibrationReference& r : refs_)

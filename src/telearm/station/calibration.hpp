@@ -146,7 +146,8 @@ class CalibrationProcedure {
  public:
   explicit CalibrationProcedure(Calibration start);
   /// Throws std::invalid_argument for a joint out of range, a virtual joint (no servo), non-finite
-  /// values, a servo angle outside 0..180 or a reference the fit refuses (see above).
+  /// values, a servo angle outside 0..180 (or the joint's wider servo range) or a reference the
+  /// fit refuses (see above).
   JointCalibrationFit record(int joint, double q_ref_rad, double servo_deg);
   /// Forget a joint's references and return it to the starting calibration.
   void clear(int joint);

@@ -132,6 +132,26 @@ TEST(LerobotCalibration, TelearmCalibrationExportsToAFileMappingTheSameTicks) {
   }
 }
 
+// The calibration procedure on an imported calibration: a bus servo's range reaches past the
+// hobby servo's 0..180 deg (wrist_roll 0..4095 is servo -90..270), and references there count.
+TEST(LerobotCalibration, TheProcedureTakesReferencesAcrossTheBusServosRange) {
+  const RobotModel model = load_model("so101");
+  CalibrationProcedure p(import_lerobot_calibration(so101_file(), model, "so101.json").calibration);
+  const JointCalibrationFit f = p.record(4, 0, 95);  // wrist_roll at q = 0 sat at servo 95 deg
+  EXPECT_NEAR(f.offset_servo_deg, 95, 1e-9);
+  EXPECT_NO_THROW(p.record(4, 150 * kDeg, 95 + 150 * kLerobotScale));  // servo 244.9 deg
+  EXPECT_NEAR(p.calibration().joints[4].scale, kLerobotScale, 1e-9);
+  try {
+    p.record(4, 170 * kDeg, 275);
+    FAIL() << "servo 275 deg accepted on a joint whose servo range ends at 270";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("the servo angle must be within -89.9"), std::string::npos) << e.what();
+  }
+  // A hobby-servo joint still stops at 0..180 (shoulder_pan's range here is servo ~-20..200: the wider one).
+  CalibrationProcedure plain(Calibration::default_for(model));
+  EXPECT_THROW(plain.record(0, 0, 181), std::invalid_argument);
+}
+
 TEST(LerobotCalibration, NamesThatDifferAreMatchedByIdOrderAndSaidSo) {
   const RobotModel model = load_model("so101");
   json f = so101_file();
