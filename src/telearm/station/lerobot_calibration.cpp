@@ -41,7 +41,8 @@ std::string quoted(const std::vector<std::string>& names) {
 
 bool is_lerobot_calibration(const json& doc) noexcept {
   if (!doc.is_object() || doc.empty() || doc.contains("telearm_calibration")) return false;
-  for (const auto& [name, m] : doc.items()) {
+  for (const auto& item : doc.items()) {
+    const json& m = item.value();
     if (!m.is_object()) return false;
     if (std::none_of(std::begin(kFields), std::end(kFields), [&](const char* f) { return m.contains(f); })) return false;
   }
@@ -58,8 +59,8 @@ std::vector<LerobotMotor> parse_lerobot_calibration(const json& doc, const std::
   for (const auto& [name, m] : doc.items()) {
     const std::string w = fmt::format("{}: motor '{}'", source, name);
     if (!m.is_object()) fail(w, fmt::format("expected an object with id, drive_mode, homing_offset, range_min, range_max; got {}", m.dump()));
-    for (const auto& [k, v] : m.items())
-      if (std::none_of(std::begin(kFields), std::end(kFields), [&](const char* f) { return k == f; }))
+    for (const auto& item : m.items())
+      if (const std::string& k = item.key(); std::none_of(std::begin(kFields), std::end(kFields), [&](const char* f) { return k == f; }))
         fail(w, fmt::format("unknown field '{}' (expected id, drive_mode, homing_offset, range_min, range_max)", k));
     LerobotMotor mo;
     mo.name = name;
