@@ -43,3 +43,8 @@ if(TELEARM_FIRMWARE_ELF AND TARGET telearm_web AND NOT TELEARM_SANITIZE)
   endif()
   add_dependencies(telearm_install_cli_tests telearm telearm-avrsim telearm-bussim telearm_firmware telearm_web)
 endif()
+
+# LeRobot calibration files: calibrate --import-lerobot / --export-lerobot, --calibration LEROBOT.json.
+telearm_test(telearm_lerobot_cli_tests LABELS cli SOURCES lerobot_cli_test.cpp LIBS nlohmann_json::nlohmann_json)
+target_compile_definitions(telearm_lerobot_cli_tests PRIVATE TELEARM_CLI="$<TARGET_FILE:telearm>")
+add_dependencies(telearm_lerobot_cli_tests telearm telearm-bussim)
