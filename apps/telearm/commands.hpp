@@ -35,8 +35,12 @@ inline constexpr const char* kTipHelp =
     "URDF models: the chain's tip link (default: the single leaf, or the leaf named like a tool frame: *_frame_link, tool*, tcp*)";
 
 /// The options every command that builds a Station shares.
+struct StationCliOptions;
+/// --robot when not given: the built-in so101 is a bus-servo arm (six STS3215), so its robot
+/// without hardware is the bus emulator; every other model runs on our firmware in simavr.
+std::string default_robot(const StationCliOptions& o);
 struct StationCliOptions {
-  std::string robot = "avrsim";
+  std::string robot;  // empty: default_robot() — avrsim, or bussim for the built-in so101
   std::string model = "thesis-5dof";
   std::string base_link, tip_link;      // URDF chain selection (--base, --tip)
   std::string calibration, scene, db;

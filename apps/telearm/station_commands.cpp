@@ -74,11 +74,15 @@ Calibration load_calibration(const std::string& path, const RobotModel& model) {
   return load_calibration_file(path, model, lerobot);
 }
 
+std::string default_robot(const StationCliOptions& o) {
+  if (!o.robot.empty()) return o.robot;
+  return o.model == "so101" ? "bussim" : "avrsim";
+}
+
 void add_station_options(CLI::App* cmd, StationCliOptions& o) {
   cmd->add_option("--robot", o.robot,
                   "sim | avrsim | serial:DEV | legacy:DEV | feetech:DEV | dynamixel:DEV (bus servos, e.g. feetech:/dev/ttyUSB0) | "
-                  "bussim | bussim:dynamixel (bus servos emulated by telearm-bussim; the robot for so101 without hardware)")
-      ->capture_default_str();
+                  "bussim | bussim:dynamixel (bus servos emulated by telearm-bussim). Default: avrsim, or bussim for --model so101");
   cmd->add_option("--model", o.model, kModelHelp)->capture_default_str();
   cmd->add_option("--base", o.base_link, kBaseHelp);
   cmd->add_option("--tip", o.tip_link, kTipHelp);
@@ -174,7 +178,8 @@ std::unique_ptr<station::Station> make_station(const StationCliOptions& o) {
   }
   station::StationOptions so;
   so.rate_hz = o.rate_hz;
-  so.robot = o.robot;
+  const std::string robot = default_robot(o);
+  so.robot = robot;
   // The jaw's travel from its bus range (LeRobot's 0..100 %), when the calibration has one.
   if (const auto grip = cal.gripper_servo_deg()) std::tie(so.gripper_closed_servo_deg, so.gripper_open_servo_deg) = *grip;
   // calibration_save writes telearm's format: never over a LeRobot file.
@@ -186,7 +191,7 @@ std::unique_ptr<station::Station> make_station(const StationCliOptions& o) {
     if (!parent.empty()) std::filesystem::create_directories(parent);
     so.recording_db = o.db;
   }
-  return std::make_unique<station::Station>(std::move(model), std::move(cal), station::make_backend(o.robot, bo), so, std::move(scene));
+  return std::make_unique<station::Station>(std::move(model), std::move(cal), station::make_backend(robot, bo), so, std::move(scene));
 }
 
 namespace {

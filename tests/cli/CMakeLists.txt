@@ -11,7 +11,7 @@ add_dependencies(telearm_urdf_cli_tests telearm)
 telearm_test(telearm_station_urdf_cli_tests LABELS cli SOURCES station_urdf_cli_test.cpp LIBS telearm_kinematics nlohmann_json::nlohmann_json)
 target_compile_definitions(telearm_station_urdf_cli_tests PRIVATE TELEARM_CLI="$<TARGET_FILE:telearm>"
                                                                   TELEARM_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
-add_dependencies(telearm_station_urdf_cli_tests telearm)
+add_dependencies(telearm_station_urdf_cli_tests telearm telearm-bussim)
 
 # telearm ports / flash / doctor (apps/telearm/devtools_commands.cpp). The full tree (the UI, the
 # firmware, the simulator) adds the doctor and IDENTIFY cases; the ASan tree has no firmware.

@@ -8,6 +8,7 @@ if(TARGET telearm-bussim)
     SOURCES bus_station_test.cpp
     LIBS telearm_station telearm_backends telearm_bus telearm_model util)
   add_dependencies(bus_station_test telearm-bussim)
+  target_include_directories(bus_station_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
   target_compile_definitions(bus_station_test PRIVATE TELEARM_BUSSIM_EXE="$<TARGET_FILE:telearm-bussim>")
 endif()
 

@@ -26,6 +26,7 @@
 #include <string>
 #include <tuple>
 
+#include "emulated_bus.hpp"
 #include "telearm/bus/emulator.hpp"
 #include "telearm/link/serial_transport.hpp"
 #include "telearm/model/model_file.hpp"
@@ -40,31 +41,7 @@ using namespace std::chrono_literals;
 using json = nlohmann::json;
 constexpr double kDegPerRad = 180.0 / 3.14159265358979323846;
 
-class PtyEmulator {
- public:
-  explicit PtyEmulator(bus::EmulatorOptions o) : emulator(std::move(o)) {
-    std::array<char, 256> name{};
-    int slave = -1;
-    if (openpty(&master_, &slave, name.data(), nullptr, nullptr) != 0) throw std::runtime_error("openpty failed");
-    termios tio{};
-    tcgetattr(slave, &tio);
-    cfmakeraw(&tio);
-    tcsetattr(slave, TCSANOW, &tio);
-    ::close(slave);
-    pty = name.data();
-    server_ = std::make_unique<bus::EmulatorServer>(emulator, master_);
-  }
-  ~PtyEmulator() {
-    server_.reset();
-    ::close(master_);
-  }
-  bus::BusEmulator emulator;
-  std::string pty;
-
- private:
-  int master_ = -1;
-  std::unique_ptr<bus::EmulatorServer> server_;
-};
+using PtyEmulator = telearm::testing::EmulatedBus;
 
 class BusStation : public ::testing::Test {
  protected:

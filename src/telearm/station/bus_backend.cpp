@@ -1,6 +1,7 @@
 // bus_backend.cpp — the bus-servo backend, its bus thread and the telearm-bussim child; see
 // bus_backend.hpp.
 #include "telearm/station/bus_backend.hpp"
+#include "telearm/station/stallable_transport.hpp"
 
 #include <fcntl.h>
 #include <poll.h>
@@ -57,26 +58,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 using namespace std::chrono_literals;
 namespace fs = std::filesystem;
-
-// Discards host writes while the shared flag is set (BackendTestHooks::stall_link): the servos
-// hear nothing, so they answer nothing.
-class StallableTransport final : public link::Transport {
- public:
-  StallableTransport(std::unique_ptr<link::Transport> inner, std::shared_ptr<std::atomic<bool>> stalled)
-      : inner_(std::move(inner)), stalled_(std::move(stalled)) {}
-  void write(std::span<const std::uint8_t> bytes) override {
-    if (!stalled_->load()) inner_->write(bytes);
-  }
-  std::size_t read_some(std::span<std::uint8_t> buffer, std::chrono::milliseconds timeout) override {
-    return inner_->read_some(buffer, timeout);
-  }
-  void close() override { inner_->close(); }
-  [[nodiscard]] std::string describe() const override { return inner_->describe(); }
-
- private:
-  std::unique_ptr<link::Transport> inner_;
-  std::shared_ptr<std::atomic<bool>> stalled_;
-};
 
 const bus::ModelInfo& resolve_model(bus::Protocol protocol, const std::string& name) {
   std::string n = name;

@@ -1,5 +1,6 @@
 // session_backend.cpp — RobotBackend over link::Session; see session_backend.hpp.
 #include "telearm/station/session_backend.hpp"
+#include "telearm/station/stallable_transport.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -9,27 +10,6 @@ namespace {
 
 namespace proto = telearm::protocol;
 using namespace std::chrono_literals;
-
-// Discards host writes while the shared flag is set (BackendTestHooks::stall_link): to the
-// device it looks like a cable that stopped carrying our bytes, while its telemetry still arrives.
-class StallableTransport final : public link::Transport {
- public:
-  StallableTransport(std::unique_ptr<link::Transport> inner, std::shared_ptr<std::atomic<bool>> stalled)
-      : inner_(std::move(inner)), stalled_(std::move(stalled)) {}
-  void write(std::span<const std::uint8_t> bytes) override {
-    if (stalled_->load()) return;
-    inner_->write(bytes);
-  }
-  std::size_t read_some(std::span<std::uint8_t> buffer, std::chrono::milliseconds timeout) override {
-    return inner_->read_some(buffer, timeout);
-  }
-  void close() override { inner_->close(); }
-  [[nodiscard]] std::string describe() const override { return inner_->describe(); }
-
- private:
-  std::unique_ptr<link::Transport> inner_;
-  std::shared_ptr<std::atomic<bool>> stalled_;
-};
 
 DeviceStatus map_state(proto::DeviceState s) {
   switch (s) {

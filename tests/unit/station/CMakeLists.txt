@@ -29,6 +29,7 @@ telearm_test(telearm_script_line_tests LABELS unit SOURCES script_line_test.cpp 
 # in-process emulator on a pty pair (real bytes). Then the RobotBackend contract for `feetech`
 # and `dynamixel` against telearm-bussim processes (label integration: child processes, ~20 s).
 telearm_test(telearm_bus_backend_tests LABELS unit SOURCES bus_backend_test.cpp LIBS telearm_backends telearm_bus util)
+target_include_directories(telearm_bus_backend_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
 telearm_test(telearm_bus_backend_contract_tests LABELS integration
   SOURCES robot_backend_contract.cpp ${PROJECT_SOURCE_DIR}/tests/support/allocation_counter.cpp
   LIBS telearm_backends)

@@ -14,6 +14,7 @@
 #include <string>
 #include <thread>
 
+#include "emulated_bus.hpp"
 #include "telearm/bus/emulator.hpp"
 #include "telearm/link/serial_transport.hpp"
 #include "telearm/station/bus_backend.hpp"
@@ -78,34 +79,10 @@ TEST(UnwrapTicks, ContinuesAcrossTheSeamTheShortWay) {
 
 // ---- against the emulator ---------------------------------------------------------------------
 
-// The emulator on a pty master in this process; the backend opens the slave like an adapter.
-class EmulatedBus {
- public:
-  explicit EmulatedBus(bus::EmulatorOptions o) : emulator(std::move(o)) {
-    std::array<char, 256> name{};
-    int slave = -1;
-    if (openpty(&master_, &slave, name.data(), nullptr, nullptr) != 0) throw std::runtime_error("openpty failed");
-    termios tio{};
-    tcgetattr(slave, &tio);
-    cfmakeraw(&tio);
-    tcsetattr(slave, TCSANOW, &tio);
-    ::close(slave);
-    pty = name.data();
-    server_ = std::make_unique<bus::EmulatorServer>(emulator, master_);
-  }
-  ~EmulatedBus() {
-    server_.reset();
-    ::close(master_);
-  }
-  BusPort port() const { return {link::serial_factory(pty, 1'000'000), "emulated " + pty, {}}; }
-
-  bus::BusEmulator emulator;
-  std::string pty;
-
- private:
-  int master_ = -1;
-  std::unique_ptr<bus::EmulatorServer> server_;
-};
+// The emulator on a pty master in this process (tests/support/emulated_bus.hpp); the backend
+// opens the slave like an adapter.
+BusPort port_of(const telearm::testing::EmulatedBus& bus) { return {link::serial_factory(bus.pty, 1'000'000), "emulated " + bus.pty, {}}; }
+using telearm::testing::EmulatedBus;
 
 bus::EmulatorOptions feetech_chain(std::vector<std::uint8_t> ids = {1, 2, 3}) {
   bus::EmulatorOptions o;
@@ -132,7 +109,7 @@ void arm(RobotBackend& b) {
 
 TEST(BusBackend, ConnectNamesEveryMissingServo) {
   EmulatedBus bus(feetech_chain({1, 2, 4}));
-  auto b = make_bus_backend(bus.port(), backend_options(bus::Protocol::feetech, {1, 2, 3, 4, 5}));
+  auto b = make_bus_backend(port_of(bus), backend_options(bus::Protocol::feetech, {1, 2, 3, 4, 5}));
   try {
     b->connect(400ms);
     FAIL() << "connected with servos 3 and 5 missing";
@@ -154,7 +131,7 @@ TEST(BusBackend, ConnectNamesAWrongModel) {
   EmulatedBus bus(o);
   BusBackendOptions bo = backend_options(bus::Protocol::dynamixel, {1, 2});
   bo.model = "xl430";
-  auto b = make_bus_backend(bus.port(), bo);
+  auto b = make_bus_backend(port_of(bus), bo);
   try {
     b->connect(400ms);
     FAIL() << "connected to XM430s configured as XL430s";
@@ -168,7 +145,7 @@ TEST(BusBackend, ConnectNamesAWrongModel) {
 TEST(BusBackend, ConnectSetsTheServosUpWithTorqueOff) {
   EmulatedBus bus(feetech_chain());
   bus.emulator.poke(2, "Torque_Enable", 1);  // left on by an earlier program
-  auto b = make_bus_backend(bus.port(), backend_options(bus::Protocol::feetech));
+  auto b = make_bus_backend(port_of(bus), backend_options(bus::Protocol::feetech));
   b->connect(3s);
   for (std::uint8_t id : {1, 2, 3}) {
     EXPECT_EQ(bus.emulator.get(id, "Torque_Enable"), 0) << int{id};
@@ -192,7 +169,7 @@ TEST(BusBackend, AJointAcrossTheSeamMovesTheShortWayAndReadsContinuously) {
   bus.emulator.set_position(1, 4000);  // the joint's centre sits just below the seam
   BusBackendOptions o = backend_options(bus::Protocol::feetech, {1});
   o.center_tick[0] = 4000;
-  auto b = make_bus_backend(bus.port(), o);
+  auto b = make_bus_backend(port_of(bus), o);
   b->connect(3s);
   // The travel (4000 +- 1024) crossed 4096: the backend moved it to the middle of the servo's
   // range with the Homing_Offset (Present = Actual - Offset), kept over a power cycle.
@@ -230,7 +207,7 @@ TEST(BusBackend, ErrorBitsReachTheStatusPerServo) {
   bus::EmulatorOptions eo = feetech_chain();
   eo.error_bits[2] = 0x20 | 0x04;  // overload + overheat on id 2
   EmulatedBus bus(eo);
-  auto b = make_bus_backend(bus.port(), backend_options(bus::Protocol::feetech));
+  auto b = make_bus_backend(port_of(bus), backend_options(bus::Protocol::feetech));
   b->connect(3s);
   ASSERT_TRUE(wait_for([&] { return b->status().servo_fault_mask == 0b010; }, 2s)) << int{b->status().servo_fault_mask};
   const auto s = b->status();
@@ -243,7 +220,7 @@ TEST(BusBackend, ErrorBitsReachTheStatusPerServo) {
 
 TEST(BusBackend, DroppedAndCorruptedRepliesAreCountedAndTheLoopGoesOn) {
   EmulatedBus bus(feetech_chain());
-  auto b = make_bus_backend(bus.port(), backend_options(bus::Protocol::feetech));
+  auto b = make_bus_backend(port_of(bus), backend_options(bus::Protocol::feetech));
   b->connect(3s);
   arm(*b);
   bus::EmulatorOptions faults = bus.emulator.options();
@@ -272,7 +249,7 @@ TEST(BusBackend, DroppedAndCorruptedRepliesAreCountedAndTheLoopGoesOn) {
 
 TEST(BusBackend, ASilentServoHoldsTheBusNamesItAndNothingRearms) {
   EmulatedBus bus(feetech_chain());
-  auto b = make_bus_backend(bus.port(), backend_options(bus::Protocol::feetech));
+  auto b = make_bus_backend(port_of(bus), backend_options(bus::Protocol::feetech));
   b->connect(3s);
   arm(*b);
   bus::EmulatorOptions faults = bus.emulator.options();
@@ -319,7 +296,7 @@ TEST(BusBackend, DynamixelArmsWithTheGoalAtThePresentPosition) {
   EmulatedBus bus(o);
   BusBackendOptions bo = backend_options(bus::Protocol::dynamixel, {1, 2});
   bo.model = "xl330";
-  auto b = make_bus_backend(bus.port(), bo);
+  auto b = make_bus_backend(port_of(bus), bo);
   b->connect(3s);
   bus.emulator.set_position(2, 2300);  // moved by hand while disarmed
   ASSERT_TRUE(wait_for([&] { return std::abs(b->status().current_us[1] - TickMap{}.us_from_ticks(2300)) < 0.5; }, 2s));
@@ -364,7 +341,7 @@ TEST(BusBackend, CalibrationTickRangeAndHomingFrameOnBothProtocols) {
     o.min_tick[0] = center - 500;
     o.max_tick[0] = center + 600;
     o.frame_homing_offset[0] = kOffset;
-    auto b = make_bus_backend(bus.port(), o);
+    auto b = make_bus_backend(port_of(bus), o);
     b->connect(3s);  // throws BackendError naming what failed
     EXPECT_EQ(bus.emulator.get(1, "Homing_Offset"), kOffset) << "no seam in the travel: the offset stays";
     // Independently: servo_deg = 90 + (present - centre) * 360 / 4096.
