@@ -1,6 +1,7 @@
 // `telearm script --model FILE.urdf` as a real subprocess on the sim backend: a URDF-derived
 // arm (generic calibration, numeric IK) takes joint targets and tool poses like the thesis arm;
 // the shipped SO-101 (built-in `so101`, unedited) in script, calibrate and run.
+#include "process_helpers.hpp"
 #include "run_command.hpp"
 
 #include "telearm/model/builtin_models.hpp"
@@ -93,30 +94,21 @@ std::filesystem::path temp_dir(const std::string& tag) {
 
 // script --model so101 (and the file by path with --tip): arm, a joint target, inverse mode to
 // a reachable pose, the gripper open; the jaw reaches the URDF's upper limit.
-// Without --robot the built-in so101 runs on its bus servos emulated by telearm-bussim (the other
-// models on the firmware in simavr): the states carry the six STS3215's health, ids 1..6, and the
-// joint is measured back from their Present_Position.
-TEST(StationUrdfCli, TheShippedSo101RunsOnEmulatedBusServosByDefault) {
+// Without --robot, `run` puts the built-in so101 on its bus servos emulated by telearm-bussim
+// (every other model on the firmware in simavr; `script` stays on sim). The backend is named on
+// the line after the link.
+TEST(StationUrdfCli, RunPutsTheShippedSo101OnEmulatedBusServosByDefault) {
+  using namespace std::chrono_literals;
   const auto dir = temp_dir("so101_default_robot");
-  const std::string script =
-      "{\"type\":\"arm\"}\n"
-      "{\"type\":\"joint_target\",\"deg\":[12,0,0,0,0]}\n"
-      "{\"type\":\"wait_until\",\"settled\":true,\"timeout_s\":8}\n";
-  const auto r = run_command("script --state-hz 0 --model so101 --db " + (dir / "r.sqlite").string(), script);
-  ASSERT_EQ(r.exit_code, 0) << r.err;
-  std::vector<json> replies, states;
-  for (const json& j : json_lines(r.out)) (j["type"] == "state" ? states : replies).push_back(j);
-  ASSERT_EQ(replies.size(), 3u) << r.out;
-  for (const json& rep : replies) EXPECT_TRUE(rep["ok"].get<bool>()) << rep.dump();
-  ASSERT_FALSE(states.empty()) << r.out;
-  const json& last = states.back();
-  const json& servos = last["device"]["servos"];
-  ASSERT_EQ(servos.size(), 6u) << last["device"].dump();
-  for (size_t i = 0; i < 6; ++i) {
-    EXPECT_EQ(servos[i]["id"].get<int>(), static_cast<int>(i) + 1);
-    EXPECT_GT(servos[i]["replies"].get<int>(), 0) << servos[i].dump();
-  }
-  EXPECT_NEAR(last["q_measured_deg"][0].get<double>(), 12.0, 1.0) << last["q_measured_deg"].dump();
+  telearm::testing::Background run("env XDG_DATA_HOME=" + dir.string() + " " + TELEARM_CLI + " run --model so101 --port 0 --db " +
+                                       (dir / "r.sqlite").string() + " --web-dir " + (dir / "noweb").string(),
+                                   (dir / "err").string());
+  const std::string link = run.read_line(60s);
+  ASSERT_EQ(link.rfind("http://127.0.0.1:", 0), 0u) << "no link; stderr: " << telearm::testing::slurp(dir / "err");
+  const std::string about = run.read_line(10s);
+  EXPECT_NE(about.find(" on bussim /dev/pts/"), std::string::npos) << about;
+  EXPECT_EQ(run.stop(), 0) << telearm::testing::slurp(dir / "err");
+  std::filesystem::remove_all(dir);
 }
 
 TEST(StationUrdfCli, ScriptDrivesTheShippedSo101) {
