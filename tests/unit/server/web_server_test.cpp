@@ -724,15 +724,17 @@ TEST(WebServerPush, ANonReadingClientIsSkippedNotBuffered) {
   telearm::testing::websocket::stream<telearm::testing::tcp::socket> stuck(std::move(sock));
   stuck.handshake(telearm::testing::host_header(rig.port), rig.ws_target());
 
-  std::this_thread::sleep_for(300ms);
+  // Once the stuck client's socket is full, its states are skipped while the reading client
+  // keeps getting them: both counted until 50 more of each (about 0.5 s at 100 Hz on an idle
+  // machine; the deadline is for ASan on a loaded one).
+  ASSERT_TRUE(eventually([&] { return rig.server->counters().states_skipped > 0; }, 10000ms)) << "the stuck client's socket never filled";
   good->clear();
   const auto skipped0 = rig.server->counters().states_skipped;
-  std::this_thread::sleep_for(1500ms);
-  const auto c = rig.server->counters();
-  EXPECT_GT(c.states_skipped, skipped0 + 50) << "the stuck client's states are skipped";
-  EXPECT_EQ(c.clients, 2U);
-  // ~150 states in 1.5 s on an idle machine; the bound is loose for ASan on a loaded one.
-  EXPECT_GE(good->count_type("big"), 50U) << "the reading client still gets states";
+  EXPECT_TRUE(eventually([&] { return rig.server->counters().states_skipped > skipped0 + 50; }, 20000ms))
+      << "the stuck client's states are skipped: " << rig.server->counters().states_skipped - skipped0;
+  EXPECT_TRUE(eventually([&] { return good->count_type("big") >= 50U; }, 20000ms))
+      << "the reading client still gets states: " << good->count_type("big");
+  EXPECT_EQ(rig.server->counters().clients, 2U);
 }
 
 // The same client flooding requests overflows its bounded reply queue and is closed.
