@@ -119,5 +119,5 @@ void rate(benchmark::State& state, bus::Protocol protocol) {
 
 BENCHMARK_CAPTURE(cycle, feetech, bus::Protocol::feetech)->Name("bus/cycle/feetech")->Iterations(2000)->UseRealTime();
 BENCHMARK_CAPTURE(cycle, dynamixel, bus::Protocol::dynamixel)->Name("bus/cycle/dynamixel")->Iterations(2000)->UseRealTime();
-BENCHMARK_CAPTURE(rate, feetech, bus::Protocol::feetech)->Name("bus/rate/feetech")->Arg(60)->Arg(200)->Arg(500)->Arg(800)->Arg(1000)
+BENCHMARK_CAPTURE(rate, feetech, bus::Protocol::feetech)->Name("bus/rate/feetech")->Arg(60)->Arg(200)->Arg(300)->Arg(400)->Arg(500)->Arg(800)
     ->Iterations(1)->UseRealTime()->Unit(benchmark::kMillisecond);
