@@ -1120,7 +1120,7 @@ e2e('URDF meshes: the SO-101 draws its 13 STL meshes simplified, every link, wit
 // arms it, a joint and the jaw move and are measured back from the servos' Present_Position, and
 // the overload bit that servo id 3 reports (injected by the emulator) is named on its joint's row
 // (elbow_flex, channel 2) and in the counters, and on no other row.
-e2e('bus arm: the SO-101 on emulated STS3215 servos arms, moves, and shows a servo\'s overload on its joint', async ({ open, shot }) => {
+e2e('bus arm: the SO-101 on emulated STS3215 servos arms, moves in direct, inverse and trajectory, and shows a servo\'s overload on its joint', async ({ open, shot }) => {
   const { page } = await open();
   await waitFor(page, () => window.telearm.welcome?.robot?.startsWith('bussim'), null, 20000, 'welcome from the bussim backend');
   const welcome = await page.evaluate(() => window.telearm.welcome);
@@ -1140,6 +1140,25 @@ e2e('bus arm: the SO-101 on emulated STS3215 servos arms, moves, and shows a ser
   const st = await state(page);
   assert.ok(Math.abs(st.q_measured_deg[0] - target[0]) < 1, `shoulder_pan measured ${st.q_measured_deg[0]}, commanded ${target[0]}`);
   assert.ok(st.device.servos.every((h) => h.replies > 0 && !h.stale), JSON.stringify(st.device.servos));
+  // Inverse: the tool 25 mm lower, typed into the pose fields; the measured tool (from the servos'
+  // positions through FK) gets there.
+  step('inverse: tool 25 mm lower');
+  await setMode(page, 'inverse');
+  const goal = [st.tool.position_mm[0], st.tool.position_mm[1], st.tool.position_mm[2] - 25];
+  await enterPose(page, goal, st.tool.zyx_deg);
+  await waitFor(page, (g) => { const m = window.telearm.lastState?.tool_measured?.position_mm;
+    return m && Math.hypot(m[0] - g[0], m[1] - g[1], m[2] - g[2]) < 3; }, goal, 15000, 'the measured tool at the typed pose');
+  await waitSettled(page);
+  // Trajectory: two joint waypoints played; the arm ends at the last, measured.
+  step('trajectory: two waypoints');
+  const w1 = welcome.model.joints.map((j) => j.home_deg), w2 = w1.slice();
+  w1[0] -= 15; w2[0] += 10; w2[2] += 20;
+  for (const m of [{ type: 'waypoints_set', waypoints: [{ deg: w1 }, { deg: w2 }] }, { type: 'play', space: 'joint' }]) {
+    const r = await page.evaluate((m) => window.telearm.send(m), m);
+    assert.ok(r.ok, `${m.type}: ${r.code} ${r.error}`);
+  }
+  await waitSettled(page, w2, 20000);
+  assert.equal((await state(page)).mode, 'trajectory');
   // The jaw: the gripper slider drives servo 6, and its measured angle follows.
   const jaw0 = st.gripper_joint.measured_deg;
   await setRange(page, 'gripper', 1);
