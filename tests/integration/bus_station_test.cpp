@@ -20,6 +20,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
 #include <memory>
 #include <optional>
 #include <nlohmann/json.hpp>
@@ -27,6 +28,9 @@
 #include <tuple>
 
 #include "emulated_bus.hpp"
+#include "eventually.hpp"
+#include "telearm/bus/bus_client.hpp"
+#include "telearm/link/simulated_arm.hpp"
 #include "telearm/bus/emulator.hpp"
 #include "telearm/link/serial_transport.hpp"
 #include "telearm/model/model_file.hpp"
@@ -254,6 +258,55 @@ TEST_F(BusStation, LerobotCalibrationDirectionTicksAndLimits) {
   // The same +15 deg on shoulder_lift: ticks up with drive_mode 0, down with drive_mode 1.
   EXPECT_GT(lift_delta[0], 100);
   EXPECT_LT(lift_delta[1], -100);
+}
+
+// telearm-bussim's stdin commands (apps/telearm-bussim/main.cpp), sent the way a parent sends them
+// (link::SimulatedArm::command) to the running emulator while a BusClient talks to it over its
+// pty: each takes effect on the live bus; a malformed one is refused and changes nothing.
+TEST(BusSimCommands, FaultCommandsOnStdinChangeTheRunningBus) {
+  using telearm::testing::eventually;
+  const std::string log = ::testing::TempDir() + "bussim_commands_" + std::to_string(::getpid()) + ".log";
+  std::remove(log.c_str());
+  link::SimulatorProcessOptions so;
+  so.exe = TELEARM_BUSSIM_EXE;
+  so.args = {"--protocol", "feetech", "--ids", "1,2,3", "--exit-on-stdin-eof"};
+  so.log_path = log;
+  so.ready_timeout = 10s;
+  link::SimulatedArm sim(so);
+  link::SerialTransport port(sim.pty(), 1'000'000);
+  bus::BusClientOptions co;
+  co.max_retries = 0;
+  bus::BusClient client(port, co);
+  const auto answers = [&](std::uint8_t id) { return client.ping(id).ok(); };
+  ASSERT_TRUE(answers(1) && answers(2) && answers(3));
+
+  sim.command("silent-id 2");
+  EXPECT_TRUE(eventually([&] { return !answers(2); }, 5s)) << "servo 2 still answers after silent-id 2";
+  EXPECT_TRUE(answers(1));
+  EXPECT_TRUE(answers(3));
+  sim.command("error-bits 1:0x20");
+  EXPECT_TRUE(eventually([&] {
+    const bus::ServoReply r = client.ping(1);
+    return r.failure == bus::Failure::error_bits && (r.error & 0x20) != 0;
+  }, 5s)) << "servo 1 does not report the overload bit";
+  // Malformed: refused (stderr), the faults stay as they were.
+  sim.command("drop 2");
+  sim.command("silent-id");
+  sim.command("no-such-command 1");
+  sim.command("clear");
+  EXPECT_TRUE(eventually([&] { return answers(2) && client.ping(1).ok(); }, 5s)) << "clear did not restore the bus";
+  EXPECT_FALSE(sim.exited().has_value());
+  // Each accepted command is echoed as a faults line on stdout (drained into the log): three,
+  // none for the refused ones.
+  const auto faults_lines = [&] {
+    std::ifstream in(log);
+    int n = 0;
+    for (std::string line; std::getline(in, line);) n += line.find("\"event\":\"faults\"") != std::string::npos;
+    return n;
+  };
+  eventually([&] { return faults_lines() >= 3; }, 5s);
+  EXPECT_EQ(faults_lines(), 3) << "faults lines in " << log;
+  std::remove(log.c_str());
 }
 
 }  // namespace

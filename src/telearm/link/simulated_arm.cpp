@@ -1,4 +1,5 @@
-// simulated_arm.cpp — fork/exec of telearm-avrsim, its ready line, stdout draining, shutdown.
+// simulated_arm.cpp — fork/exec of a simulator (telearm-avrsim, telearm-bussim), its ready line,
+// stdout draining, stdin commands, shutdown.
 #include "telearm/link/simulated_arm.hpp"
 
 #include "telearm/link/serial_transport.hpp"
@@ -6,6 +7,7 @@
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -50,23 +52,41 @@ std::string first_existing(const std::vector<fs::path>& candidates) {
 
 }  // namespace
 
-SimulatedArm::SimulatedArm(const SimulatedArmOptions& o) : log_path_(o.log_path) {
+namespace {
+
+SimulatorProcessOptions avrsim_process(const SimulatedArmOptions& o) {
   if (o.avrsim_exe.empty()) throw std::runtime_error("telearm-avrsim not found; build it or set TELEARM_AVRSIM");
-  int in_pipe[2], out_pipe[2];
-  if (pipe2(in_pipe, O_CLOEXEC) != 0 || pipe2(out_pipe, O_CLOEXEC) != 0)
+  SimulatorProcessOptions p;
+  p.exe = o.avrsim_exe;
+  p.args = {"--speed", std::to_string(o.speed), "--report-hz", std::to_string(o.report_hz), "--exit-on-stdin-eof"};
+  if (!o.firmware_elf.empty()) {
+    p.args.push_back("--elf");
+    p.args.push_back(o.firmware_elf);
+  }
+  p.args.insert(p.args.end(), o.extra_args.begin(), o.extra_args.end());
+  p.log_path = o.log_path;
+  p.ready_timeout = o.ready_timeout;
+  return p;
+}
+
+}  // namespace
+
+SimulatedArm::SimulatedArm(const SimulatedArmOptions& o) : SimulatedArm(avrsim_process(o)) {}
+
+SimulatedArm::SimulatedArm(const SimulatorProcessOptions& o) : log_path_(o.log_path), name_(fs::path(o.exe).filename().string()) {
+  if (o.exe.empty()) throw std::runtime_error("simulator program not given");
+  // stdin is a socket, not a pipe: a command written after the child died fails with EPIPE
+  // (MSG_NOSIGNAL) instead of killing this process with SIGPIPE.
+  int in_pair[2], out_pipe[2];
+  if (socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, in_pair) != 0 || pipe2(out_pipe, O_CLOEXEC) != 0)
     throw std::runtime_error(std::string("pipe: ") + std::strerror(errno));
   char tmpl[] = "/tmp/telearm-sim-stderr-XXXXXX";
   const int err_fd = mkstemp(tmpl);
   if (err_fd < 0) throw std::runtime_error(std::string("mkstemp: ") + std::strerror(errno));
   stderr_path_ = tmpl;
 
-  std::vector<std::string> args{o.avrsim_exe, "--speed", std::to_string(o.speed), "--report-hz",
-                                std::to_string(o.report_hz), "--exit-on-stdin-eof"};
-  if (!o.firmware_elf.empty()) {
-    args.push_back("--elf");
-    args.push_back(o.firmware_elf);
-  }
-  args.insert(args.end(), o.extra_args.begin(), o.extra_args.end());
+  std::vector<std::string> args{o.exe};
+  args.insert(args.end(), o.args.begin(), o.args.end());
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -74,17 +94,17 @@ SimulatedArm::SimulatedArm(const SimulatedArmOptions& o) : log_path_(o.log_path)
   pid_ = fork();
   if (pid_ < 0) throw std::runtime_error(std::string("fork: ") + std::strerror(errno));
   if (pid_ == 0) {
-    dup2(in_pipe[0], STDIN_FILENO);
+    dup2(in_pair[1], STDIN_FILENO);
     dup2(out_pipe[1], STDOUT_FILENO);
     dup2(err_fd, STDERR_FILENO);
     execv(argv[0], argv.data());
     _exit(127);
   }
-  close(in_pipe[0]);
+  close(in_pair[1]);
   close(out_pipe[1]);
   close(err_fd);
   // stdin stays open: the simulator exits on its EOF, so it dies with us even on a crash.
-  stdin_fd_ = in_pipe[1];
+  stdin_fd_ = in_pair[0];
   stdout_fd_ = out_pipe[0];
 
   const auto deadline = std::chrono::steady_clock::now() + o.ready_timeout;
@@ -110,7 +130,10 @@ SimulatedArm::SimulatedArm(const SimulatedArmOptions& o) : log_path_(o.log_path)
     kill(pid_, SIGKILL);
     waitpid(pid_, nullptr, 0);
     pid_ = -1;
-    throw std::runtime_error("telearm-avrsim (" + o.avrsim_exe + ") did not report a pty" +
+    close(stdin_fd_);
+    close(stdout_fd_);
+    unlink(stderr_path_.c_str());
+    throw std::runtime_error(name_ + " (" + o.exe + ") did not report a pty" +
                              (err.empty() ? std::string() : ": " + err));
   }
   drainer_ = std::thread([this] { drain(); });
@@ -140,13 +163,24 @@ std::optional<std::string> SimulatedArm::reap_locked(bool wait) const {
   else if (WIFSIGNALED(status)) how = "exited (signal " + std::to_string(WTERMSIG(status)) + ")";
   else if (WIFEXITED(status)) how = "exited (status " + std::to_string(WEXITSTATUS(status)) + ")";
   else how = "exited";
-  exit_reason_ = "telearm-avrsim (pid " + std::to_string(pid_) + ") " + how;
+  exit_reason_ = name_ + " (pid " + std::to_string(pid_) + ") " + how;
   return exit_reason_;
 }
 
 std::optional<std::string> SimulatedArm::exited() const {
   std::lock_guard lock(status_mu_);
   return reap_locked(false);
+}
+
+void SimulatedArm::command(const std::string& line) {
+  const std::string text = line + "\n";
+  std::lock_guard lock(stdin_mu_);
+  for (std::size_t done = 0; done < text.size();) {
+    const ssize_t n = ::send(stdin_fd_, text.data() + done, text.size() - done, MSG_NOSIGNAL);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) throw std::runtime_error(name_ + ": command '" + line + "' not delivered: " + std::strerror(errno));
+    done += static_cast<std::size_t>(n);
+  }
 }
 
 SimulatedArm::~SimulatedArm() {
@@ -195,6 +229,12 @@ std::string find_avrsim_exe(const std::string& self_exe) {
   if (const char* env = std::getenv("TELEARM_AVRSIM")) return env;
   const fs::path dir = fs::path(self_exe).parent_path();
   return first_existing({dir / "telearm-avrsim", dir / ".." / "telearm-avrsim" / "telearm-avrsim", TELEARM_AVRSIM_EXE_DEFAULT});
+}
+
+std::string find_bussim_exe(const std::string& self_exe) {
+  if (const char* env = std::getenv("TELEARM_BUSSIM"); env && *env) return env;
+  const fs::path dir = fs::path(self_exe).parent_path();
+  return first_existing({dir / "telearm-bussim", dir / ".." / "telearm-bussim" / "telearm-bussim", TELEARM_BUSSIM_EXE_DEFAULT});
 }
 
 std::string find_firmware_elf(const std::string& self_exe) {

@@ -1,6 +1,9 @@
-// simulated_arm.hpp — starts `telearm-avrsim` (the real firmware ELF in simavr) as a child
-// process for `--robot avrsim`, reads the pty path from its first JSON line, keeps draining its
-// stdout (optionally into a log file), and stops it when destroyed.
+// simulated_arm.hpp — starts a simulated arm as a child process: `telearm-avrsim` (the real
+// firmware ELF in simavr, `--robot avrsim`) or `telearm-bussim` (emulated bus servos, `--robot
+// bussim`). Both follow one convention: the first stdout line is a JSON ready event with the pty
+// path, they exit when stdin closes (--exit-on-stdin-eof) and take command lines on stdin. This
+// reads the pty, keeps draining stdout (optionally into a log file), sends commands, and stops
+// the child when destroyed.
 //
 // A pty number is reused by the kernel as soon as its master closes: once the simulator died,
 // its /dev/pts/N may belong to another program (another simulator) moments later. So the link
@@ -23,6 +26,15 @@
 
 namespace telearm::link {
 
+/// Any simulator that follows the convention above: the program and its arguments.
+struct SimulatorProcessOptions {
+  std::string exe;                // its file name names it in messages ("telearm-bussim (pid 12) exited ...")
+  std::vector<std::string> args;  // after the program; --exit-on-stdin-eof is the caller's to pass
+  std::string log_path;           // when set, every stdout line is appended here
+  std::chrono::milliseconds ready_timeout{10000};
+};
+
+/// telearm-avrsim's options (turned into SimulatorProcessOptions by the constructor).
 struct SimulatedArmOptions {
   std::string avrsim_exe;     // path of telearm-avrsim
   std::string firmware_elf;   // empty: the simulator's own default (the built firmware)
@@ -36,7 +48,8 @@ struct SimulatedArmOptions {
 class SimulatedArm {
  public:
   // Throws std::runtime_error with the simulator's stderr when it does not become ready.
-  explicit SimulatedArm(const SimulatedArmOptions& options);
+  explicit SimulatedArm(const SimulatedArmOptions& options);  // telearm-avrsim
+  explicit SimulatedArm(const SimulatorProcessOptions& options);
   ~SimulatedArm();  // SIGTERM, then SIGKILL after 2 s
   SimulatedArm(const SimulatedArm&) = delete;
   SimulatedArm& operator=(const SimulatedArm&) = delete;
@@ -47,6 +60,11 @@ class SimulatedArm {
   // Empty while the child runs; once it has exited (reaped here, waitpid WNOHANG) the reason,
   // e.g. "telearm-avrsim (pid 1234) exited (signal 9)". Thread-safe.
   [[nodiscard]] std::optional<std::string> exited() const;
+
+  // One command line to the simulator's stdin (a newline is added), e.g. telearm-bussim's
+  // "silent-id 3". Throws std::runtime_error when it is not delivered (the child is gone: stdin
+  // is a socket, so that is an error here and never a SIGPIPE). Thread-safe.
+  void command(const std::string& line);
 
  private:
   void drain();
@@ -60,6 +78,8 @@ class SimulatedArm {
   std::string pty_;
   std::string log_path_;
   std::string pending_;
+  std::string name_;  // the program's file name, for messages
+  std::mutex stdin_mu_;
   std::atomic<bool> stop_{false};
   std::thread drainer_;
 };
@@ -71,10 +91,12 @@ class SimulatedArm {
 // SimulatedArm is gone. Holds only a weak reference.
 TransportFactory simulated_arm_factory(const std::shared_ptr<SimulatedArm>& arm, unsigned baud);
 
-// Locates telearm-avrsim and the firmware ELF for a program at `self_exe`: the environment
-// (TELEARM_AVRSIM, TELEARM_FIRMWARE_ELF) first, then the build-tree layout next to the program,
-// then this build tree's own paths (compiled into telearm_link). Empty when nothing exists.
+// Locates telearm-avrsim, telearm-bussim and the firmware ELF for a program at `self_exe`: the
+// environment (TELEARM_AVRSIM, TELEARM_BUSSIM, TELEARM_FIRMWARE_ELF) first, then the build-tree
+// layout next to the program, then this build tree's own paths (compiled into telearm_link).
+// Empty when nothing exists.
 std::string find_avrsim_exe(const std::string& self_exe);
+std::string find_bussim_exe(const std::string& self_exe);
 std::string find_firmware_elf(const std::string& self_exe);
 
 }  // namespace telearm::link

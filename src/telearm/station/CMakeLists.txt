@@ -14,5 +14,4 @@ target_include_directories(telearm_backends PUBLIC ${PROJECT_SOURCE_DIR}/src)
 # resolves at generate time.
 target_link_libraries(telearm_backends PUBLIC telearm_link telearm_bus Threads::Threads PRIVATE telearm_firmware_host)
 # `bussim` finds telearm-bussim next to the program, else in this build tree.
-target_compile_definitions(telearm_backends PRIVATE TELEARM_BUSSIM_EXE_DEFAULT="${CMAKE_BINARY_DIR}/apps/telearm-bussim/telearm-bussim")
 telearm_warnings(telearm_backends)

@@ -1,14 +1,8 @@
-// bus_backend.cpp — the bus-servo backend, its bus thread and the telearm-bussim child; see
-// bus_backend.hpp.
+// bus_backend.cpp — the bus-servo backend and its bus thread; see bus_backend.hpp. The
+// telearm-bussim child of `bussim` is a link::SimulatedArm, like avrsim's.
 #include "telearm/station/bus_backend.hpp"
 #include "telearm/station/stallable_transport.hpp"
 
-#include <fcntl.h>
-#include <poll.h>
-#include <signal.h>
-#include <sys/socket.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
@@ -19,14 +13,13 @@
 #include <cstring>
 #include <deque>
 #include <filesystem>
-#include <fstream>
 #include <mutex>
 #include <optional>
-#include <sstream>
 #include <thread>
 
 #include "telearm/bus/bus_client.hpp"
 #include "telearm/link/serial_transport.hpp"
+#include "telearm/link/simulated_arm.hpp"
 
 namespace telearm::station {
 
@@ -645,6 +638,13 @@ class BusBackend final : public RobotBackend, private BackendTestHooks {
         for (std::size_t i = 0; i < n_; ++i) goal_us_[i] = current_us_[i];
         write_goals();
         for (std::size_t i = 0; i < n_; ++i) {
+          // An e-stop pressed meanwhile (its request waits behind this one) stops the arming at
+          // the next servo, not after the last: on a slow bus each write can take its retries.
+          if (estop_latched_.load()) {
+            broadcast_torque(false);
+            torque_on_ = false;
+            return {false, "arm: e-stopped while arming"};
+          }
           const std::string problem = write_checked(servos_[i].id, "Torque_Enable", 1);
           if (!problem.empty()) {
             broadcast_torque(false);
@@ -908,13 +908,6 @@ std::string join_ids(const std::vector<std::uint8_t>& ids) {
   return out;
 }
 
-std::string read_text(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 }  // namespace
 
 std::unique_ptr<RobotBackend> make_bus_backend(BusPort port, BusBackendOptions options) {
@@ -941,143 +934,20 @@ std::unique_ptr<RobotBackend> make_bussim_backend(const std::string& self_exe, s
   const std::string what = "bussim (" + std::string(model.name) + " x" + std::to_string(ids.size()) + " in telearm-bussim)";
   auto opener = [self_exe, args, what, model_name = std::string(model.name), n = ids.size(),
                  protocol = options.protocol](std::chrono::milliseconds timeout) {
-    const std::string exe = find_bussim_exe(self_exe);
-    if (exe.empty()) throw BackendError("telearm-bussim not found (build it, or set TELEARM_BUSSIM)");
-    auto sim = std::make_shared<BusSimProcess>(exe, args, std::max(timeout, std::chrono::milliseconds(2000)));
+    link::SimulatorProcessOptions so;
+    so.exe = link::find_bussim_exe(self_exe);
+    if (so.exe.empty()) throw BackendError("telearm-bussim not found (build it, or set TELEARM_BUSSIM)");
+    so.args = args;
+    so.ready_timeout = std::max(timeout, std::chrono::milliseconds(2000));
+    auto sim = std::make_shared<link::SimulatedArm>(so);
     BusPort port;
-    port.open = BusSimProcess::factory(sim, 1'000'000);
+    port.open = link::simulated_arm_factory(sim, 1'000'000);
     port.description = "bussim " + sim->pty() + " (" + std::string(bus::protocol_name(protocol)) + " " + model_name + " x" +
                        std::to_string(n) + ")";
     port.keep_alive = sim;
     return port;
   };
   return std::make_unique<BusBackend>(what, opener, std::move(options));
-}
-
-std::string find_bussim_exe(const std::string& self_exe) {
-  if (const char* env = std::getenv("TELEARM_BUSSIM"); env && *env) return env;
-  const fs::path dir = fs::path(self_exe).parent_path();
-  std::vector<fs::path> candidates;
-  if (!self_exe.empty()) {
-    candidates.push_back(dir / "telearm-bussim");
-    candidates.push_back(dir / ".." / "telearm-bussim" / "telearm-bussim");
-  }
-#ifdef TELEARM_BUSSIM_EXE_DEFAULT
-  candidates.emplace_back(TELEARM_BUSSIM_EXE_DEFAULT);
-#endif
-  for (const auto& p : candidates) {
-    std::error_code ec;
-    if (fs::is_regular_file(p, ec)) return fs::weakly_canonical(p, ec).string();
-  }
-  return {};
-}
-
-// ---- BusSimProcess ------------------------------------------------------------------------------
-
-BusSimProcess::BusSimProcess(const std::string& exe, const std::vector<std::string>& args, std::chrono::milliseconds timeout) {
-  // stdin is a socket, not a pipe: a command written after the child died fails with EPIPE
-  // (MSG_NOSIGNAL) instead of killing this process with SIGPIPE.
-  int in_pair[2], out_pipe[2];
-  if (socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, in_pair) != 0 || pipe2(out_pipe, O_CLOEXEC) != 0)
-    throw std::runtime_error(std::string("telearm-bussim: pipe: ") + std::strerror(errno));
-  char tmpl[] = "/tmp/telearm-bussim-stderr-XXXXXX";
-  const int err_fd = mkstemp(tmpl);
-  if (err_fd < 0) throw std::runtime_error(std::string("mkstemp: ") + std::strerror(errno));
-  stderr_path_ = tmpl;
-  std::vector<std::string> all{exe};
-  all.insert(all.end(), args.begin(), args.end());
-  std::vector<char*> argv;
-  for (auto& a : all) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  pid_ = fork();
-  if (pid_ < 0) throw std::runtime_error(std::string("fork: ") + std::strerror(errno));
-  if (pid_ == 0) {
-    dup2(in_pair[1], STDIN_FILENO);
-    dup2(out_pipe[1], STDOUT_FILENO);
-    dup2(err_fd, STDERR_FILENO);
-    execv(argv[0], argv.data());
-    _exit(127);
-  }
-  ::close(in_pair[1]);
-  ::close(out_pipe[1]);
-  ::close(err_fd);
-  stdin_fd_ = in_pair[0];
-  stdout_fd_ = out_pipe[0];
-  const auto deadline = Clock::now() + timeout;
-  std::string buf;
-  while (buf.find('\n') == std::string::npos) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()).count();
-    pollfd pfd{stdout_fd_, POLLIN, 0};
-    if (left <= 0 || poll(&pfd, 1, static_cast<int>(left)) <= 0) break;
-    char chunk[1024];
-    const ssize_t n = ::read(stdout_fd_, chunk, sizeof chunk);
-    if (n <= 0) break;
-    buf.append(chunk, static_cast<std::size_t>(n));
-  }
-  const auto nl = buf.find('\n');
-  const std::string line = nl == std::string::npos ? buf : buf.substr(0, nl);
-  const std::string key = "\"pty\":\"";
-  if (const auto at = line.find(key); line.find("\"event\":\"ready\"") != std::string::npos && at != std::string::npos) {
-    const auto end = line.find('"', at + key.size());
-    if (end != std::string::npos) pty_ = line.substr(at + key.size(), end - at - key.size());
-  }
-  if (pty_.empty()) {
-    const std::string err = read_text(stderr_path_);
-    kill(pid_, SIGKILL);
-    waitpid(pid_, nullptr, 0);
-    pid_ = -1;
-    ::close(stdin_fd_);
-    ::close(stdout_fd_);
-    unlink(stderr_path_.c_str());
-    throw std::runtime_error("telearm-bussim (" + exe + ") did not report a pty" + (err.empty() ? std::string() : ": " + err));
-  }
-}
-
-BusSimProcess::~BusSimProcess() {
-  if (stdin_fd_ >= 0) ::close(stdin_fd_);  // it exits on stdin's EOF
-  if (pid_ > 0 && exited().empty()) {
-    kill(pid_, SIGTERM);
-    for (int i = 0; i < 200 && exited().empty(); ++i) usleep(10000);
-    if (exited().empty()) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, nullptr, 0);
-    }
-  }
-  if (stdout_fd_ >= 0) ::close(stdout_fd_);
-  if (!stderr_path_.empty()) unlink(stderr_path_.c_str());
-}
-
-void BusSimProcess::command(const std::string& line) {
-  const std::string text = line + "\n";
-  std::size_t done = 0;
-  while (done < text.size()) {
-    const ssize_t n = ::send(stdin_fd_, text.data() + done, text.size() - done, MSG_NOSIGNAL);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) throw std::runtime_error("telearm-bussim: command '" + line + "' not delivered: " + std::strerror(errno));
-    done += static_cast<std::size_t>(n);
-  }
-}
-
-std::string BusSimProcess::exited() const {
-  if (!exit_reason_.empty() || pid_ <= 0) return exit_reason_;
-  int status = 0;
-  const pid_t r = waitpid(pid_, &status, WNOHANG);
-  if (r == 0) return {};
-  std::string how = r < 0 ? "cannot be waited for" : WIFSIGNALED(status) ? "exited (signal " + std::to_string(WTERMSIG(status)) + ")"
-                                                   : "exited (status " + std::to_string(WEXITSTATUS(status)) + ")";
-  exit_reason_ = "telearm-bussim (pid " + std::to_string(pid_) + ") " + how;
-  return exit_reason_;
-}
-
-link::TransportFactory BusSimProcess::factory(const std::shared_ptr<BusSimProcess>& sim, unsigned baud) {
-  return [weak = std::weak_ptr<BusSimProcess>(sim), baud]() -> std::unique_ptr<link::Transport> {
-    const auto s = weak.lock();
-    if (!s) throw link::TransportError("telearm-bussim stopped; restart the station");
-    // Once the child is gone its pty number may be another program's: never reopened by path.
-    if (auto why = s->exited(); !why.empty())
-      throw link::TransportError(why + "; its pty " + s->pty() + " is not reopened: restart the station");
-    return std::make_unique<link::SerialTransport>(s->pty(), baud);
-  };
 }
 
 }  // namespace telearm::station

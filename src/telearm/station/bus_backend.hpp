@@ -112,36 +112,4 @@ std::unique_ptr<RobotBackend> make_bus_serial_backend(const std::string& device,
 std::unique_ptr<RobotBackend> make_bussim_backend(const std::string& self_exe, std::vector<std::string> extra_args,
                                                   BusBackendOptions options);
 
-/// Path of telearm-bussim for a program at `self_exe`: $TELEARM_BUSSIM, else next to it, else the
-/// build-tree layout (apps/telearm-bussim/). Empty when none exists.
-std::string find_bussim_exe(const std::string& self_exe);
-
-/// A telearm-bussim child process: started with `args`, its pty read from the ready line; its
-/// stdin stays open (the app exits when it closes, so it dies with us) and takes fault commands
-/// (apps/telearm-bussim/main.cpp: "drop 0.1", "silent-id 3", "silent-id none", ...).
-class BusSimProcess {
- public:
-  /// Throws std::runtime_error with the child's stderr when it reports no pty within `timeout`.
-  BusSimProcess(const std::string& exe, const std::vector<std::string>& args, std::chrono::milliseconds timeout);
-  ~BusSimProcess();  // closes stdin, SIGTERM, SIGKILL after 2 s
-  BusSimProcess(const BusSimProcess&) = delete;
-  BusSimProcess& operator=(const BusSimProcess&) = delete;
-  [[nodiscard]] const std::string& pty() const { return pty_; }
-  [[nodiscard]] int pid() const { return pid_; }
-  /// One command line to the emulator (a newline is added). Throws std::runtime_error when it is gone.
-  void command(const std::string& line);
-  /// Empty while it runs; the reason once it exited.
-  [[nodiscard]] std::string exited() const;
-  /// A transport factory that refuses once the child exited (its pty number may be reused).
-  [[nodiscard]] static link::TransportFactory factory(const std::shared_ptr<BusSimProcess>& sim, unsigned baud);
-
- private:
-  int pid_ = -1;
-  int stdin_fd_ = -1;
-  int stdout_fd_ = -1;
-  std::string pty_;
-  std::string stderr_path_;
-  mutable std::string exit_reason_;
-};
-
 }  // namespace telearm::station

@@ -1,5 +1,6 @@
 // Joint space <-> servo space (see calibration.hpp).
 #include "telearm/station/calibration.hpp"
+#include "telearm/station/calibration_json.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -18,9 +19,8 @@ namespace {
 constexpr double kDeg = M_PI / 180;
 using nlohmann::json;
 
-[[noreturn]] void fail(const std::string& where, const std::string& what) {
-  throw std::invalid_argument(fmt::format("{}: {}", where, what));
-}
+using calibration_json::fail;
+using calibration_json::integer;
 
 double num(const json& j, const char* key, const std::string& where) {
   if (!j.contains(key)) fail(where, fmt::format("missing field '{}' (expected a finite number)", key));
@@ -32,15 +32,6 @@ double num(const json& j, const char* key, const std::string& where) {
 void only_keys(const json& j, const std::set<std::string>& keys, const std::string& where) {
   for (const auto& [k, v] : j.items())
     if (!keys.count(k)) fail(where, fmt::format("unknown key '{}'", k));
-}
-
-int integer(const json& j, const char* key, const std::string& where, long lo, long hi) {
-  if (!j.contains(key)) fail(where, fmt::format("missing field '{}' (expected an integer {}..{})", key, lo, hi));
-  const json& v = j[key];
-  if (!v.is_number_integer()) fail(where, fmt::format("field '{}' must be an integer {}..{}, got {}", key, lo, hi, v.dump()));
-  const long x = v.is_number_unsigned() ? static_cast<long>(std::min<std::uint64_t>(v.get<std::uint64_t>(), 1ul << 40)) : v.get<long>();
-  if (x < lo || x > hi) fail(where, fmt::format("field '{}' must be an integer {}..{}, got {}", key, lo, hi, x));
-  return static_cast<int>(x);
 }
 
 void check_bus(const BusServoCalibration& b, const std::string& w) {

@@ -1,5 +1,6 @@
 // LeRobot calibration files in and out (see lerobot_calibration.hpp).
 #include "telearm/station/lerobot_calibration.hpp"
+#include "telearm/station/calibration_json.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -18,18 +19,7 @@ using nlohmann::json;
 constexpr double kDeg = M_PI / 180;
 const char* const kFields[] = {"id", "drive_mode", "homing_offset", "range_min", "range_max"};
 
-[[noreturn]] void fail(const std::string& where, const std::string& what) {
-  throw std::invalid_argument(fmt::format("{}: {}", where, what));
-}
-
-int field(const json& m, const char* key, const std::string& where, long lo, long hi) {
-  if (!m.contains(key)) fail(where, fmt::format("missing field '{}' (expected an integer {}..{})", key, lo, hi));
-  const json& v = m[key];
-  if (!v.is_number_integer()) fail(where, fmt::format("field '{}' must be an integer {}..{}, got {}", key, lo, hi, v.dump()));
-  const long x = v.is_number_unsigned() ? static_cast<long>(std::min<std::uint64_t>(v.get<std::uint64_t>(), 1ul << 40)) : v.get<long>();
-  if (x < lo || x > hi) fail(where, fmt::format("field '{}' must be an integer {}..{}, got {}", key, lo, hi, x));
-  return static_cast<int>(x);
-}
+using calibration_json::fail;
 
 std::string quoted(const std::vector<std::string>& names) {
   std::vector<std::string> q;
@@ -64,14 +54,14 @@ std::vector<LerobotMotor> parse_lerobot_calibration(const json& doc, const std::
         fail(w, fmt::format("unknown field '{}' (expected id, drive_mode, homing_offset, range_min, range_max)", k));
     LerobotMotor mo;
     mo.name = name;
-    mo.id = field(m, "id", w, 0, 253);
+    mo.id = calibration_json::integer(m, "id", w, 0, 253);
     if (m.contains("drive_mode") && m["drive_mode"].is_number_integer() && m["drive_mode"].get<long>() != 0 && m["drive_mode"].get<long>() != 1)
       fail(w, fmt::format("field 'drive_mode' must be 0 (normal) or 1 (reversed), got {}", m["drive_mode"].dump()));
-    mo.drive_mode = field(m, "drive_mode", w, 0, 1);
+    mo.drive_mode = calibration_json::integer(m, "drive_mode", w, 0, 1);
     // Feetech's Homing_Offset is +-2047 (sign-magnitude), Dynamixel's +-1044479: take either.
-    mo.homing_offset = field(m, "homing_offset", w, -1044479, 1044479);
-    mo.range_min = field(m, "range_min", w, 0, 4095);
-    mo.range_max = field(m, "range_max", w, 0, 4095);
+    mo.homing_offset = calibration_json::integer(m, "homing_offset", w, -1044479, 1044479);
+    mo.range_min = calibration_json::integer(m, "range_min", w, 0, 4095);
+    mo.range_max = calibration_json::integer(m, "range_max", w, 0, 4095);
     if (mo.range_min >= mo.range_max)
       fail(w, fmt::format("range_min ({}) must be below range_max ({})", mo.range_min, mo.range_max));
     if (const auto [it, fresh] = by_id.emplace(mo.id, name); !fresh)

@@ -14,6 +14,7 @@
 #include <string>
 #include <thread>
 
+#include "eventually.hpp"
 #include "emulated_bus.hpp"
 #include "telearm/bus/emulator.hpp"
 #include "telearm/link/serial_transport.hpp"
@@ -25,14 +26,7 @@ namespace {
 using namespace std::chrono_literals;
 using Clock = std::chrono::steady_clock;
 
-bool wait_for(const std::function<bool()>& pred, std::chrono::milliseconds timeout) {
-  const auto deadline = Clock::now() + timeout;
-  while (Clock::now() < deadline) {
-    if (pred()) return true;
-    std::this_thread::sleep_for(5ms);
-  }
-  return pred();
-}
+using telearm::testing::eventually;
 
 // ---- arithmetic ---------------------------------------------------------------------------------
 
@@ -176,7 +170,7 @@ TEST(BusBackend, AJointAcrossTheSeamMovesTheShortWayAndReadsContinuously) {
   EXPECT_EQ(bus.emulator.get(1, "Homing_Offset"), 4000 - 2048);
   EXPECT_EQ(bus.emulator.get(1, "Present_Position"), 2048);
   const TickMap m{4000, 1, 4096, 544, 2400};
-  ASSERT_TRUE(wait_for([&] { return std::abs(b->status().current_us[0] - 1472) < 0.5; }, 2s)) << b->status().current_us[0];
+  ASSERT_TRUE(eventually([&] { return std::abs(b->status().current_us[0] - 1472) < 0.5; }, 2s)) << b->status().current_us[0];
   arm(*b);
   // 30 servo degrees up: raw tick 4000 + 341 = 4341, past the seam.
   const double target_us = m.us_from_servo_deg(120);
@@ -186,7 +180,7 @@ TEST(BusBackend, AJointAcrossTheSeamMovesTheShortWayAndReadsContinuously) {
   const auto t0 = Clock::now();
   double last = b->status().current_us[0];
   bool monotonic = true;
-  const bool reached = wait_for([&] {
+  const bool reached = eventually([&] {
     b->send_pulses(p);
     const double now_us = b->status().current_us[0];
     if (now_us < last - 0.5) monotonic = false;
@@ -209,7 +203,7 @@ TEST(BusBackend, ErrorBitsReachTheStatusPerServo) {
   EmulatedBus bus(eo);
   auto b = make_bus_backend(port_of(bus), backend_options(bus::Protocol::feetech));
   b->connect(3s);
-  ASSERT_TRUE(wait_for([&] { return b->status().servo_fault_mask == 0b010; }, 2s)) << int{b->status().servo_fault_mask};
+  ASSERT_TRUE(eventually([&] { return b->status().servo_fault_mask == 0b010; }, 2s)) << int{b->status().servo_fault_mask};
   const auto s = b->status();
   EXPECT_EQ(s.servos[1].fault_bits, servo_fault::overload | servo_fault::overheat);
   EXPECT_EQ(s.servos[0].fault_bits, 0);
@@ -228,7 +222,7 @@ TEST(BusBackend, DroppedAndCorruptedRepliesAreCountedAndTheLoopGoesOn) {
   faults.corrupt_probability = 0.1;
   bus.emulator.set_faults(faults);
   const auto before = b->status();
-  ASSERT_TRUE(wait_for([&] {
+  ASSERT_TRUE(eventually([&] {
     const auto s = b->status();
     return s.link.timeouts > before.link.timeouts + 3 && s.link.host_crc_errors > before.link.host_crc_errors + 3;
   }, 5s)) << b->status().link.timeouts << " timeouts, " << b->status().link.host_crc_errors << " crc";
@@ -238,7 +232,7 @@ TEST(BusBackend, DroppedAndCorruptedRepliesAreCountedAndTheLoopGoesOn) {
   // Still driving: a move arrives.
   std::array<double, kBackendChannels> p{};
   for (std::size_t i = 0; i < p.size(); ++i) p[i] = s.current_us[i] + 60;
-  EXPECT_TRUE(wait_for([&] {
+  EXPECT_TRUE(eventually([&] {
     b->send_pulses(p);
     const auto x = b->status();
     return std::abs(x.current_us[0] - p[0]) <= 1 && std::abs(x.current_us[2] - p[2]) <= 1;
@@ -256,7 +250,7 @@ TEST(BusBackend, ASilentServoHoldsTheBusNamesItAndNothingRearms) {
   faults.silent_id = 3;
   bus.emulator.set_faults(faults);
   const auto t0 = Clock::now();
-  ASSERT_TRUE(wait_for([&] { return b->status().device == DeviceStatus::link_lost; }, 3s));
+  ASSERT_TRUE(eventually([&] { return b->status().device == DeviceStatus::link_lost; }, 3s));
   EXPECT_GE(Clock::now() - t0, 450ms) << "not before the staleness limit (500 ms)";
   auto s = b->status();
   EXPECT_EQ(s.servo_stale_mask, 0b100);
@@ -275,13 +269,13 @@ TEST(BusBackend, ASilentServoHoldsTheBusNamesItAndNothingRearms) {
   // It answers again: still held until reset, and reset leaves it disarmed.
   faults.silent_id.reset();
   bus.emulator.set_faults(faults);
-  ASSERT_TRUE(wait_for([&] { return !b->status().servos[2].stale; }, 2s));
+  ASSERT_TRUE(eventually([&] { return !b->status().servos[2].stale; }, 2s));
   EXPECT_EQ(b->status().device, DeviceStatus::link_lost) << "never leaves the hold by itself";
   EXPECT_EQ(b->status().targets_sent, sent);
   const auto r = b->reset();
   ASSERT_TRUE(r.ok) << r.message;
   EXPECT_EQ(b->status().device, DeviceStatus::disarmed);
-  EXPECT_TRUE(wait_for([&] {
+  EXPECT_TRUE(eventually([&] {
     return bus.emulator.get(1, "Torque_Enable") == 0 && bus.emulator.get(2, "Torque_Enable") == 0 &&
            bus.emulator.get(3, "Torque_Enable") == 0;
   }, 1s));
@@ -299,7 +293,7 @@ TEST(BusBackend, DynamixelArmsWithTheGoalAtThePresentPosition) {
   auto b = make_bus_backend(port_of(bus), bo);
   b->connect(3s);
   bus.emulator.set_position(2, 2300);  // moved by hand while disarmed
-  ASSERT_TRUE(wait_for([&] { return std::abs(b->status().current_us[1] - TickMap{}.us_from_ticks(2300)) < 0.5; }, 2s));
+  ASSERT_TRUE(eventually([&] { return std::abs(b->status().current_us[1] - TickMap{}.us_from_ticks(2300)) < 0.5; }, 2s));
   arm(*b);
   EXPECT_EQ(bus.emulator.get(2, "Goal_Position"), 2300) << "goal := present before the torque came on";
   EXPECT_EQ(bus.emulator.get(1, "Goal_Position"), 1800);
@@ -308,7 +302,7 @@ TEST(BusBackend, DynamixelArmsWithTheGoalAtThePresentPosition) {
   const auto r = b->estop();
   ASSERT_TRUE(r.ok) << r.message;
   // A broadcast: no reply to wait for, so the emulator gets it a moment later.
-  EXPECT_TRUE(wait_for([&] { return bus.emulator.get(1, "Torque_Enable") == 0 && bus.emulator.get(2, "Torque_Enable") == 0; }, 1s));
+  EXPECT_TRUE(eventually([&] { return bus.emulator.get(1, "Torque_Enable") == 0 && bus.emulator.get(2, "Torque_Enable") == 0; }, 1s));
   EXPECT_EQ(b->status().device, DeviceStatus::estop);
 }
 
@@ -347,20 +341,20 @@ TEST(BusBackend, CalibrationTickRangeAndHomingFrameOnBothProtocols) {
     // Independently: servo_deg = 90 + (present - centre) * 360 / 4096.
     const TickMap plain{};
     const double us0 = plain.us_from_servo_deg(90 + 100 * 360.0 / 4096);
-    ASSERT_TRUE(wait_for([&] { return std::abs(b->status().current_us[0] - us0) < 0.5; }, 2s)) << b->status().current_us[0] << " vs " << us0;
+    ASSERT_TRUE(eventually([&] { return std::abs(b->status().current_us[0] - us0) < 0.5; }, 2s)) << b->status().current_us[0] << " vs " << us0;
     arm(*b);
     // A goal beyond the range (servo 180 deg = centre + 1024 ticks) stops at the range's end.
     std::array<double, kBackendChannels> p{};
     p.fill(1472);
     p[0] = plain.us_from_servo_deg(180);
-    EXPECT_TRUE(wait_for([&] {
+    EXPECT_TRUE(eventually([&] {
       b->send_pulses(p);
       return std::abs(bus.emulator.get(1, "Present_Position") - (center + 600)) <= 1;
     }, 3s)) << bus.emulator.get(1, "Present_Position");
     EXPECT_EQ(b->status().last_clamp_mask & 1, 1);
     // Inside the range: servo 80 deg = centre - 10 * 4096 / 360.
     p[0] = plain.us_from_servo_deg(80);
-    EXPECT_TRUE(wait_for([&] {
+    EXPECT_TRUE(eventually([&] {
       b->send_pulses(p);
       return std::abs(bus.emulator.get(1, "Present_Position") - (center - 10 * 4096.0 / 360)) <= 1;
     }, 3s)) << bus.emulator.get(1, "Present_Position");

@@ -18,14 +18,12 @@
 #include <string>
 #include <thread>
 
+#include "eventually.hpp"
 #include "allocation_counter.hpp"
 #include "telearm/station/robot_backend.hpp"
 
-#ifdef TELEARM_CONTRACT_AVRSIM
+#if defined(TELEARM_CONTRACT_AVRSIM) || defined(TELEARM_CONTRACT_BUS)
 #include "telearm/link/simulated_arm.hpp"
-#endif
-#ifdef TELEARM_CONTRACT_BUS
-#include "telearm/station/bus_backend.hpp"
 #endif
 
 namespace telearm::station {
@@ -50,14 +48,7 @@ struct BackendCase {
 
 std::ostream& operator<<(std::ostream& os, const BackendCase& c) { return os << c.name; }
 
-bool wait_for(const std::function<bool()>& pred, std::chrono::milliseconds timeout) {
-  const auto deadline = Clock::now() + timeout;
-  while (Clock::now() < deadline) {
-    if (pred()) return true;
-    std::this_thread::sleep_for(5ms);
-  }
-  return pred();
-}
+using telearm::testing::eventually;
 
 std::string describe(const BackendStatus& s) {
   // Appends only: GCC 12 warns falsely (-Wrestrict) on "literal" + std::to_string(...).
@@ -91,7 +82,7 @@ class BackendContract : public ::testing::TestWithParam<BackendCase> {
     backend_->connect(GetParam().connect_timeout);
     // A telemetry device has reported at least once before the cases look at positions.
     if (caps_.telemetry) {
-      ASSERT_TRUE(wait_for([&] { return std::isfinite(backend_->status().telemetry_age_s); }, within(2s)));
+      ASSERT_TRUE(eventually([&] { return std::isfinite(backend_->status().telemetry_age_s); }, within(2s)));
     }
   }
   void TearDown() override {
@@ -105,7 +96,7 @@ class BackendContract : public ::testing::TestWithParam<BackendCase> {
   [[nodiscard]] double tolerance_us() const { return caps_.telemetry ? 1.0 : 11.0; }
 
   bool reaches(const Pulses& target, std::chrono::milliseconds timeout) {
-    return wait_for([&] {
+    return eventually([&] {
       const auto s = backend_->status();
       for (std::size_t i = 0; i < target.size(); ++i)
         if (std::abs(s.current_us[i] - target[i]) > tolerance_us()) return false;
@@ -127,7 +118,7 @@ class BackendContract : public ::testing::TestWithParam<BackendCase> {
   void arm_ok() {
     const auto r = backend_->arm();
     ASSERT_TRUE(r.ok) << r.message;
-    ASSERT_TRUE(wait_for([&] { return backend_->status().device == DeviceStatus::armed; }, within(1s)))
+    ASSERT_TRUE(eventually([&] { return backend_->status().device == DeviceStatus::armed; }, within(1s)))
         << describe(backend_->status());
   }
 
@@ -238,9 +229,9 @@ TEST_P(BackendContract, TargetsOutsideTheDeviceLimitsAreClampedAndReported) {
   target[0] = 3000;  // above max_us
   target[1] = 100;   // below min_us
   backend_->send_pulses(target);
-  ASSERT_TRUE(wait_for([&] { return backend_->status().last_clamp_mask == 0b11; }, within(3s)))
+  ASSERT_TRUE(eventually([&] { return backend_->status().last_clamp_mask == 0b11; }, within(3s)))
       << int{backend_->status().last_clamp_mask};
-  ASSERT_TRUE(wait_for([&] {
+  ASSERT_TRUE(eventually([&] {
     const auto s = backend_->status();
     return std::abs(s.commanded_us[0] - kFirmwareMaxUs) <= tolerance_us() &&
            std::abs(s.commanded_us[1] - kFirmwareMinUs) <= tolerance_us();
@@ -277,10 +268,10 @@ TEST_P(BackendContract, EstopLatchesUntilResetAndResetNeverArms) {
   std::this_thread::sleep_for(100ms);  // mid-move
   const auto r = backend_->estop();
   ASSERT_TRUE(r.ok) << r.message;
-  ASSERT_TRUE(wait_for([&] { return backend_->status().device == DeviceStatus::estop; }, within(1s)))
+  ASSERT_TRUE(eventually([&] { return backend_->status().device == DeviceStatus::estop; }, within(1s)))
       << describe(backend_->status());
   if (caps_.estop) {
-    EXPECT_TRUE(wait_for([&] { return !backend_->status().outputs_on; }, within(1s)));
+    EXPECT_TRUE(eventually([&] { return !backend_->status().outputs_on; }, within(1s)));
     // Held where the e-stop found it: reported by the device.
     std::this_thread::sleep_for(100ms);
   } else {
@@ -298,7 +289,7 @@ TEST_P(BackendContract, EstopLatchesUntilResetAndResetNeverArms) {
 
   const auto reset = backend_->reset();
   ASSERT_TRUE(reset.ok) << reset.message;
-  ASSERT_TRUE(wait_for([&] { return backend_->status().device == DeviceStatus::disarmed; }, within(1s)))
+  ASSERT_TRUE(eventually([&] { return backend_->status().device == DeviceStatus::disarmed; }, within(1s)))
       << describe(backend_->status());
   backend_->send_pulses(near_current(120));
   expect_still_for(300ms);
@@ -314,7 +305,7 @@ TEST_P(BackendFaultContract, DroppedLinkReconnectsDisarmedAndNothingMovesUntilAr
   ASSERT_TRUE(reaches(first, within(2s)));
   const auto gen = backend_->status().generation;
   hooks->drop_link();
-  ASSERT_TRUE(wait_for([&] {
+  ASSERT_TRUE(eventually([&] {
     const auto s = backend_->status();
     return s.generation > gen && s.device == DeviceStatus::disarmed;
   }, within(5s))) << describe(backend_->status());
@@ -335,7 +326,7 @@ TEST_P(BackendFaultContract, DeviceWatchdogHoldsWhenTheHostFallsSilent) {
   arm_ok();
   hooks->stall_link(true);
   const auto t0 = Clock::now();
-  ASSERT_TRUE(wait_for([&] { return backend_->status().device == DeviceStatus::link_lost; }, within(2s)))
+  ASSERT_TRUE(eventually([&] { return backend_->status().device == DeviceStatus::link_lost; }, within(2s)))
       << describe(backend_->status());
   // 250 ms watchdog: not before it, and reported within a few telemetry periods after.
   EXPECT_GE(Clock::now() - t0, 200ms);
@@ -347,7 +338,7 @@ TEST_P(BackendFaultContract, DeviceWatchdogHoldsWhenTheHostFallsSilent) {
   EXPECT_NE(backend_->status().device, DeviceStatus::armed) << "a watchdog hold ends only with arm()";
   const auto reset = backend_->reset();
   ASSERT_TRUE(reset.ok) << reset.message;
-  EXPECT_TRUE(wait_for([&] { return backend_->status().device == DeviceStatus::disarmed; }, within(1s)));
+  EXPECT_TRUE(eventually([&] { return backend_->status().device == DeviceStatus::disarmed; }, within(1s)));
   arm_ok();
 }
 
@@ -399,9 +390,11 @@ std::vector<BackendCase> cases() {
 #ifdef TELEARM_CONTRACT_BUS
   // Six STS3215 on a telearm-bussim started here, opened as a serial device by path.
   out.push_back({"feetech", [] {
-                   auto sim = std::make_shared<BusSimProcess>(
-                       TELEARM_BUSSIM_EXE, std::vector<std::string>{"--protocol", "feetech", "--ids", "1,2,3,4,5,6", "--exit-on-stdin-eof"},
-                       5000ms);
+                   link::SimulatorProcessOptions so;
+                   so.exe = TELEARM_BUSSIM_EXE;
+                   so.args = {"--protocol", "feetech", "--ids", "1,2,3,4,5,6", "--exit-on-stdin-eof"};
+                   so.ready_timeout = 5000ms;
+                   auto sim = std::make_shared<link::SimulatedArm>(so);
                    auto backend = make_backend("feetech:" + sim->pty(), {});
                    return std::pair{std::shared_ptr<void>(sim), std::move(backend)};
                  }, 5000ms, 2});
