@@ -30,6 +30,10 @@ find_package(CLI11 REQUIRED)
 find_package(fmt REQUIRED)
 find_package(Threads REQUIRED)
 find_package(Boost 1.74 REQUIRED COMPONENTS system)
+# Collision geometry and motion planning (src/telearm/planning): FCL, OMPL, assimp for meshes.
+find_package(fcl 0.7 REQUIRED)
+find_package(ompl 1.5 REQUIRED)
+find_package(assimp 5.2 REQUIRED)
 
 # The suites and the benchmarks need the packages in deps/debian-test.txt (GoogleTest, Google
 # Benchmark, Orocos KDL as test oracle and benchmark peer). Each defaults to ON only when its

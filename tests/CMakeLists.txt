@@ -4,6 +4,7 @@
 add_subdirectory(unit/api)
 add_subdirectory(unit/kinematics)
 add_subdirectory(unit/motion)
+add_subdirectory(unit/planning)
 add_subdirectory(unit/station)
 add_subdirectory(unit/link)
 add_subdirectory(unit/bus)

@@ -1,0 +1,303 @@
+// Collision and distance queries (see collision_checker.hpp).
+#include "telearm/planning/collision_checker.hpp"
+
+#include "telearm/motion/fixtures.hpp"
+
+#include <fcl/geometry/bvh/BVH_model.h>
+#include <fcl/geometry/shape/box.h>
+#include <fcl/geometry/shape/capsule.h>
+#include <fcl/geometry/shape/cylinder.h>
+#include <fcl/geometry/shape/sphere.h>
+#include <fcl/math/bv/OBBRSS.h>
+#include <fcl/narrowphase/collision.h>
+#include <fcl/narrowphase/distance.h>
+
+#include <algorithm>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace telearm::planning {
+namespace {
+
+using Geometry = fcl::CollisionGeometry<double>;
+
+template <class... F>
+struct Overload : F... {
+  using F::operator()...;
+};
+template <class... F>
+Overload(F...) -> Overload<F...>;
+
+std::shared_ptr<const Geometry> with_aabb(std::shared_ptr<Geometry> g) {
+  g->computeLocalAABB();
+  return g;
+}
+
+// The body grown by `pad` (a superset of its Minkowski sum with a ball of that radius: boxes
+// and cylinders grow along their axes too). Meshes cannot be grown: null, and their checks
+// measure the distance against the padding instead.
+std::shared_ptr<const Geometry> grown(BodyKind kind, const std::shared_ptr<const Geometry>& g, double pad) {
+  if (pad <= 0) return g;
+  switch (kind) {
+    case BodyKind::box: {
+      const auto& b = static_cast<const fcl::Boxd&>(*g);
+      return with_aabb(std::make_shared<fcl::Boxd>(b.side + Eigen::Vector3d::Constant(2 * pad)));
+    }
+    case BodyKind::cylinder: {
+      const auto& c = static_cast<const fcl::Cylinderd&>(*g);
+      return with_aabb(std::make_shared<fcl::Cylinderd>(c.radius + pad, c.lz + 2 * pad));
+    }
+    case BodyKind::sphere: return with_aabb(std::make_shared<fcl::Sphered>(static_cast<const fcl::Sphered&>(*g).radius + pad));
+    case BodyKind::capsule: {
+      const auto& c = static_cast<const fcl::Capsuled&>(*g);
+      return with_aabb(std::make_shared<fcl::Capsuled>(c.radius + pad, c.lz));
+    }
+    case BodyKind::mesh: return nullptr;
+  }
+  return nullptr;
+}
+
+bool is_axis_aligned(const Eigen::Isometry3d& T) { return (T.linear() - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() < 1e-12; }
+
+bool fcl_collide(const Geometry* a, const Eigen::Isometry3d& Ta, const Geometry* b, const Eigen::Isometry3d& Tb) {
+  static const fcl::CollisionRequestd request;
+  fcl::CollisionResultd result;
+  return fcl::collide(a, Ta, b, Tb, request, result) > 0;
+}
+
+// Distance without the nearest points (a padding check); <= 0 in contact.
+double fcl_gap(const Geometry* a, const Eigen::Isometry3d& Ta, const Geometry* b, const Eigen::Isometry3d& Tb) {
+  fcl::DistanceRequestd request;
+  fcl::DistanceResultd result;
+  return fcl::distance(a, Ta, b, Tb, request, result);
+}
+
+}  // namespace
+
+CheckerWorkspace::CheckerWorkspace(const CollisionChecker& checker)
+    : fk(checker.model().robot()),
+      T_base_body(static_cast<size_t>(checker.model().bodies())),
+      bound_center_mm(T_base_body.size()),
+      segment_a_mm(T_base_body.size()),
+      segment_b_mm(T_base_body.size()) {}
+
+CollisionChecker::CollisionChecker(std::shared_ptr<const CollisionModel> model, std::vector<Obstacle> scene, CheckerOptions options)
+    : model_(std::move(model)), scene_(std::move(scene)), options_(options) {
+  if (!model_) throw std::invalid_argument("collision checker: no collision model given");
+  if (!std::isfinite(options_.padding_mm) || options_.padding_mm < 0)
+    throw std::invalid_argument(fmt::format("collision checker: padding_mm must be a finite number >= 0, got {}", options_.padding_mm));
+  const RobotModel& robot = model_->robot();
+  if (const auto& g = robot.gripper()) {
+    gripper_value_ = options_.gripper_value.value_or(g->min);
+    if (!(gripper_value_ >= g->min && gripper_value_ <= g->max))
+      throw std::invalid_argument(fmt::format("collision checker: gripper_value must be within the jaw's limits [{}, {}], got {}", g->min, g->max, gripper_value_));
+  }
+  const double pad = options_.padding_mm;
+  link_bodies_.resize(model_->links().size());
+  for (size_t l = 0; l < model_->links().size(); ++l) {
+    const CollisionLink& link = model_->links()[l];
+    for (const CollisionBody& b : link.bodies) {
+      Body body;
+      body.link = static_cast<int>(l);
+      body.kind = b.kind;
+      body.exact = b.geometry;
+      body.padded = grown(b.kind, b.geometry, pad);
+      body.bound_radius_mm = b.bound_radius_mm;
+      body.capsule_radius_mm = link.capsule_radius_mm;
+      link_bodies_[l].push_back(static_cast<int>(bodies_.size()));
+      bodies_.push_back(std::move(body));
+    }
+  }
+  for (size_t i = 0; i < scene_.size(); ++i) {
+    validate(scene_[i], i);
+    Scene s;
+    std::visit(Overload{
+                   [&](const SphereObstacle& o) {
+                     s.geometry = with_aabb(std::make_shared<fcl::Sphered>(o.radius_mm));
+                     s.T_base.translation() = o.center_mm;
+                     s.own_sphere = true;
+                   },
+                   [&](const BoxObstacle& o) {
+                     s.geometry = with_aabb(std::make_shared<fcl::Boxd>(o.size_mm));
+                     s.T_base = o.T_base_box;
+                     if (is_axis_aligned(o.T_base_box)) {
+                       s.own_box = true;
+                       s.box_min_mm = o.T_base_box.translation() - o.size_mm / 2;
+                       s.box_max_mm = o.T_base_box.translation() + o.size_mm / 2;
+                     }
+                   },
+                   [&](const CylinderObstacle& o) {
+                     s.geometry = with_aabb(std::make_shared<fcl::Cylinderd>(o.radius_mm, o.length_mm));
+                     s.T_base = o.T_base_cylinder;
+                   },
+                   [&](const MeshObstacle& o) {
+                     auto bvh = std::make_shared<fcl::BVHModel<fcl::OBBRSSd>>();
+                     std::vector<fcl::Vector3d> ps(o.vertices_mm.begin(), o.vertices_mm.end());
+                     std::vector<fcl::Triangle> ts;
+                     for (const auto& t : o.triangles) ts.emplace_back(static_cast<size_t>(t[0]), static_cast<size_t>(t[1]), static_cast<size_t>(t[2]));
+                     bvh->beginModel(static_cast<int>(ts.size()), static_cast<int>(ps.size()));
+                     bvh->addSubModel(ps, ts);
+                     bvh->endModel();
+                     bvh->computeLocalAABB();
+                     s.geometry = bvh;
+                   },
+               },
+               scene_[i].shape);
+    s.bound_center_mm = s.T_base * s.geometry->aabb_center;
+    s.bound_radius_mm = s.geometry->aabb_radius;
+    objects_.push_back(std::move(s));
+  }
+}
+
+void CollisionChecker::place(std::span<const double> q, CheckerWorkspace& ws) const noexcept {
+  const CollisionModel& m = *model_;
+  forward_kinematics(m.robot(), q, ws.fk);
+  m.body_poses(ws.fk, gripper_value_, ws.T_base_body);
+  size_t k = 0;
+  for (const CollisionLink& l : m.links())
+    for (const CollisionBody& b : l.bodies) {
+      ws.bound_center_mm[k] = ws.T_base_body[k] * b.bound_center_mm;
+      if (b.kind == BodyKind::capsule) {
+        const Eigen::Vector3d half = ws.T_base_body[k].linear().col(2) * (l.capsule_length_mm / 2);
+        ws.segment_a_mm[k] = ws.T_base_body[k].translation() - half;
+        ws.segment_b_mm[k] = ws.T_base_body[k].translation() + half;
+      }
+      ++k;
+    }
+}
+
+bool CollisionChecker::body_hits_obstacle(int body, int obstacle, const CheckerWorkspace& ws) const noexcept {
+  const Body& b = bodies_[static_cast<size_t>(body)];
+  const Scene& s = objects_[static_cast<size_t>(obstacle)];
+  const size_t k = static_cast<size_t>(body);
+  const double pad = options_.padding_mm;
+  if ((ws.bound_center_mm[k] - s.bound_center_mm).norm() > b.bound_radius_mm + pad + s.bound_radius_mm) return false;
+  if (b.kind == BodyKind::capsule && options_.own_capsule_code) {
+    const double r = b.capsule_radius_mm + pad;
+    if (s.own_sphere) {
+      const auto& o = std::get<SphereObstacle>(scene_[static_cast<size_t>(obstacle)].shape);
+      return motion::capsule_sphere_clearance(ws.segment_a_mm[k], ws.segment_b_mm[k], r, {o.center_mm, o.radius_mm}) < 0;
+    }
+    if (s.own_box) return motion::capsule_box_clearance(ws.segment_a_mm[k], ws.segment_b_mm[k], r, {s.box_min_mm, s.box_max_mm}) < 0;
+  }
+  if (b.padded) return fcl_collide(b.padded.get(), ws.T_base_body[k], s.geometry.get(), s.T_base);
+  if (pad <= 0) return fcl_collide(b.exact.get(), ws.T_base_body[k], s.geometry.get(), s.T_base);
+  return fcl_gap(b.exact.get(), ws.T_base_body[k], s.geometry.get(), s.T_base) < pad;
+}
+
+bool CollisionChecker::bodies_hit(int a, int b, const CheckerWorkspace& ws) const noexcept {
+  const Body& A = bodies_[static_cast<size_t>(a)];
+  const Body& B = bodies_[static_cast<size_t>(b)];
+  const size_t ka = static_cast<size_t>(a), kb = static_cast<size_t>(b);
+  const double pad = options_.padding_mm;
+  if ((ws.bound_center_mm[ka] - ws.bound_center_mm[kb]).norm() > A.bound_radius_mm + B.bound_radius_mm + 2 * pad) return false;
+  if (A.padded && B.padded) return fcl_collide(A.padded.get(), ws.T_base_body[ka], B.padded.get(), ws.T_base_body[kb]);
+  if (pad <= 0) return fcl_collide(A.exact.get(), ws.T_base_body[ka], B.exact.get(), ws.T_base_body[kb]);
+  return fcl_gap(A.exact.get(), ws.T_base_body[ka], B.exact.get(), ws.T_base_body[kb]) < 2 * pad;
+}
+
+bool CollisionChecker::is_valid(std::span<const double> q, CheckerWorkspace& ws, Invalidity* why) const noexcept {
+  ++ws.checks;
+  const RobotModel& robot = model_->robot();
+  auto fail = [&](Invalidity::Kind kind, PairId pair, int joint) {
+    if (why) *why = {kind, pair, joint};
+    return false;
+  };
+  if (static_cast<int>(q.size()) != robot.dof()) return fail(Invalidity::Kind::bad_input, {}, -1);
+  for (int j = 0; j < robot.dof(); ++j) {
+    const double v = q[static_cast<size_t>(j)];
+    const Joint& joint = robot.actuated_joint(j);
+    if (!std::isfinite(v)) return fail(Invalidity::Kind::bad_input, {}, j);
+    if (v < joint.min - 1e-9 || v > joint.max + 1e-9) return fail(Invalidity::Kind::joint_limit, {}, j);
+  }
+  place(q, ws);
+  const int n_obstacles = static_cast<int>(objects_.size());
+  for (int b = 0; b < static_cast<int>(bodies_.size()); ++b)
+    for (int o = 0; o < n_obstacles; ++o)
+      if (body_hits_obstacle(b, o, ws)) return fail(Invalidity::Kind::scene_collision, {bodies_[static_cast<size_t>(b)].link, -1, o}, -1);
+  for (const auto& [la, lb] : model_->self_pairs())
+    for (int a : link_bodies_[static_cast<size_t>(la)])
+      for (int b : link_bodies_[static_cast<size_t>(lb)])
+        if (bodies_hit(a, b, ws)) return fail(Invalidity::Kind::self_collision, {la, lb, -1}, -1);
+  if (why) *why = {};
+  return true;
+}
+
+Clearance CollisionChecker::distance(std::span<const double> q, CheckerWorkspace& ws) const noexcept {
+  Clearance best;
+  if (static_cast<int>(q.size()) != model_->robot().dof()) return best;
+  place(q, ws);
+  fcl::DistanceRequestd request(true);  // with the nearest points (base frame: both shapes are posed in it)
+  auto consider = [&](const Geometry* ga, const Eigen::Isometry3d& Ta, const Geometry* gb, const Eigen::Isometry3d& Tb, double lower_bound,
+                      PairId pair) {
+    if (best.contact || lower_bound >= best.distance_mm) return;  // cannot be closer than what is known
+    fcl::DistanceResultd result;
+    const double d = fcl::distance(ga, Ta, gb, Tb, request, result);
+    if (d > 0 && d >= best.distance_mm) return;
+    best.pair = pair;
+    if (d > 0) {
+      best.distance_mm = d;
+      best.point_a_mm = result.nearest_points[0];
+      best.point_b_mm = result.nearest_points[1];
+      return;
+    }
+    // In contact: a contact point of the two for both witnesses.
+    best.distance_mm = 0;
+    best.contact = true;
+    fcl::CollisionRequestd creq(1, true);
+    fcl::CollisionResultd cres;
+    fcl::collide(ga, Ta, gb, Tb, creq, cres);
+    if (cres.numContacts() > 0) best.point_a_mm = best.point_b_mm = cres.getContact(0).pos;
+    else best.point_a_mm = best.point_b_mm = (result.nearest_points[0] + result.nearest_points[1]) / 2;
+  };
+  for (int b = 0; b < static_cast<int>(bodies_.size()); ++b) {
+    const Body& body = bodies_[static_cast<size_t>(b)];
+    const size_t k = static_cast<size_t>(b);
+    for (int o = 0; o < static_cast<int>(objects_.size()); ++o) {
+      const Scene& s = objects_[static_cast<size_t>(o)];
+      const double lower = (ws.bound_center_mm[k] - s.bound_center_mm).norm() - body.bound_radius_mm - s.bound_radius_mm;
+      consider(body.exact.get(), ws.T_base_body[k], s.geometry.get(), s.T_base, lower, {body.link, -1, o});
+    }
+  }
+  for (const auto& [la, lb] : model_->self_pairs())
+    for (int a : link_bodies_[static_cast<size_t>(la)])
+      for (int b : link_bodies_[static_cast<size_t>(lb)]) {
+        const size_t ka = static_cast<size_t>(a), kb = static_cast<size_t>(b);
+        const double lower = (ws.bound_center_mm[ka] - ws.bound_center_mm[kb]).norm() - bodies_[ka].bound_radius_mm - bodies_[kb].bound_radius_mm;
+        consider(bodies_[ka].exact.get(), ws.T_base_body[ka], bodies_[kb].exact.get(), ws.T_base_body[kb], lower, {la, lb, -1});
+      }
+  return best;
+}
+
+std::string CollisionChecker::link_label(int link) const {
+  if (link < 0 || link >= static_cast<int>(model_->links().size())) return fmt::format("link #{}", link);
+  return fmt::format("link '{}'", model_->links()[static_cast<size_t>(link)].name);
+}
+
+std::string CollisionChecker::describe(const PairId& pair) const {
+  if (!pair.valid()) return "nothing";
+  if (pair.self()) return fmt::format("{} and {}", link_label(pair.link_a), link_label(pair.link_b));
+  const size_t o = static_cast<size_t>(pair.obstacle);
+  return fmt::format("{} and {}", link_label(pair.link_a), o < scene_.size() ? obstacle_label(scene_[o], o) : fmt::format("obstacle #{}", o));
+}
+
+std::string CollisionChecker::describe(const Invalidity& why, std::span<const double> q) const {
+  const RobotModel& robot = model_->robot();
+  switch (why.kind) {
+    case Invalidity::Kind::none: return "valid";
+    case Invalidity::Kind::bad_input:
+      if (why.joint < 0) return fmt::format("expected {} finite joint values, got {}", robot.dof(), q.size());
+      return fmt::format("joint {} ({}) is not a finite number", why.joint, robot.actuated_joint(why.joint).name);
+    case Invalidity::Kind::joint_limit: {
+      const Joint& j = robot.actuated_joint(why.joint);
+      const double v = static_cast<size_t>(why.joint) < q.size() ? q[static_cast<size_t>(why.joint)] : NAN;
+      return fmt::format("joint {} ({}) at {:.4f} is outside its limits [{:.4f}, {:.4f}]", why.joint, j.name, v, j.min, j.max);
+    }
+    case Invalidity::Kind::self_collision: return "self-collision: " + describe(why.pair);
+    case Invalidity::Kind::scene_collision: return "collision: " + describe(why.pair);
+  }
+  return "?";
+}
+
+}  // namespace telearm::planning
