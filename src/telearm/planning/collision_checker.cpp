@@ -66,11 +66,15 @@ bool fcl_collide(const Geometry* a, const Eigen::Isometry3d& Ta, const Geometry*
   return fcl::collide(a, Ta, b, Tb, request, result) > 0;
 }
 
-// Distance without the nearest points (a padding check); <= 0 in contact.
-double fcl_gap(const Geometry* a, const Eigen::Isometry3d& Ta, const Geometry* b, const Eigen::Isometry3d& Tb) {
-  fcl::DistanceRequestd request;
+// A padding check for meshes (which cannot be grown): closer than `pad`? The BVH traversal may
+// stop early with an answer up to `pad` too large (abs_err), so it is compared with 2 pad: every
+// state closer than pad is refused, some up to 2 pad are too (conservative). On the SO-101's
+// meshes this is several times faster than the exact distance.
+bool fcl_closer_than(const Geometry* a, const Eigen::Isometry3d& Ta, const Geometry* b, const Eigen::Isometry3d& Tb, double pad) {
+  if (fcl_collide(a, Ta, b, Tb)) return true;
+  fcl::DistanceRequestd request(false, false, 0.0, pad);
   fcl::DistanceResultd result;
-  return fcl::distance(a, Ta, b, Tb, request, result);
+  return fcl::distance(a, Ta, b, Tb, request, result) < 2 * pad;
 }
 
 }  // namespace
@@ -183,7 +187,7 @@ bool CollisionChecker::body_hits_obstacle(int body, int obstacle, const CheckerW
   }
   if (b.padded) return fcl_collide(b.padded.get(), ws.T_base_body[k], s.geometry.get(), s.T_base);
   if (pad <= 0) return fcl_collide(b.exact.get(), ws.T_base_body[k], s.geometry.get(), s.T_base);
-  return fcl_gap(b.exact.get(), ws.T_base_body[k], s.geometry.get(), s.T_base) < pad;
+  return fcl_closer_than(b.exact.get(), ws.T_base_body[k], s.geometry.get(), s.T_base, pad);
 }
 
 bool CollisionChecker::bodies_hit(int a, int b, const CheckerWorkspace& ws) const noexcept {
@@ -194,7 +198,7 @@ bool CollisionChecker::bodies_hit(int a, int b, const CheckerWorkspace& ws) cons
   if ((ws.bound_center_mm[ka] - ws.bound_center_mm[kb]).norm() > A.bound_radius_mm + B.bound_radius_mm + 2 * pad) return false;
   if (A.padded && B.padded) return fcl_collide(A.padded.get(), ws.T_base_body[ka], B.padded.get(), ws.T_base_body[kb]);
   if (pad <= 0) return fcl_collide(A.exact.get(), ws.T_base_body[ka], B.exact.get(), ws.T_base_body[kb]);
-  return fcl_gap(A.exact.get(), ws.T_base_body[ka], B.exact.get(), ws.T_base_body[kb]) < 2 * pad;
+  return fcl_closer_than(A.exact.get(), ws.T_base_body[ka], B.exact.get(), ws.T_base_body[kb], 2 * pad);
 }
 
 bool CollisionChecker::is_valid(std::span<const double> q, CheckerWorkspace& ws, Invalidity* why) const noexcept {
