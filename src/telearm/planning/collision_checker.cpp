@@ -58,8 +58,6 @@ std::shared_ptr<const Geometry> grown(BodyKind kind, const std::shared_ptr<const
   return nullptr;
 }
 
-bool is_axis_aligned(const Eigen::Isometry3d& T) { return (T.linear() - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() < 1e-12; }
-
 bool fcl_collide(const Geometry* a, const Eigen::Isometry3d& Ta, const Geometry* b, const Eigen::Isometry3d& Tb) {
   static const fcl::CollisionRequestd request;
   fcl::CollisionResultd result;
@@ -107,6 +105,7 @@ CollisionChecker::CollisionChecker(std::shared_ptr<const CollisionModel> model, 
       body.kind = b.kind;
       body.exact = b.geometry;
       body.padded = grown(b.kind, b.geometry, pad);
+      body.padded2 = grown(b.kind, b.geometry, 2 * pad);
       body.bound_radius_mm = b.bound_radius_mm;
       body.capsule_radius_mm = link.capsule_radius_mm;
       link_bodies_[l].push_back(static_cast<int>(bodies_.size()));
@@ -125,11 +124,6 @@ CollisionChecker::CollisionChecker(std::shared_ptr<const CollisionModel> model, 
                    [&](const BoxObstacle& o) {
                      s.geometry = with_aabb(std::make_shared<fcl::Boxd>(o.size_mm));
                      s.T_base = o.T_base_box;
-                     if (is_axis_aligned(o.T_base_box)) {
-                       s.own_box = true;
-                       s.box_min_mm = o.T_base_box.translation() - o.size_mm / 2;
-                       s.box_max_mm = o.T_base_box.translation() + o.size_mm / 2;
-                     }
                    },
                    [&](const CylinderObstacle& o) {
                      s.geometry = with_aabb(std::make_shared<fcl::Cylinderd>(o.radius_mm, o.length_mm));
@@ -148,6 +142,10 @@ CollisionChecker::CollisionChecker(std::shared_ptr<const CollisionModel> model, 
                    },
                },
                scene_[i].shape);
+    const BodyKind kind = std::visit(Overload{[](const SphereObstacle&) { return BodyKind::sphere; }, [](const BoxObstacle&) { return BodyKind::box; },
+                                              [](const CylinderObstacle&) { return BodyKind::cylinder; }, [](const MeshObstacle&) { return BodyKind::mesh; }},
+                                     scene_[i].shape);
+    s.padded = grown(kind, s.geometry, pad);
     s.bound_center_mm = s.T_base * s.geometry->aabb_center;
     s.bound_radius_mm = s.geometry->aabb_radius;
     objects_.push_back(std::move(s));
@@ -183,10 +181,11 @@ bool CollisionChecker::body_hits_obstacle(int body, int obstacle, const CheckerW
       const auto& o = std::get<SphereObstacle>(scene_[static_cast<size_t>(obstacle)].shape);
       return motion::capsule_sphere_clearance(ws.segment_a_mm[k], ws.segment_b_mm[k], r, {o.center_mm, o.radius_mm}) < 0;
     }
-    if (s.own_box) return motion::capsule_box_clearance(ws.segment_a_mm[k], ws.segment_b_mm[k], r, {s.box_min_mm, s.box_max_mm}) < 0;
   }
   if (b.padded) return fcl_collide(b.padded.get(), ws.T_base_body[k], s.geometry.get(), s.T_base);
   if (pad <= 0) return fcl_collide(b.exact.get(), ws.T_base_body[k], s.geometry.get(), s.T_base);
+  // A mesh link: grow the obstacle instead (a collision query, not a distance between BVHs).
+  if (s.padded) return fcl_collide(b.exact.get(), ws.T_base_body[k], s.padded.get(), s.T_base);
   return fcl_closer_than(b.exact.get(), ws.T_base_body[k], s.geometry.get(), s.T_base, pad);
 }
 
@@ -198,7 +197,13 @@ bool CollisionChecker::bodies_hit(int a, int b, const CheckerWorkspace& ws) cons
   if ((ws.bound_center_mm[ka] - ws.bound_center_mm[kb]).norm() > A.bound_radius_mm + B.bound_radius_mm + 2 * pad) return false;
   if (A.padded && B.padded) return fcl_collide(A.padded.get(), ws.T_base_body[ka], B.padded.get(), ws.T_base_body[kb]);
   if (pad <= 0) return fcl_collide(A.exact.get(), ws.T_base_body[ka], B.exact.get(), ws.T_base_body[kb]);
-  return fcl_closer_than(A.exact.get(), ws.T_base_body[ka], B.exact.get(), ws.T_base_body[kb], 2 * pad);
+  // Mesh and primitive: the primitive grown by both paddings.
+  if (A.padded2) return fcl_collide(A.padded2.get(), ws.T_base_body[ka], B.exact.get(), ws.T_base_body[kb]);
+  if (B.padded2) return fcl_collide(A.exact.get(), ws.T_base_body[ka], B.padded2.get(), ws.T_base_body[kb]);
+  // Two meshes: without padding. A distance between two BVHs near contact costs up to tens of
+  // ms (the SO-101's 400k triangles), which would make planning on mesh arms crawl; the
+  // planner's exact re-check at the finer step covers these pairs (docs/planning.md).
+  return fcl_collide(A.exact.get(), ws.T_base_body[ka], B.exact.get(), ws.T_base_body[kb]);
 }
 
 bool CollisionChecker::is_valid(std::span<const double> q, CheckerWorkspace& ws, Invalidity* why) const noexcept {

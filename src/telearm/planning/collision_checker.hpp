@@ -1,8 +1,9 @@
 // CollisionChecker: is a configuration free (joint limits, self-collision outside the ACM, the
 // scene obstacles), and how far is the arm from contact. Built on FCL; capsule links against
-// spheres and axis-aligned boxes use our own capsule clearance code (motion/fixtures.hpp), which
-// is faster for that case (bench/bench_planning.cpp) and checked against FCL in
-// tests/unit/planning. Const after construction; every query writes into a caller-owned
+// spheres use our own capsule clearance code (motion/fixtures.hpp), which is faster there
+// (bench/bench_planning.cpp: ~10 % more checks/s among 8 spheres), and checked against FCL in
+// tests/unit/planning. Against boxes our capsule_box_clearance (exact minimisation along the
+// segment) is slower than FCL's GJK (~25 % fewer checks/s), so boxes go through FCL. Const after construction; every query writes into a caller-owned
 // CheckerWorkspace (one per thread). Lengths in mm, angles in rad.
 #pragma once
 
@@ -23,13 +24,16 @@ namespace telearm::planning {
 
 struct CheckerOptions {
   /// Every arm body is grown by this much in is_valid (not in distance): a valid state then
-  /// keeps >= padding_mm from every obstacle and >= 2 padding_mm between checked link pairs.
+  /// keeps >= padding_mm from every obstacle and >= 2 padding_mm between checked link pairs,
+  /// except between two mesh bodies (checked for contact only: a BVH-to-BVH distance is too slow
+  /// for the planner's inner loop). Primitives grow along their faces (a superset of the rounded
+  /// offset), so the clearance is at least the padding, sometimes more.
   /// The planner sets it so that its discrete motion checks are sound (docs/planning.md).
   double padding_mm = 0;
   /// The gripper jaw's joint value (rad or mm) for models with a gripper; unset: its minimum.
   std::optional<double> gripper_value;
-  /// Capsule links against spheres and axis-aligned boxes through motion/fixtures.hpp instead of
-  /// FCL (the same answer, faster). Off: everything through FCL (the bench's peer).
+  /// Capsule links against spheres through motion/fixtures.hpp instead of FCL (the same answer,
+  /// faster). Off: everything through FCL (the bench's peer).
   bool own_capsule_code = true;
 };
 
@@ -110,19 +114,19 @@ class CollisionChecker {
   struct Body {
     int link = 0;
     BodyKind kind = BodyKind::box;
-    std::shared_ptr<const fcl::CollisionGeometry<double>> exact, padded;  // padded: grown by padding (null for meshes)
+    // padded, padded2: grown by padding and by twice it (null for meshes, which cannot grow)
+    std::shared_ptr<const fcl::CollisionGeometry<double>> exact, padded, padded2;
     double bound_radius_mm = 0;
     double capsule_radius_mm = 0;
   };
   std::vector<Body> bodies_;
   std::vector<std::vector<int>> link_bodies_;
   struct Scene {
-    std::shared_ptr<const fcl::CollisionGeometry<double>> geometry;
+    std::shared_ptr<const fcl::CollisionGeometry<double>> geometry, padded;  // padded: for mesh links
     Eigen::Isometry3d T_base = Eigen::Isometry3d::Identity();
     Eigen::Vector3d bound_center_mm = Eigen::Vector3d::Zero();
     double bound_radius_mm = 0;
-    bool own_sphere = false, own_box = false;  // the capsule code takes it
-    Eigen::Vector3d box_min_mm, box_max_mm;
+    bool own_sphere = false;  // capsule links against it through motion::capsule_sphere_clearance
   };
   std::vector<Scene> objects_;
 };
