@@ -384,6 +384,7 @@ PlanResult Planner::plan(const PlanRequest& request) {
     simplifier.reduceVertices(path);
     simplifier.shortcutPath(path);
     simplifier.collapseCloseVertices(path);
+    if (request.smooth) simplifier.smoothBSpline(path);
     simplified.clear();
     for (const ob::State* s : path.getStates()) simplified.push_back(to_vector(s, dof));
   }

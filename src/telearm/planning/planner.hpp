@@ -32,7 +32,10 @@ struct PlanRequest {
   std::optional<Eigen::Isometry3d> goal_pose;  // the tool pose in the base frame (mm)
   std::string algorithm = "rrt_connect";
   double time_budget_s = 1.0;                // for the planner itself (IK and simplification come on top)
-  bool simplify = true;                      // shortcut + B-spline smoothing (re-validated)
+  bool simplify = true;                      // OMPL's vertex reduction and shortcutting (motion-checked)
+  /// Then OMPL's B-spline smoothing (motion-checked too). Off by default: it adds waypoints, and
+  /// TimedPath stops at every waypoint, so a smoothed path takes longer to run.
+  bool smooth = false;
   std::uint32_t seed = 1;                    // the samplers' and the simplifier's seed
 };
 

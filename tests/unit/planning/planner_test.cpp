@@ -58,6 +58,24 @@ TEST(Planner, GoesAroundTheKeepOutSphereToTheFarPose) {
             << " ms, " << r.checks << " checks), min clearance along it " << v.min_clearance_mm << " mm\n";
 }
 
+TEST(Planner, SmoothedPathIsStillCollisionFree) {
+  ObstacleCase c;
+  auto checker = std::make_shared<const CollisionChecker>(c.model, c.scene);
+  Planner planner(checker);
+  PlanRequest request;
+  request.start = c.q_start;
+  request.goal_q = c.q_far;
+  request.smooth = true;
+  const PlanResult smooth = planner.plan(request);
+  ASSERT_EQ(smooth.status, PlanStatus::ok) << smooth.message;
+  request.smooth = false;
+  const PlanResult plain = planner.plan(request);
+  EXPECT_GT(smooth.waypoints.size(), plain.waypoints.size()) << "B-spline smoothing subdivides the corners";
+  const auto v = verify_trajectory(test::fcl_only(*checker), smooth.trajectory, planner, 0.1 * deg, false);
+  EXPECT_EQ(v.invalid, 0) << v.first_problem;
+  EXPECT_EQ(smooth.waypoints.back(), c.q_far);
+}
+
 TEST(Planner, SameSeedSamePlan) {
   ObstacleCase c;
   Planner planner(std::make_shared<const CollisionChecker>(c.model, c.scene));
