@@ -20,7 +20,6 @@
 namespace telearm::planning {
 namespace {
 
-constexpr double deg = M_PI / 180;
 
 Eigen::Vector3d random_vec(std::mt19937_64& rng, double scale) {
   std::normal_distribution<double> n(0, 1);

@@ -10,6 +10,10 @@
 #include <chrono>
 #include <random>
 
+#ifndef TELEARM_PLANNING_SLOWDOWN
+#define TELEARM_PLANNING_SLOWDOWN 1
+#endif
+
 namespace telearm::planning {
 namespace {
 
@@ -99,7 +103,9 @@ TEST(Planner, EveryNamedAlgorithmFindsTheDetour) {
     request.start = c.q_start;
     request.goal_q = c.q_far;
     request.algorithm = name;
-    request.time_budget_s = name == "rrt_star" ? 0.5 : 2;  // RRT* refines until its budget ends
+    // RRT* rewires (many motion checks an iteration) and takes its whole budget; the sanitizers
+    // slow every check ~20x (TELEARM_PLANNING_SLOWDOWN, tests/unit/planning/CMakeLists.txt).
+    request.time_budget_s = (name == "rrt_star" ? 1.0 : 2.0) * TELEARM_PLANNING_SLOWDOWN;
     const PlanResult r = planner.plan(request);
     ASSERT_EQ(r.status, PlanStatus::ok) << name << ": " << r.message;
     EXPECT_EQ(r.waypoints.back(), c.q_far) << name;
