@@ -2,7 +2,7 @@
 // never changed (like RobotModel itself). Per link either the URDF <collision> shapes
 // (primitives as FCL shapes; meshes read with assimp into fcl::BVHModel<OBBRSS>), or, for models
 // without any collision shape (the DH thesis arms), the capsules the teleoperation engine uses
-// (radius TeleopLimits::link_radius_mm around each link segment, src/telearm/motion/teleop_servo.cpp).
+// (radius ServoLimits::link_radius_mm around each link segment, src/telearm/motion/teleop_servo.cpp).
 // And the allowed-collision matrix (ACM): the link pairs never checked for self-collision.
 // Lengths in mm, angles in rad. docs/planning.md describes what is modelled.
 #pragma once
@@ -94,7 +94,7 @@ struct CollisionModelOptions {
   /// package://NAME/rest -> mesh_dir/rest; a relative path -> mesh_dir/path; absolute paths and
   /// file:// as they are. Usually the URDF's directory.
   std::string mesh_dir;
-  double link_radius_mm = 15;  // capsules (TeleopLimits::link_radius_mm's default)
+  double link_radius_mm = 15;  // capsules (ServoLimits::link_radius_mm's default)
   /// The ACM sweep: pairs apart (or touching) in every one of `acm_samples` uniform random
   /// configurations inside the limits (jaw included), drawn from std::mt19937_64(acm_seed).
   int acm_samples = 2000;
