@@ -21,6 +21,7 @@
 #include "telearm/station/lerobot_calibration.hpp"
 #include "telearm/station/script_runner.hpp"
 #include "telearm/station/station.hpp"
+#include "telearm/units.hpp"
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -40,7 +41,6 @@ namespace {
 using nlohmann::json;
 using station::Station;
 using station::StationSnapshot;
-constexpr double kDeg = M_PI / 180;
 
 class CalibrationConsole {
  public:

@@ -3,6 +3,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include <cstdio>
 #include <memory>
 #include <string>
 
@@ -15,6 +16,12 @@ class Station;
 }
 
 namespace telearm::cli {
+
+/// A command's refusal: the message on stderr after "telearm: ", exit status 1.
+[[noreturn]] inline void fail(const std::string& message) {
+  std::fprintf(stderr, "telearm: %s\n", message.c_str());
+  throw CLI::RuntimeError(1);
+}
 
 /// `fk` and `ik` (contracts in docs/kinematics.md).
 void add_kinematics_commands(CLI::App& app);

@@ -45,11 +45,6 @@ using namespace std::chrono_literals;
 constexpr const char* kFirmwareName = "telearm-fw";       // firmware/core/firmware_info.hpp kDeviceName
 constexpr std::size_t kUnoSketchBytesMax = 32768 - 512;   // ATmega328P flash minus Optiboot
 
-[[noreturn]] void fail(const std::string& message) {
-  std::fprintf(stderr, "telearm: %s\n", message.c_str());
-  throw CLI::RuntimeError(1);
-}
-
 std::string find_in_path(const std::string& name) {
   if (name.find('/') != std::string::npos) return access(name.c_str(), X_OK) == 0 ? name : std::string();
   const char* path = std::getenv("PATH");

@@ -12,6 +12,7 @@
 #include "telearm/model/model_file.hpp"
 #include "telearm/model/urdf_export.hpp"
 #include "telearm/model/urdf_import.hpp"
+#include "telearm/units.hpp"
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -29,7 +30,6 @@ namespace telearm::cli {
 namespace {
 
 using nlohmann::json;
-constexpr double kDeg = M_PI / 180.0;
 
 struct KinematicsOptions {
   std::string model = "thesis-6dof";

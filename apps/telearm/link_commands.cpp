@@ -107,11 +107,6 @@ V1Link open_v1(const RobotSpec& spec, const LinkOptions& o) {
   return l;
 }
 
-[[noreturn]] void fail(const std::string& message) {
-  std::fprintf(stderr, "telearm: %s\n", message.c_str());
-  throw CLI::RuntimeError(1);
-}
-
 struct JointMapping {
   std::string model = "thesis-5dof", calibration;
   std::string base_link, tip_link;  // URDF chain selection

@@ -1,9 +1,11 @@
 // Model file load/save. Strict: unknown keys, missing fields, wrong types and non-finite
 // numbers are errors, because a silently ignored typo in a limit is how an arm hits itself.
+#include "telearm/errors.hpp"
 #include "telearm/model/model_file.hpp"
 
 #include "telearm/model/builtin_models.hpp"
 #include "telearm/model/urdf_import.hpp"
+#include "telearm/units.hpp"
 
 #include <cmath>
 #include <fstream>
@@ -17,12 +19,7 @@ namespace telearm {
 namespace {
 
 using nlohmann::json;
-constexpr double kDeg = M_PI / 180.0;
 constexpr int kFormatVersion = 1;
-
-[[noreturn]] void fail(const std::string& where, const std::string& what) {
-  throw std::invalid_argument(fmt::format("{}: {}", where, what));
-}
 
 void reject_unknown_keys(const json& obj, const std::set<std::string>& allowed, const std::string& where) {
   for (const auto& [key, value] : obj.items()) {

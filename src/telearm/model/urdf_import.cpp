@@ -8,6 +8,7 @@
 // last moving one become T_flange_tool. Link frames are then recovered for the geometry as
 // T_base_link[i] * T_frame_link. A joint that moves a jaw (see is_jaw_joint) is not an arm joint:
 // it becomes the model's GripperJoint, whether it ends the chain or branches off it.
+#include "telearm/errors.hpp"
 #include "telearm/model/urdf_import.hpp"
 
 #include <console_bridge/console.h>
@@ -27,10 +28,6 @@ namespace telearm {
 namespace {
 
 constexpr double kMmPerM = 1000.0;
-
-[[noreturn]] void fail(const std::string& source, const std::string& what) {
-  throw std::invalid_argument(fmt::format("{}: {}", source, what));
-}
 
 // urdfdom reports why it rejected a document only through console_bridge; collect those lines
 // so the exception carries them (and nothing is printed behind the caller's back).

@@ -1,6 +1,7 @@
 // Joint space <-> servo space (see calibration.hpp).
 #include "telearm/station/calibration.hpp"
 #include "telearm/station/calibration_json.hpp"
+#include "telearm/units.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -16,10 +17,8 @@
 namespace telearm {
 namespace {
 
-constexpr double kDeg = M_PI / 180;
 using nlohmann::json;
 
-using calibration_json::fail;
 using calibration_json::integer;
 
 double num(const json& j, const char* key, const std::string& where) {

@@ -3,6 +3,8 @@
 // integer 0..4095, got 4096". Internal to src/telearm/station.
 #pragma once
 
+#include "telearm/errors.hpp"
+
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
@@ -12,10 +14,6 @@
 #include <string>
 
 namespace telearm::calibration_json {
-
-[[noreturn]] inline void fail(const std::string& where, const std::string& what) {
-  throw std::invalid_argument(fmt::format("{}: {}", where, what));
-}
 
 /// `key` of `object` as an integer in lo..hi; anything else (missing, a float, a string, out of
 /// range, an unsigned too large for a long) fails naming the field, the range and what came.

@@ -1,3 +1,4 @@
+#include "telearm/errors.hpp"
 #include "telearm/station/json_fields.hpp"
 
 #include "telearm/api/messages.hpp"
@@ -13,9 +14,6 @@ namespace telearm::station {
 using nlohmann::json;
 
 namespace {
-[[noreturn]] void fail(const std::string& where, const std::string& what) {
-  throw std::invalid_argument(fmt::format("{}: {}", where, what));
-}
 using api::shown;  // one way to quote a value in an error (src/telearm/api)
 }  // namespace
 

@@ -1,6 +1,7 @@
 // LeRobot calibration files in and out (see lerobot_calibration.hpp).
-#include "telearm/station/lerobot_calibration.hpp"
 #include "telearm/station/calibration_json.hpp"
+#include "telearm/station/lerobot_calibration.hpp"
+#include "telearm/units.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -16,10 +17,8 @@ namespace telearm {
 namespace {
 
 using nlohmann::json;
-constexpr double kDeg = M_PI / 180;
 const char* const kFields[] = {"id", "drive_mode", "homing_offset", "range_min", "range_max"};
 
-using calibration_json::fail;
 
 std::string quoted(const std::vector<std::string>& names) {
   std::vector<std::string> q;

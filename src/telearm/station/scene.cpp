@@ -1,7 +1,9 @@
+#include "telearm/errors.hpp"
 #include "telearm/station/scene.hpp"
 
 #include "telearm/kinematics/rotation.hpp"
 #include "telearm/station/json_fields.hpp"
+#include "telearm/units.hpp"
 
 #include <fmt/format.h>
 
@@ -13,11 +15,6 @@ namespace telearm::station {
 namespace {
 
 using nlohmann::json;
-constexpr double kDeg = M_PI / 180;
-
-[[noreturn]] void fail(const std::string& where, const std::string& what) {
-  throw std::invalid_argument(fmt::format("{}: {}", where, what));
-}
 
 json vec(const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); }
 

@@ -17,7 +17,8 @@
 #include "telearm/link/fd_transport.hpp"
 
 namespace telearm::station {
-namespace {
+// Named, not anonymous: SimDevice::Impl (external linkage) holds these types.
+namespace sim_device_detail {
 
 namespace proto = telearm::protocol;
 
@@ -91,7 +92,9 @@ class RealTimeHal {
   std::array<uint8_t, 1024> eeprom_{};  // ATmega328P
 };
 
-}  // namespace
+}  // namespace sim_device_detail
+
+using sim_device_detail::RealTimeHal;
 
 struct SimDevice::Impl {
   int host_fd = -1, dev_fd = -1;

@@ -7,6 +7,7 @@
 #include "telearm/api/replies.hpp"
 #include "telearm/kinematics/rotation.hpp"
 #include "telearm/station/station.hpp"
+#include "telearm/units.hpp"
 
 #include <fmt/format.h>
 
@@ -18,7 +19,6 @@ namespace telearm::station {
 namespace detail {
 
 using nlohmann::json;
-inline constexpr double kDeg = M_PI / 180;
 
 // A refused command: `code` is the API's error code (docs/api.md).
 struct CommandError : std::runtime_error {
