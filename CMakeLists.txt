@@ -13,6 +13,7 @@ endif()
 option(TELEARM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(TELEARM_WERROR "Treat warnings as errors on project targets" ON)
 option(TELEARM_BUILD_FIRMWARE "Cross-compile the ATmega328P firmware with avr-gcc" ON)
+option(TELEARM_UNITY "Unity-build the header-heavy libraries and programs (cmake/TelearmTargets.cmake)" ON)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(TelearmTargets)

@@ -9,15 +9,28 @@ function(telearm_warnings target)
   endif()
 endfunction()
 
-# telearm_test_optimization(target): a suite's own sources need no heavy optimisation — the code
-# under test lives in the libraries, built with the tree's flags (-O3 in Release; -O1 under the
-# sanitizers, which their reports need). Measured on station_test.cpp: GCC -O3 22 s, -O1 15.7 s;
-# clang with ASan+UBSan -O1 31 s, -O0 13.5 s. The fuzzers are not suites: they keep -O1.
+# telearm_test_optimization(target): a suite's own sources need no optimisation — the code under
+# test lives in the libraries, built with the tree's flags. Measured on station_test.cpp: GCC -O3
+# 22 s, -O1 10.6 s, -O0 8.5 s; clang with ASan+UBSan -O1 31 s, -O0 13.5 s. The fuzzers are not
+# suites: they keep -O1.
 function(telearm_test_optimization target)
   if(TELEARM_SANITIZE)
     target_compile_options(${target} PRIVATE -O0)
   else()
-    target_compile_options(${target} PRIVATE $<$<CONFIG:Release>:-O1>)
+    target_compile_options(${target} PRIVATE $<$<CONFIG:Release>:-O0>)
+  endif()
+endfunction()
+
+# telearm_sanitized_glue(target): under the sanitizers, code whose run time the tests never feel
+# (message decoding, the HTTP/WebSocket server, model files, the station's command handling, the
+# CLI) is compiled at -O0: its Beast, nlohmann-json and CLI11 templates cost a sanitizer build
+# most of its time at -O1 (ws_session.cpp 54 s at -O1, 20 s at -O0; the CLI's
+# station_commands.cpp 21 s and 9.5 s), and the sanitizers check -O0 code just as well. The
+# kinematics, motion, bus, link and firmware code that control loops, fuzzers and property
+# tests run hot keeps the tree's -O1. Release builds are untouched.
+function(telearm_sanitized_glue target)
+  if(TELEARM_SANITIZE)
+    target_compile_options(${target} PRIVATE -O0)
   endif()
 endfunction()
 
@@ -30,4 +43,17 @@ function(telearm_test name)
   telearm_warnings(${name})
   telearm_test_optimization(${name})
   gtest_discover_tests(${name} PROPERTIES LABELS "${T_LABELS}" DISCOVERY_TIMEOUT 60)
+endfunction()
+
+# telearm_unity(target): the target's sources are compiled in batches of 8 (CMake's unity
+# build), so the Beast, nlohmann-json, CLI11, spdlog and Eigen templates they share are parsed
+# and instantiated once a batch instead of once a file (measured: make run's targets from clean,
+# 550 CPU s one file a unit, 332 CPU s in batches). For the libraries and programs whose
+# build time is mostly those headers; the hot kinematics and motion code, whose benchmarks are
+# the project's measured figures, and the test suites stay one file a unit. TELEARM_UNITY=OFF
+# turns it off (e.g. to check that every file still includes what it uses).
+function(telearm_unity target)
+  if(TELEARM_UNITY)
+    set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 8)
+  endif()
 endfunction()

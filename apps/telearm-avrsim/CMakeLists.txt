@@ -9,6 +9,7 @@ add_library(telearm_avrsim_core STATIC
   wall_clock_pacer.cpp)
 target_include_directories(telearm_avrsim_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 telearm_warnings(telearm_avrsim_core)
+telearm_unity(telearm_avrsim_core)
 
 add_executable(telearm-avrsim
   main.cpp
@@ -21,6 +22,7 @@ add_executable(telearm-avrsim
 target_link_libraries(telearm-avrsim PRIVATE telearm_avrsim_core PkgConfig::SIMAVR
                       nlohmann_json::nlohmann_json CLI11::CLI11 util)
 telearm_warnings(telearm-avrsim)
+telearm_unity(telearm-avrsim)
 
 # firmware/ sets TELEARM_FIRMWARE_ELF (empty when avr-gcc is missing or the cross-build is off);
 # when it is set, that ELF is the default for --elf, otherwise --elf is required.

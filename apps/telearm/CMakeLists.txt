@@ -3,6 +3,8 @@ add_executable(telearm main.cpp kinematics_commands.cpp recording_commands.cpp l
                devtools_commands.cpp resources.cpp serial_ports.cpp)
 target_link_libraries(telearm PRIVATE telearm_api telearm_kinematics telearm_station telearm_backends telearm_server telearm_link CLI11::CLI11 fmt::fmt nlohmann_json::nlohmann_json)
 telearm_warnings(telearm)
+telearm_unity(telearm)
+telearm_sanitized_glue(telearm)
 # Resources (resources.hpp): the installed layout relative to bin/, else this build tree's own
 # paths: the UI built into web/dist (npm run build), models/, the firmware and the simulator.
 file(RELATIVE_PATH telearm_install_data_rel ${CMAKE_INSTALL_FULL_BINDIR} ${CMAKE_INSTALL_FULL_DATADIR}/telearm)

@@ -7,3 +7,5 @@ target_include_directories(telearm_model SYSTEM PRIVATE ${urdfdom_INCLUDE_DIRS})
 # The shipped URDF models (models/so101/...) are found in the source tree; $TELEARM_MODELS_DIR overrides.
 target_compile_definitions(telearm_model PRIVATE TELEARM_MODELS_DIR_DEFAULT="${PROJECT_SOURCE_DIR}/models")
 telearm_warnings(telearm_model)
+telearm_unity(telearm_model)
+telearm_sanitized_glue(telearm_model)

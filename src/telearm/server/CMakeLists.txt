@@ -11,3 +11,5 @@ add_library(telearm_server STATIC
 target_include_directories(telearm_server PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(telearm_server PUBLIC telearm_api nlohmann_json::nlohmann_json Threads::Threads PRIVATE Boost::boost Boost::system)
 telearm_warnings(telearm_server)
+telearm_unity(telearm_server)
+telearm_sanitized_glue(telearm_server)

@@ -5,6 +5,8 @@ add_library(telearm_station calibration.cpp lerobot_calibration.cpp recorder.cpp
 target_include_directories(telearm_station PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(telearm_station PUBLIC telearm_api telearm_model telearm_motion telearm_backends nlohmann_json::nlohmann_json SQLite::SQLite3 Threads::Threads PRIVATE fmt::fmt)
 telearm_warnings(telearm_station)
+telearm_unity(telearm_station)
+telearm_sanitized_glue(telearm_station)
 
 # Robot backends (robot_backend.hpp): sim (firmware core in-process), avrsim, serial:DEV, legacy:DEV,
 # feetech:DEV, dynamixel:DEV, bussim (bus_backend.hpp).
@@ -15,3 +17,4 @@ target_include_directories(telearm_backends PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(telearm_backends PUBLIC telearm_link telearm_bus Threads::Threads PRIVATE telearm_firmware_host)
 # `bussim` finds telearm-bussim next to the program, else in this build tree.
 telearm_warnings(telearm_backends)
+telearm_unity(telearm_backends)
