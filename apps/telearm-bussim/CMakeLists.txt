@@ -3,5 +3,4 @@
 add_executable(telearm-bussim main.cpp)
 target_link_libraries(telearm-bussim PRIVATE telearm_bus nlohmann_json::nlohmann_json CLI11::CLI11 util)
 telearm_warnings(telearm-bussim)
-telearm_unity(telearm-bussim)
 telearm_sanitized_glue(telearm-bussim)

@@ -2,6 +2,7 @@
 # (scripts/fresh-debian-check, scripts/deb-check). Sourced, not run. The caller sets `name` (its
 # own name, for messages) before sourcing, and may set `keep=1` to leave the root in place.
 # Provides: say, now_s, took, root_require_host, root_create, root_prepare, in_root, root_pids,
+# root_await_link, root_check_link, root_stop_station,
 # and an EXIT trap that stops everything running in the root, unmounts it and removes it (also on
 # failure). `station_pgid`, when set, is the process group stopped first.
 #   MIRROR=http://deb.debian.org/debian  the Debian mirror
@@ -103,4 +104,45 @@ in_root() {
     NODE_EXTRA_CA_CERTS=/etc/ssl/certs/ca-certificates.crt \
     ${http_proxy:+http_proxy=$http_proxy} ${https_proxy:+https_proxy=$https_proxy} \
     ${no_proxy:+no_proxy=$no_proxy} "$@"
+}
+
+# Waits until the station whose output goes to OUT (its process group: station_pgid) prints its
+# link and the link answers 200, for at most DEADLINE_S seconds; sets `link`. Exits naming WHAT
+# when the station ends first or the deadline passes. The page it answered is in $dir.index.html.
+root_await_link() {
+  local out=$1 deadline_s=$2 what=$3 code=""
+  link=""
+  local deadline=$((SECONDS + deadline_s))
+  while ((SECONDS < deadline)); do
+    link=$(grep -o -m 1 'http://127\.0\.0\.1:[0-9]*/?token=[0-9A-Za-z_-]*' "$out" || true)
+    if [[ -n "$link" ]]; then
+      code=$(curl -s -o "$dir.index.html" -w '%{http_code}' --max-time 5 "$link" || true)
+      [[ "$code" == 200 ]] && return 0
+    fi
+    if ! kill -0 "$station_pgid" 2>/dev/null; then
+      sed 's/^[0-9.]* //' "$out" | tail -30; say "$what ended before its link answered (output $out)"; exit 1
+    fi
+    sleep 0.2
+  done
+  sed 's/^[0-9.]* //' "$out" | tail -30
+  say "expected $what to print a link answering 200 within ${deadline_s} s, got link '${link}' answering '${code:-nothing}'"; exit 1
+}
+
+# The page root_await_link got is the UI (a <title>), and the link without its token is refused.
+root_check_link() {
+  grep -q '<title>' "$dir.index.html" \
+    || { say "expected the link to serve the UI's index.html (a <title>), got $(head -c 200 "$dir.index.html")"; exit 1; }
+  rm -f "$dir.index.html"
+  local no_token
+  no_token=$(curl -s -o /dev/null -w '%{http_code}' --max-time 5 "${link%%\?*}" || true)
+  [[ "$no_token" == 401 ]] || { say "expected the station to refuse a request without its token (401), got '$no_token'"; exit 1; }
+}
+
+# Stops the station's process group with SIGTERM (it disarms first) and waits up to 10 s until
+# nothing runs in the root.
+root_stop_station() {
+  kill -TERM -- "-$station_pgid" 2>/dev/null || true
+  for _ in $(seq 1 100); do [[ -z "$(root_pids)" ]] && break; sleep 0.1; done
+  [[ -z "$(root_pids)" ]] || { say "expected the station to stop within 10 s of SIGTERM, still running: $(root_pids)"; exit 1; }
+  station_pgid=""
 }

@@ -150,15 +150,14 @@ double TeleopServo::manipulability_of(const FkWorkspace& fk) noexcept {
 
 double TeleopServo::clearance(const FkWorkspace& fk) const noexcept {
   double best = INFINITY;
-  auto segment = [&](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-    if ((b - a).norm() < 1e-9) return;
+  for (std::size_t i = link_segment_first(); i < link_segment_end(fk); ++i) {
+    const auto [a, b] = link_segment(fk, i);
+    if ((b - a).norm() < 1e-9) continue;
     for (const Fixture& f : fixtures_) {
       if (const auto* s = std::get_if<KeepOutSphere>(&f)) best = std::min(best, capsule_sphere_clearance(a, b, limits_.link_radius_mm, *s));
       else if (const auto* bx = std::get_if<KeepOutBox>(&f)) best = std::min(best, capsule_box_clearance(a, b, limits_.link_radius_mm, *bx));
     }
-  };
-  for (size_t i = 1; i + 1 < fk.T_base_link.size(); ++i) segment(fk.T_base_link[i].translation(), fk.T_base_link[i + 1].translation());
-  segment(fk.T_base_link.back().translation(), fk.T_base_tool.translation());
+  }
   return best;
 }
 

@@ -27,11 +27,26 @@
 #include <Eigen/Geometry>
 
 #include <array>
+#include <cstddef>
 #include <cstdint>
 #include <optional>
 #include <vector>
 
 namespace telearm::motion {
+
+/// The arm as the engine keeps it out of keep-out regions: one segment per frame i in
+/// [1, fk.T_base_link.size()), from frame i's origin to frame i + 1's, the last to the tool point
+/// (each a capsule of ServoLimits::link_radius_mm; a zero-length one covers nothing). The
+/// planning layer's capsules for models without collision shapes are these same segments.
+struct LinkSegment {
+  Eigen::Vector3d a_mm, b_mm;
+};
+inline std::size_t link_segment_first() noexcept { return 1; }
+inline std::size_t link_segment_end(const FkWorkspace& fk) noexcept { return fk.T_base_link.size(); }
+inline LinkSegment link_segment(const FkWorkspace& fk, std::size_t frame) noexcept {
+  const Eigen::Vector3d b = frame + 1 < fk.T_base_link.size() ? fk.T_base_link[frame + 1].translation() : fk.T_base_tool.translation();
+  return {fk.T_base_link[frame].translation(), b};
+}
 
 enum class InputKind : std::uint8_t {
   none,         // nothing new: keep the last target (until stale)

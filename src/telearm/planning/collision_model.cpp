@@ -1,6 +1,9 @@
 // The arm's collision geometry and its allowed-collision matrix (see collision_model.hpp).
 #include "telearm/planning/collision_model.hpp"
 
+#include "telearm/model/mesh_reference.hpp"
+#include "telearm/motion/teleop_servo.hpp"
+
 #include <fcl/geometry/bvh/BVH_model.h>
 #include <fcl/geometry/shape/box.h>
 #include <fcl/geometry/shape/capsule.h>
@@ -170,16 +173,10 @@ const char* to_string(PairRule r) noexcept {
 }
 
 std::string resolve_mesh_path(const std::string& mesh_path, const std::string& mesh_dir) {
-  std::string rel = mesh_path;
-  if (rel.rfind("package://", 0) == 0) {
-    const size_t slash = rel.find('/', 10);
-    rel = slash == std::string::npos ? std::string() : rel.substr(slash + 1);
-  } else if (rel.rfind("file://", 0) == 0) {
-    return rel.substr(7);
-  }
-  if (!rel.empty() && rel.front() == '/') return rel;
-  if (mesh_dir.empty()) return rel;
-  return mesh_dir + "/" + rel;
+  if (mesh_path.rfind("file://", 0) == 0) return mesh_path.substr(7);
+  const std::optional<std::string> rel = mesh_path_in_urdf_dir(mesh_path);
+  if (!rel) return mesh_path;  // absolute, or nothing we can resolve: read (or fail) as written
+  return mesh_dir.empty() ? *rel : mesh_dir + "/" + *rel;
 }
 
 LoadedMesh load_mesh(const std::string& path) {
@@ -206,7 +203,12 @@ LoadedMesh load_mesh(const std::string& path) {
       }
       for (unsigned f = 0; f < mesh->mNumFaces; ++f) {
         const aiFace& face = mesh->mFaces[f];
-        if (face.mNumIndices != 3) continue;  // points and lines carry no surface
+        // Points, lines and triangles with a repeated corner carry no surface. (assimp reads a
+        // coordinate that is not a number as 0 or joins a NaN corner onto another vertex: such a
+        // face comes out with a repeated index.)
+        if (face.mNumIndices != 3 || face.mIndices[0] == face.mIndices[1] || face.mIndices[1] == face.mIndices[2] ||
+            face.mIndices[0] == face.mIndices[2])
+          continue;
         out.triangles.push_back({base + static_cast<int>(face.mIndices[0]), base + static_cast<int>(face.mIndices[1]),
                                  base + static_cast<int>(face.mIndices[2])});
       }
@@ -260,25 +262,23 @@ CollisionModel::CollisionModel(const RobotModel& robot, const CollisionModelOpti
                            [](const LinkGeometry& g) { return !g.collisions.empty(); });
   const int rows = static_cast<int>(robot.joints().size());
   if (capsules_) {
-    // The engine's capsules: frame i -> i + 1 for i >= 1, then the flange -> the tool point
-    // (TeleopServo's link clearance), zero-length segments skipped.
+    // The engine's capsules (motion::link_segment), zero-length segments skipped.
     FkWorkspace fk(robot);
     const Eigen::VectorXd home = robot.home();
     forward_kinematics(robot, as_span(home), fk);
-    for (int i = 1; i <= rows; ++i) {
-      const int end = i < rows ? i + 1 : -1;
-      const Eigen::Vector3d a = fk.T_base_link[static_cast<size_t>(i)].translation();
-      const Eigen::Vector3d b = end < 0 ? fk.T_base_tool.translation() : fk.T_base_link[static_cast<size_t>(end)].translation();
+    for (std::size_t frame = motion::link_segment_first(); frame < motion::link_segment_end(fk); ++frame) {
+      const int i = static_cast<int>(frame);
+      const bool to_tool = i == rows;
+      const auto [a, b] = motion::link_segment(fk, frame);
       const double length = (b - a).norm();
       if (length < 1e-9) continue;
       CollisionLink l;
-      l.name = end < 0 ? "tool" : robot.joints()[static_cast<size_t>(i)].name;
+      l.name = to_tool ? "tool" : robot.joints()[frame].name;
       l.placement = LinkPlacement::segment;
       l.frame = i;
-      l.segment_end = end;
       l.capsule_radius_mm = options.link_radius_mm;
       l.capsule_length_mm = length;
-      l.depth = moving_rows_before(robot, end < 0 ? rows : i + 1);
+      l.depth = moving_rows_before(robot, to_tool ? rows : i + 1);
       CollisionBody body;
       body.kind = BodyKind::capsule;
       body.geometry = with_aabb(std::make_shared<fcl::Capsuled>(options.link_radius_mm, length));
@@ -294,8 +294,7 @@ CollisionModel::CollisionModel(const RobotModel& robot, const CollisionModelOpti
         q[j] = std::uniform_real_distribution<double>(robot.actuated_joint(j).min, robot.actuated_joint(j).max)(rng);
       forward_kinematics(robot, as_span(q), fk);
       for (const CollisionLink& l : links_) {
-        const Eigen::Vector3d a = fk.T_base_link[static_cast<size_t>(l.frame)].translation();
-        const Eigen::Vector3d b = l.segment_end < 0 ? fk.T_base_tool.translation() : fk.T_base_link[static_cast<size_t>(l.segment_end)].translation();
+        const auto [a, b] = motion::link_segment(fk, static_cast<size_t>(l.frame));
         if (std::abs((b - a).norm() - l.capsule_length_mm) > 1e-6)
           throw std::invalid_argument(fmt::format(
               "collision model '{}': the capsule of '{}' changes length with q ({} mm at home, {} mm elsewhere; a prismatic joint?): "
@@ -349,7 +348,6 @@ CollisionModel::CollisionModel(const RobotModel& robot, const CollisionModelOpti
     h.str(l.name);
     h.num(static_cast<std::int64_t>(l.placement));
     h.num(static_cast<std::int64_t>(l.frame));
-    h.num(static_cast<std::int64_t>(l.segment_end));
     h.iso(l.T_frame_link);
     for (CollisionBody& b : l.bodies) {
       if (b.kind != BodyKind::capsule) {
@@ -380,8 +378,7 @@ void CollisionModel::body_poses(const FkWorkspace& fk, double gripper_value, std
   size_t k = 0;
   for (const CollisionLink& l : links_) {
     if (l.placement == LinkPlacement::segment) {
-      const Eigen::Vector3d a = fk.T_base_link[static_cast<size_t>(l.frame)].translation();
-      const Eigen::Vector3d b = l.segment_end < 0 ? fk.T_base_tool.translation() : fk.T_base_link[static_cast<size_t>(l.segment_end)].translation();
+      const auto [a, b] = motion::link_segment(fk, static_cast<size_t>(l.frame));
       Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
       T.linear() = Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), b - a).toRotationMatrix();
       T.translation() = (a + b) / 2;

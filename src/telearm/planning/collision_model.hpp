@@ -45,15 +45,14 @@ struct CollisionBody {
 enum class LinkPlacement : std::uint8_t {
   frame,    // T_base_link[frame] * T_frame_link (URDF links)
   jaw,      // on the gripper's jaw: T_base_link[frame] * gripper.T_frame_jaw(value) * T_frame_link
-  segment,  // a capsule from the origin of T_base_link[frame] to that of T_base_link[segment_end]
-            // (segment_end = -1: to the tool point), as the engine's keep-out capsules
+  segment,  // a capsule along the engine's link segment that starts at `frame`
+            // (motion::link_segment: to frame + 1's origin, the last to the tool point)
 };
 
 struct CollisionLink {
   std::string name;  // URDF link name; capsules: the name of the joint row that moves the segment
   LinkPlacement placement = LinkPlacement::frame;
   int frame = 0;
-  int segment_end = -1;
   Eigen::Isometry3d T_frame_link = Eigen::Isometry3d::Identity();
   double capsule_radius_mm = 0, capsule_length_mm = 0;  // segment links
   std::vector<CollisionBody> bodies;

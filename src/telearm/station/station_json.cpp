@@ -3,6 +3,7 @@
 #include "telearm/station/station.hpp"
 
 #include "telearm/kinematics/forward_kinematics.hpp"
+#include "telearm/model/mesh_reference.hpp"
 #include "telearm/station/recorder.hpp"
 #include "telearm/station/station_internal.hpp"
 
@@ -25,16 +26,9 @@ namespace {
 // a relative path -> /meshes/path; absolute paths, file:// and other schemes, and paths with
 // ".." have no URL (null): they are outside what is served.
 json mesh_url(const std::string& path) {
-  std::string rel = path;
-  if (rel.rfind("package://", 0) == 0) {
-    const size_t slash = rel.find('/', 10);
-    if (slash == std::string::npos) return nullptr;
-    rel = rel.substr(slash + 1);
-  } else if (rel.find("://") != std::string::npos) {
-    return nullptr;
-  }
-  if (rel.empty() || rel.front() == '/' || rel.find("..") != std::string::npos) return nullptr;
-  return "/meshes/" + rel;
+  const std::optional<std::string> rel = mesh_path_in_urdf_dir(path);
+  if (!rel || rel->find("..") != std::string::npos) return nullptr;
+  return "/meshes/" + *rel;
 }
 
 const char* shape_kind_name(ShapeKind k) {

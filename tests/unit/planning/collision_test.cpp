@@ -14,7 +14,13 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
+#include <array>
 #include <cmath>
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
 #include <random>
 
 namespace telearm::planning {
@@ -378,6 +384,55 @@ TEST(MeshPaths, ResolveAsTheStationServesThem) {
   EXPECT_EQ(resolve_mesh_path("assets/a.stl", "/m"), "/m/assets/a.stl");
   EXPECT_EQ(resolve_mesh_path("/abs/a.stl", "/m"), "/abs/a.stl");
   EXPECT_EQ(resolve_mesh_path("file:///abs/a.stl", "/m"), "/abs/a.stl");
+  // Nothing after the package name, or another scheme: left as written, so reading it fails
+  // naming what the URDF said.
+  EXPECT_EQ(resolve_mesh_path("package://so101", "/m"), "package://so101");
+  EXPECT_EQ(resolve_mesh_path("http://host/a.stl", "/m"), "http://host/a.stl");
+}
+
+// A collision mesh file that is not a mesh: seeded random bytes, an empty file, an ASCII STL with
+// no facets, and STLs whose only facet has a corner that is not a number (ASCII "nan", binary
+// IEEE NaN: assimp folds it onto another corner) are each refused naming the file, never built.
+// A binary STL (80-byte header, facet count, then normal, three corners and a 2-byte attribute
+// per facet, little-endian floats) with one facet whose corners are `xyz`.
+std::string binary_stl_with_one_facet(const std::array<float, 9>& xyz) {
+  std::string out(80, ' ');
+  auto put = [&out](const void* p, std::size_t n) { out.append(static_cast<const char*>(p), n); };
+  const std::uint32_t count = 1;
+  put(&count, 4);
+  const std::array<float, 3> normal{0, 0, 1};
+  put(normal.data(), 12);
+  put(xyz.data(), 36);
+  const std::uint16_t attribute = 0;
+  put(&attribute, 2);
+  return out;
+}
+
+TEST(MeshFiles, GarbageIsRefusedNamingTheFile) {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / ("telearm_mesh_garbage_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  std::mt19937_64 rng(20261217);
+  std::string noise(4096, '\0');
+  for (char& c : noise) c = static_cast<char>(rng() & 0xff);
+  const std::vector<std::pair<std::string, std::string>> files = {
+      {"noise.stl", noise},
+      {"empty.stl", ""},
+      {"no_facets.stl", "solid nothing\nendsolid nothing\n"},
+      {"nan_vertex.stl",
+       "solid bad\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex nan 1 0\nendloop\nendfacet\nendsolid bad\n"},
+      {"nan_binary.stl", binary_stl_with_one_facet({0, 0, 0, 1, 0, 0, std::nanf(""), 1, 0})},
+  };
+  for (const auto& [name, content] : files) {
+    const std::string path = (dir / name).string();
+    std::ofstream(path, std::ios::binary) << content;
+    try {
+      const LoadedMesh m = load_mesh(path);
+      ADD_FAILURE() << name << ": expected a refusal, got " << m.vertices.size() << " vertices, " << m.triangles.size() << " triangles";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << name << ": " << e.what();
+    }
+  }
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace
