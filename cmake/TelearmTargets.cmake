@@ -45,15 +45,28 @@ function(telearm_test name)
   gtest_discover_tests(${name} PROPERTIES LABELS "${T_LABELS}" DISCOVERY_TIMEOUT 60)
 endfunction()
 
-# telearm_unity(target): the target's sources are compiled in batches of 8 (CMake's unity
+# telearm_unity(target): the target's sources are compiled in batches of up to 8 (CMake's unity
 # build), so the Beast, nlohmann-json, CLI11, spdlog and Eigen templates they share are parsed
 # and instantiated once a batch instead of once a file (measured: make run's targets from clean,
 # 550 CPU s one file a unit, 332 CPU s in batches). For the libraries and programs whose
 # build time is mostly those headers; the hot kinematics and motion code, whose benchmarks are
 # the project's measured figures, and the test suites stay one file a unit. TELEARM_UNITY=OFF
 # turns it off (e.g. to check that every file still includes what it uses).
+# The batches are balanced (10 sources: 5 + 5, not 8 + 2), so the two cores of a build finish
+# a target's batches together.
 function(telearm_unity target)
   if(TELEARM_UNITY)
-    set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 8)
+    get_target_property(sources ${target} SOURCES)
+    list(FILTER sources INCLUDE REGEX "\\.(cpp|cc|cxx)$")
+    list(LENGTH sources n)
+    math(EXPR batches "(${n} + 7) / 8")
+    if(batches LESS 1)
+      set(batches 1)
+    endif()
+    math(EXPR size "(${n} + ${batches} - 1) / ${batches}")
+    if(size LESS 1)
+      set(size 1)
+    endif()
+    set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE ${size})
   endif()
 endfunction()
