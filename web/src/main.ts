@@ -5,6 +5,7 @@
 import './style.css';
 import { App } from './app';
 import { CalibrationPanel } from './calibration_panel';
+import { CspacePanel } from './cspace_panel';
 import { Connection, stationUrl } from './conn';
 import { ControlBar } from './control_bar';
 import { JogInput } from './jog_input';
@@ -13,13 +14,15 @@ import { MessagesPanel, type Note } from './messages_panel';
 import { ModePanel } from './mode_panel';
 import { ObjectsPanel } from './objects_panel';
 import { OverlaysPanel } from './overlays_panel';
+import { PlanView, type PlanViewInfo } from './plan_view';
+import { PlanningPanel } from './planning_panel';
 import { Plots } from './plots';
 import { PosePanel } from './pose_panel';
 import { RecordingPanel } from './recording_panel';
 import type { MeshGeometryInfo, ShapeBox, VisualsStatus } from './robot_visuals';
 import { ScenePanel } from './scene_panel';
 import { StatusPanel } from './status_panel';
-import type { Msg, Reply, SceneDoc, StateMsg, Welcome } from './types';
+import type { CspaceSlice, IkBranch, Msg, Plan, Reply, SceneDoc, StateMsg, Welcome } from './types';
 import { $ } from './ui';
 import { View3D } from './view3d';
 import { WaypointsPanel } from './waypoints_panel';
@@ -27,12 +30,15 @@ import { WaypointsPanel } from './waypoints_panel';
 // ---------------------------------------------------------------- connection, view, panels
 const conn = new Connection(stationUrl());
 const view = new View3D($('view'));
+const planView = new PlanView(view);
 const plots = new Plots($('plots'));
 const messages = new MessagesPanel();
 const note = (text: string, kind: 'info' | 'error' = 'info') => messages.note(text, kind);
 view.onMeshFailure = (f) => note(`mesh ${f.path || '(no filename)'} of link ${f.link}${f.url ? ` (${f.url})` : ''}: ${f.reason}; drawn as a capsule`, 'error');
 conn.onReply = (msg, r) => {
   if (!r.ok && msg.type !== 'heartbeat') note(`${msg.type}: ${r.code ?? 'error'}${r.error ? ' — ' + r.error : ''}`, 'error');
+  // Mode planned: a tool pose or joint target planned a path and runs it; the panel shows it.
+  if (r.ok && r.plan && (msg.type === 'tool_pose' || msg.type === 'joint_target' || msg.type === 'play')) planning.setPlan(r.plan as Plan, true);
 };
 const app = new App(conn, view, note);
 
@@ -42,7 +48,9 @@ const modes = new ModePanel(app);
 const joints = new JointsPanel(app);
 const scene = new ScenePanel(app);
 const pose = new PosePanel(app, () => scene.deselect());
-const overlays = new OverlaysPanel(view);
+const overlays = new OverlaysPanel(view, planView);
+const cspace = new CspacePanel(app);
+const planning = new PlanningPanel(app, planView, cspace);
 const objects = new ObjectsPanel(app, scene);
 const waypoints = new WaypointsPanel(app);
 const recording = new RecordingPanel(app);
@@ -55,7 +63,8 @@ interface TelearmGlobal { readonly lastState: StateMsg | null; readonly welcome:
   readonly scene: SceneDoc; readonly log: unknown[]; readonly notes: Note[]; readonly connected: boolean; send(msg: Msg): Promise<Reply>; toScreen(p: number[]): number[];
   drawnItemPosition(id: string): number[] | null;
   readonly visuals: VisualsStatus & { capsules: number; balls: number }; visualBox(i: number, arm?: 'measured' | 'commanded'): ShapeBox | null;
-  meshGeometry(i: number): MeshGeometryInfo | null; readonly renderInfo: { triangles: number; calls: number; pixelRatio: number } }
+  meshGeometry(i: number): MeshGeometryInfo | null; readonly renderInfo: { triangles: number; calls: number; pixelRatio: number };
+  readonly planView: PlanViewInfo; readonly plan: Plan | null; readonly branches: IkBranch[]; readonly slice: CspaceSlice | null }
 const api: TelearmGlobal = {
   get lastState() { return conn.lastState; },
   get welcome() { return conn.welcome; },
@@ -81,6 +90,11 @@ const api: TelearmGlobal = {
   /** welcome.model.visuals[i]'s mesh as drawn: triangles in the file and drawn, the drawn vertices (docs/web.md). */
   meshGeometry: (i: number) => view.meshGeometry(i),
   /** The last 3D render's triangles and draw calls (three's renderer.info), and the canvas's pixel ratio. */
+  /** The planning overlays as drawn now: tool path points, preview ghost, branch ghosts, clearance pair, ellipsoid. */
+  get planView() { return planView.info(); },
+  get plan() { return planning.plan; },
+  get branches() { return planning.branches; },
+  get slice() { return cspace.slice; },
   get renderInfo() {
     const r = view.renderer.info.render;
     return { triangles: r.triangles, calls: r.calls, pixelRatio: view.renderer.getPixelRatio() };
@@ -96,6 +110,10 @@ conn.onWelcome = (w) => {
   plots.setJoints(w.model.joints.map((j) => j.name));
   modelFrames = -1;
   objects.onWelcome(w);
+  modes.onWelcome(w);
+  planning.onWelcome(w);
+  cspace.onWelcome(w);
+  planView.setModel(w.model.joints.map((j, i) => j.frame ?? i), w.model.gripper_joint?.frame ?? -1, w.planning);
   bar.updateLease();
   void calibration.onWelcome(w);
 };
@@ -109,6 +127,8 @@ function updateDom(st: StateMsg): void {
   joints.render(st);
   waypoints.render(st);
   objects.render(st);
+  planning.render(st);
+  cspace.render(st);
 }
 
 // ---------------------------------------------------------------- render loop (latest state only)
@@ -139,12 +159,14 @@ function frame(now: number): void {
       if (!view.attachedTo) view.attachTool(st);
     }
     view.update(st, conn.welcome.model.joints.map((j) => j.name));
+    planView.update(st);
     bar.onState(st);
     pose.onState(st);
     // Read-outs at 10 Hz, but a change of station or device state (ESTOP!) shows at once.
     const key = `${st.state}|${st.device?.status}|${st.mode}`;
     if (now - lastDomUpdate > 100 || key !== lastDomKey) { lastDomUpdate = now; lastDomKey = key; updateDom(st); }
   }
+  planView.tick(now, conn.lastState);
   overlays.placeLabels();
   plots.draw(now, 200);
   if (view.dirty) {

@@ -1,12 +1,13 @@
 // "Overlays": what the 3D view draws besides the arm (DH frames, tool vectors, joint-angle
-// sectors with their labels, the commanded ghost, the pose read-out).
+// sectors with their labels, the commanded ghost, the pose read-out, the manipulability ellipsoid).
+import type { PlanView } from './plan_view';
 import type { View3D } from './view3d';
 import { $ } from './ui';
 
 export class OverlaysPanel {
   private readonly labelPool: HTMLDivElement[] = [];
 
-  constructor(private readonly view: View3D) {
+  constructor(private readonly view: View3D, planView: PlanView) {
     const ov = (id: string, f: (on: boolean) => void) => {
       const el = $<HTMLInputElement>(id);
       el.addEventListener('change', () => { f(el.checked); view.dirty = true; });
@@ -17,6 +18,7 @@ export class OverlaysPanel {
     ov('ov-sectors', (on) => { view.overlays.sectors = on; if (!on) $('labels').innerHTML = ''; });
     ov('ov-ghost', (on) => { view.overlays.ghost = on; });
     ov('ov-readout', (on) => { $('readout').hidden = !on; });
+    ov('ov-ellipsoid', (on) => { planView.ellipsoidOn = on; const st = planView.lastState; if (st) planView.update(st); });
   }
 
   /** Each frame: the joint-angle labels over the view (when the sectors are on). */

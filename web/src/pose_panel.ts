@@ -24,11 +24,18 @@ export class PosePanel {
     };
     for (const id of poseIds) $(id).addEventListener('keydown', (e) => { if ((e as KeyboardEvent).key === 'Enter') $('pose-apply').click(); });
 
+    // In mode planned every tool_pose plans a path and runs it: the drag sends only where it ends.
+    let plannedGoal: { position_mm: number[]; zyx_deg: number[] } | null = null;
     view.onToolDrag = (p, zyx) => {
       app.ensureMode('tool');
-      app.motion.push({ type: 'tool_pose', position_mm: p.map((x) => Math.round(x * 10) / 10), zyx_deg: zyx.map((x) => Math.round(x * 100) / 100) });
+      const goal = { position_mm: p.map((x) => Math.round(x * 10) / 10), zyx_deg: zyx.map((x) => Math.round(x * 100) / 100) };
+      if (app.currentMode() === 'planned') { plannedGoal = goal; return; }
+      app.motion.push({ type: 'tool_pose', ...goal });
     };
-    view.onToolDragEnd = () => app.motion.flush();
+    view.onToolDragEnd = () => {
+      if (plannedGoal) { const g = plannedGoal; plannedGoal = null; void app.send({ type: 'tool_pose', ...g }); }
+      app.motion.flush();
+    };
     $('gizmo-tool').onclick = () => { deselectItem(); view.attachTool(app.conn.lastState); };
     $('gizmo-translate').onclick = () => view.setGizmoMode('translate');
     $('gizmo-rotate').onclick = () => { if (view.attachedTo !== 'tool') view.attachTool(app.conn.lastState); view.setGizmoMode('rotate'); };

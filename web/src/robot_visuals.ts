@@ -12,6 +12,8 @@ import { toCreasedNormals } from 'three/examples/jsm/utils/BufferGeometryUtils.j
 import { MeshoptSimplifier } from 'meshoptimizer/simplifier';
 import type { VisualInfo } from './types';
 
+/** A ghost arm drawn in one colour (robot_visuals tintedGhost, view3d ghostArm). */
+export interface GhostTint { color: number; opacity: number }
 export interface MeshFailure { url: string | null; path: string; link: string; reason: string }
 /** What the page exposes on window.telearm.visuals: mesh visuals, how many are drawn, which failed. */
 export interface VisualsStatus { shapes: number; meshes: number; loaded: number; pending: number; failed: MeshFailure[]; fetches: number;
@@ -261,13 +263,13 @@ export class VisualArm {
    * (holding still, the usual case) is not drawn: it would only tint the solid shape, and with
    * heavy meshes it would double the triangles of every frame.
    */
-  constructor(private readonly owner: RobotVisuals, ghost: boolean, private readonly solid: VisualArm | null = null) {
+  constructor(private readonly owner: RobotVisuals, ghost: boolean, private readonly solid: VisualArm | null = null, tint: GhostTint | null = null) {
     const mats = new Map<number, THREE.Material>();
     const mat = (frame: number) => {
       let m = mats.get(frame);
       if (!m) {
-        const c = COLORS[frame % COLORS.length];
-        m = ghost ? new THREE.MeshBasicMaterial({ color: c, transparent: true, opacity: 0.22, depthWrite: false })
+        const c = tint ? tint.color : COLORS[frame % COLORS.length];
+        m = ghost ? new THREE.MeshBasicMaterial({ color: c, transparent: true, opacity: tint ? tint.opacity : 0.22, depthWrite: false })
           : new THREE.MeshStandardMaterial({ color: c, roughness: 0.55, metalness: 0.15 });
         mats.set(frame, m);
       }
@@ -358,6 +360,20 @@ export class RobotVisuals {
     this.arms.push(a);
     return a;
   }
+
+  /**
+   * A ghost in one colour at configurations of its own (the plan preview, an IK branch): never
+   * hidden where it lies on the solid arm, and it gets the meshes already loaded (and later ones).
+   */
+  tintedGhost(tint: GhostTint): VisualArm {
+    const a = new VisualArm(this, true, null, tint);
+    this.slots.forEach((s, i) => { if (s.mesh) a.setGeometry(i, s.mesh.geometry); });
+    this.arms.push(a);
+    return a;
+  }
+
+  /** Stops updating a ghost's geometry (it was removed from the view). */
+  dropArm(a: VisualArm): void { this.arms = this.arms.filter((x) => x !== a); }
 
   /** True when a shape on this frame could not be drawn: ArmDrawing shows the capsule from it. */
   fallback(frame: number): boolean {

@@ -31,10 +31,31 @@ export type SceneItem =
 
 export interface SceneDoc { version: number; items: SceneItem[] }
 
+/** welcome.planning (docs/api.md): the planner's algorithms and the clearance thresholds (mm). */
+export interface PlanningInfo { algorithms: string[]; slow_within_mm: number; stop_at_mm: number }
+
 export interface Welcome {
   type: 'welcome'; api: number; client: number; model: ModelInfo; scene: SceneDoc;
   robot: string; firmware: string; telemetry_hz: number;
+  /** The operating modes the station knows (the mode buttons list them). */
+  modes?: string[];
+  planning?: PlanningInfo;
 }
+
+/** The closest pair of the commanded arm and the scene (or itself), base frame, mm. */
+export interface Clearance { distance_mm: number; contact: boolean; between: string; point_a_mm: number[]; point_b_mm: number[] }
+/** The tool's linear-velocity manipulability ellipsoid for unit joint speed: radii mm/s per rad/s, unit axes (base frame). */
+export interface Ellipsoid { radii_mm_s: number[]; axes: number[][] }
+
+/** A planned, timed path (the reply to `plan`, and to tool_pose / joint_target in mode planned). */
+export interface Plan {
+  id: number; algorithm: string; waypoints_deg: number[][]; duration_s: number; planning_time_s: number;
+  samples_t_s: number[]; samples_deg: number[][]; tool_path_mm: number[][];
+}
+/** One IK solution of a pose (ik_branches): free, or why not (e.g. which pair collides). */
+export interface IkBranch { joints_deg: number[]; free: boolean; why?: string }
+/** A 2-joint slice of the configuration space (cspace_slice): n*n '0'/'1', row r = joint j's cell r, column c = joint i's cell c. */
+export interface CspaceSlice { joints: number[]; cells: number; lo_deg: number[]; hi_deg: number[]; fixed_deg: number[]; blocked: string }
 
 export interface ToolPose { position_mm: number[]; zyx_deg: number[] }
 
@@ -55,7 +76,10 @@ export interface StateMsg {
            crc_errors?: number; timeouts?: number; device_crc_errors?: number };
   lease?: { holder: number | null; you: boolean };
   recording?: { active: boolean; session: number | string | null };
-  trajectory?: { state: string; index: number; count: number; speed: number };
+  /** The player (waypoints, replay, an executed plan): idle / playing / paused, time along it. */
+  trajectory?: { state: string; index: number; count: number; speed: number; t_s?: number; duration_s?: number };
+  clearance?: Clearance | null;
+  ellipsoid?: Ellipsoid | null;
   grasped?: string | null;
   control?: { rate_hz?: number; overruns?: number; cycle_p99_us?: number };
 }
@@ -65,4 +89,17 @@ export interface Reply { type: 'reply'; id?: number | string; ok: boolean; code?
 /** What the page sends: exactly the station's messages, generated from its registry
  *  (api_types.ts, `telearm api-schema --typescript`), so a field the station does not know is a
  *  compile error here rather than a `bad_message` at run time. */
-export type Msg = ClientMessage;
+export type Msg = ClientMessage | PlanningMsg;
+
+/**
+ * The planning messages (issue 15) until the registry's generated api_types.ts has them: the
+ * same shapes as docs/api.md gives them.
+ */
+type PlanOptions = { id?: number | string; algorithm?: string; time_budget_s?: number; seed?: number };
+export type PlanningMsg =
+  | ({ type: 'plan'; joints_deg: number[] } & PlanOptions)
+  | ({ type: 'plan'; position_mm: number[]; zyx_deg: number[] } & PlanOptions)
+  | { type: 'execute'; id?: number | string }
+  | { type: 'ik_branches'; id?: number | string; position_mm: number[]; zyx_deg: number[] }
+  | { type: 'cspace_slice'; id?: number | string; joints: number[]; cells?: number; fixed_deg?: number[] }
+  | { type: 'mode'; id?: number | string; mode: 'planned' };

@@ -5,7 +5,7 @@
 import * as THREE from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 import { TransformControls } from 'three/examples/jsm/controls/TransformControls.js';
-import { MeshCache, RobotVisuals, type MeshFailure, type MeshGeometryInfo, type ShapeBox, type VisualArm, type VisualsStatus } from './robot_visuals';
+import { MeshCache, RobotVisuals, type GhostTint, type MeshFailure, type MeshGeometryInfo, type ShapeBox, type VisualArm, type VisualsStatus } from './robot_visuals';
 import type { ModelInfo, SceneDoc, SceneItem, StateMsg } from './types';
 
 export const LINK_COLORS = [0x8d99ae, 0xef476f, 0xffb703, 0x06d6a0, 0x118ab2, 0x9b5de5, 0xf15bb5, 0x3a86ff];
@@ -32,7 +32,7 @@ const Y_UP = new THREE.Vector3(0, 1, 0);
 const Z_AXIS = new THREE.Vector3(0, 0, 1);
 const SECTOR_SEGMENTS = 32;
 
-class ArmDrawing {
+export class ArmDrawing {
   readonly group = new THREE.Group();
   private links: { mesh: THREE.Mesh; from: number; to: number }[] = [];
   private joints: THREE.Mesh[] = [];
@@ -41,11 +41,11 @@ class ArmDrawing {
 
   /** With URDF visuals the shapes are the arm; a capsule shows only where a shape failed (robot_visuals.ts). */
   constructor(model: ModelInfo, frameCount: number, ghost: boolean, readonly shapes: VisualArm | null = null,
-              private readonly visuals: RobotVisuals | null = null) {
+              private readonly visuals: RobotVisuals | null = null, tint: GhostTint | null = null) {
     const cyl = new THREE.CylinderGeometry(1, 1, 1, 16, 1);
     const sph = new THREE.SphereGeometry(1, 16, 10);
     const mat = (c: number) => ghost
-      ? new THREE.MeshBasicMaterial({ color: c, transparent: true, opacity: 0.22, depthWrite: false })
+      ? new THREE.MeshBasicMaterial({ color: tint ? tint.color : c, transparent: true, opacity: tint ? tint.opacity : 0.22, depthWrite: false })
       : new THREE.MeshStandardMaterial({ color: c, roughness: 0.55, metalness: 0.15 });
     model.links.forEach((l, i) => {
       const mesh = new THREE.Mesh(cyl, mat(LINK_COLORS[i % LINK_COLORS.length]));
@@ -146,6 +146,8 @@ export class View3D {
   readonly gizmo: TransformControls;
   readonly root = new THREE.Group();
   overlays: Overlays = { frames: true, toolVectors: true, sectors: false, ghost: true };
+  /** After setModel: ghosts made with ghostArm belong to the old model and must be made again. */
+  onModel: () => void = () => {};
   /** Called while the tool gizmo is dragged: model-frame position (mm) and Z-Y'-X'' (deg). */
   onToolDrag: (position_mm: number[], zyx_deg: number[]) => void = () => {};
   onToolDragEnd: () => void = () => {};
@@ -320,6 +322,31 @@ export class View3D {
       this.sectors.push(s);
       this.root.add(s);
     }
+    this.model = model;
+    this.dirty = true;
+    this.onModel();
+  }
+
+  private model: ModelInfo | null = null;
+
+  /**
+   * A ghost of the arm in one colour, placed by its own update(frames, jaw) (the plan preview, IK
+   * branches); added to the view, hidden until placed. Null before the first model.
+   */
+  ghostArm(tint: GhostTint): ArmDrawing | null {
+    if (!this.model) return null;
+    const shapes = this.visuals?.tintedGhost(tint) ?? null;
+    const a = new ArmDrawing(this.model, this.frameCount, true, shapes, this.visuals, tint);
+    a.group.visible = false;
+    this.root.add(a.group);
+    this.dirty = true;
+    return a;
+  }
+
+  /** Removes a ghost made by ghostArm. */
+  dropGhost(a: ArmDrawing): void {
+    this.root.remove(a.group);
+    if (a.shapes) this.visuals?.dropArm(a.shapes);
     this.dirty = true;
   }
 
