@@ -340,6 +340,236 @@ e2e('a keep-out sphere across the path keeps the tool outside', async ({ open, s
   assert.ok(progress > abLen / 2 - radius - 40, `the tool hardly moved towards the sphere: ${progress.toFixed(1)} of ${abLen.toFixed(1)} mm; steps ${seen}`);
 }, { timeout: 90000 });
 
+// ------------------------------------------------------------------ planning views (issue 15)
+// The Planning panel, the IK branch ghosts, the C-space slice and the clearance read-out against
+// the real station's planner: a keep-out sphere where the joint-space straight line from A to B
+// puts the tool (configuration M, half way), a plan around it, the branches of B's pose, a slice
+// of the first two joints, Execute. What the page draws is checked against the station's own
+// replies and state (the log and lastState), not against the page's read-outs.
+const OFFSETS_M = { base: 0, shoulder: -35, elbow: 30, wrist_pitch: -30, tool_roll: 5 };
+
+/** Fills an <input> the way typing does (value, input, change). */
+async function fill(page, id, v) {
+  await page.evaluate(([id, v]) => {
+    const el = document.querySelector(`[data-testid="${id}"]`);
+    el.value = String(v);
+    el.dispatchEvent(new Event('input', { bubbles: true }));
+    el.dispatchEvent(new Event('change', { bubbles: true }));
+  }, [id, v]);
+}
+
+/** The latest reply the page's own connection got to a message of `type` (from window.telearm.log). */
+const lastReply = (page, type) => page.evaluate((type) => window.telearm.log.filter((e) => e.sent.type === type && e.reply).at(-1)?.reply ?? null, type);
+
+e2e('planning views: plan around a keep-out sphere, preview, IK branch ghosts, C-space slice, Execute, clearance', async ({ open, consoleLog, shot }) => {
+  const { page } = await open();
+  const welcome = await page.evaluate(() => window.telearm.welcome);
+  assert.ok(welcome.planning?.algorithms?.includes('rrt_connect'), `welcome.planning: ${JSON.stringify(welcome.planning)}`);
+  assert.ok(welcome.modes?.includes('planned'), `welcome.modes: ${JSON.stringify(welcome.modes)}`);
+  assert.equal(await tid(page, 'plan-execute').isDisabled(), true, 'Execute is disabled without a plan');
+  await arm(page);
+  await setMode(page, 'direct');
+  const qA = nearHome(welcome, OFFSETS_A), qB = nearHome(welcome, OFFSETS_B), qM = nearHome(welcome, OFFSETS_M);
+  await jointTarget(page, qB);
+  const B = (await state(page)).tool;
+  await jointTarget(page, qM);
+  const M = (await state(page)).tool;
+  const centre = M.position_mm;
+  await jointTarget(page, qA);
+  const radius = 25;
+  assert.ok(dist(toolPoint(await state(page)), centre) > radius + 40, 'A is clear of the sphere to come');
+
+  // The sphere, placed with the scene panel ("+ sphere", then its fields).
+  step('sphere');
+  await tid(page, 'add-sphere').click();
+  await waitFor(page, () => window.telearm.scene.items.some((i) => i.kind === 'keep_out_sphere'), null, 5000, 'the sphere in a scene push');
+  const id = await page.evaluate(() => window.telearm.scene.items.find((i) => i.kind === 'keep_out_sphere').id);
+  for (const [k, v] of [['x', centre[0]], ['y', centre[1]], ['z', centre[2]], ['radius', radius]]) await fill(page, `scene-${k}-${id}`, v.toFixed(1));
+  await waitFor(page, ([id, c, r]) => {
+    const s = window.telearm.scene.items.find((i) => i.id === id);
+    return s && Math.hypot(...s.center_mm.map((v, i) => v - c[i])) < 0.2 && Math.abs(s.radius_mm - r) < 0.2;
+  }, [id, centre.map((v) => Number(v.toFixed(1))), radius], 5000, 'the sphere at M\'s tool point');
+
+  // Clearance: the page's line and read-out are the state's pair and distance.
+  await waitFor(page, () => {
+    const c = window.telearm.lastState?.clearance;
+    return c && document.querySelector('[data-testid="clearance"]').dataset.distanceMm === c.distance_mm.toFixed(1) && window.telearm.planView.clearance.shown;
+  }, null, 5000, 'the clearance read-out showing the state\'s distance');
+  {
+    const [st, pv, text] = await page.evaluate(() => [window.telearm.lastState, window.telearm.planView, document.querySelector('[data-testid="clearance-mm"]').textContent]);
+    assert.equal(text, `${st.clearance.distance_mm.toFixed(1)} mm`);
+    assert.ok(maxAbsDiff(pv.clearance.a, st.clearance.point_a_mm) < 0.01 && maxAbsDiff(pv.clearance.b, st.clearance.point_b_mm) < 0.01,
+      `drawn pair ${JSON.stringify(pv.clearance)} vs the state's ${JSON.stringify(st.clearance)}`);
+    assert.ok(Math.abs(dist(st.clearance.point_a_mm, st.clearance.point_b_mm) - st.clearance.distance_mm) < 0.5, `the pair is ${st.clearance.distance_mm} mm apart: ${JSON.stringify(st.clearance)}`);
+    const p = welcome.planning;
+    const band = st.clearance.distance_mm <= p.stop_at_mm ? 'stop' : st.clearance.distance_mm < p.slow_within_mm ? 'slow' : 'clear';
+    assert.equal(pv.clearance.band, band, `distance ${st.clearance.distance_mm} mm`);
+  }
+
+  // Branches of B's pose: one ghost per IK solution, each ghost's tool on B's point.
+  step('branches');
+  await enterPoseFields(page, B.position_mm, B.zyx_deg);
+  await tid(page, 'plan-branches').click();
+  await waitFor(page, () => Number(document.querySelector('[data-testid="branch-list"]').dataset.count) >= 2 && window.telearm.planView.ghosts >= 2, null, 10000, 'two or more branch ghosts');
+  const branchesReply = await lastReply(page, 'ik_branches');
+  assert.ok(branchesReply.ok, JSON.stringify(branchesReply));
+  const pv1 = await page.evaluate(() => window.telearm.planView);
+  assert.equal(pv1.ghosts, branchesReply.branches.length);
+  assert.equal(pv1.ghostsFree, branchesReply.branches.filter((b) => b.free).length);
+  pv1.ghostTools.forEach((t, k) => assert.ok(dist(t, B.position_mm) < 1, `branch ${k} ghost's tool at ${t.map((v) => v.toFixed(1))}, the pose at ${B.position_mm.map((v) => v.toFixed(1))}`));
+  // Pick the free branch nearest to qB: it becomes the joint goal, and the arm does not move.
+  const free = branchesReply.branches.map((b, k) => ({ k, b, d: maxAbsDiff(b.joints_deg, qB) })).filter((x) => x.b.free).sort((a, b) => a.d - b.d);
+  assert.ok(free.length >= 1 && free[0].d < 1, `no free branch at qB: ${JSON.stringify(branchesReply.branches)}`);
+  await tid(page, 'plan-goal-sliders').click();
+  await tid(page, `branch-use-${free[0].k}`).click();
+  const goal = await page.evaluate((n) => [...Array(n).keys()].map((i) => Number(document.querySelector(`[data-testid="plan-joint-${i}"]`).value)), qB.length);
+  assert.ok(maxAbsDiff(goal, free[0].b.joints_deg) < 0.01, `goal ${goal} vs the branch ${free[0].b.joints_deg}`);
+  assert.equal(await tid(page, 'plan-goal').inputValue(), 'joints');
+  assert.ok(maxAbsDiff((await state(page)).q_commanded_deg, qA) < 0.05, 'picking a branch moved the arm');
+  await shot(page, 'branches');
+
+  // Plan: the tool path around the sphere, drawn, and the ghost on the station's samples.
+  step('plan');
+  await tid(page, 'plan-algorithm').selectOption('rrt_connect');
+  await fill(page, 'plan-budget', 2);
+  await fill(page, 'plan-seed', 7);
+  await tid(page, 'plan-plan').click();
+  await waitFor(page, () => document.querySelector('[data-testid="plan-status"]').dataset.planId, null, 15000, 'a plan in the panel');
+  const planReply = await lastReply(page, 'plan');
+  assert.ok(planReply.ok, JSON.stringify(planReply));
+  const plan = planReply.plan;
+  const sent = await page.evaluate(() => window.telearm.log.filter((e) => e.sent.type === 'plan').at(-1).sent);
+  assert.deepEqual({ algorithm: sent.algorithm, time_budget_s: sent.time_budget_s, seed: sent.seed }, { algorithm: 'rrt_connect', time_budget_s: 2, seed: 7 });
+  assert.ok(maxAbsDiff(sent.joints_deg, goal) < 1e-9);
+  assert.ok(maxAbsDiff(plan.waypoints_deg.at(-1), goal) < 0.5, `the plan ends at ${plan.waypoints_deg.at(-1)}, the goal is ${goal}`);
+  assert.ok(maxAbsDiff(plan.waypoints_deg[0], qA) < 0.5, `the plan starts at ${plan.waypoints_deg[0]}, the arm is at ${qA}`);
+  const nearest = Math.min(...plan.tool_path_mm.map((p) => dist(p, centre)));
+  assert.ok(nearest > radius, `the planned tool path comes within ${nearest.toFixed(1)} mm of the sphere's centre (radius ${radius})`);
+  const planStatus = await tid(page, 'plan-status').evaluate((e) => ({ ...e.dataset, text: e.textContent }));
+  assert.equal(Number(planStatus.planPoints), plan.tool_path_mm.length);
+  assert.equal(Number(planStatus.waypoints), plan.waypoints_deg.length);
+  assert.match(planStatus.text, new RegExp(`${plan.waypoints_deg.length} waypoints, ${plan.duration_s.toFixed(2)} s long`));
+  assert.equal((await page.evaluate(() => window.telearm.planView)).toolPathPoints, plan.tool_path_mm.length);
+  // The preview ghost steps through the samples: its tool on the station's tool path.
+  await waitFor(page, () => window.telearm.planView.preview && window.telearm.planView.previewSample > 0, null, 5000, 'the preview ghost moving');
+  for (let k = 0; k < 3; k++) {
+    const pv = await page.evaluate(() => window.telearm.planView);
+    const d = dist(pv.previewTool, plan.tool_path_mm[pv.previewSample]);
+    assert.ok(d < 1, `preview at sample ${pv.previewSample}: ghost tool ${pv.previewTool.map((v) => v.toFixed(1))}, the plan's ${plan.tool_path_mm[pv.previewSample].map((v) => v.toFixed(1))}`);
+    await sleep(150);
+  }
+  assert.ok(maxAbsDiff((await state(page)).q_commanded_deg, qA) < 0.05, 'Plan moved the arm');
+  await shot(page, 'plan');
+
+  // The C-space slice of the first two joints: the blocked count is the reply's, the canvas shades them.
+  step('slice');
+  await tid(page, 'cs-i').selectOption('0');
+  await tid(page, 'cs-j').selectOption('1');
+  await fill(page, 'cs-cells', 32);
+  await tid(page, 'cs-slice').click();
+  await waitFor(page, () => document.querySelector('[data-testid="cspace"]').dataset.cells === '32', null, 10000, 'the slice drawn');
+  const slice = await lastReply(page, 'cspace_slice');
+  assert.ok(slice.ok, JSON.stringify(slice));
+  assert.deepEqual(slice.joints, [0, 1]);
+  assert.equal(slice.blocked.length, 32 * 32);
+  const blockedCount = [...slice.blocked].filter((c) => c === '1').length;
+  const cs = await tid(page, 'cspace').evaluate((e) => ({ ...e.dataset }));
+  assert.ok(blockedCount > 0 && blockedCount < 32 * 32, `${blockedCount} blocked cells`);
+  assert.equal(Number(cs.blocked), blockedCount);
+  assert.equal(Number(cs.pathPoints), plan.samples_deg.length);
+  // Pixels: a blocked and a free cell's centres (away from the path and the dot) have the two shades.
+  const shades = await page.evaluate(([blocked, n, path]) => {
+    const cv = document.querySelector('[data-testid="cspace"]');
+    const d = cv.dataset, k = cv.width / cv.clientWidth;
+    const g = cv.getContext('2d');
+    const s = window.telearm.slice;
+    const X = (q) => Number(d.plotX) + ((q - s.lo_deg[0]) / (s.hi_deg[0] - s.lo_deg[0])) * Number(d.plotW);
+    const Y = (q) => Number(d.plotY) + Number(d.plotH) - ((q - s.lo_deg[1]) / (s.hi_deg[1] - s.lo_deg[1])) * Number(d.plotH);
+    const cellPx = (r, c) => [Number(d.plotX) + ((c + 0.5) / n) * Number(d.plotW), Number(d.plotY) + Number(d.plotH) - ((r + 0.5) / n) * Number(d.plotH)];
+    const marks = [...path.map((q) => [X(q[0]), Y(q[1])]), [Number(d.dotX), Number(d.dotY)]];
+    const out = { '1': null, '0': null };
+    for (let r = 0; r < n; r++) for (let c = 0; c < n; c++) {
+      const [x, y] = cellPx(r, c);
+      if (out[blocked[r * n + c]] || marks.some(([mx, my]) => Math.hypot(mx - x, my - y) < 12)) continue;
+      const px = g.getImageData(Math.round(x * k), Math.round(y * k), 1, 1).data;
+      out[blocked[r * n + c]] = [px[0], px[1], px[2]];
+    }
+    return out;
+  }, [slice.blocked, 32, plan.samples_deg]);
+  assert.deepEqual(shades['1'], [0xb5, 0x34, 0x3a], `a blocked cell's colour ${shades['1']}`);
+  assert.deepEqual(shades['0'], [0x1a, 0x2a, 0x22], `a free cell's colour ${shades['0']}`);
+  await shot(page, 'slice');
+
+  // The ellipsoid: the state's radii at the display scale, and the overlay toggle hides it.
+  const el = await page.evaluate(() => [window.telearm.planView.ellipsoid, window.telearm.lastState.ellipsoid]);
+  assert.ok(el[1] && el[0].shown, `ellipsoid ${JSON.stringify(el)}`);
+  const sorted = (a) => a.slice().sort((x, y) => x - y);
+  sorted(el[0].radii_mm).forEach((r, i) => assert.ok(Math.abs(r - Math.max(0.5, sorted(el[1].radii_mm_s)[i] * 0.25)) < 0.05 * r + 0.5, `drawn radii ${el[0].radii_mm} vs the state's ${el[1].radii_mm_s} × 0.25`));
+  await tid(page, 'ov-ellipsoid').uncheck();
+  assert.equal((await page.evaluate(() => window.telearm.planView.ellipsoid.shown)), false);
+  await tid(page, 'ov-ellipsoid').check();
+  assert.equal((await page.evaluate(() => window.telearm.planView.ellipsoid.shown)), true);
+
+  // Execute: the arm runs the plan (the commanded tool stays out of the sphere) and ends at its last waypoint.
+  step('execute');
+  assert.equal(await tid(page, 'plan-execute').isDisabled(), false, 'Execute is enabled with a plan and the arm armed');
+  await page.evaluate(() => {
+    window.__exec = { tool: [], playing: false };
+    window.__execTimer = setInterval(() => { const st = window.telearm.lastState; const f = st.frames_commanded.at(-1); window.__exec.tool.push([f[3], f[7], f[11]]); if (st.trajectory?.state === 'playing') window.__exec.playing = true; }, 10);
+  });
+  await tid(page, 'plan-execute').click();
+  await waitFor(page, (q) => window.__exec.playing && window.telearm.lastState.trajectory.state === 'idle' &&
+    window.telearm.lastState.q_commanded_deg.every((v, i) => Math.abs(v - q[i]) < 0.5), plan.waypoints_deg.at(-1), 15000 + plan.duration_s * 3000, 'playback done at the plan\'s last waypoint');
+  const exec = await page.evaluate(() => { clearInterval(window.__execTimer); return window.__exec; });
+  const closest = Math.min(...exec.tool.map((p) => dist(p, centre)));
+  assert.ok(closest > radius, `while executing, the commanded tool came within ${closest.toFixed(1)} mm of the sphere's centre (radius ${radius})`);
+  await waitSettled(page, plan.waypoints_deg.at(-1), 10000);
+  assert.equal(await tid(page, 'plan-execute').isDisabled(), true, 'Execute is disabled once the plan ran');
+  assert.equal((await page.evaluate(() => window.telearm.planView)).preview, false, 'the preview stops at Execute');
+  await waitFor(page, () => {
+    const c = window.telearm.lastState?.clearance;
+    return c && document.querySelector('[data-testid="clearance-mm"]')?.textContent === `${c.distance_mm.toFixed(1)} mm` && window.telearm.planView.clearance.shown;
+  }, null, 5000, 'the clearance read-out at B');
+  await shot(page, 'executed');
+
+  // Mode planned (its button comes from the welcome): a joint target back to A plans and runs at once.
+  step('mode planned');
+  await setMode(page, 'planned');
+  const r = await page.evaluate((q) => window.telearm.send({ type: 'joint_target', deg: q }), qA);
+  assert.ok(r.ok && r.plan, `joint_target in mode planned: ${JSON.stringify(r).slice(0, 300)}`);
+  await waitFor(page, (id) => document.querySelector('[data-testid="plan-status"]').dataset.planId === String(id), r.plan.id, 5000, 'the planned move in the panel');
+  await waitSettled(page, qA, 15000 + r.plan.duration_s * 3000);
+
+  // A pose goal inside the sphere: no collision-free IK solution, so no_path, and the panel says why.
+  step('no_path');
+  await tid(page, 'plan-goal').selectOption('pose');
+  await enterPoseFields(page, M.position_mm, M.zyx_deg);
+  await tid(page, 'plan-plan').click();
+  await waitFor(page, () => document.querySelector('[data-testid="plan-status"]').classList.contains('failed'), null, 15000, 'the failure in the panel');
+  const failed = await lastReply(page, 'plan');
+  assert.equal(failed.ok, false);
+  assert.equal(failed.code, 'no_path', JSON.stringify(failed));
+  assert.ok(maxAbsDiff((await page.evaluate(() => window.telearm.log.filter((e) => e.sent.type === 'plan').at(-1).sent)).position_mm, M.position_mm.map((v) => Number(v.toFixed(2)))) < 1e-9);
+  assert.equal(await tid(page, 'plan-status').textContent(), `no plan — no_path: ${failed.error}`);
+  assert.equal(await tid(page, 'plan-execute').isDisabled(), true, 'Execute is disabled after a failed plan');
+  assert.equal((await page.evaluate(() => window.telearm.planView)).toolPathPoints, 0);
+
+  // Clear: no path, no ghosts, no plan.
+  await tid(page, 'plan-clear').click();
+  const pv2 = await page.evaluate(() => window.telearm.planView);
+  assert.deepEqual([pv2.toolPathPoints, pv2.ghosts, pv2.preview], [0, 0, false]);
+  assert.equal(await tid(page, 'plan-status').textContent(), 'no plan');
+  assert.equal(await tid(page, 'cspace').evaluate((e) => e.dataset.pathPoints), '0');
+  // Nothing refused but the deliberate no_path.
+  const errors = (await pageErrors(page, consoleLog)).filter((e) => !e.includes(failed.error));
+  assert.deepEqual(errors, [], `the page showed errors:\n${errors.join('\n')}`);
+}, { timeout: 150000 });
+
+/** Types a pose into the six Tool pose fields (without pressing Go). */
+async function enterPoseFields(page, p, zyx) {
+  for (const [k, v] of [['x', p[0]], ['y', p[1]], ['z', p[2]], ['yaw', zyx[0]], ['pitch', zyx[1]], ['roll', zyx[2]]]) await fill(page, `pose-${k}`, v.toFixed(2));
+}
+
 e2e('E-STOP reaches the firmware within 100 ms p99 over 20 clicks', async ({ open, shot }) => {
   const { page } = await open();
   await waitLeaseYou(page);

@@ -20,6 +20,9 @@ export const CLEARANCE_COLORS = { stop: 0xe5383b, slow: 0xffb703, clear: 0x2dc65
  * draws them at a quarter of the arm's reach.
  */
 export const ELLIPSOID_SCALE_S = 0.25;
+/** The clearance pair's rod radius and dot radius (mm). */
+const CLEARANCE_ROD_MM = 1.5, CLEARANCE_DOT_MM = 5;
+const Y_UP = new THREE.Vector3(0, 1, 0);
 /** The preview holds the last sample this long before it starts again (s). */
 const PREVIEW_HOLD_S = 0.6;
 
@@ -41,10 +44,10 @@ export class PlanView {
   ellipsoidOn = true;
   private kin = new GhostKinematics([]);
   private readonly toolPath: THREE.Line;
-  private readonly clearanceLine: THREE.Line;
+  // The pair as a thin rod and two dots (a WebGL line is one pixel wide: too faint to read a colour from).
+  private readonly clearanceLine: THREE.Mesh;
   private readonly clearanceDots: THREE.Mesh[] = [];
-  private readonly clearanceMat = new THREE.LineBasicMaterial({ color: CLEARANCE_COLORS.clear, depthTest: false, transparent: true });
-  private readonly dotMat = new THREE.MeshBasicMaterial({ color: CLEARANCE_COLORS.clear, depthTest: false, transparent: true });
+  private readonly dotMat = new THREE.MeshBasicMaterial({ color: CLEARANCE_COLORS.clear, depthTest: false, transparent: true, opacity: 0.9 });
   private readonly ellipsoid: THREE.Mesh;
   private band: ClearanceBand | null = null;
   private plan: Plan | null = null;
@@ -67,13 +70,11 @@ export class PlanView {
     this.toolPath.frustumCulled = false;
     this.toolPath.renderOrder = 7;
     this.toolPath.visible = false;
-    const cg = new THREE.BufferGeometry();
-    cg.setAttribute('position', new THREE.BufferAttribute(new Float32Array(6), 3));
-    this.clearanceLine = new THREE.Line(cg, this.clearanceMat);
+    this.clearanceLine = new THREE.Mesh(new THREE.CylinderGeometry(1, 1, 1, 8, 1), this.dotMat);
     this.clearanceLine.frustumCulled = false;
     this.clearanceLine.renderOrder = 7;
     this.clearanceLine.visible = false;
-    const dot = new THREE.SphereGeometry(4, 12, 8);
+    const dot = new THREE.SphereGeometry(CLEARANCE_DOT_MM, 12, 8);
     for (let i = 0; i < 2; i++) {
       const d = new THREE.Mesh(dot, this.dotMat);
       d.renderOrder = 7;
@@ -192,15 +193,20 @@ export class PlanView {
     const show = !!c && Array.isArray(c.point_a_mm) && Array.isArray(c.point_b_mm);
     this.clearanceLine.visible = show;
     for (const d of this.clearanceDots) d.visible = show;
+    // One colour for the rod and the dots, by distance band.
     if (show && c) {
-      const a = this.clearanceLine.geometry.getAttribute('position') as THREE.BufferAttribute;
-      a.setXYZ(0, c.point_a_mm[0], c.point_a_mm[1], c.point_a_mm[2]);
-      a.setXYZ(1, c.point_b_mm[0], c.point_b_mm[1], c.point_b_mm[2]);
-      a.needsUpdate = true;
-      this.clearanceDots[0].position.fromArray(c.point_a_mm);
-      this.clearanceDots[1].position.fromArray(c.point_b_mm);
+      const a = new THREE.Vector3().fromArray(c.point_a_mm), b = new THREE.Vector3().fromArray(c.point_b_mm);
+      const len = a.distanceTo(b);
+      this.clearanceLine.visible = len > 1e-3;
+      if (len > 1e-3) {
+        this.clearanceLine.position.copy(a).add(b).multiplyScalar(0.5);
+        this.clearanceLine.quaternion.setFromUnitVectors(Y_UP, b.clone().sub(a).divideScalar(len));
+        this.clearanceLine.scale.set(CLEARANCE_ROD_MM, len, CLEARANCE_ROD_MM);
+      }
+      this.clearanceDots[0].position.copy(a);
+      this.clearanceDots[1].position.copy(b);
       const band = c.contact ? 'stop' : clearanceBand(c.distance_mm, this.planning);
-      if (band !== this.band) { this.band = band; this.clearanceMat.color.setHex(CLEARANCE_COLORS[band]); this.dotMat.color.setHex(CLEARANCE_COLORS[band]); }
+      if (band !== this.band) { this.band = band; this.dotMat.color.setHex(CLEARANCE_COLORS[band]); }
     } else this.band = null;
     const e = st.ellipsoid;
     const t = st.tool?.position_mm;
@@ -218,7 +224,6 @@ export class PlanView {
   }
 
   info(): PlanViewInfo {
-    const pos = this.clearanceLine.geometry.getAttribute('position') as THREE.BufferAttribute;
     const s = new THREE.Vector3();
     this.ellipsoid.matrix.decompose(new THREE.Vector3(), new THREE.Quaternion(), s);
     return {
@@ -226,7 +231,7 @@ export class PlanView {
       preview: this.previewing && !!this.preview?.group.visible, previewSample: this.previewSample, previewTool: this.previewTool,
       ghosts: this.ghosts.filter((g) => g.group.visible).length, ghostsFree: this.ghostFree.filter((f) => f).length,
       ghostTools: this.ghostTools, picked: this.picked,
-      clearance: { shown: this.clearanceLine.visible, band: this.band, a: [pos.getX(0), pos.getY(0), pos.getZ(0)], b: [pos.getX(1), pos.getY(1), pos.getZ(1)] },
+      clearance: { shown: this.clearanceDots[0].visible, band: this.band, a: this.clearanceDots[0].position.toArray(), b: this.clearanceDots[1].position.toArray() },
       ellipsoid: { shown: this.ellipsoid.visible, radii_mm: this.ellipsoid.visible ? s.toArray() : [] },
     };
   }
