@@ -85,8 +85,8 @@ export class PlanningPanel {
     const budget = Number($<HTMLInputElement>('plan-budget').value);
     const seedText = $<HTMLInputElement>('plan-seed').value.trim();
     const seed = seedText === '' ? undefined : Number(seedText);
-    if (!(budget > 0)) { this.status(`plan: the time budget must be a number of seconds > 0, got "${$<HTMLInputElement>('plan-budget').value}"`, true); return; }
-    if (seed !== undefined && !Number.isInteger(seed)) { this.status(`plan: the seed must be an integer, got "${seedText}"`, true); return; }
+    if (!(budget >= 0.01 && budget <= 10)) { this.status(`plan: the time budget must be 0.01..10 s, got "${$<HTMLInputElement>('plan-budget').value}"`, true); return; }
+    if (seed !== undefined && !(Number.isInteger(seed) && seed >= 0 && seed <= 2147483647)) { this.status(`plan: the seed must be an integer 0..2147483647, got "${seedText}"`, true); return; }
     this.status('planning…');
     const r = await this.app.send({ type: 'plan', ...goal, algorithm: $<HTMLSelectElement>('plan-algorithm').value, time_budget_s: budget,
       ...(seed !== undefined ? { seed } : {}) });
