@@ -384,7 +384,17 @@ e2e('planning views: plan around a keep-out sphere, preview, IK branch ghosts, C
   await tid(page, 'add-sphere').click();
   await waitFor(page, () => window.telearm.scene.items.some((i) => i.kind === 'keep_out_sphere'), null, 5000, 'the sphere in a scene push');
   const id = await page.evaluate(() => window.telearm.scene.items.find((i) => i.kind === 'keep_out_sphere').id);
-  for (const [k, v] of [['x', centre[0]], ['y', centre[1]], ['z', centre[2]], ['radius', radius]]) await fill(page, `scene-${k}-${id}`, v.toFixed(1));
+  // All four fields in one turn of the page, as a user's edits are: each edit builds on the
+  // station's last push, so a push landing between two of them would undo the first.
+  await page.evaluate(([id, fields]) => {
+    for (const [k, v] of fields) {
+      const el = document.querySelector(`[data-testid="scene-${k}-${id}"]`);
+      el.focus();
+      el.value = v.toFixed(1);
+      el.dispatchEvent(new Event('change', { bubbles: true }));
+      el.blur();
+    }
+  }, [id, [['x', centre[0]], ['y', centre[1]], ['z', centre[2]], ['radius', radius]]]);
   await waitFor(page, ([id, c, r]) => {
     const s = window.telearm.scene.items.find((i) => i.id === id);
     return s && Math.hypot(...s.center_mm.map((v, i) => v - c[i])) < 0.2 && Math.abs(s.radius_mm - r) < 0.2;
@@ -525,6 +535,13 @@ e2e('planning views: plan around a keep-out sphere, preview, IK branch ghosts, C
   assert.ok(closest > radius, `while executing, the commanded tool came within ${closest.toFixed(1)} mm of the sphere's centre (radius ${radius})`);
   await waitSettled(page, plan.waypoints_deg.at(-1), 10000);
   assert.equal(await tid(page, 'plan-execute').isDisabled(), true, 'Execute is disabled once the plan ran');
+  // The slice's dot followed the arm: it sits at the commanded base and shoulder angles now.
+  await waitFor(page, () => {
+    const d = document.querySelector('[data-testid="cspace"]').dataset, s = window.telearm.slice, q = window.telearm.lastState.q_commanded_deg;
+    const x = Number(d.plotX) + ((q[0] - s.lo_deg[0]) / (s.hi_deg[0] - s.lo_deg[0])) * Number(d.plotW);
+    const y = Number(d.plotY) + Number(d.plotH) - ((q[1] - s.lo_deg[1]) / (s.hi_deg[1] - s.lo_deg[1])) * Number(d.plotH);
+    return Math.abs(Number(d.dotX) - x) < 0.6 && Math.abs(Number(d.dotY) - y) < 0.6;
+  }, null, 3000, 'the C-space dot at the commanded joints');
   assert.equal((await page.evaluate(() => window.telearm.planView)).preview, false, 'the preview stops at Execute');
   await waitFor(page, () => {
     const c = window.telearm.lastState?.clearance;
