@@ -89,12 +89,13 @@ const api: TelearmGlobal = {
   visualBox: (i: number, arm: 'measured' | 'commanded' = 'measured') => view.visualBox(i, arm),
   /** welcome.model.visuals[i]'s mesh as drawn: triangles in the file and drawn, the drawn vertices (docs/web.md). */
   meshGeometry: (i: number) => view.meshGeometry(i),
-  /** The last 3D render's triangles and draw calls (three's renderer.info), and the canvas's pixel ratio. */
   /** The planning overlays as drawn now: tool path points, preview ghost, branch ghosts, clearance pair, ellipsoid. */
   get planView() { return planView.info(); },
+  /** The Planning panel's plan and IK branches, the C-space panel's slice (the station's replies). */
   get plan() { return planning.plan; },
   get branches() { return planning.branches; },
   get slice() { return cspace.slice; },
+  /** The last 3D render's triangles and draw calls (three's renderer.info), and the canvas's pixel ratio. */
   get renderInfo() {
     const r = view.renderer.info.render;
     return { triangles: r.triangles, calls: r.calls, pixelRatio: view.renderer.getPixelRatio() };

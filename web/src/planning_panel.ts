@@ -19,6 +19,7 @@ export class PlanningPanel {
   private goalInputs: HTMLInputElement[] = [];
   private goalFilled = false;
   private dof = 0;
+  private clearanceKey = '';
 
   constructor(private readonly app: App, private readonly planView: PlanView, private readonly cspace: CspacePanel) {
     $('plan-plan').onclick = () => void this.doPlan();
@@ -200,10 +201,14 @@ export class PlanningPanel {
     const c = st.clearance;
     if (!c) {
       if (el.dataset.distanceMm !== '') { el.textContent = 'clearance –'; el.className = 'row small'; el.dataset.distanceMm = ''; el.dataset.band = ''; }
+      this.clearanceKey = '';
       return;
     }
     const band = c.contact ? 'stop' : clearanceBand(c.distance_mm, this.planView.planning);
     const text = `${fmt(c.distance_mm, 1)} mm`;
+    const key = `${text}|${c.contact}|${c.between}|${band}`;
+    if (key === this.clearanceKey) return;
+    this.clearanceKey = key;
     el.innerHTML = `clearance <b data-testid="clearance-mm">${text}</b>${c.contact ? ' CONTACT' : ''} · <span data-testid="clearance-between"></span>`;
     (el.querySelector('[data-testid="clearance-between"]') as HTMLElement).textContent = c.between;
     el.className = `row small band-${band}`;
