@@ -582,6 +582,31 @@ e2e('planning views: plan around a keep-out sphere, preview, IK branch ghosts, C
   assert.deepEqual(errors, [], `the page showed errors:\n${errors.join('\n')}`);
 }, { timeout: 150000 });
 
+// The ghosts' kinematics (web/src/ghost_fk.ts) on a URDF arm: the SO-101's first joint turns
+// about an axis off the base frame's z, which the page learns from two states; after one move the
+// frames it predicts for another configuration are the ones the station then sends.
+e2e('planning views: ghost frames of the SO-101 (URDF) are the station\'s frames', async ({ open }) => {
+  const { page } = await open();
+  const welcome = await page.evaluate(() => window.telearm.welcome);
+  await waitLeaseYou(page);
+  await waitFor(page, () => window.telearm.lastState?.state === 'IDLE', null, 20000, 'the station ready (IDLE)');
+  await tid(page, 'arm').click();
+  await waitFor(page, () => ['ARMED', 'HOLD'].includes(window.telearm.lastState?.state), null, 10000, 'ARMED');
+  const clamp = (q) => q.map((v, i) => Math.min(welcome.model.joints[i].max_deg - 1, Math.max(welcome.model.joints[i].min_deg + 1, v)));
+  const home = welcome.model.joints.map((j) => j.home_deg);
+  const q0 = clamp(home.map((v) => v + 12)), q1 = clamp(home.map((v, i) => v + (i % 2 ? -20 : 25)));
+  await jointTarget(page, q0);
+  const predicted = await page.evaluate((q) => window.telearm.ghostFrames(q), q1);
+  await jointTarget(page, q1);
+  const actual = (await state(page)).frames_commanded;
+  assert.equal(predicted.length, actual.length);
+  actual.forEach((f, k) => {
+    const dp = Math.max(...[3, 7, 11].map((i) => Math.abs(f[i] - predicted[k][i])));
+    const dr = Math.max(...[0, 1, 2, 4, 5, 6, 8, 9, 10].map((i) => Math.abs(f[i] - predicted[k][i])));
+    assert.ok(dp < 0.05 && dr < 1e-4, `frame ${k}: the ghost's is ${dp.toFixed(3)} mm and ${dr.toExponential(1)} (rotation) off the station's`);
+  });
+}, { robot: 'sim', stationArgs: ['--model', 'so101'], timeout: 60000 });
+
 /** Types a pose into the six Tool pose fields (without pressing Go). */
 async function enterPoseFields(page, p, zyx) {
   for (const [k, v] of [['x', p[0]], ['y', p[1]], ['z', p[2]], ['yaw', zyx[0]], ['pitch', zyx[1]], ['roll', zyx[2]]]) await fill(page, `pose-${k}`, v.toFixed(2));

@@ -64,7 +64,7 @@ interface TelearmGlobal { readonly lastState: StateMsg | null; readonly welcome:
   drawnItemPosition(id: string): number[] | null;
   readonly visuals: VisualsStatus & { capsules: number; balls: number }; visualBox(i: number, arm?: 'measured' | 'commanded'): ShapeBox | null;
   meshGeometry(i: number): MeshGeometryInfo | null; readonly renderInfo: { triangles: number; calls: number; pixelRatio: number };
-  readonly planView: PlanViewInfo; readonly plan: Plan | null; readonly branches: IkBranch[]; readonly slice: CspaceSlice | null }
+  readonly planView: PlanViewInfo; ghostFrames(q_deg: number[]): number[][] | null; readonly plan: Plan | null; readonly branches: IkBranch[]; readonly slice: CspaceSlice | null }
 const api: TelearmGlobal = {
   get lastState() { return conn.lastState; },
   get welcome() { return conn.welcome; },
@@ -91,6 +91,8 @@ const api: TelearmGlobal = {
   meshGeometry: (i: number) => view.meshGeometry(i),
   /** The planning overlays as drawn now: tool path points, preview ghost, branch ghosts, clearance pair, ellipsoid. */
   get planView() { return planView.info(); },
+  /** The frames the ghosts draw the arm with at q_deg (ghost_fk.ts, from the latest state's commanded frames). */
+  ghostFrames: (q_deg: number[]) => planView.framesAt(q_deg, conn.lastState)?.frames ?? null,
   /** The Planning panel's plan and IK branches, the C-space panel's slice (the station's replies). */
   get plan() { return planning.plan; },
   get branches() { return planning.branches; },
@@ -114,7 +116,8 @@ conn.onWelcome = (w) => {
   modes.onWelcome(w);
   planning.onWelcome(w);
   cspace.onWelcome(w);
-  planView.setModel(w.model.joints.map((j, i) => j.frame ?? i), w.model.gripper_joint?.frame ?? -1, w.planning);
+  planView.setModel(w.model.joints.map((j, i) => j.frame ?? i), w.model.gripper_joint?.frame ?? -1,
+    w.model.joints.map((j) => (j.T_frame_axis?.length === 12 ? j.T_frame_axis : undefined)), w.planning);
   bar.updateLease();
   void calibration.onWelcome(w);
 };

@@ -99,8 +99,8 @@ export class PlanView {
   }
 
   /** From the welcome: which chain row each joint turns, the jaw's frame, the clearance thresholds. */
-  setModel(jointRows: number[], jawFrame: number, planning: PlanningInfo | undefined): void {
-    this.kin = new GhostKinematics(jointRows, jawFrame);
+  setModel(jointRows: number[], jawFrame: number, axisFrames: (number[] | undefined)[], planning: PlanningInfo | undefined): void {
+    this.kin = new GhostKinematics(jointRows, jawFrame, axisFrames);
     if (planning) this.planning = planning;
   }
 
@@ -189,6 +189,7 @@ export class PlanView {
   /** On each state: the clearance pair and the ellipsoid. */
   update(st: StateMsg): void {
     this.lastState = st;
+    if (st.q_commanded_deg && st.frames_commanded) this.kin.observe(st.q_commanded_deg, st.frames_commanded);
     const c = st.clearance;
     const show = !!c && Array.isArray(c.point_a_mm) && Array.isArray(c.point_b_mm);
     this.clearanceLine.visible = show;

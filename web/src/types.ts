@@ -6,7 +6,9 @@ import type { ClientMessage } from './api_types';
 /** A bus servo's health in the state (device.servos; empty for PWM backends). */
 export interface ServoHealth { channel: number; id: number; faults: string[]; stale: boolean; silent_s: number;
   replies: number; missed: number; load_percent: number; voltage_v: number; temperature_c: number }
-export interface JointInfo { name: string; min_deg: number; max_deg: number; home_deg: number; frame?: number; servo_channel?: number }
+export interface JointInfo { name: string; min_deg: number; max_deg: number; home_deg: number; frame?: number; servo_channel?: number;
+  /** The frame the joint turns about the z of, in state frame `frame` (3x4 row-major, mm); absent: that frame itself. */
+  T_frame_axis?: number[] }
 export interface LinkInfo { from: number; to: number; radius_mm: number }
 /** One URDF <visual> (docs/api.md, welcome): a shape at frames[frame] * T_frame_shape (mm). */
 export interface VisualInfo {
