@@ -607,6 +607,23 @@ e2e('planning views: ghost frames of the SO-101 (URDF) are the station\'s frames
   });
 }, { robot: 'sim', stationArgs: ['--model', 'so101'], timeout: 60000 });
 
+// Scene fields edited one after another, each in its own turn of the page (a push of the station
+// lands between them): every edit stays. The panel used to rebuild each edit on the last push,
+// which could predate the previous edit, and lost it (10 of 12 rounds here).
+e2e('scene panel: fields edited in a row keep every edit', async ({ open }) => {
+  const { page } = await open();
+  await waitLeaseYou(page);
+  await tid(page, 'add-sphere').click();
+  await waitFor(page, () => window.telearm.scene.items.length === 1, null, 5000, 'the sphere in the scene');
+  const id = await page.evaluate(() => window.telearm.scene.items[0].id);
+  for (let round = 0; round < 8; round++) {
+    const want = [100 + round, -50 - round, 200 + round, 20 + round];
+    for (const [k, v] of [['x', want[0]], ['y', want[1]], ['z', want[2]], ['radius', want[3]]]) await fill(page, `scene-${k}-${id}`, v);
+    await waitFor(page, (w) => { const it = window.telearm.scene.items[0]; return [...it.center_mm, it.radius_mm].every((g, i) => Math.abs(g - w[i]) < 0.01); },
+      want, 3000, `round ${round}: the sphere at (${want.slice(0, 3)}) r ${want[3]}`);
+  }
+}, { robot: 'sim' });
+
 /** Types a pose into the six Tool pose fields (without pressing Go). */
 async function enterPoseFields(page, p, zyx) {
   for (const [k, v] of [['x', p[0]], ['y', p[1]], ['z', p[2]], ['yaw', zyx[0]], ['pitch', zyx[1]], ['roll', zyx[2]]]) await fill(page, `pose-${k}`, v.toFixed(2));

@@ -36,6 +36,9 @@ export class ScenePanel {
   // The item gets its id here (in the item), so the page can select it before the scene push.
   private itemSeq = 0;
   private readonly localEdits = new Map<string, SceneItem>(); // sent, not yet confirmed by a scene push
+  // Updates per item still waiting for their reply: a push that arrives meanwhile may predate the
+  // later ones (two fields edited in a row), so it does not replace the local edit until they are in.
+  private readonly inFlight = new Map<string, number>();
   private readonly dragThrottle: Throttle;
 
   constructor(private readonly app: App) {
@@ -97,7 +100,7 @@ export class ScenePanel {
 
   private onScene(doc: SceneDoc): void {
     this.scene = { version: doc.version ?? 1, items: doc.items ?? [] };
-    this.localEdits.clear();
+    for (const id of [...this.localEdits.keys()]) if (!this.inFlight.get(id)) this.localEdits.delete(id);
     this.app.view.setScene(this.scene);
     if (this.pendingSelect && this.scene.items.some((i) => i.id === this.pendingSelect)) { const id = this.pendingSelect; this.pendingSelect = null; this.select(id); return; }
     if (this.selected && !this.scene.items.some((i) => i.id === this.selected)) this.selected = null;
@@ -119,7 +122,13 @@ export class ScenePanel {
     const { id: _omit, ...body } = item as SceneItem & { id?: string };
     void _omit;
     this.localEdits.set(id, { ...item, id } as SceneItem);
-    void this.app.send({ type: 'scene_update', item_id: id, item: body });
+    this.inFlight.set(id, (this.inFlight.get(id) ?? 0) + 1);
+    void this.app.send({ type: 'scene_update', item_id: id, item: body }).then((r) => {
+      const n = (this.inFlight.get(id) ?? 1) - 1;
+      if (n > 0) this.inFlight.set(id, n); else this.inFlight.delete(id);
+      // Refused: the station kept its item, and the next edit builds on that.
+      if (!r.ok && n <= 0) this.localEdits.delete(id);
+    });
   }
 
   private updateItemFields(id: string, item: SceneItem): void {
