@@ -54,6 +54,7 @@ struct StationCliOptions {
   std::string calibration_out;          // where calibration_save writes (see make_station)
   bool use_saved_calibration = false;   // run / calibrate: start from the saved calibration if there is one
   double rate_hz = 100;
+  bool no_collision = false;            // --no-collision: no collision geometry (no guard, no planning)
   std::string avrsim_log;
   double avrsim_report_hz = 0;
   // Bus servos (feetech:DEV, dynamixel:DEV, bussim): docs/bus-servos.md.

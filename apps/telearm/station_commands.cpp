@@ -95,6 +95,8 @@ void add_station_options(CLI::App* cmd, StationCliOptions& o) {
   cmd->add_option("--scene", o.scene, "Scene document to load (docs/api.md)");
   cmd->add_option("--db", o.db, "Recording database (SQLite)")->capture_default_str();
   cmd->add_option("--rate-hz", o.rate_hz, "Control rate, 1..1000 Hz")->capture_default_str();
+  cmd->add_flag("--no-collision", o.no_collision,
+                "Run without the collision geometry: no clearance guard and no planning (the keep-out capsule checks stay)");
   cmd->add_option("--avrsim-log", o.avrsim_log, "avrsim: append the simulator's JSON lines (measured pulses) to this file");
   cmd->add_option("--avrsim-report-hz", o.avrsim_report_hz, "avrsim: measured-pulse lines per second in that log")->capture_default_str();
   cmd->add_option("--bus-baud", o.bus_baud, "feetech:/dynamixel: the bus's baud rate")->capture_default_str();
@@ -178,6 +180,9 @@ std::unique_ptr<station::Station> make_station(const StationCliOptions& o) {
   }
   station::StationOptions so;
   so.rate_hz = o.rate_hz;
+  so.collision = !o.no_collision;
+  // Collision meshes resolve as the page's visual meshes do: against the URDF's directory.
+  if (const std::string urdf = model_urdf_path(o.model); !urdf.empty()) so.mesh_dir = std::filesystem::absolute(urdf).parent_path().string();
   const std::string robot = default_robot(o);
   so.robot = robot;
   // The jaw's travel from its bus range (LeRobot's 0..100 %), when the calibration has one.

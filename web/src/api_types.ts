@@ -50,7 +50,7 @@ export interface DisarmMsg {
 export interface ModeMsg {
   type: 'mode';
   id?: number | string;
-  mode: 'direct' | 'inverse' | 'restricted' | 'constrained' | 'trajectory';
+  mode: 'direct' | 'inverse' | 'restricted' | 'constrained' | 'trajectory' | 'planned';
 }
 
 /** move there (direct) */
@@ -238,6 +238,41 @@ export interface CalibrationSaveMsg {
   id?: number | string;
 }
 
+/** plan a collision-free path from the commanded joints (nothing moves) */
+export interface PlanMsg {
+  type: 'plan';
+  id?: number | string;
+  joints_deg?: number[];
+  position_mm?: number[];
+  zyx_deg?: number[];
+  algorithm?: 'rrt_connect' | 'rrt_star' | 'prm' | 'kpiece';
+  time_budget_s?: number;
+  seed?: number;
+}
+
+/** run the last plan (re-checked against the scene first) */
+export interface ExecuteMsg {
+  type: 'execute';
+  id?: number | string;
+}
+
+/** every IK solution of a tool pose, each checked for collisions */
+export interface IkBranchesMsg {
+  type: 'ik_branches';
+  id?: number | string;
+  position_mm: number[];
+  zyx_deg: number[];
+}
+
+/** collision map over two joints, the others fixed */
+export interface CspaceSliceMsg {
+  type: 'cspace_slice';
+  id?: number | string;
+  joints: number[];
+  cells?: number;
+  fixed_deg?: number[];
+}
+
 /** Every message a client may send to the station. */
 export type ClientMessage =
   | HelloMsg
@@ -274,9 +309,13 @@ export type ClientMessage =
   | CalibrationRecordOffsetMsg
   | CalibrationClearMsg
   | CalibrationSaveMsg
+  | PlanMsg
+  | ExecuteMsg
+  | IkBranchesMsg
+  | CspaceSliceMsg
 ;
 
 /** The messages that need no control lease. */
-export const LEASE_FREE: readonly string[] = ['hello', 'heartbeat', 'lease', 'estop', 'sessions', 'calibration_get'];
+export const LEASE_FREE: readonly string[] = ['hello', 'heartbeat', 'lease', 'estop', 'sessions', 'calibration_get', 'ik_branches', 'cspace_slice'];
 /** The messages answered where they arrive, ahead of everything (the e-stop). */
 export const URGENT: readonly string[] = ['estop'];

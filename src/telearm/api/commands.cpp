@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <array>
+#include <cmath>
 #include <type_traits>
 #include <utility>
 
@@ -93,6 +94,41 @@ void read_calibration_record(const json& m, C& c) {
 void read(const MessageSpec&, const json& m, CalibrationRecord& c) { read_calibration_record(m, c); }
 void read(const MessageSpec&, const json& m, CalibrationRecordOffset& c) { read_calibration_record(m, c); }
 void read(const MessageSpec&, const json& m, CalibrationClear& c) { c.joint = m.at("joint").get<int>(); }
+void read(const MessageSpec& s, const json& m, PlanPath& c) {
+  const bool joints = m.contains("joints_deg"), position = m.contains("position_mm"), orientation = m.contains("zyx_deg");
+  if (joints == (position || orientation))
+    throw std::invalid_argument(joints ? "plan: expected one goal, \"joints_deg\" or \"position_mm\" + \"zyx_deg\", got both"
+                                       : "plan: expected a goal, \"joints_deg\" or \"position_mm\" + \"zyx_deg\", got neither");
+  if (position != orientation)
+    throw std::invalid_argument(fmt::format("plan: a pose goal needs both \"position_mm\" and \"zyx_deg\", got only \"{}\"", position ? "position_mm" : "zyx_deg"));
+  if (joints) c.joints_deg = numbers(m, "joints_deg");
+  if (position) {
+    c.position_mm = vec3(m, "position_mm");
+    c.zyx_deg = vec3(m, "zyx_deg");
+  }
+  c.algorithm = choice<PlanAlgorithm>(s, m, "algorithm").value_or(PlanAlgorithm::rrt_connect);
+  c.time_budget_s = number(m, "time_budget_s", 1);
+  if (const auto it = m.find("seed"); it != m.end()) c.seed = it->get<std::int64_t>();
+}
+void read(const MessageSpec&, const json& m, IkBranches& c) {
+  c.position_mm = vec3(m, "position_mm");
+  c.zyx_deg = vec3(m, "zyx_deg");
+}
+void read(const MessageSpec&, const json& m, CspaceSlice& c) {
+  const json& j = m.at("joints");
+  int idx[2] = {0, 0};
+  for (std::size_t k = 0; k < 2; ++k) {
+    const double v = j[k].get<double>();
+    if (!(v == std::floor(v) && v >= 0 && v < 64))
+      throw std::invalid_argument(fmt::format("cspace_slice: \"joints\"[{}]: expected a joint index (an integer >= 0), got {}", k, v));
+    idx[k] = static_cast<int>(v);
+  }
+  if (idx[0] == idx[1]) throw std::invalid_argument(fmt::format("cspace_slice: \"joints\": expected two different joints, got [{}, {}]", idx[0], idx[1]));
+  c.joint_x = idx[0];
+  c.joint_y = idx[1];
+  c.cells = static_cast<int>(number(m, "cells", 48));
+  if (m.contains("fixed_deg")) c.fixed_deg = numbers(m, "fixed_deg");
+}
 void read(const MessageSpec&, const json& m, Wait& c) { c.s = number(m, "s", 0); }
 void read(const MessageSpec& s, const json& m, WaitUntil& c) {
   c.state = choice<StateName>(s, m, "state");
@@ -199,6 +235,23 @@ void write_calibration_record(const C& c, json& m) {
 void write(const CalibrationRecord& c, json& m) { write_calibration_record(c, m); }
 void write(const CalibrationRecordOffset& c, json& m) { write_calibration_record(c, m); }
 void write(const CalibrationClear& c, json& m) { m["joint"] = c.joint; }
+void write(const PlanPath& c, json& m) {
+  if (c.joints_deg) m["joints_deg"] = *c.joints_deg;
+  if (c.position_mm) m["position_mm"] = arr(*c.position_mm);
+  if (c.zyx_deg) m["zyx_deg"] = arr(*c.zyx_deg);
+  m["algorithm"] = to_string(c.algorithm);
+  m["time_budget_s"] = c.time_budget_s;
+  m["seed"] = c.seed;
+}
+void write(const IkBranches& c, json& m) {
+  m["position_mm"] = arr(c.position_mm);
+  m["zyx_deg"] = arr(c.zyx_deg);
+}
+void write(const CspaceSlice& c, json& m) {
+  m["joints"] = json::array({c.joint_x, c.joint_y});
+  m["cells"] = c.cells;
+  if (c.fixed_deg) m["fixed_deg"] = *c.fixed_deg;
+}
 void write(const Wait& c, json& m) { m["s"] = c.s; }
 void write(const WaitUntil& c, json& m) {
   if (c.state) m["state"] = to_string(*c.state);
@@ -270,6 +323,17 @@ const char* to_string(ModeName m) noexcept {
     case ModeName::restricted: return "restricted";
     case ModeName::constrained: return "constrained";
     case ModeName::trajectory: return "trajectory";
+    case ModeName::planned: return "planned";
+  }
+  return "?";
+}
+
+const char* to_string(PlanAlgorithm a) noexcept {
+  switch (a) {
+    case PlanAlgorithm::rrt_connect: return "rrt_connect";
+    case PlanAlgorithm::rrt_star: return "rrt_star";
+    case PlanAlgorithm::prm: return "prm";
+    case PlanAlgorithm::kpiece: return "kpiece";
   }
   return "?";
 }

@@ -28,10 +28,11 @@
 namespace telearm::api {
 
 enum class LeaseAction : std::uint8_t { take, release };
-enum class ModeName : std::uint8_t { direct, inverse, restricted, constrained, trajectory };  // the registry's order
+enum class ModeName : std::uint8_t { direct, inverse, restricted, constrained, trajectory, planned };  // the registry's order
 enum class Space : std::uint8_t { joint, task };
 enum class TwistFrame : std::uint8_t { base, tool };
 enum class RecordAction : std::uint8_t { start, stop };
+enum class PlanAlgorithm : std::uint8_t { rrt_connect, rrt_star, prm, kpiece };  // the registry's order
 enum class StateName : std::uint8_t { connecting, idle, armed, moving, hold, estop, link_lost };  // the registry's order
 
 struct Vec3 {
@@ -93,6 +94,23 @@ struct CalibrationRecordOffset {
 };
 struct CalibrationClear { static constexpr std::string_view kType = "calibration_clear"; int joint = 0; };
 struct CalibrationSave { static constexpr std::string_view kType = "calibration_save"; };
+struct PlanPath {
+  static constexpr std::string_view kType = "plan";
+  // Exactly one goal: joints, or a tool pose (both of position_mm and zyx_deg).
+  std::optional<std::vector<double>> joints_deg;
+  std::optional<Vec3> position_mm, zyx_deg;
+  PlanAlgorithm algorithm = PlanAlgorithm::rrt_connect;
+  double time_budget_s = 1;
+  std::int64_t seed = 1;
+};
+struct Execute { static constexpr std::string_view kType = "execute"; static constexpr bool kEvent = true; };
+struct IkBranches { static constexpr std::string_view kType = "ik_branches"; Vec3 position_mm, zyx_deg; };
+struct CspaceSlice {
+  static constexpr std::string_view kType = "cspace_slice";
+  int joint_x = 0, joint_y = 1;
+  int cells = 48;
+  std::optional<std::vector<double>> fixed_deg;
+};
 struct Wait { static constexpr std::string_view kType = "wait"; double s = 0; };
 struct WaitUntil {
   static constexpr std::string_view kType = "wait_until";
@@ -105,7 +123,8 @@ struct WaitUntil {
 using Command = std::variant<Hello, Heartbeat, Lease, Estop, Reset, Arm, Disarm, SetMode, JointTarget, JointJog, ToolPose,
                              ToolTwist, Stop, Gripper, SceneSet, SceneAdd, SceneUpdate, SceneRemove, WaypointAdd, WaypointsSet,
                              WaypointsClear, Play, Pause, Resume, Grasp, Release, Record, Sessions, Replay, CalibrationGet,
-                             CalibrationRecord, CalibrationRecordOffset, CalibrationClear, CalibrationSave, Wait, WaitUntil>;
+                             CalibrationRecord, CalibrationRecordOffset, CalibrationClear, CalibrationSave, PlanPath, Execute, IkBranches,
+                             CspaceSlice, Wait, WaitUntil>;
 
 /// A decoded message: its registry entry, the envelope (id echoed in the reply, the script's
 /// time stamp) and the typed command.
@@ -153,5 +172,6 @@ const MessageSpec& spec_of(const Command& c);
 
 const char* to_string(ModeName m) noexcept;
 const char* to_string(StateName s) noexcept;
+const char* to_string(PlanAlgorithm a) noexcept;  // "rrt_connect", ... (the planner's names)
 
 }  // namespace telearm::api

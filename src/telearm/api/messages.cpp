@@ -32,7 +32,7 @@ FieldSpec object(std::string_view name, std::string_view doc) { return {name, Fi
 FieldSpec array(std::string_view name, int max_items, std::string_view doc) { return {name, FieldKind::array, true, 0, 0, {}, max_items, doc}; }
 
 constexpr double kSpeedMin = 0.05, kSpeedMax = 2;
-const std::vector<std::string_view> kModes = {"direct", "inverse", "restricted", "constrained", "trajectory"};
+const std::vector<std::string_view> kModes = {"direct", "inverse", "restricted", "constrained", "trajectory", "planned"};
 const std::vector<std::string_view> kStates = {"CONNECTING", "IDLE", "ARMED", "MOVING", "HOLD", "ESTOP", "LINK_LOST"};
 
 // The vocabulary. Order and wording follow docs/api.md's "Messages to the station" table.
@@ -79,6 +79,20 @@ const std::vector<MessageSpec>& table() {
        {joint_index("joint"), number("ref_deg", -360, 360), number("servo_deg", 0, 180, false)}, "v1: the joint's offset from one reference"},
       {"calibration_clear", true, false, Runs::inline_, {joint_index("joint")}, "forget the joint's references"},
       {"calibration_save", true, false, Runs::storage, {}, "write the pending calibration"},
+      {"plan", true, false, Runs::planner,
+       {{"joints_deg", FieldKind::numbers, false, 0, 360, {}, 0, "goal: one angle per joint"},
+        {"position_mm", FieldKind::numbers, false, 0, 10000, {}, 3, "goal: the tool's position (with zyx_deg)"},
+        {"zyx_deg", FieldKind::numbers, false, 0, 0, {}, 3, "goal: the tool's orientation (with position_mm)"},
+        choice("algorithm", {"rrt_connect", "rrt_star", "prm", "kpiece"}, false), number("time_budget_s", 0.01, 10, false),
+        integer("seed", 0, 2147483647, false)},
+       "plan a collision-free path from the commanded joints (nothing moves)"},
+      {"execute", true, false, Runs::planner, {}, "run the last plan (re-checked against the scene first)"},
+      {"ik_branches", false, true, Runs::planner, {vec3("position_mm", 10000), vec3("zyx_deg", 0)},
+       "every IK solution of a tool pose, each checked for collisions"},
+      {"cspace_slice", false, true, Runs::planner,
+       {{"joints", FieldKind::numbers, true, 0, 0, {}, 2, "the two joint indices [x, y]"}, integer("cells", 8, 128, false),
+        {"fixed_deg", FieldKind::numbers, false, 0, 360, {}, 0, "the other joints' angles (default: the commanded ones)"}},
+       "collision map over two joints, the others fixed"},
       {"wait", true, true, Runs::script, {number("s", 0, 3600)}, "script only: keep running, emitting states"},
       {"wait_until", true, true, Runs::script,
        {choice("state", kStates, false), boolean("settled", false), number("timeout_s", 0, 3600, false)},
@@ -240,6 +254,7 @@ const char* to_string(Runs r) noexcept {
     case Runs::inline_: return "inline";
     case Runs::device: return "device";
     case Runs::storage: return "storage";
+    case Runs::planner: return "planner";
     case Runs::urgent: return "urgent";
     case Runs::script: return "script";
   }

@@ -26,6 +26,7 @@ enum class Runs : std::uint8_t {
   inline_,  // the Station, on the caller's thread (cheap: parse, validate, post to the loop)
   device,   // the Station's device thread (waits for the device: arm, disarm, reset)
   storage,  // the Station's storage thread (SQLite, files: sessions, replay, calibration_save)
+  planner,  // the Station's planning thread (collision queries and planning: plan, execute, ...)
   urgent,   // the e-stop path: where it arrives, never queued
   script,   // only in `telearm script` (wait, wait_until); the server refuses it
 };

@@ -17,13 +17,14 @@ const char* to_string(ErrorCode c) noexcept {
     case ErrorCode::busy: return "busy";
     case ErrorCode::rate_limited: return "rate_limited";
     case ErrorCode::timeout: return "timeout";
+    case ErrorCode::no_path: return "no_path";
   }
   return "?";
 }
 
 std::vector<ErrorCode> error_codes() {
   return {ErrorCode::bad_message, ErrorCode::no_lease, ErrorCode::bad_state, ErrorCode::device, ErrorCode::not_found,
-          ErrorCode::voided,      ErrorCode::busy,     ErrorCode::rate_limited, ErrorCode::timeout};
+          ErrorCode::voided,      ErrorCode::busy,     ErrorCode::rate_limited, ErrorCode::timeout, ErrorCode::no_path};
 }
 
 Reply Reply::success(json id, json fields) {
@@ -78,6 +79,7 @@ json encode(const Welcome& w) {
             {"rate_hz", w.rate_hz},
             {"modes", w.modes},
             {"recording_available", w.recording_available},
+            {"planning", w.planning},
             {"grasped", w.grasped ? json(*w.grasped) : json(nullptr)}};
   if (w.client) j["client"] = *w.client;
   if (!w.id.is_null()) j["id"] = w.id;

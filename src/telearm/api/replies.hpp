@@ -17,7 +17,7 @@
 namespace telearm::api {
 
 /// docs/api.md "Error codes".
-enum class ErrorCode : std::uint8_t { bad_message, no_lease, bad_state, device, not_found, voided, busy, rate_limited, timeout };
+enum class ErrorCode : std::uint8_t { bad_message, no_lease, bad_state, device, not_found, voided, busy, rate_limited, timeout, no_path };
 const char* to_string(ErrorCode c) noexcept;
 /// Every code, in the enum's order (for the docs test).
 std::vector<ErrorCode> error_codes();
@@ -64,6 +64,7 @@ struct Welcome {
   double telemetry_hz = 50, rate_hz = 100;
   std::vector<std::string> modes;
   bool recording_available = false;
+  nlohmann::json planning;                  // null: no collision geometry; else algorithms, slow_within_mm, stop_at_mm
   std::optional<std::string> grasped;       // the carried object
   std::optional<std::uint64_t> client;      // the server's connection id (added by the server)
   nlohmann::json id;                        // the hello's id when answering one

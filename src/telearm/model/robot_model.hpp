@@ -200,6 +200,14 @@ class RobotModel {
   const std::vector<LinkGeometry>& link_geometry() const { return geometry_; }
   /// The gripper's jaw joint, when the model has one (URDF import; never part of q).
   const std::optional<GripperJoint>& gripper() const { return gripper_; }
+  /// Where the model's relative mesh filenames resolve (load_urdf_model: the URDF file's
+  /// directory, absolute); empty for models made in code or from a string.
+  const std::string& mesh_dir() const { return mesh_dir_; }
+  RobotModel with_mesh_dir(std::string dir) const {
+    RobotModel m = *this;
+    m.mesh_dir_ = std::move(dir);
+    return m;
+  }
 
   /// The same chain with every actuated joint's limits narrowed to [lo, hi] (intersected with
   /// its own; e.g. what the servos reach through the calibration) and home clamped into them.
@@ -222,6 +230,7 @@ class RobotModel {
   std::vector<LinkGeometry> geometry_;
   std::optional<GripperJoint> gripper_;
   DhChain6 dh_chain6_;
+  std::string mesh_dir_;
 };
 
 /// Transform helpers in the DH vocabulary (lengths mm, angles rad).

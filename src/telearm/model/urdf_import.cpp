@@ -18,6 +18,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <mutex>
 #include <optional>
@@ -509,7 +510,7 @@ RobotModel load_urdf_model(const std::string& path, const UrdfChainSelection& ch
   if (!in) throw std::invalid_argument(fmt::format("cannot open URDF file '{}': expected a readable .urdf file", path));
   std::stringstream ss;
   ss << in.rdbuf();
-  return model_from_urdf_string(ss.str(), chain, path);
+  return model_from_urdf_string(ss.str(), chain, path).with_mesh_dir(std::filesystem::absolute(path).parent_path().string());
 }
 
 }  // namespace telearm

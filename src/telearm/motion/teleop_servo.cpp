@@ -20,6 +20,8 @@ const char* to_string(StepStatus s) noexcept {
     case StepStatus::singularity_stopped: return "singularity_stopped";
     case StepStatus::limit_reached: return "limit_reached";
     case StepStatus::unreachable: return "unreachable";
+    case StepStatus::clearance_slowed: return "clearance_slowed";
+    case StepStatus::blocked_by_collision: return "blocked_by_collision";
   }
   return "holding";
 }
@@ -94,6 +96,13 @@ void TeleopServo::reset(std::span<const double> q) noexcept {
   forward_kinematics(model_, q_commanded(), fk_);
   w_current_ = -1;
   clearance_current_ = NAN;
+  guard_current_ = NAN;
+}
+
+void TeleopServo::set_guard(ClearanceGuard* guard, bool slowing) noexcept {
+  guard_ = guard;
+  guard_slowing_ = slowing;
+  guard_current_ = NAN;
 }
 
 void TeleopServo::set_fixtures(std::vector<Fixture> fixtures) {
@@ -105,7 +114,7 @@ void TeleopServo::set_fixtures(std::vector<Fixture> fixtures) {
   has_equality_fixtures_ = false;
   for (const Fixture& f : fixtures_)
     has_equality_fixtures_ |= std::holds_alternative<PlaneFixture>(f) || std::holds_alternative<LineFixture>(f);
-  const double r = limits_.link_radius_mm;
+  const double r = limits_.link_radius_mm + limits_.clearance_stop_mm;
   for (Fixture& f : tool_fixtures_) {
     if (auto* s = std::get_if<KeepOutSphere>(&f)) s->radius += r;
     else if (auto* b = std::get_if<KeepOutBox>(&f)) {
@@ -347,6 +356,35 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
       clearance_current_ = c_now;
     }
   }
+  // The clearance guard: the real collision geometry against the scene and the arm itself.
+  if (guard_ && r.status != StepStatus::blocked_by_fixture &&
+      !std::equal(q_next.begin(), q_next.begin() + static_cast<std::ptrdiff_t>(n), q_.begin())) {
+    const double stop = limits_.clearance_stop_mm, slow = limits_.clearance_slow_mm;
+    const double c_now = !std::isnan(guard_current_) ? guard_current_ : guard_->clearance_mm(q_commanded());
+    double c_next = guard_->clearance_mm(std::span<const double>(q_next.data(), n));
+    const double fall = c_now - c_next;  // how much closer this step comes
+    if (guard_slowing_ && fall > 1e-6 && c_now < slow && slow > stop) {
+      const double f = std::clamp((c_now - stop) / (slow - stop), 0.0, 1.0);
+      const double allowed = std::max(limits_.clearance_min_approach_mm_s, f * limits_.clearance_approach_mm_s) * dt;
+      if (fall > allowed) {
+        const double scale = allowed / fall;  // the clearance is locally linear in the step
+        for (size_t i = 0; i < n; ++i) q_next[i] = q_[i] + scale * (q_next[i] - q_[i]);
+        forward_kinematics(model_, std::span<const double>(q_next.data(), n), fk_trial_);
+        c_next = guard_->clearance_mm(std::span<const double>(q_next.data(), n));
+        r.clearance_scale = scale;
+        if (r.status == StepStatus::holding) r.status = StepStatus::clearance_slowed;
+      }
+    }
+    // Coming closer than the stop distance is refused; moving away (or along) always allowed.
+    if (c_next < stop - 1e-6 && c_next < c_now - 1e-9) {
+      r.status = StepStatus::blocked_by_collision;
+      r.clearance_scale = 0;
+      q_next = q_;
+      forward_kinematics(model_, std::span<const double>(q_next.data(), n), fk_trial_);
+      c_next = c_now;
+    }
+    guard_current_ = c_next;
+  }
   double moved = 0;
   for (size_t i = 0; i < n; ++i) {
     qd_[i] = (q_next[i] - q_[i]) / dt;
@@ -355,7 +393,8 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
   }
   std::swap(fk_, fk_trial_);
   // The step usually lands exactly where the singular check looked: reuse that w.
-  const bool same = at_checked && r.status != StepStatus::blocked_by_fixture;
+  const bool same = at_checked && r.status != StepStatus::blocked_by_fixture && r.status != StepStatus::blocked_by_collision &&
+                    r.clearance_scale == 1;
   r.manipulability = same ? w_checked : manipulability_of(fk_);
   w_current_ = r.manipulability;
   if (r.status == StepStatus::holding) {

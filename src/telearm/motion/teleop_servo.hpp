@@ -9,6 +9,9 @@
 //     -> joint limits with margins, velocity and acceleration limits
 //     -> singularity scaling for tool inputs (slow down as manipulability drops, stop before
 //        singular, moving away is always allowed) and keep-out checks on every link (capsules)
+//     -> the clearance guard, when one is set (the station's collision layer: the arm's real
+//        collision geometry against the scene and itself): slow down inside a margin while
+//        approaching, refuse a step that comes closer than the stop distance
 //     -> staleness: no fresh velocity input (jog, twist) for `stale_after_s` -> decelerate to a
 //        stop; absolute targets (joint or tool pose) are goals and complete
 //
@@ -27,6 +30,7 @@
 #include <Eigen/Geometry>
 
 #include <array>
+#include <span>
 #include <cstddef>
 #include <cstdint>
 #include <optional>
@@ -79,6 +83,15 @@ struct ServoLimits {
   double characteristic_length_mm = 400;
   double slow_below = 0.02, stop_below = 0.002;  // below ~5 % of the slow zone counts as stopped
   double link_radius_mm = 15;  // capsule radius of every link for keep-out checks
+  // The clearance guard (set_guard): inside clearance_slow_mm the speed at which the clearance
+  // may fall is limited, linearly from clearance_approach_mm_s at the margin down to
+  // clearance_min_approach_mm_s at the stop distance (so the arm still arrives there instead of
+  // creeping); a step that would end closer than clearance_stop_mm is refused. Motion along the
+  // obstacle (the clearance not falling) and away from it keeps its speed. The tool point keeps
+  // out of keep-out spheres and boxes grown by link_radius_mm + clearance_stop_mm, so it slides
+  // along them just outside the stop distance.
+  double clearance_slow_mm = 40, clearance_stop_mm = 2;
+  double clearance_approach_mm_s = 200, clearance_min_approach_mm_s = 10;
   // Numeric IK (models outside the closed-form family), per solve in the control loop. A
   // 100 Hz loop has 10 ms per cycle; a tool pose gets the warm start from the command plus a
   // few seeded restarts, a tool twist step (small, always near the command) the warm start
@@ -90,6 +103,17 @@ struct ServoLimits {
 
 enum class StepStatus : std::uint8_t {
   moving, holding, stale_stopping, blocked_by_fixture, singularity_slowed, singularity_stopped, limit_reached, unreachable,
+  clearance_slowed, blocked_by_collision,
+};
+
+/// What the servo asks the collision layer: the arm's clearance at q (mm: the closest distance
+/// between its collision geometry and the scene or itself; <= 0 in contact; +infinity when there
+/// is nothing to measure). Called from the servo's step (the control thread): must not block or
+/// allocate.
+class ClearanceGuard {
+ public:
+  virtual ~ClearanceGuard() = default;
+  virtual double clearance_mm(std::span<const double> q) noexcept = 0;
 };
 const char* to_string(StepStatus s) noexcept;
 
@@ -99,6 +123,7 @@ struct StepResult {
   double position_residual_mm = 0, orientation_residual_rad = 0;  // target vs nearest reachable
   double speed_scale = 1;                           // singularity scaling applied (0..1)
   double manipulability = 0;
+  double clearance_scale = 1;                       // the clearance guard's scaling (0..1)
 };
 
 class TeleopServo {
@@ -110,6 +135,11 @@ class TeleopServo {
   TeleopServo(const RobotModel& model, const ServoLimits& limits, const Eigen::VectorXd& q0);
 
   void set_fixtures(std::vector<Fixture> fixtures);  // validated; allocates (only on a scene edit)
+  /// The clearance guard (not owned; nullptr: none), e.g. after a scene edit. `slowing` false
+  /// keeps the stop but not the slowing (a checked path is followed at its own timing: slowing
+  /// it would let the target run ahead and the arm cut its corners).
+  void set_guard(ClearanceGuard* guard, bool slowing = true) noexcept;
+  void set_guard_slowing(bool slowing) noexcept { guard_slowing_ = slowing; }
   /// Jumps the commanded state to q (at rest, no held input) — for following the measured arm
   /// while it is not armed, so arming never starts with a jump. q is clamped into the limits.
   void reset(std::span<const double> q) noexcept;
@@ -142,6 +172,9 @@ class TeleopServo {
   double last_input_t_ = -1e300;
   double w_current_ = -1;  // manipulability of fk_ (negative: not computed yet)
   double clearance_current_ = NAN;  // keep-out clearance of fk_ (NaN: not computed yet)
+  ClearanceGuard* guard_ = nullptr;
+  bool guard_slowing_ = true;
+  double guard_current_ = NAN;  // the guard's clearance at q_ (NaN: not asked yet)
   OperatorInput held_;  // the last input (velocity inputs repeat until stale)
   FkWorkspace fk_, fk_trial_;
   Jacobian J_;

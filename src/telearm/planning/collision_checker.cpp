@@ -58,6 +58,8 @@ std::shared_ptr<const Geometry> grown(BodyKind kind, const std::shared_ptr<const
   return nullptr;
 }
 
+constexpr double kLiveAbsError_mm = 0.0;
+
 bool fcl_collide(const Geometry* a, const Eigen::Isometry3d& Ta, const Geometry* b, const Eigen::Isometry3d& Tb) {
   static const fcl::CollisionRequestd request;
   fcl::CollisionResultd result;
@@ -104,6 +106,8 @@ CollisionChecker::CollisionChecker(std::shared_ptr<const CollisionModel> model, 
       body.link = static_cast<int>(l);
       body.kind = b.kind;
       body.exact = b.geometry;
+      body.coarse = b.coarse;
+      body.coarse_error_mm = b.coarse_error_mm;
       body.padded = grown(b.kind, b.geometry, pad);
       body.padded2 = grown(b.kind, b.geometry, 2 * pad);
       body.bound_radius_mm = b.bound_radius_mm;
@@ -233,25 +237,43 @@ bool CollisionChecker::is_valid(std::span<const double> q, CheckerWorkspace& ws,
   return true;
 }
 
-Clearance CollisionChecker::distance(std::span<const double> q, CheckerWorkspace& ws) const noexcept {
+Clearance CollisionChecker::distance(std::span<const double> q, CheckerWorkspace& ws) const noexcept { return distance(q, ws, false); }
+
+Clearance CollisionChecker::live_distance(std::span<const double> q, CheckerWorkspace& ws) const noexcept { return distance(q, ws, true); }
+
+Clearance CollisionChecker::distance(std::span<const double> q, CheckerWorkspace& ws, bool live) const noexcept {
   Clearance best;
   if (static_cast<int>(q.size()) != model_->robot().dof()) return best;
   place(q, ws);
-  fcl::DistanceRequestd request(true);  // with the nearest points (base frame: both shapes are posed in it)
+  // With the nearest points (base frame: both shapes are posed in it). Live queries let the BVH
+  // traversal stop once no unvisited part can be kLiveAbsError_mm closer than the best found (a
+  // flat face parallel to a table otherwise visits every triangle): that much is subtracted too.
+  fcl::DistanceRequestd request(true, false, 0.0, live ? kLiveAbsError_mm : 0.0);
+  const double traversal_error = live ? kLiveAbsError_mm : 0.0;
+  // `error`: how much closer the true surfaces may be than the ones measured (live queries on
+  // the coarse meshes); the reported distance is the measured one minus it, at least 0.
+  // FCL 0.7 gives the witness points of a mesh against a sphere each in its own object's frame
+  // (against other shapes, and between meshes, in the base frame): `a_mesh` says the first is a
+  // mesh, and those points are brought to the base frame (tests/unit/planning/live_distance_test.cpp
+  // checks every pair's points against the distance and the sphere's surface).
   auto consider = [&](const Geometry* ga, const Eigen::Isometry3d& Ta, const Geometry* gb, const Eigen::Isometry3d& Tb, double lower_bound,
-                      PairId pair) {
-    if (best.contact || lower_bound >= best.distance_mm) return;  // cannot be closer than what is known
+                      PairId pair, double error, bool a_mesh) {
+    if (best.contact || lower_bound - error >= best.distance_mm) return;  // cannot be closer than what is known
     fcl::DistanceResultd result;
-    const double d = fcl::distance(ga, Ta, gb, Tb, request, result);
+    const double d = fcl::distance(ga, Ta, gb, Tb, request, result) - error - (error > 0 ? traversal_error : 0.0);
     if (d > 0 && d >= best.distance_mm) return;
     best.pair = pair;
     if (d > 0) {
       best.distance_mm = d;
       best.point_a_mm = result.nearest_points[0];
       best.point_b_mm = result.nearest_points[1];
+      if (a_mesh && gb->getNodeType() == fcl::GEOM_SPHERE) {
+        best.point_a_mm = Ta * best.point_a_mm;
+        best.point_b_mm = Tb * best.point_b_mm;
+      }
       return;
     }
-    // In contact: a contact point of the two for both witnesses.
+    // In contact (or, on coarse meshes, possibly): a contact point of the two for both witnesses.
     best.distance_mm = 0;
     best.contact = true;
     fcl::CollisionRequestd creq(1, true);
@@ -260,21 +282,42 @@ Clearance CollisionChecker::distance(std::span<const double> q, CheckerWorkspace
     if (cres.numContacts() > 0) best.point_a_mm = best.point_b_mm = cres.getContact(0).pos;
     else best.point_a_mm = best.point_b_mm = (result.nearest_points[0] + result.nearest_points[1]) / 2;
   };
+  // The geometry a query measures: live queries take the coarse copy of a mesh.
+  const auto geometry = [&](const Body& b) { return live && b.coarse ? b.coarse.get() : b.exact.get(); };
+  const auto error = [&](const Body& b) { return live && b.coarse ? b.coarse_error_mm : 0.0; };
   for (int b = 0; b < static_cast<int>(bodies_.size()); ++b) {
     const Body& body = bodies_[static_cast<size_t>(b)];
     const size_t k = static_cast<size_t>(b);
+    // A link no joint moves keeps its distance to the scene: the live query (which is about
+    // what motion changes) leaves it out; the base on a table would cost most of the query.
+    if (live && model_->links()[static_cast<size_t>(body.link)].depth == 0) continue;
     for (int o = 0; o < static_cast<int>(objects_.size()); ++o) {
       const Scene& s = objects_[static_cast<size_t>(o)];
       const double lower = (ws.bound_center_mm[k] - s.bound_center_mm).norm() - body.bound_radius_mm - s.bound_radius_mm;
-      consider(body.exact.get(), ws.T_base_body[k], s.geometry.get(), s.T_base, lower, {body.link, -1, o});
+      consider(geometry(body), ws.T_base_body[k], s.geometry.get(), s.T_base, lower, {body.link, -1, o}, error(body), body.kind == BodyKind::mesh);
     }
   }
   for (const auto& [la, lb] : model_->self_pairs())
     for (int a : link_bodies_[static_cast<size_t>(la)])
       for (int b : link_bodies_[static_cast<size_t>(lb)]) {
         const size_t ka = static_cast<size_t>(a), kb = static_cast<size_t>(b);
-        const double lower = (ws.bound_center_mm[ka] - ws.bound_center_mm[kb]).norm() - bodies_[ka].bound_radius_mm - bodies_[kb].bound_radius_mm;
-        consider(bodies_[ka].exact.get(), ws.T_base_body[ka], bodies_[kb].exact.get(), ws.T_base_body[kb], lower, {la, lb, -1});
+        const Body &A = bodies_[ka], &B = bodies_[kb];
+        const double lower = (ws.bound_center_mm[ka] - ws.bound_center_mm[kb]).norm() - A.bound_radius_mm - B.bound_radius_mm;
+        if (live && A.kind == BodyKind::mesh && B.kind == BodyKind::mesh) {
+          // Contact only (a BVH-to-BVH distance takes milliseconds even on the coarse meshes).
+          if (best.contact || lower > 0) continue;
+          fcl::CollisionRequestd creq(1, true);
+          fcl::CollisionResultd cres;
+          fcl::collide(A.exact.get(), ws.T_base_body[ka], B.exact.get(), ws.T_base_body[kb], creq, cres);
+          if (cres.numContacts() == 0) continue;
+          best = Clearance{};
+          best.distance_mm = 0;
+          best.contact = true;
+          best.pair = {la, lb, -1};
+          best.point_a_mm = best.point_b_mm = cres.getContact(0).pos;
+          continue;
+        }
+        consider(geometry(A), ws.T_base_body[ka], geometry(B), ws.T_base_body[kb], lower, {la, lb, -1}, error(A) + error(B), A.kind == BodyKind::mesh);
       }
   return best;
 }

@@ -91,6 +91,13 @@ class CollisionChecker {
   bool is_valid(std::span<const double> q, CheckerWorkspace& ws, Invalidity* why = nullptr) const noexcept;
   /// The closest distance (no padding) over the checked self pairs and arm vs every obstacle.
   Clearance distance(std::span<const double> q, CheckerWorkspace& ws) const noexcept;
+  /// The same for every control cycle (the station's clearance guard), fast enough for it:
+  /// mesh bodies are measured on their coarse copies (CollisionBody::coarse), the result lowered
+  /// by their error bound, so it never exceeds the true distance (contact: possibly touching);
+  /// self pairs of two mesh bodies are checked for contact only (distance 0 when touching, else
+  /// not measured), since a BVH-to-BVH distance takes milliseconds. Primitives are exact. Links
+  /// no joint moves (the base) are left out: their distance never changes.
+  Clearance live_distance(std::span<const double> q, CheckerWorkspace& ws) const noexcept;
 
   /// "link 'upper_arm'" / "obstacle 'table'" / "obstacle #0 (sphere)".
   std::string link_label(int link) const;
@@ -104,6 +111,7 @@ class CollisionChecker {
   void place(std::span<const double> q, CheckerWorkspace& ws) const noexcept;
 
  private:
+  Clearance distance(std::span<const double> q, CheckerWorkspace& ws, bool live) const noexcept;
   bool body_hits_obstacle(int body, int obstacle, const CheckerWorkspace& ws) const noexcept;
   bool bodies_hit(int a, int b, const CheckerWorkspace& ws) const noexcept;
 
@@ -116,6 +124,8 @@ class CollisionChecker {
     BodyKind kind = BodyKind::box;
     // padded, padded2: grown by padding and by twice it (null for meshes, which cannot grow)
     std::shared_ptr<const fcl::CollisionGeometry<double>> exact, padded, padded2;
+    std::shared_ptr<const fcl::CollisionGeometry<double>> coarse;  // meshes: for live_distance
+    double coarse_error_mm = 0;
     double bound_radius_mm = 0;
     double capsule_radius_mm = 0;
   };

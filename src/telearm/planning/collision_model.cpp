@@ -26,6 +26,7 @@
 #include <random>
 #include <stdexcept>
 #include <unordered_map>
+#include <unordered_set>
 
 #include <fmt/format.h>
 
@@ -113,7 +114,55 @@ struct MeshGeometry {
   std::shared_ptr<const Geometry> geometry;
   int triangles = 0;
   std::uint64_t content_hash = 0;  // of the vertices (mm) and triangles, for CollisionModel::key
+  std::shared_ptr<const Geometry> coarse;  // vertex-clustered (kCoarseCell_mm), for live queries
+  int coarse_triangles = 0;
 };
+
+// The live queries' meshes: every vertex moved to the centre of its kCoarseCell_mm grid cell,
+// the triangles that fell together merged (vertex clustering). Every triangle keeps its corners'
+// images, so every point of the true surface lies within half a cell diagonal of the coarse
+// surface (barycentric images move no farther than the corners): a distance to the coarse mesh
+// minus that bound never exceeds the true distance. Triangles that collapsed to a point or a
+// segment (two corners in one cell, or three cells in a row) are dropped (FCL's triangle routines
+// return garbage for them); their images are
+// corners and edges of the neighbours they share vertices with, so the bound holds for a
+// connected surface.
+constexpr double kCoarseCell_mm = 3.0;
+const double kCoarseError_mm = kCoarseCell_mm * std::sqrt(3.0) / 2;
+std::shared_ptr<const Geometry> clustered(const std::vector<fcl::Vector3d>& ps, const std::vector<fcl::Triangle>& ts, int& triangles_out) {
+  std::unordered_map<std::int64_t, int> cell_index;
+  std::vector<fcl::Vector3d> cps;
+  std::vector<int> remap(ps.size());
+  for (size_t i = 0; i < ps.size(); ++i) {
+    const Eigen::Vector3d c = (ps[i] / kCoarseCell_mm).array().floor();
+    const std::int64_t key = ((static_cast<std::int64_t>(c.x()) + (1 << 20)) << 42) ^ ((static_cast<std::int64_t>(c.y()) + (1 << 20)) << 21) ^
+                             (static_cast<std::int64_t>(c.z()) + (1 << 20));
+    auto [it, fresh] = cell_index.emplace(key, static_cast<int>(cps.size()));
+    if (fresh) cps.emplace_back((c.array() + 0.5) * kCoarseCell_mm);
+    remap[i] = it->second;
+  }
+  std::unordered_set<std::int64_t> seen;
+  std::vector<fcl::Triangle> cts;
+  for (const fcl::Triangle& t : ts) {
+    std::array<std::int64_t, 3> v = {remap[t[0]], remap[t[1]], remap[t[2]]};
+    std::sort(v.begin(), v.end());
+    if (v[0] == v[1] || v[1] == v[2]) continue;  // collapsed to a segment or a point
+    // Three cell centres in a row: no area either (FCL's GJK answers nonsense for those).
+    if ((cps[static_cast<size_t>(v[1])] - cps[static_cast<size_t>(v[0])]).cross(cps[static_cast<size_t>(v[2])] - cps[static_cast<size_t>(v[0])]).norm() <
+        1e-6 * kCoarseCell_mm * kCoarseCell_mm)
+      continue;
+    const std::int64_t key = (v[0] << 42) ^ (v[1] << 21) ^ v[2];
+    if (!seen.insert(key).second) continue;
+    cts.emplace_back(static_cast<size_t>(v[0]), static_cast<size_t>(v[1]), static_cast<size_t>(v[2]));
+  }
+  auto bvh = std::make_shared<fcl::BVHModel<fcl::OBBRSSd>>();
+  bvh->beginModel(static_cast<int>(cts.size()), static_cast<int>(cps.size()));
+  bvh->addSubModel(cps, cts);
+  bvh->endModel();
+  bvh->computeLocalAABB();
+  triangles_out = static_cast<int>(cts.size());
+  return bvh;
+}
 std::mutex mesh_cache_mutex;
 MeshGeometry cached_mesh(const std::string& path, const Eigen::Vector3d& scale) {
   std::error_code ec;
@@ -142,7 +191,8 @@ MeshGeometry cached_mesh(const std::string& path, const Eigen::Vector3d& scale) 
   bvh->addSubModel(ps, ts);
   bvh->endModel();
   bvh->computeLocalAABB();
-  MeshGeometry out{bvh, static_cast<int>(ts.size()), h.h};
+  MeshGeometry out{bvh, static_cast<int>(ts.size()), h.h, nullptr, 0};
+  out.coarse = clustered(ps, ts, out.coarse_triangles);
   std::lock_guard lock(mesh_cache_mutex);
   cache.emplace(key, out);
   return out;
@@ -321,7 +371,7 @@ CollisionModel::CollisionModel(const RobotModel& robot, const CollisionModelOpti
           for (int i = 0; i < 3; ++i)
             if (!(shape.mesh_scale[i] > 0) || !std::isfinite(shape.mesh_scale[i]))
               throw std::invalid_argument(fmt::format("{}: mesh scale must be finite and > 0, got {}", where, shape.mesh_scale[i]));
-          const std::string path = resolve_mesh_path(shape.mesh_path, options.mesh_dir);
+          const std::string path = resolve_mesh_path(shape.mesh_path, options.mesh_dir.empty() ? robot.mesh_dir() : options.mesh_dir);
           const std::string key = fmt::format("{}|{}|{}|{}", path, shape.mesh_scale.x(), shape.mesh_scale.y(), shape.mesh_scale.z());
           auto it = meshes.find(key);
           if (it == meshes.end()) {
@@ -335,6 +385,9 @@ CollisionModel::CollisionModel(const RobotModel& robot, const CollisionModelOpti
           CollisionBody b;
           b.kind = BodyKind::mesh;
           b.geometry = it->second.geometry;
+          b.coarse = it->second.coarse;
+          b.coarse_error_mm = kCoarseError_mm;
+          b.coarse_triangles = it->second.coarse_triangles;
           b.T_link_body = shape.T_link_shape;
           b.source = path;
           b.triangles = it->second.triangles;

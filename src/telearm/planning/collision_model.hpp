@@ -39,6 +39,12 @@ struct CollisionBody {
   double bound_radius_mm = 0;
   std::string source;  // the mesh file it came from, resolved ("" for primitives)
   int triangles = 0;   // meshes
+  // Meshes: a vertex-clustered copy for the live (every control cycle) queries, and how far
+  // the true surface may be from it (distances to it minus this never exceed the true ones).
+  // Null for primitives (they are their own).
+  std::shared_ptr<const fcl::CollisionGeometry<double>> coarse;
+  double coarse_error_mm = 0;
+  int coarse_triangles = 0;
 };
 
 /// How a link's pose follows from the forward kinematics.
@@ -91,7 +97,8 @@ class AllowedCollisionMatrix {
 struct CollisionModelOptions {
   /// Where mesh paths are resolved, as `telearm run` serves them (station_json.cpp, mesh_url):
   /// package://NAME/rest -> mesh_dir/rest; a relative path -> mesh_dir/path; absolute paths and
-  /// file:// as they are. Usually the URDF's directory.
+  /// file:// as they are. Usually the URDF's directory; empty: the model's own mesh_dir()
+  /// (load_urdf_model sets it to the URDF's directory).
   std::string mesh_dir;
   double link_radius_mm = 15;  // capsules (ServoLimits::link_radius_mm's default)
   /// The ACM sweep: pairs apart (or touching) in every one of `acm_samples` uniform random

@@ -179,6 +179,41 @@ class Validity : public ob::StateValidityChecker {
 };
 }  // namespace
 
+std::vector<Eigen::VectorXd> ik_candidates(const RobotModel& robot, const Eigen::Isometry3d& T_base_tool, const Eigen::VectorXd& start,
+                                           const PlannerOptions& options, std::string* ik_description) {
+  const int dof = robot.dof();
+  IkSolverOptions ik_options;
+  ik_options.numeric.max_solutions = kMaxIkBranches;
+  IkSolver ik(robot, ik_options);
+  if (ik_description) *ik_description = ik.description();
+  std::vector<Eigen::VectorXd> candidates;
+  if (start.size() != dof) return candidates;
+  auto collect = [&](const Eigen::VectorXd& seed) {
+    IkResult res;
+    ik.solve(T_base_tool, as_span(seed), res);
+    if (res.reachability > Reachability::orientation_adjusted) return;  // the pose itself is out of reach
+    for (int b = 0; b < res.branch_count; ++b) {
+      if (res.status[static_cast<size_t>(b)] != BranchStatus::valid) continue;
+      const Eigen::VectorXd q = Eigen::Map<const Eigen::VectorXd>(res.q[static_cast<size_t>(b)].data(), dof);
+      if (std::none_of(candidates.begin(), candidates.end(), [&](const Eigen::VectorXd& c) { return (c - q).norm() < 1e-3; }))
+        candidates.push_back(q);
+    }
+  };
+  collect(start);
+  if (ik.method() == IkMethod::numeric) {
+    // Several seeds: the start, home and seeded random ones, for several distinct solutions.
+    collect(robot.home());
+    std::mt19937_64 rng(options.ik_seed);
+    Eigen::VectorXd seed(dof);
+    for (int k = 0; k < options.numeric_ik_seeds && static_cast<int>(candidates.size()) < kMaxIkBranches; ++k) {
+      for (int j = 0; j < dof; ++j)
+        seed[j] = std::uniform_real_distribution<double>(robot.actuated_joint(j).min, robot.actuated_joint(j).max)(rng);
+      collect(seed);
+    }
+  }
+  return candidates;
+}
+
 Planner::Planner(std::shared_ptr<const CollisionChecker> checker, PlannerOptions options) : strict_(std::move(checker)) {
   ompl_once();
   if (!strict_) throw std::invalid_argument("planner: no collision checker given");
@@ -280,38 +315,11 @@ PlanResult Planner::plan(const PlanRequest& request) {
       return finish(PlanStatus::goal_invalid, "goal: " + strict_->describe(why, as_span(*request.goal_q)));
     goals.push_back(*request.goal_q);
   } else {
-    IkSolverOptions ik_options;
-    ik_options.numeric.max_solutions = kMaxIkBranches;
-    IkSolver ik(robot, ik_options);
-    std::vector<Eigen::VectorXd> candidates;
-    Reachability reach = Reachability::unreachable;
-    auto collect = [&](const Eigen::VectorXd& seed) {
-      IkResult res;
-      ik.solve(*request.goal_pose, as_span(seed), res);
-      if (res.reachability > Reachability::orientation_adjusted) return;  // the pose itself is out of reach
-      reach = std::min(reach, res.reachability);
-      for (int b = 0; b < res.branch_count; ++b) {
-        if (res.status[static_cast<size_t>(b)] != BranchStatus::valid) continue;
-        const Eigen::VectorXd q = Eigen::Map<const Eigen::VectorXd>(res.q[static_cast<size_t>(b)].data(), dof);
-        if (std::none_of(candidates.begin(), candidates.end(), [&](const Eigen::VectorXd& c) { return (c - q).norm() < 1e-3; }))
-          candidates.push_back(q);
-      }
-    };
-    collect(request.start);
-    if (ik.method() == IkMethod::numeric) {
-      // Several seeds: the start, home and seeded random ones, for several distinct solutions.
-      collect(robot.home());
-      std::mt19937_64 rng(im.options.ik_seed);
-      Eigen::VectorXd seed(dof);
-      for (int k = 0; k < im.options.numeric_ik_seeds && static_cast<int>(candidates.size()) < kMaxIkBranches; ++k) {
-        for (int j = 0; j < dof; ++j)
-          seed[j] = std::uniform_real_distribution<double>(robot.actuated_joint(j).min, robot.actuated_joint(j).max)(rng);
-        collect(seed);
-      }
-    }
+    std::string ik_text;
+    const std::vector<Eigen::VectorXd> candidates = ik_candidates(robot, *request.goal_pose, request.start, im.options, &ik_text);
     r.goals_tried = static_cast<int>(candidates.size());
     if (candidates.empty())
-      return finish(PlanStatus::goal_invalid, fmt::format("goal pose: no IK solution inside the joint limits ({})", ik.description()));
+      return finish(PlanStatus::goal_invalid, fmt::format("goal pose: no IK solution inside the joint limits ({})", ik_text));
     std::vector<std::string> reasons;
     for (size_t c = 0; c < candidates.size(); ++c) {
       Invalidity why;

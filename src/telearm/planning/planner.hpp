@@ -119,6 +119,14 @@ class Planner {
   std::shared_ptr<const CollisionChecker> strict_;
 };
 
+/// Every distinct IK solution of the tool pose inside the joint limits (poses out of reach give
+/// none; for 5-joint arms a reachable point with an orientation the arm cannot take counts, at
+/// the nearest orientation): every closed-form branch, or numeric solutions from `start`, home
+/// and options.numeric_ik_seeds seeded random seeds (up to kMaxIkBranches). Not checked for
+/// collisions. `ik_description`, when given, names the IK used.
+std::vector<Eigen::VectorXd> ik_candidates(const RobotModel& robot, const Eigen::Isometry3d& T_base_tool, const Eigen::VectorXd& start,
+                                           const PlannerOptions& options, std::string* ik_description = nullptr);
+
 /// The reach bound R of each actuated joint (mm, or 1 for prismatic joints): no arm body point
 /// is farther than R_i from joint i's axis. Used for the sound padding.
 Eigen::VectorXd reach_bounds_mm(const CollisionModel& model);

@@ -34,6 +34,60 @@ double size(JsonFields& r, const std::string& key) {
   return v;
 }
 
+// "vertices_mm": [[x, y, z], ...] within the workspace bound, "triangles": [[a, b, c], ...]
+// indexing them (each triangle three distinct vertices).
+void mesh_from_json(JsonFields& r, MeshItem& mesh) {
+  const json& v = r.at("vertices_mm");
+  const json& t = r.at("triangles");
+  if (!v.is_array() || v.size() < 3 || v.size() > Scene::kMaxMeshVertices)
+    fail(r.where(), fmt::format("\"vertices_mm\": expected an array of 3..{} points [x, y, z], got {}", Scene::kMaxMeshVertices,
+                                v.is_array() ? fmt::format("{} points", v.size()) : v.type_name()));
+  if (!t.is_array() || t.empty() || t.size() > Scene::kMaxMeshTriangles)
+    fail(r.where(), fmt::format("\"triangles\": expected an array of 1..{} triangles [a, b, c], got {}", Scene::kMaxMeshTriangles,
+                                t.is_array() ? fmt::format("{} triangles", t.size()) : t.type_name()));
+  mesh.vertices_mm.clear();
+  mesh.triangles.clear();
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    const json& p = v[i];
+    Eigen::Vector3d x;
+    bool ok = p.is_array() && p.size() == 3;
+    for (int k = 0; ok && k < 3; ++k) {
+      ok = p[static_cast<std::size_t>(k)].is_number() && std::isfinite(p[static_cast<std::size_t>(k)].get<double>());
+      if (ok) x[k] = p[static_cast<std::size_t>(k)].get<double>();
+    }
+    if (!ok) fail(r.where(), fmt::format("\"vertices_mm\"[{}]: expected [x, y, z] (three finite numbers, mm), got {}", i, p.dump().substr(0, 60)));
+    if (x.cwiseAbs().maxCoeff() > Scene::kMaxCoordinate_mm)
+      fail(r.where(), fmt::format("\"vertices_mm\"[{}] is outside ±{} mm (the station's workspace bound)", i, Scene::kMaxCoordinate_mm));
+    mesh.vertices_mm.push_back(x);
+  }
+  const auto n = static_cast<std::int64_t>(v.size());
+  for (std::size_t i = 0; i < t.size(); ++i) {
+    const json& tri = t[i];
+    std::array<int, 3> idx{};
+    bool ok = tri.is_array() && tri.size() == 3;
+    for (int k = 0; ok && k < 3; ++k) {
+      const json& e = tri[static_cast<std::size_t>(k)];
+      ok = e.is_number_integer() && e.get<std::int64_t>() >= 0 && e.get<std::int64_t>() < n;
+      if (ok) idx[static_cast<std::size_t>(k)] = static_cast<int>(e.get<std::int64_t>());
+    }
+    if (!ok) fail(r.where(), fmt::format("\"triangles\"[{}]: expected [a, b, c], three vertex indices in 0..{}, got {}", i, n - 1, tri.dump().substr(0, 60)));
+    if (idx[0] == idx[1] || idx[1] == idx[2] || idx[0] == idx[2])
+      fail(r.where(), fmt::format("\"triangles\"[{}]: expected three different vertices, got [{}, {}, {}]", i, idx[0], idx[1], idx[2]));
+    mesh.triangles.push_back(idx);
+  }
+}
+
+std::size_t mesh_triangles(const std::vector<SceneItem>& items) {
+  std::size_t n = 0;
+  for (const SceneItem& it : items) n += it.mesh.triangles.size();
+  return n;
+}
+std::size_t mesh_vertices(const std::vector<SceneItem>& items) {
+  std::size_t n = 0;
+  for (const SceneItem& it : items) n += it.mesh.vertices_mm.size();
+  return n;
+}
+
 }  // namespace
 
 const char* to_string(SceneItemKind k) noexcept {
@@ -44,6 +98,8 @@ const char* to_string(SceneItemKind k) noexcept {
     case SceneItemKind::plane: return "plane";
     case SceneItemKind::line: return "line";
     case SceneItemKind::object: return "object";
+    case SceneItemKind::keep_out_cylinder: return "keep_out_cylinder";
+    case SceneItemKind::keep_out_mesh: return "keep_out_mesh";
   }
   return "?";
 }
@@ -102,11 +158,20 @@ SceneItem Scene::item_from_json(const json& item, const std::string& where) {
     o.T_base_object = Eigen::Isometry3d::Identity();
     o.T_base_object.linear() = rotation_from_zyx({zyx[0] * kDeg, zyx[1] * kDeg, zyx[2] * kDeg});
     o.T_base_object.translation() = position(r, "position_mm");
+  } else if (kind == "keep_out_cylinder") {
+    out.kind = SceneItemKind::keep_out_cylinder;
+    out.cylinder.center_mm = position(r, "center_mm");
+    out.cylinder.axis = r.has("axis") ? r.unit("axis") : Eigen::Vector3d::UnitZ();
+    out.cylinder.radius_mm = size(r, "radius_mm");
+    out.cylinder.length_mm = size(r, "length_mm");
+  } else if (kind == "keep_out_mesh") {
+    out.kind = SceneItemKind::keep_out_mesh;
+    mesh_from_json(r, out.mesh);
   } else {
-    fail(where, fmt::format("\"kind\": expected keep_out_sphere, keep_out_box, keep_in_box, plane, line or object, got \"{}\"", kind));
+    fail(where, fmt::format("\"kind\": expected keep_out_sphere, keep_out_box, keep_in_box, keep_out_cylinder, keep_out_mesh, plane, line or object, got \"{}\"", kind));
   }
   r.finish();
-  if (out.kind != SceneItemKind::object) motion::validate(out.fixture);
+  if (out.kind != SceneItemKind::object && !out.collision_only()) motion::validate(out.fixture);
   return out;
 }
 
@@ -141,6 +206,20 @@ json Scene::item_to_json(const SceneItem& item) {
       const auto& l = std::get<motion::LineFixture>(item.fixture);
       j["point_mm"] = vec(l.point);
       j["direction"] = vec(l.direction);
+      break;
+    }
+    case SceneItemKind::keep_out_cylinder:
+      j["center_mm"] = vec(item.cylinder.center_mm);
+      j["axis"] = vec(item.cylinder.axis);
+      j["radius_mm"] = item.cylinder.radius_mm;
+      j["length_mm"] = item.cylinder.length_mm;
+      break;
+    case SceneItemKind::keep_out_mesh: {
+      json v = json::array(), t = json::array();
+      for (const Eigen::Vector3d& p : item.mesh.vertices_mm) v.push_back(vec(p));
+      for (const auto& tri : item.mesh.triangles) t.push_back(json::array({tri[0], tri[1], tri[2]}));
+      j["vertices_mm"] = std::move(v);
+      j["triangles"] = std::move(t);
       break;
     }
     case SceneItemKind::object: {
@@ -220,6 +299,11 @@ void Scene::save(const std::string& path) const {
 std::string Scene::add(SceneItem item) {
   if (items_.size() >= kMaxItems)
     throw std::invalid_argument(fmt::format("scene: full ({} items, the limit); remove some first", kMaxItems));
+  if (mesh_triangles(items_) + item.mesh.triangles.size() > kMaxMeshTriangles ||
+      mesh_vertices(items_) + item.mesh.vertices_mm.size() > kMaxMeshVertices)
+    throw std::invalid_argument(fmt::format("scene: keep-out meshes hold at most {} triangles and {} vertices together; this one would make {} and {}",
+                                            kMaxMeshTriangles, kMaxMeshVertices, mesh_triangles(items_) + item.mesh.triangles.size(),
+                                            mesh_vertices(items_) + item.mesh.vertices_mm.size()));
   if (item.id.empty()) {
     do {
       item.id = fmt::format("{}{}", item.kind == SceneItemKind::object ? "object" : "item", next_id_++);
@@ -235,6 +319,9 @@ std::string Scene::add(SceneItem item) {
 void Scene::update(const std::string& id, SceneItem item) {
   SceneItem* existing = find(id);
   if (!existing) throw std::out_of_range(fmt::format("scene: no item with id \"{}\"", id));
+  if (mesh_triangles(items_) - existing->mesh.triangles.size() + item.mesh.triangles.size() > kMaxMeshTriangles ||
+      mesh_vertices(items_) - existing->mesh.vertices_mm.size() + item.mesh.vertices_mm.size() > kMaxMeshVertices)
+    throw std::invalid_argument(fmt::format("scene: keep-out meshes hold at most {} triangles and {} vertices together", kMaxMeshTriangles, kMaxMeshVertices));
   item.id = id;
   if (item.kind == SceneItemKind::object) item.object.name = id;
   *existing = std::move(item);
@@ -264,7 +351,7 @@ std::vector<motion::Fixture> Scene::fixtures(bool with_equality_fixtures) const 
   std::vector<motion::Fixture> out;
   for (const SceneItem& it : items_) {
     const bool equality = it.kind == SceneItemKind::plane || it.kind == SceneItemKind::line;
-    if (it.kind == SceneItemKind::object || (equality && !with_equality_fixtures)) continue;
+    if (it.kind == SceneItemKind::object || it.collision_only() || (equality && !with_equality_fixtures)) continue;
     out.push_back(it.fixture);
   }
   return out;

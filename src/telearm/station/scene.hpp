@@ -1,5 +1,7 @@
 // The scene document (docs/api.md "Scene document"): keep-out spheres and boxes, a keep-in box,
-// plane and line fixtures, and virtual objects the tool can grasp — the thesis's editable model
+// plane and line fixtures, keep-out cylinders and triangle meshes (obstacles for the collision
+// layer and the planner only: the tool-point fixtures know spheres and boxes), and virtual
+// objects the tool can grasp — the thesis's editable model
 // of the environment. Saved and loaded as JSON; edited while the station runs (every edit goes
 // through the same validation as a loaded file, naming the item and the field).
 #pragma once
@@ -9,19 +11,35 @@
 
 #include <nlohmann/json.hpp>
 
+#include <array>
 #include <string>
 #include <vector>
 
 namespace telearm::station {
 
-enum class SceneItemKind { keep_out_sphere, keep_out_box, keep_in_box, plane, line, object };
+enum class SceneItemKind { keep_out_sphere, keep_out_box, keep_in_box, plane, line, object, keep_out_cylinder, keep_out_mesh };
 const char* to_string(SceneItemKind k) noexcept;
+
+/// A solid cylinder: its axis through center_mm along `axis` (unit), length_mm long in all.
+struct CylinderItem {
+  Eigen::Vector3d center_mm = Eigen::Vector3d::Zero(), axis = Eigen::Vector3d::UnitZ();
+  double radius_mm = 0, length_mm = 0;
+};
+/// A triangle mesh in the base frame (mm); triangles index the vertices.
+struct MeshItem {
+  std::vector<Eigen::Vector3d> vertices_mm;
+  std::vector<std::array<int, 3>> triangles;
+};
 
 struct SceneItem {
   std::string id;
   SceneItemKind kind = SceneItemKind::keep_out_sphere;
-  motion::Fixture fixture;        // every kind but object
+  motion::Fixture fixture;        // keep-out sphere and box, keep-in box, plane, line
   motion::VirtualObject object;   // kind == object (object.name == id)
+  CylinderItem cylinder;          // kind == keep_out_cylinder
+  MeshItem mesh;                  // kind == keep_out_mesh
+  /// An obstacle only for the collision layer (no motion fixture).
+  bool collision_only() const noexcept { return kind == SceneItemKind::keep_out_cylinder || kind == SceneItemKind::keep_out_mesh; }
 };
 
 class Scene {
@@ -31,6 +49,8 @@ class Scene {
   static constexpr std::size_t kMaxItems = 256;
   static constexpr double kMaxCoordinate_mm = 10000;  // |x|, |y|, |z| of every point
   static constexpr double kMaxSize_mm = 5000;         // radii, heights, edge lengths
+  static constexpr std::size_t kMaxMeshTriangles = 20000;  // all keep-out meshes together
+  static constexpr std::size_t kMaxMeshVertices = 20000;
 
   /// Throws std::invalid_argument naming the item (index or id) and the field for unknown keys,
   /// missing fields, wrong types, non-finite numbers, non-positive sizes, zero normals or

@@ -5,8 +5,10 @@
 #include "telearm/station/station.hpp"
 
 #include "telearm/kinematics/forward_kinematics.hpp"
+#include "telearm/planning/collision_model.hpp"
 #include "telearm/station/recorder.hpp"
 #include "telearm/station/station_internal.hpp"
+#include "telearm/station/station_planning.hpp"
 
 #include <fmt/format.h>
 
@@ -85,12 +87,24 @@ Station::Station(RobotModel model, Calibration calibration, std::unique_ptr<Robo
   }
   servo_ = std::make_unique<motion::TeleopServo>(model_, options_.limits, q0);  // closed-form or numeric IK (see TeleopServo)
   servo_->set_fixtures(scene_.fixtures(false));
+  if (options_.collision) {
+    // The arm's collision geometry (URDF shapes and meshes, or the engine's capsules) and its
+    // allowed-collision matrix, once; a mesh that cannot be read stops the station here.
+    planning::CollisionModelOptions co;
+    co.mesh_dir = options_.mesh_dir;
+    co.link_radius_mm = options_.limits.link_radius_mm;
+    collision_model_ = planning::CollisionModel::build(model_, co);
+    checker_ = std::make_shared<const planning::CollisionChecker>(collision_model_, scene_obstacles(scene_));
+    guard_ = std::make_unique<CollisionGuard>(checker_);
+    servo_->set_guard(guard_.get());
+  }
   plan_q_ = plan_qd_ = plan_qdd_ = Eigen::VectorXd::Zero(dof_);
   work_.dof = dof_;
   snap_.store(work_);
   if (!options_.recording_db.empty()) recorder_ = std::make_unique<Recorder>(options_.recording_db);
   device_jobs_ = std::make_unique<JobThread>(kMaxQueuedJobs);
   storage_jobs_ = std::make_unique<JobThread>(kMaxQueuedJobs);
+  planner_jobs_ = std::make_unique<JobThread>(kMaxQueuedJobs);
   estop_thread_ = std::thread([this] { estop_loop(); });
 }
 
@@ -129,6 +143,7 @@ void Station::stop() {
   // below (queued jobs are answered "station stopping").
   device_jobs_->stop();
   storage_jobs_->stop();
+  planner_jobs_->stop();
   if (!running_.exchange(false)) return;
   if (control_.joinable()) control_.join();
   snap_cv_.notify_all();
@@ -226,6 +241,11 @@ void Station::tick(double now, double dt) {
         inbox_.fixtures_dirty = false;
         new_fixtures = true;
       }
+      if (inbox_.checker_dirty) {
+        active_.checker.swap(inbox_.checker);
+        inbox_.checker_dirty = false;
+        active_.checker_dirty = true;
+      }
       if (inbox_.play != Inbox::PlayCommand::none) {
         play = inbox_.play;
         inbox_.play = Inbox::PlayCommand::none;
@@ -236,6 +256,11 @@ void Station::tick(double now, double dt) {
     }
   }
   if (new_fixtures) servo_->set_fixtures(std::move(active_.fixtures));  // allocates: only on a scene edit
+  if (active_.checker_dirty && active_.checker) {  // allocates (a workspace): only on a scene edit
+    guard_ = std::make_unique<CollisionGuard>(std::move(active_.checker));
+    servo_->set_guard(guard_.get());
+  }
+  active_.checker_dirty = false;
 
   // 2. The measured arm, through the calibration (joints without a servo mirror the command).
   const bool connected = st.device != DeviceStatus::disconnected && st.device != DeviceStatus::incompatible;
@@ -329,6 +354,9 @@ void Station::tick(double now, double dt) {
         in.joints.fill(0);
       }
     }
+    // A checked path keeps its own timing (slowing it would let the player run ahead and the
+    // arm cut its corners); the guard still stops it before contact.
+    if (guard_) servo_->set_guard_slowing(!(playback_ != PlaybackState::idle && plan_ && plan_->checked));
     step = servo_->step(in, dt, now);
     if (playback_ == PlaybackState::playing && plan_ && playback_t_ >= plan_->duration_s &&
         (step.status == motion::StepStatus::holding || step.status == motion::StepStatus::limit_reached ||
@@ -403,6 +431,18 @@ void Station::tick(double now, double dt) {
     work_.frames_commanded[f] = Pose3x4::from(fk_cmd.T_base_link[f]);
     work_.frames_measured[f] = Pose3x4::from(fk_measured_.T_base_link[f]);
   }
+  if (guard_) {
+    const auto t_guard = Clock::now();
+    const planning::Clearance& c = guard_->clearance_at(q_cmd);
+    work_.clearance_mm = c.distance_mm;
+    work_.clearance_contact = c.contact;
+    for (int k = 0; k < 3; ++k) {
+      work_.clearance_a_mm[static_cast<size_t>(k)] = c.point_a_mm[k];
+      work_.clearance_b_mm[static_cast<size_t>(k)] = c.point_b_mm[k];
+    }
+    guard_->describe(c.pair, work_.clearance_between);
+    work_.clearance_cycle_us = std::chrono::duration<double, std::micro>(Clock::now() - t_guard).count();
+  }
   work_.frames_commanded[frames - 1] = work_.T_base_tool_commanded = Pose3x4::from(fk_cmd.T_base_tool);
   work_.frames_measured[frames - 1] = work_.T_base_tool_measured = Pose3x4::from(fk_measured_.T_base_tool);
   work_.backend = st;
@@ -459,11 +499,17 @@ std::uint64_t Station::state_seq() {
 
 void Station::scene_changed() {
   std::vector<motion::Fixture> f;
+  std::shared_ptr<const planning::CollisionChecker> checker;
+  if (collision_model_) checker_ = checker = std::make_shared<const planning::CollisionChecker>(collision_model_, scene_obstacles(scene_));
   {
     std::lock_guard lock(inbox_mu_);
     f = scene_.fixtures(inbox_.mode == Mode::constrained);
     inbox_.fixtures = std::move(f);
     inbox_.fixtures_dirty = true;
+    if (checker) {
+      inbox_.checker = std::move(checker);
+      inbox_.checker_dirty = true;
+    }
   }
   scene_version_.fetch_add(1);
 }

@@ -26,6 +26,7 @@
 // re-arms by itself (after a reconnection the device is disarmed and the state is IDLE).
 #pragma once
 
+#include "telearm/api/commands.hpp"
 #include "telearm/kinematics/ik_analytic.hpp"
 #include "telearm/model/robot_model.hpp"
 #include "telearm/motion/coupling.hpp"
@@ -55,11 +56,20 @@
 namespace telearm {
 class Recorder;
 }
+namespace telearm::planning {
+class CollisionModel;
+class CollisionChecker;
+class Planner;
+struct PlannerOptions;
+}
 
 namespace telearm::station {
+namespace detail {
+class CollisionGuard;
+}
 
 enum class StationState : std::uint8_t { connecting, idle, armed, moving, hold, estop, link_lost };
-enum class Mode : std::uint8_t { direct, inverse, restricted, constrained, trajectory };
+enum class Mode : std::uint8_t { direct, inverse, restricted, constrained, trajectory, planned };
 enum class PlaybackState : std::uint8_t { idle, playing, paused };
 const char* to_string(StationState s) noexcept;  // "IDLE", ...
 const char* to_string(Mode m) noexcept;           // "direct", ...
@@ -75,6 +85,12 @@ struct StationOptions {
   double telemetry_hz = 50;          // advertised in `welcome` (the server pushes at this rate)
   double playback_speed_mm_s = 80, playback_angular_deg_s = 60;  // task-space playback limits at speed 1
   std::string calibration_path;      // where `calibration_save` writes; empty: saving is refused
+  // Collision geometry (src/telearm/planning): where the model's mesh files are (the URDF's
+  // directory; CollisionModelOptions::mesh_dir), and whether the control loop guards the arm
+  // with it (the clearance guard: limits.clearance_slow_mm / clearance_stop_mm) and `plan` can
+  // run. Off: the capsule keep-out checks alone, as before the planning layer.
+  std::string mesh_dir;
+  bool collision = true;
   // Tests: no control thread — start() connects and returns, and each step() runs one control
   // cycle; with `clock_s` the station's time is the caller's (deterministic, no sleeping). The
   // command side then does not wait for the loop to show a change (there is no loop to wait for).
@@ -115,6 +131,13 @@ struct StationSnapshot {
   std::uint64_t overruns = 0, ticks = 0;
   double cycle_p99_us = 0, cycle_max_us = 0, jitter_p99_us = 0;
   double rate_hz = 0;                // measured over the last 100 cycles (0 until then)
+  // The commanded arm's closest pair (the clearance guard's geometry): distance infinite when
+  // nothing is there to measure (no obstacle, no checked self pair) or collision is off.
+  double clearance_mm = INFINITY;
+  bool clearance_contact = false;
+  std::array<double, 3> clearance_a_mm{}, clearance_b_mm{};
+  std::array<char, 160> clearance_between{};  // "link 'x' and obstacle 'y'" (NUL-terminated)
+  double clearance_cycle_us = 0;     // the guard's share of the last cycle
   std::uint64_t pulses_refused = 0;  // commanded q outside what the calibration can send
   struct Transition {
     double t_s = 0;
@@ -169,7 +192,8 @@ class Station final : public server::StationApi {
   static nlohmann::json state_to_json(const StationSnapshot& s, const RobotModel& model);
 
  private:
-  struct Plan;  // a prepared trajectory (waypoints or a recorded session)
+  struct Plan;  // a prepared trajectory (waypoints, a recorded session or a planned path)
+  struct PlannedPath;  // the last `plan`'s result (station_planning.cpp)
 
   // What command threads hand to the control thread.
   struct Inbox {
@@ -179,6 +203,8 @@ class Station final : public server::StationApi {
     double gripper_open = 0.5;
     bool fixtures_dirty = false;
     std::vector<motion::Fixture> fixtures;
+    bool checker_dirty = false;
+    std::shared_ptr<const planning::CollisionChecker> checker;  // the scene's, for the guard
     std::shared_ptr<const Plan> plan;  // set with a play command
     enum class PlayCommand { none, start, pause, resume, stop } play = PlayCommand::none;
     double play_speed = 1;
@@ -198,12 +224,28 @@ class Station final : public server::StationApi {
   void check_joint_deg(std::string_view where, std::size_t joint, double deg) const;
   /// Hands a prepared plan to the control loop (mode trajectory), unless an e-stop came since
   /// `epoch` or the station is not armed.
-  void start_plan(std::string_view type, std::shared_ptr<Plan> plan, double speed, std::uint64_t epoch);
+  void start_plan(std::string_view type, std::shared_ptr<Plan> plan, double speed, std::uint64_t epoch, Mode mode = Mode::trajectory);
   /// Posts a motion input; throws CommandError "voided" when an e-stop came since `epoch`.
   void post_input(const motion::OperatorInput& in, std::uint64_t epoch);
   void post_stop();
   void estop_loop();  // the e-stop thread: ESTOP to the device, confirmations, the event
-  void scene_changed();  // with scene_mu_ held: new fixtures to the inbox, version++
+  void scene_changed();  // with scene_mu_ held: new fixtures and checker to the inbox, version++
+  // Planning (station_planning.cpp): on the planner thread.
+  std::shared_ptr<const planning::CollisionChecker> current_checker() const;  // takes scene_mu_
+  nlohmann::json plan_command(const api::PlanPath& c, std::string_view type, std::uint64_t epoch);
+  nlohmann::json execute_command(std::string_view type, std::uint64_t epoch);
+  nlohmann::json ik_branches_command(const api::IkBranches& c);
+  nlohmann::json cspace_slice_command(const api::CspaceSlice& c);
+  /// The planned mode: a tool pose or joint target planned to and executed at once.
+  nlohmann::json plan_and_go(const api::Command& c, std::string_view type, std::uint64_t epoch);
+  /// The planned mode's waypoint playback: every leg planned, then played as one path.
+  nlohmann::json plan_waypoints(const api::Play& c, std::string_view type, std::uint64_t epoch);
+  /// A planner over the current scene (its checker padded by half the stop distance), with the
+  /// playback's joint limits filled into `po`. Throws CommandError when collision is off.
+  std::unique_ptr<planning::Planner> make_planner(std::string_view type, planning::PlannerOptions& po) const;
+  /// Keeps `waypoints` (checked) as the last plan, with its trajectory and preview.
+  std::shared_ptr<const PlannedPath> store_plan(const std::vector<Eigen::VectorXd>& waypoints, const planning::PlannerOptions& po,
+                                                nlohmann::json summary);
   double now_s() const;
 
   const RobotModel model_;
@@ -236,6 +278,15 @@ class Station final : public server::StationApi {
   Seqlock<StationSnapshot> snap_;
   mutable std::mutex snap_mu_;
   mutable std::condition_variable snap_cv_;
+
+  // The collision geometry (null when StationOptions::collision is off), built once; the
+  // scene's checker is rebuilt on every scene edit (guarded by scene_mu_).
+  std::shared_ptr<const planning::CollisionModel> collision_model_;
+  std::shared_ptr<const planning::CollisionChecker> checker_;
+  std::unique_ptr<detail::CollisionGuard> guard_;  // control thread only
+  std::mutex planned_mu_;
+  std::shared_ptr<const PlannedPath> planned_;     // guarded by planned_mu_
+  std::uint64_t plan_ids_ = 0;                      // guarded by planned_mu_
 
   mutable std::mutex scene_mu_;
   Scene scene_;
@@ -280,7 +331,7 @@ class Station final : public server::StationApi {
   // Slow work off the caller's thread, each in arrival order: device commands (arm, disarm,
   // reset wait for the device) and storage (SQLite scans, replay loading, calibration saves).
   // Created last, stopped first (stop() and the destructor).
-  std::unique_ptr<JobThread> device_jobs_, storage_jobs_;
+  std::unique_ptr<JobThread> device_jobs_, storage_jobs_, planner_jobs_;
 
   std::atomic<bool> running_{false};
   std::thread control_;

@@ -157,7 +157,7 @@ struct Station::Commands {
       if (epoch != s.estop_epoch_.load()) voided(type);
       previous = s.inbox_.mode;
       s.inbox_.mode = mode;
-      if (previous == Mode::trajectory && mode != Mode::trajectory) s.inbox_.play = Inbox::PlayCommand::stop;
+      if ((previous == Mode::trajectory || previous == Mode::planned) && mode != previous) s.inbox_.play = Inbox::PlayCommand::stop;
     }
     if ((previous == Mode::constrained) != (mode == Mode::constrained)) {
       std::lock_guard lock(s.scene_mu_);
@@ -223,6 +223,9 @@ struct Station::Commands {
     const bool joint_input = in.kind == motion::InputKind::joint_target || in.kind == motion::InputKind::joint_jog;
     if (mode == Mode::trajectory)
       throw CommandError(api::ErrorCode::bad_state, fmt::format("{}: the trajectory mode drives the arm; stop it or change the mode first", type));
+    if (mode == Mode::planned)
+      throw CommandError(api::ErrorCode::bad_state,
+                         fmt::format("{}: the planned mode takes joint_target, tool_pose and play (planned around obstacles); jog in the direct or inverse mode", type));
     if (joint_input != (mode == Mode::direct))
       throw CommandError(api::ErrorCode::bad_state, fmt::format("{} needs the {} mode (the station is in {})", type,
                                                                 joint_input ? "direct" : "inverse, restricted or constrained", to_string(mode)));
@@ -390,15 +393,9 @@ struct Station::Commands {
   void joint_plan(Plan& plan, const StationSnapshot& snap) const {  // with waypoints_mu_ held
     const int dof = s.dof_;
     plan.kind = Plan::Kind::joint;
-    Eigen::VectorXd from(dof), vmax(dof), amax(dof);
-    for (int i = 0; i < dof; ++i) {
-      const std::size_t u = static_cast<std::size_t>(i);
-      from[i] = snap.q_commanded_rad[u];
-      const double v = s.options_.limits.max_velocity_rad_s[u];
-      const double a = s.options_.limits.max_acceleration_rad_s2[u];
-      vmax[i] = 0.8 * (v > 0 ? v : (s.model_.actuated_joint(i).max_velocity > 0 ? s.model_.actuated_joint(i).max_velocity : 1.0));
-      amax[i] = 0.8 * (a > 0 ? a : 4.0);
-    }
+    Eigen::VectorXd from(dof), vmax, amax;
+    for (int i = 0; i < dof; ++i) from[i] = snap.q_commanded_rad[static_cast<std::size_t>(i)];
+    playback_limits(s.model_, s.options_.limits, vmax, amax);
     double t = 0;
     for (const Waypoint& w : s.waypoints_) {
       Eigen::VectorXd to(dof);
@@ -526,6 +523,12 @@ struct Station::Commands {
     j["changed"] = s.calib_proc_.changed();
     return j;
   }
+  // --- planning (the planner thread; station_planning.cpp) -------------------------------------
+  json operator()(const api::PlanPath& c) { return s.plan_command(c, type, epoch); }
+  json operator()(const api::Execute&) { return s.execute_command(type, epoch); }
+  json operator()(const api::IkBranches& c) { return s.ik_branches_command(c); }
+  json operator()(const api::CspaceSlice& c) { return s.cspace_slice_command(c); }
+
   json operator()(const api::CalibrationSave&) {
     if (s.options_.calibration_path.empty())
       throw CommandError(api::ErrorCode::bad_state, "calibration_save: this station has no calibration file to write (start it with --calibration-out FILE)");
@@ -546,18 +549,35 @@ struct Station::Commands {
 
 void Station::run(const api::Message& m, std::uint64_t epoch, std::function<void(json)> done) {
   const api::MessageSpec& spec = *m.spec;
-  const bool device = spec.runs == api::Runs::device;
-  if (!device && spec.runs != api::Runs::storage)
-    return done(reply_from(m.id, [&] { return std::visit(Commands{*this, spec.type, epoch}, m.command); }));
+  api::Runs runs = spec.runs;
+  // The planned mode: a tool pose, a joint target or playback is planned around the scene first.
+  bool planned_motion = false;
+  if (m.is<api::ToolPose>() || m.is<api::JointTarget>() || m.is<api::Play>()) {
+    std::lock_guard lock(inbox_mu_);
+    planned_motion = inbox_.mode == Mode::planned;
+  }
+  if (planned_motion) runs = api::Runs::planner;
+  JobThread* jobs = runs == api::Runs::device ? device_jobs_.get() : runs == api::Runs::storage ? storage_jobs_.get()
+                  : runs == api::Runs::planner ? planner_jobs_.get() : nullptr;
+  if (!jobs) return done(reply_from(m.id, [&] { return std::visit(Commands{*this, spec.type, epoch}, m.command); }));
   // Slow work goes to its own thread (the message was checked when it was decoded, so a bad one
   // was answered at once and never queued); the reply follows from there.
   auto shared_done = std::make_shared<std::function<void(json)>>(std::move(done));
-  const bool queued = (device ? device_jobs_ : storage_jobs_)->post([this, m, epoch, shared_done](bool run) {
+  const bool queued = jobs->post([this, m, epoch, shared_done, planned_motion](bool run) {
     if (!run) {
       (*shared_done)(reply_from(m.id, [&]() -> json { throw CommandError(api::ErrorCode::busy, fmt::format("{}: the station is stopping", m.type())); }));
       return;
     }
-    (*shared_done)(reply_from(m.id, [&] { return std::visit(Commands{*this, m.type(), epoch}, m.command); }));
+    // Planning takes time: an e-stop that came while this waited in the queue voids it.
+    if ((m.spec->runs == api::Runs::planner || planned_motion) && epoch != estop_epoch_.load() && !m.spec->read_only) {
+      (*shared_done)(reply_from(m.id, [&]() -> json { voided(m.type()); }));
+      return;
+    }
+    (*shared_done)(reply_from(m.id, [&] {
+      if (!planned_motion) return std::visit(Commands{*this, m.type(), epoch}, m.command);
+      if (const auto* play = std::get_if<api::Play>(&m.command)) return plan_waypoints(*play, m.type(), epoch);
+      return plan_and_go(m.command, m.type(), epoch);
+    }));
   });
   if (!queued)
     (*shared_done)(reply_from(m.id, [&]() -> json {
@@ -571,13 +591,13 @@ void Station::check_joint_deg(std::string_view where, size_t joint, double deg) 
     throw std::invalid_argument(fmt::format("{}: \"deg\"[{}] = {} is outside the joint's range [{:.2f}, {:.2f}] deg", where, joint, deg, lo, hi));
 }
 
-void Station::start_plan(std::string_view type, std::shared_ptr<Plan> plan, double speed, std::uint64_t epoch) {
+void Station::start_plan(std::string_view type, std::shared_ptr<Plan> plan, double speed, std::uint64_t epoch, Mode mode) {
   const StationState state = snapshot().state;
   if (state != StationState::armed && state != StationState::hold && state != StationState::moving)
     throw CommandError(api::ErrorCode::bad_state, fmt::format("{}: the station is {}; arm it first", type, to_string(state)));
   std::lock_guard lock(inbox_mu_);
   if (epoch != estop_epoch_.load()) voided(type);
-  inbox_.mode = Mode::trajectory;
+  inbox_.mode = mode;
   inbox_.has_input = false;
   inbox_.plan = std::move(plan);
   inbox_.play = Inbox::PlayCommand::start;

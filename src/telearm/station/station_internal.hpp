@@ -56,6 +56,7 @@ inline Mode mode_from(api::ModeName m) {
     case api::ModeName::restricted: return Mode::restricted;
     case api::ModeName::constrained: return Mode::constrained;
     case api::ModeName::trajectory: return Mode::trajectory;
+    case api::ModeName::planned: return Mode::planned;
   }
   return Mode::direct;
 }
@@ -66,15 +67,32 @@ inline api::ModeName api_mode(Mode m) {
     case Mode::restricted: return api::ModeName::restricted;
     case Mode::constrained: return api::ModeName::constrained;
     case Mode::trajectory: return api::ModeName::trajectory;
+    case Mode::planned: return api::ModeName::planned;
   }
   return api::ModeName::direct;
 }
 /// The modes' names, in the registry's order (the welcome lists them).
 inline std::vector<std::string> mode_names() {
   std::vector<std::string> out;
-  for (api::ModeName m : {api::ModeName::direct, api::ModeName::inverse, api::ModeName::restricted, api::ModeName::constrained, api::ModeName::trajectory})
+  for (api::ModeName m : {api::ModeName::direct, api::ModeName::inverse, api::ModeName::restricted, api::ModeName::constrained, api::ModeName::trajectory,
+                         api::ModeName::planned})
     out.emplace_back(api::to_string(m));
   return out;
+}
+
+/// The joint speed and acceleration limits trajectories are timed with: 80 % of the servo's
+/// (ServoLimits; 0 entries: the model's max_velocity, else 1 rad/s, and 4 rad/s^2), so the servo
+/// following them always keeps up.
+inline void playback_limits(const RobotModel& model, const motion::ServoLimits& limits, Eigen::VectorXd& vmax, Eigen::VectorXd& amax) {
+  const int dof = model.dof();
+  vmax.resize(dof);
+  amax.resize(dof);
+  for (int i = 0; i < dof; ++i) {
+    const std::size_t u = static_cast<std::size_t>(i);
+    const double v = limits.max_velocity_rad_s[u], a = limits.max_acceleration_rad_s2[u];
+    vmax[i] = 0.8 * (v > 0 ? v : (model.actuated_joint(i).max_velocity > 0 ? model.actuated_joint(i).max_velocity : 1.0));
+    amax[i] = 0.8 * (a > 0 ? a : 4.0);
+  }
 }
 
 inline json vec3(const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); }
@@ -112,6 +130,10 @@ struct Station::Plan {
   std::vector<std::array<double, kMaxDof>> sample_q;  // recorded
   double duration_s = 0;
   int count = 0;  // waypoints or samples
+  // A planned path (`execute`, the planned mode): checked against the scene, so it is followed
+  // at its own timing (the clearance guard still stops it, but does not slow it).
+  bool checked = false;
+  std::uint64_t planned_id = 0;
 };
 
 }  // namespace telearm::station

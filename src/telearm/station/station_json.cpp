@@ -3,10 +3,14 @@
 #include "telearm/station/station.hpp"
 
 #include "telearm/kinematics/forward_kinematics.hpp"
+#include "telearm/kinematics/jacobian.hpp"
 #include "telearm/model/mesh_reference.hpp"
+#include "telearm/planning/collision_model.hpp"
+#include "telearm/planning/planner.hpp"
 #include "telearm/station/recorder.hpp"
 #include "telearm/station/station_internal.hpp"
 
+#include <Eigen/SVD>
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -141,6 +145,38 @@ json detail::health_json(const StationSnapshot& s) {
   };
 }
 
+namespace {
+// The commanded arm's closest pair, or null when nothing is there to measure.
+json clearance_json(const StationSnapshot& s) {
+  if (!std::isfinite(s.clearance_mm)) return nullptr;
+  const auto v = [](const std::array<double, 3>& p) { return json::array({p[0], p[1], p[2]}); };
+  return {{"distance_mm", s.clearance_mm},
+          {"contact", s.clearance_contact},
+          {"between", std::string(s.clearance_between.data())},
+          {"point_a_mm", v(s.clearance_a_mm)},
+          {"point_b_mm", v(s.clearance_b_mm)}};
+}
+
+// The tool point's velocity-manipulability ellipsoid for unit joint speed: { v = J_v qd : |qd| <= 1 },
+// J_v the position rows of the geometric Jacobian (mm/s per rad/s). Its semi-axes are J_v's left
+// singular vectors scaled by the singular values; one shrinks to 0 at a singularity.
+json ellipsoid_json(const StationSnapshot& s, const RobotModel& model) {
+  FkWorkspace fk(model);
+  forward_kinematics(model, std::span<const double>(s.q_commanded_rad.data(), static_cast<size_t>(s.dof)), fk);
+  Jacobian J(6, model.dof());
+  geometric_jacobian(model, fk, J);
+  const Eigen::MatrixXd Jv = J.topRows(3);
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(Jv, Eigen::ComputeFullU);
+  json radii = json::array(), axes = json::array();
+  const Eigen::VectorXd sv = svd.singularValues();
+  for (int k = 0; k < 3; ++k) {
+    radii.push_back(k < sv.size() ? sv[k] : 0.0);
+    axes.push_back(vec3(svd.matrixU().col(k)));
+  }
+  return {{"radii_mm_s", radii}, {"axes", axes}};
+}
+}  // namespace
+
 json Station::state() {
   json j = state_to_json(snapshot(), model_);
   std::lock_guard lock(scene_mu_);
@@ -212,6 +248,8 @@ json Station::state_to_json(const StationSnapshot& s, const RobotModel& model) {
                           {"frame_commanded", s.T_base_jaw_commanded.m},
                           {"frame_measured", s.T_base_jaw_measured.m}};
   }
+  j["clearance"] = clearance_json(s);
+  j["ellipsoid"] = ellipsoid_json(s, model);
   j.update(health_json(s));
   return j;
 }
@@ -253,6 +291,11 @@ json Station::welcome() {
   w.rate_hz = options_.rate_hz;
   w.modes = mode_names();
   w.recording_available = recorder_ != nullptr;
+  if (collision_model_)
+    w.planning = {{"algorithms", planning::planner_names()},
+                  {"slow_within_mm", options_.limits.clearance_slow_mm},
+                  {"stop_at_mm", options_.limits.clearance_stop_mm},
+                  {"collision_geometry", collision_model_->capsules() ? "capsules" : "urdf"}};
   {
     std::lock_guard lock(scene_mu_);
     if (!grasped_id_.empty()) w.grasped = grasped_id_;

@@ -54,8 +54,17 @@ json valid(const MessageSpec& spec, int dof, std::mt19937& rng, bool all) {
       case FieldKind::array: m[n] = json::array({{{"deg", json::array({u(rng)})}}}); break;
     }
   }
-  // wait_until needs one of its conditions.
+  // wait_until needs one of its conditions; plan exactly one goal; cspace_slice two joints.
   if (spec.type == WaitUntil::kType && !m.contains("state") && !m.contains("settled")) m["settled"] = true;
+  if (spec.type == PlanPath::kType) {
+    if (m.contains("joints_deg")) {
+      m.erase("position_mm");
+      m.erase("zyx_deg");
+    } else {
+      m["joints_deg"] = json(std::vector<double>(static_cast<std::size_t>(dof), 0.0));
+    }
+  }
+  if (spec.type == CspaceSlice::kType) m["joints"] = json::array({static_cast<int>(u(rng) * 100) % (dof - 1), dof - 1});
   return m;
 }
 
@@ -145,7 +154,7 @@ TEST(ApiCommands, OperatorEventsAreWhatTheOperatorDidNotTheMotionInputs) {
   for (const MessageSpec& spec : messages())
     if (is_operator_event(decode(valid(spec, 6, rng, true), 6).command)) events.insert(spec.type);
   const std::set<std::string_view> expected = {"reset", "arm", "disarm", "mode", "stop", "scene_set", "scene_add",
-                                               "scene_update", "scene_remove", "play", "grasp", "release", "replay"};
+                                               "scene_update", "scene_remove", "play", "grasp", "release", "replay", "execute"};
   EXPECT_EQ(events, expected);
 }
 

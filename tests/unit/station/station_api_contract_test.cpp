@@ -46,6 +46,7 @@ json example(const api::FieldSpec& f, const json& home_deg) {
     case K::choice: return std::string(f.choices.front());
     case K::numbers: {
       if (f.count == 3) return json::array({0, 0, 0});
+      if (f.count == 2) return json::array({0, 1});  // cspace_slice's two joints
       if (f.name == "deg") return home_deg;
       return json(std::vector<double>(home_deg.size(), 0.0));
     }
@@ -170,6 +171,7 @@ TEST_P(StationApiContract, EveryValidMessageGetsAWellFormedReply) {
     for (const api::FieldSpec& f : spec.fields)
       if (f.required) m[std::string(f.name)] = example(f, home);
     if (spec.type == "scene_set") m["scene"] = {{"version", 1}, {"items", json::array()}};
+    if (spec.type == "plan") m["joints_deg"] = home;  // one goal (both are optional fields)
     if (spec.type == "scene_add" || spec.type == "scene_update")
       m["item"] = {{"kind", "keep_out_sphere"}, {"center_mm", {300, 300, 300}}, {"radius_mm", 10}};
     const json r = handle(m);

@@ -291,7 +291,8 @@ TEST_F(StationTest, KeepOutSphereAcrossThePathIsNeverEntered) {
   const StationSnapshot s = station->snapshot();
   EXPECT_GT(tool_position(s).y(), reachable_pose(*station, -30).translation().y() + 20)
       << "it moved along the drag (slid or stopped at the surface, not frozen at the start)";
-  EXPECT_LT((tool_position(s) - centre).norm(), radius + 40) << "it got as far as the sphere";
+  // As far as the sphere, or (sliding around it, as the thesis's obstacle experiment does) beyond.
+  EXPECT_GT(tool_position(s).y(), centre.y() - radius - 40) << "it got as far as the sphere";
 }
 
 TEST_F(StationTest, WaypointsPlayPauseResumeAndArrive) {

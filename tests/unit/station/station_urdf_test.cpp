@@ -336,7 +336,11 @@ std::vector<json> mesh_visuals_for(const std::string& filename) {
   if (at == std::string::npos) throw std::runtime_error("so101_class.urdf changed: no gripper mesh visual");
   xml.replace(at, from.size(), "<mesh filename=\"" + filename + "\" scale=\"0.001 0.001 0.001\"/>");
   const RobotModel model = model_from_urdf_string(xml);
-  Station st(model, Calibration::default_for(model), make_backend("sim", {}), StationOptions{});
+  // The renamed meshes are not files: the visuals only, without collision geometry (which would
+  // refuse the missing files).
+  StationOptions options;
+  options.collision = false;
+  Station st(model, Calibration::default_for(model), make_backend("sim", {}), options);
   st.start(5s);
   if (!st.wait_for([](const StationSnapshot& x) { return x.frame_count > 0; }, 3s)) throw std::runtime_error("no state");
   std::vector<json> out;

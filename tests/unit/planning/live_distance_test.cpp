@@ -1,0 +1,101 @@
+// The live clearance (CollisionChecker::live_distance, what the station's guard asks every
+// control cycle) against the exact FCL distance on the full meshes: never more than it (the guard
+// may stop early, never late), and not far below it (within the coarse meshes' error bound plus
+// the traversal's), over seeded random SO-101 configurations among spheres and boxes.
+#include "planning_test_support.hpp"
+
+#include "telearm/model/builtin_models.hpp"
+#include "telearm/model/urdf_import.hpp"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <iostream>
+#include <random>
+
+namespace telearm::planning {
+namespace {
+
+TEST(LiveDistance, NeverExceedsTheExactDistanceOnTheSo101Meshes) {
+  const RobotModel robot = load_urdf_model(builtin_model_urdf_path("so101"));
+  const auto model = CollisionModel::build(robot);
+  double coarse_error = 0;
+  int coarse_triangles = 0, triangles = 0;
+  for (const CollisionLink& l : model->links())
+    for (const CollisionBody& b : l.bodies) {
+      if (b.kind != BodyKind::mesh) continue;
+      ASSERT_TRUE(b.coarse) << b.source;
+      coarse_error = std::max(coarse_error, b.coarse_error_mm);
+      coarse_triangles += b.coarse_triangles;
+      triangles += b.triangles;
+    }
+  EXPECT_LT(coarse_triangles, triangles / 2) << "the coarse meshes are what makes the live query fast";
+  std::mt19937_64 rng(0x11fe);
+  std::uniform_real_distribution<double> u(-1, 1);
+  int compared = 0, near = 0;
+  double worst_gap = 0;
+  std::chrono::duration<double> live_time{0}, exact_time{0};
+  for (int scene_no = 0; scene_no < 4; ++scene_no) {
+    std::vector<Obstacle> scene;
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Vector3d c(200 + 150 * u(rng), 200 * u(rng), 150 + 120 * u(rng));
+      if (k % 2 == 0) scene.push_back({"s" + std::to_string(k), SphereObstacle{c, 25 + 15 * u(rng)}});
+      else scene.push_back({"b" + std::to_string(k), box_between(c - Eigen::Vector3d(30, 30, 30), c + Eigen::Vector3d(30, 30, 30))});
+    }
+    scene.push_back({"table", box_between(Eigen::Vector3d(-400, -400, -30), Eigen::Vector3d(400, 400, -8))});
+    const CollisionChecker checker(model, scene);
+    CheckerWorkspace ws(checker);
+    for (int i = 0; i < 30; ++i) {
+      Eigen::VectorXd q(robot.dof());
+      for (int j = 0; j < robot.dof(); ++j)
+        q[j] = std::uniform_real_distribution<double>(robot.actuated_joint(j).min, robot.actuated_joint(j).max)(rng);
+      // The scene part only: the exact distance over the obstacles (live self pairs of two
+      // meshes are contact checks, compared below through is_valid).
+      const auto t0 = std::chrono::steady_clock::now();
+      const Clearance live = checker.live_distance(as_span(q), ws);
+      const auto t1 = std::chrono::steady_clock::now();
+      const Clearance exact = checker.distance(as_span(q), ws);
+      const auto t2 = std::chrono::steady_clock::now();
+      live_time += t1 - t0;
+      exact_time += t2 - t1;
+      if (!live.pair.valid() || !exact.pair.valid()) continue;
+      // The witness points are in the base frame: as far apart as the distance says (before the
+      // live query's error bound is taken off), and on the obstacle for a sphere.
+      for (const Clearance* c : {&live, &exact}) {
+        if (c->contact) continue;
+        const double gap = (c->point_a_mm - c->point_b_mm).norm();
+        if (c == &exact) {
+          EXPECT_NEAR(gap, c->distance_mm, 1e-3) << checker.describe(c->pair);
+        } else {
+          EXPECT_GE(gap + 1e-6, c->distance_mm) << checker.describe(c->pair);
+        }
+        const auto* s = c->pair.self() ? nullptr : std::get_if<SphereObstacle>(&scene[static_cast<size_t>(c->pair.obstacle)].shape);
+        if (s) {
+          EXPECT_NEAR((c->point_b_mm - s->center_mm).norm(), s->radius_mm, 1e-3) << checker.describe(c->pair);
+        }
+      }
+      // The live answer covers the scene pairs exactly-or-lower and the self pairs of two meshes
+      // by contact only, so it can only be compared where the exact closest pair is a scene one.
+      if (exact.pair.self() && !exact.contact) continue;
+      // ... and the live query leaves out the links no joint moves (the base on the table).
+      if (model->links()[static_cast<size_t>(exact.pair.link_a)].depth == 0) continue;
+      ++compared;
+      EXPECT_LE(live.distance_mm, exact.distance_mm + 1e-6) << "scene " << scene_no << " q " << q.transpose() << ": live "
+                                                            << checker.describe(live.pair) << " " << live.distance_mm << ", exact "
+                                                            << checker.describe(exact.pair) << " " << exact.distance_mm;
+      if (exact.distance_mm < 50) {
+        ++near;
+        worst_gap = std::max(worst_gap, exact.distance_mm - live.distance_mm);
+      }
+    }
+  }
+  EXPECT_GT(compared, 40);
+  EXPECT_GT(near, 10);
+  EXPECT_LE(worst_gap, 2 * coarse_error + 1.0 + 1e-6) << "the live distance is within its error bound of the exact one";
+  std::cout << "live vs exact on the SO-101: " << compared << " compared (" << near << " within 50 mm), worst gap " << worst_gap
+            << " mm (bound " << 2 * coarse_error + 1 << "), " << coarse_triangles << " of " << triangles << " triangles, live "
+            << live_time.count() * 1e3 << " ms, exact " << exact_time.count() * 1e3 << " ms in all\n";
+}
+
+}  // namespace
+}  // namespace telearm::planning
