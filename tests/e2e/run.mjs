@@ -481,10 +481,12 @@ e2e('planning views: plan around a keep-out sphere, preview, IK branch ghosts, C
   const slice = await lastReply(page, 'cspace_slice');
   assert.ok(slice.ok, JSON.stringify(slice));
   assert.deepEqual(slice.joints, [0, 1]);
+  assert.deepEqual(slice.names, welcome.model.joints.slice(0, 2).map((j) => j.name));
   assert.equal(slice.blocked.length, 32 * 32);
   const blockedCount = [...slice.blocked].filter((c) => c === '1').length;
   const cs = await tid(page, 'cspace').evaluate((e) => ({ ...e.dataset }));
   assert.ok(blockedCount > 0 && blockedCount < 32 * 32, `${blockedCount} blocked cells`);
+  assert.equal(slice.blocked_count, blockedCount);
   assert.equal(Number(cs.blocked), blockedCount);
   assert.equal(Number(cs.pathPoints), plan.samples_deg.length);
   // Pixels: a blocked and a free cell's centres (away from the path and the dot) have the two shades.
@@ -622,6 +624,32 @@ e2e('scene panel: fields edited in a row keep every edit', async ({ open }) => {
     await waitFor(page, (w) => { const it = window.telearm.scene.items[0]; return [...it.center_mm, it.radius_mm].every((g, i) => Math.abs(g - w[i]) < 0.01); },
       want, 3000, `round ${round}: the sphere at (${want.slice(0, 3)}) r ${want[3]}`);
   }
+}, { robot: 'sim' });
+
+// The planner's two other obstacle kinds (docs/api.md, scene): a keep-out cylinder and a
+// triangle mesh, added over the page's connection, are listed and drawn where the items say.
+e2e('scene: a keep-out cylinder and a keep-out mesh are listed and drawn where they are', async ({ open }) => {
+  const { page } = await open();
+  await waitLeaseYou(page);
+  const cyl = { id: 'pole', kind: 'keep_out_cylinder', center_mm: [150, -100, 120], axis: [1, 0, 0], radius_mm: 20, length_mm: 200 };
+  const verts = [[100, 100, 50], [180, 100, 50], [100, 160, 50], [100, 100, 130]];
+  const mesh = { id: 'tet', kind: 'keep_out_mesh', vertices_mm: verts, triangles: [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]] };
+  for (const item of [cyl, mesh]) {
+    const r = await page.evaluate((item) => window.telearm.send({ type: 'scene_add', item }), item);
+    assert.ok(r.ok, `scene_add ${item.kind}: ${r.code} ${r.error}`);
+  }
+  await waitFor(page, () => window.telearm.drawnItemBox('pole') && window.telearm.drawnItemBox('tet'), null, 5000, 'both items drawn');
+  assert.match(await tid(page, 'scene-item-pole').textContent(), /keep-out cylinder r 20 × 200/);
+  assert.match(await tid(page, 'scene-item-tet').textContent(), /keep-out mesh \(4 triangles\)/);
+  // The cylinder along x: 200 long, 40 across (its 28 facets touch the circle, so within 0.7 mm).
+  const cb = await page.evaluate(() => window.telearm.drawnItemBox('pole'));
+  const near = (a, b, tol, what) => a.forEach((v, i) => assert.ok(Math.abs(v - b[i]) <= tol, `${what}: ${a.map((x) => x.toFixed(2))} vs ${b}`));
+  near(cb.min, [50, -120, 100], 0.7, 'cylinder box min');
+  near(cb.max, [250, -80, 140], 0.7, 'cylinder box max');
+  // The mesh: exactly its vertices' box.
+  const mb = await page.evaluate(() => window.telearm.drawnItemBox('tet'));
+  near(mb.min, [100, 100, 50], 0.01, 'mesh box min');
+  near(mb.max, [180, 160, 130], 0.01, 'mesh box max');
 }, { robot: 'sim' });
 
 /** Types a pose into the six Tool pose fields (without pressing Go). */

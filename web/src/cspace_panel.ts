@@ -48,8 +48,9 @@ export class CspacePanel {
       $('cs-status').textContent = `the slice has ${typeof s.blocked === 'string' ? s.blocked.length : 'no'} cells, expected ${n}×${n}`;
       return;
     }
-    this.slice = { joints: s.joints, cells: n, lo_deg: s.lo_deg, hi_deg: s.hi_deg, fixed_deg: s.fixed_deg, blocked: s.blocked };
+    this.slice = { joints: s.joints, names: s.names, cells: n, lo_deg: s.lo_deg, hi_deg: s.hi_deg, fixed_deg: s.fixed_deg, blocked: s.blocked, blocked_count: s.blocked_count };
     const blocked = [...s.blocked].filter((c) => c === '1').length;
+    if (s.blocked_count !== undefined && s.blocked_count !== blocked) this.app.note(`cspace_slice: blocked_count ${s.blocked_count} but ${blocked} cells are '1'`, 'error');
     const cv = $<HTMLCanvasElement>('cspace');
     cv.dataset.blocked = String(blocked);
     cv.dataset.cells = String(n);
@@ -115,16 +116,17 @@ export class CspacePanel {
     g.drawImage(this.map, x0, y0, pw, ph);
     g.strokeStyle = GRID; g.lineWidth = 1; g.strokeRect(x0 + 0.5, y0 + 0.5, pw - 1, ph - 1);
     const [i, j] = s.joints;
+    const name = (k: 0 | 1) => s.names?.[k] ?? this.names[s.joints[k]] ?? `q${s.joints[k] + 1}`;
     const X = (q: number) => x0 + ((q - s.lo_deg[0]) / (s.hi_deg[0] - s.lo_deg[0])) * pw;
     const Y = (q: number) => y0 + ph - ((q - s.lo_deg[1]) / (s.hi_deg[1] - s.lo_deg[1])) * ph;
     // Axes: names and degree ranges.
     g.fillStyle = '#c8cedc'; g.font = '11px system-ui, sans-serif';
     g.textAlign = 'left'; g.fillText(`${s.lo_deg[0].toFixed(0)}°`, x0, y0 + ph + 12);
     g.textAlign = 'right'; g.fillText(`${s.hi_deg[0].toFixed(0)}°`, x0 + pw, y0 + ph + 12);
-    g.textAlign = 'center'; g.fillText(`${this.names[i] ?? `q${i + 1}`} (x)`, x0 + pw / 2, y0 + ph + 25);
+    g.textAlign = 'center'; g.fillText(`${name(0)} (x)`, x0 + pw / 2, y0 + ph + 25);
     g.textAlign = 'right'; g.fillText(`${s.hi_deg[1].toFixed(0)}°`, x0 - 3, y0 + 10); g.fillText(`${s.lo_deg[1].toFixed(0)}°`, x0 - 3, y0 + ph);
     g.save(); g.translate(12, y0 + ph / 2); g.rotate(-Math.PI / 2); g.textAlign = 'center';
-    g.fillText(`${this.names[j] ?? `q${j + 1}`} (y)`, 0, 0); g.restore();
+    g.fillText(`${name(1)} (y)`, 0, 0); g.restore();
     // The plan, projected on the two joints.
     let pathPoints = 0;
     const p = this.plan;

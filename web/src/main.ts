@@ -61,7 +61,7 @@ new JogInput(app, joints, () => bar.estop());
 let fps = 0, statesPerS = 0, drawsPerS = 0, frameMs = 0;
 interface TelearmGlobal { readonly lastState: StateMsg | null; readonly welcome: Welcome | null; readonly fps: number; readonly drawsPerS: number; readonly frameMs: number; readonly statesPerS: number; readonly stateCount: number;
   readonly scene: SceneDoc; readonly log: unknown[]; readonly notes: Note[]; readonly connected: boolean; send(msg: Msg): Promise<Reply>; toScreen(p: number[]): number[];
-  drawnItemPosition(id: string): number[] | null;
+  drawnItemPosition(id: string): number[] | null; drawnItemBox(id: string): { min: number[]; max: number[] } | null;
   readonly visuals: VisualsStatus & { capsules: number; balls: number }; visualBox(i: number, arm?: 'measured' | 'commanded'): ShapeBox | null;
   meshGeometry(i: number): MeshGeometryInfo | null; readonly renderInfo: { triangles: number; calls: number; pixelRatio: number };
   readonly planView: PlanViewInfo; ghostFrames(q_deg: number[]): number[][] | null; readonly plan: Plan | null; readonly branches: IkBranch[]; readonly slice: CspaceSlice | null }
@@ -79,6 +79,8 @@ const api: TelearmGlobal = {
   get notes() { return messages.notes; },
   /** Where the 3D view draws a scene item (mm): a grasped object follows the tool. */
   drawnItemPosition: (id: string) => view.drawnItemPosition(id),
+  /** The box (mm) of the meshes the 3D view draws for a scene item, as placed. */
+  drawnItemBox: (id: string) => view.drawnItemBox(id),
   get connected() { return conn.connected; },
   send: (msg: Msg) => conn.send(msg),
   /** Screen position (CSS px, page coordinates) of a model-frame point (mm): for tests driving the gizmo. */
@@ -117,7 +119,7 @@ conn.onWelcome = (w) => {
   planning.onWelcome(w);
   cspace.onWelcome(w);
   planView.setModel(w.model.joints.map((j, i) => j.frame ?? i), w.model.gripper_joint?.frame ?? -1,
-    w.model.joints.map((j) => (j.T_frame_axis?.length === 12 ? j.T_frame_axis : undefined)), w.planning);
+    w.model.joints.map((j) => (j.T_frame_axis?.length === 12 ? j.T_frame_axis : undefined)), w.planning ?? undefined);
   bar.updateLease();
   void calibration.onWelcome(w);
 };

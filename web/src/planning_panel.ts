@@ -3,6 +3,7 @@
 // and Branches (every IK solution of the pose target, drawn as ghosts; picking one makes it the
 // joint goal). Plan never moves the arm: its tool path is drawn and the ghost runs along it until
 // Execute (the operator's click) or Clear. The clearance read-out sits in "Mode & arming".
+import type { PlanMsg } from './api_types';
 import type { App } from './app';
 import type { CspacePanel } from './cspace_panel';
 import { clearanceBand, type PlanView } from './plan_view';
@@ -34,6 +35,7 @@ export class PlanningPanel {
 
   onWelcome(w: Welcome): void {
     this.dof = w.model.joints.length;
+    // The welcome's names: the registry checks them against its own list (bad_message otherwise).
     const sel = $<HTMLSelectElement>('plan-algorithm');
     const algos = w.planning?.algorithms?.length ? w.planning.algorithms : ['rrt_connect'];
     const was = sel.value;
@@ -56,6 +58,11 @@ export class PlanningPanel {
       return el;
     });
     this.goalFilled = this.goalInputs.every((el) => el.value !== '');
+    // `telearm run --no-collision`: no collision model, so nothing to plan, branch-check or slice.
+    const off = w.planning === null;
+    for (const id of ['plan-plan', 'plan-branches', 'cs-slice']) $(id).toggleAttribute('disabled', off);
+    if (off) this.status('planning is off: the station runs without collision checking (--no-collision)');
+    else if (!this.plan) this.status('no plan');
   }
 
   /** The goal as the selected source gives it, or a message saying what is missing. */
@@ -89,7 +96,7 @@ export class PlanningPanel {
     if (!(budget >= 0.01 && budget <= 10)) { this.status(`plan: the time budget must be 0.01..10 s, got "${$<HTMLInputElement>('plan-budget').value}"`, true); return; }
     if (seed !== undefined && !(Number.isInteger(seed) && seed >= 0 && seed <= 2147483647)) { this.status(`plan: the seed must be an integer 0..2147483647, got "${seedText}"`, true); return; }
     this.status('planning…');
-    const r = await this.app.send({ type: 'plan', ...goal, algorithm: $<HTMLSelectElement>('plan-algorithm').value, time_budget_s: budget,
+    const r = await this.app.send({ type: 'plan', ...goal, algorithm: $<HTMLSelectElement>('plan-algorithm').value as PlanMsg['algorithm'], time_budget_s: budget,
       ...(seed !== undefined ? { seed } : {}) });
     if (!r.ok) {
       this.setPlan(null);
@@ -111,7 +118,7 @@ export class PlanningPanel {
     el.dataset.planPoints = String(this.planView.info().toolPathPoints);
     el.dataset.waypoints = plan ? String(plan.waypoints_deg.length) : '0';
     if (plan) this.status(`plan ${plan.id} (${plan.algorithm}): ${plan.waypoints_deg.length} waypoints, ${fmt(plan.duration_s, 2)} s long, ` +
-      `planned in ${fmt(plan.planning_time_s * 1000, 1)} ms${running ? ' — running' : ' — Execute runs it'}`);
+      `planned in ${fmt(plan.planning_time_s * 1000, 1)} ms${plan.checks !== undefined ? ` (${plan.checks} collision checks)` : ''}${running ? ' — running' : ' — Execute runs it'}`);
     else this.status('no plan');
     this.updateButtons(this.app.conn.lastState);
   }

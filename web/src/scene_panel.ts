@@ -7,12 +7,15 @@ import { itemPosition } from './view3d';
 import { $, fmt, Throttle, vec } from './ui';
 import type { SceneDoc, SceneItem } from './types';
 
-const itemPrefix = { keep_out_sphere: 'sphere', keep_out_box: 'box', keep_in_box: 'keepin', plane: 'plane', line: 'line', object: 'obj' };
+const itemPrefix = { keep_out_sphere: 'sphere', keep_out_box: 'box', keep_in_box: 'keepin', keep_out_cylinder: 'cyl', keep_out_mesh: 'mesh',
+  plane: 'plane', line: 'line', object: 'obj' };
 
 function itemLabel(it: SceneItem): string {
   switch (it.kind) {
     case 'keep_out_sphere': return `keep-out sphere r ${fmt(it.radius_mm, 0)}`;
     case 'keep_out_box': return 'keep-out box';
+    case 'keep_out_cylinder': return `keep-out cylinder r ${fmt(it.radius_mm, 0)} × ${fmt(it.length_mm, 0)}`;
+    case 'keep_out_mesh': return `keep-out mesh (${it.triangles?.length ?? 0} triangles)`;
     case 'keep_in_box': return 'keep-in box';
     case 'plane': return `plane n (${vec(it.normal, 2)})`;
     case 'line': return 'line';
@@ -168,14 +171,14 @@ export class ScenePanel {
       head.append(name, sel, del);
       row.appendChild(head);
       const p = itemPosition(it);
-      if (p && it.kind !== 'keep_out_box' && it.kind !== 'keep_in_box') {
+      if (p && it.kind !== 'keep_out_box' && it.kind !== 'keep_in_box' && it.kind !== 'keep_out_mesh') {
         const fields = document.createElement('div');
         fields.className = 'row';
         ['x', 'y', 'z'].forEach((a, i) => {
           fields.append(numberInput(`scene-${a}-${id}`, p[i], `${a} (mm)`, (v) => {
             const cur = this.latestItem(id, it);
             const q = itemPosition(cur)!; q[i] = v;
-            if (cur.kind === 'keep_out_sphere') this.updateItem(id, { ...cur, center_mm: q });
+            if (cur.kind === 'keep_out_sphere' || cur.kind === 'keep_out_cylinder') this.updateItem(id, { ...cur, center_mm: q });
             else if (cur.kind === 'plane' || cur.kind === 'line') this.updateItem(id, { ...cur, point_mm: q });
             else if (cur.kind === 'object') this.updateItem(id, { ...cur, position_mm: q });
           }));

@@ -26,6 +26,10 @@ export interface ModelInfo { name: string; dof: number; joints: JointInfo[]; gri
 export type SceneItem =
   | { id?: string; kind: 'keep_out_sphere'; center_mm: number[]; radius_mm: number }
   | { id?: string; kind: 'keep_out_box' | 'keep_in_box'; min_mm: number[]; max_mm: number[] }
+  /** A keep-out cylinder: its length centred on center_mm along the unit axis. */
+  | { id?: string; kind: 'keep_out_cylinder'; center_mm: number[]; axis: number[]; radius_mm: number; length_mm: number }
+  /** A keep-out triangle mesh in the base frame (mm). */
+  | { id?: string; kind: 'keep_out_mesh'; vertices_mm: number[][]; triangles: number[][] }
   | { id?: string; kind: 'plane'; point_mm: number[]; normal: number[] }
   | { id?: string; kind: 'line'; point_mm: number[]; direction: number[] }
   | { id?: string; kind: 'object'; shape: 'box' | 'sphere' | 'cylinder'; size_mm?: number[]; radius_mm?: number;
@@ -34,14 +38,17 @@ export type SceneItem =
 export interface SceneDoc { version: number; items: SceneItem[] }
 
 /** welcome.planning (docs/api.md): the planner's algorithms and the clearance thresholds (mm). */
-export interface PlanningInfo { algorithms: string[]; slow_within_mm: number; stop_at_mm: number }
+export interface PlanningInfo { algorithms: string[]; slow_within_mm: number; stop_at_mm: number;
+  /** What the arm collides with: capsules around the links (DH models) or the URDF's collision shapes. */
+  collision_geometry?: 'capsules' | 'urdf' }
 
 export interface Welcome {
   type: 'welcome'; api: number; client: number; model: ModelInfo; scene: SceneDoc;
   robot: string; firmware: string; telemetry_hz: number;
   /** The operating modes the station knows (the mode buttons list them). */
   modes?: string[];
-  planning?: PlanningInfo;
+  /** Null with `telearm run --no-collision` (no planning, no clearance). */
+  planning?: PlanningInfo | null;
 }
 
 /** The closest pair of the commanded arm and the scene (or itself), base frame, mm. */
@@ -53,11 +60,13 @@ export interface Ellipsoid { radii_mm_s: number[]; axes: number[][] }
 export interface Plan {
   id: number; algorithm: string; waypoints_deg: number[][]; duration_s: number; planning_time_s: number;
   samples_t_s: number[]; samples_deg: number[][]; tool_path_mm: number[][];
+  solve_time_s?: number; checks?: number; goals_valid?: number; padding_mm?: number;
 }
 /** One IK solution of a pose (ik_branches): free, or why not (e.g. which pair collides). */
 export interface IkBranch { joints_deg: number[]; free: boolean; why?: string }
 /** A 2-joint slice of the configuration space (cspace_slice): n*n '0'/'1', row r = joint j's cell r, column c = joint i's cell c. */
-export interface CspaceSlice { joints: number[]; cells: number; lo_deg: number[]; hi_deg: number[]; fixed_deg: number[]; blocked: string }
+export interface CspaceSlice { joints: number[]; names?: string[]; cells: number; lo_deg: number[]; hi_deg: number[]; fixed_deg: number[]; blocked: string;
+  blocked_count?: number }
 
 export interface ToolPose { position_mm: number[]; zyx_deg: number[] }
 
@@ -91,17 +100,4 @@ export interface Reply { type: 'reply'; id?: number | string; ok: boolean; code?
 /** What the page sends: exactly the station's messages, generated from its registry
  *  (api_types.ts, `telearm api-schema --typescript`), so a field the station does not know is a
  *  compile error here rather than a `bad_message` at run time. */
-export type Msg = ClientMessage | PlanningMsg;
-
-/**
- * The planning messages (issue 15) until the registry's generated api_types.ts has them: the
- * same shapes as docs/api.md gives them.
- */
-type PlanOptions = { id?: number | string; algorithm?: string; time_budget_s?: number; seed?: number };
-export type PlanningMsg =
-  | ({ type: 'plan'; joints_deg: number[] } & PlanOptions)
-  | ({ type: 'plan'; position_mm: number[]; zyx_deg: number[] } & PlanOptions)
-  | { type: 'execute'; id?: number | string }
-  | { type: 'ik_branches'; id?: number | string; position_mm: number[]; zyx_deg: number[] }
-  | { type: 'cspace_slice'; id?: number | string; joints: number[]; cells?: number; fixed_deg?: number[] }
-  | { type: 'mode'; id?: number | string; mode: 'planned' };
+export type Msg = ClientMessage;

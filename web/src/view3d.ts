@@ -521,6 +521,23 @@ export class View3D {
     return e ? e.obj.position.toArray() : null;
   }
 
+  /** The box (model frame, mm) of what the view draws for a scene item: its meshes' vertices as placed. */
+  drawnItemBox(id: string): { min: number[]; max: number[] } | null {
+    const e = this.items.get(id);
+    if (!e) return null;
+    this.root.updateMatrixWorld(true);
+    const toRoot = this.root.matrixWorld.clone().invert();
+    const b = new THREE.Box3(), v = new THREE.Vector3(), m = new THREE.Matrix4();
+    e.obj.traverse((o) => {
+      const mesh = o as THREE.Mesh;
+      if (!mesh.isMesh) return;
+      m.multiplyMatrices(toRoot, mesh.matrixWorld);
+      const p = mesh.geometry.getAttribute('position');
+      for (let k = 0; k < p.count; k++) b.expandByPoint(v.fromBufferAttribute(p, k).applyMatrix4(m));
+    });
+    return b.isEmpty() ? null : { min: b.min.toArray(), max: b.max.toArray() };
+  }
+
   /** Puts the grasped object at the commanded tool frame times its grasp offset. */
   private carryGrasped(): void {
     const e = this.grasped ? this.items.get(this.grasped) : undefined;
@@ -542,7 +559,8 @@ export class View3D {
       const id = item.id ?? '';
       seen.add(id);
       const cur = this.items.get(id);
-      const same = cur && cur.item.kind === item.kind && (item.kind !== 'object' || (cur.item as { shape?: string }).shape === item.shape);
+      const same = cur && cur.item.kind === item.kind && (item.kind !== 'object' || (cur.item as { shape?: string }).shape === item.shape)
+        && (item.kind !== 'keep_out_mesh' || cur.obj.userData.shapeKey === meshShapeKey(item));
       if (cur && same) {
         if (this.dragging && this.attached === id) continue; // the drag owns it until release
         cur.item = item;
@@ -573,6 +591,15 @@ export class View3D {
       case 'keep_out_sphere':
         obj.position.fromArray(item.center_mm);
         obj.scale.setScalar(Math.max(1e-3, item.radius_mm));
+        break;
+      case 'keep_out_cylinder':
+        obj.position.fromArray(item.center_mm);
+        obj.quaternion.setFromUnitVectors(Z_AXIS, new THREE.Vector3().fromArray(item.axis).normalize());
+        obj.scale.set(Math.max(1e-3, item.radius_mm), Math.max(1e-3, item.radius_mm), Math.max(1e-3, item.length_mm));
+        break;
+      case 'keep_out_mesh':
+        // The geometry is the vertices about their centroid (makeItemObject): a moved mesh moves the object.
+        obj.position.fromArray(meshCentroid(item.vertices_mm));
         break;
       case 'keep_out_box': case 'keep_in_box':
         obj.position.set((v(item.min_mm, 0) + v(item.max_mm, 0)) / 2, (v(item.min_mm, 1) + v(item.max_mm, 1)) / 2, (v(item.min_mm, 2) + v(item.max_mm, 2)) / 2);
@@ -608,7 +635,8 @@ function findItemId(o: THREE.Object3D | null): string | null {
 
 export function itemPosition(item: SceneItem): number[] | null {
   switch (item.kind) {
-    case 'keep_out_sphere': return item.center_mm.slice();
+    case 'keep_out_sphere': case 'keep_out_cylinder': return item.center_mm.slice();
+    case 'keep_out_mesh': return meshCentroid(item.vertices_mm);
     case 'keep_out_box': case 'keep_in_box': return item.min_mm.map((m, i) => (m + item.max_mm[i]) / 2);
     case 'plane': case 'line': return item.point_mm.slice();
     case 'object': return item.position_mm.slice();
@@ -619,7 +647,11 @@ export function moveItem(item: SceneItem, p: number[]): SceneItem {
   const r = (x: number) => Math.round(x * 10) / 10;
   const q = p.map(r);
   switch (item.kind) {
-    case 'keep_out_sphere': return { ...item, center_mm: q };
+    case 'keep_out_sphere': case 'keep_out_cylinder': return { ...item, center_mm: q };
+    case 'keep_out_mesh': {
+      const c = meshCentroid(item.vertices_mm);
+      return { ...item, vertices_mm: item.vertices_mm.map((v) => v.map((x, i) => r(x + q[i] - c[i]))) };
+    }
     case 'keep_out_box': case 'keep_in_box': {
       const c = itemPosition(item)!;
       return { ...item, min_mm: item.min_mm.map((m, i) => r(m + q[i] - c[i])), max_mm: item.max_mm.map((m, i) => r(m + q[i] - c[i])) };
@@ -636,6 +668,30 @@ function makeItemObject(item: SceneItem): THREE.Object3D {
       const g = new THREE.Group();
       g.add(new THREE.Mesh(new THREE.SphereGeometry(1, 28, 18), keepOut));
       g.add(new THREE.LineSegments(new THREE.WireframeGeometry(new THREE.SphereGeometry(1, 12, 8)), new THREE.LineBasicMaterial({ color: 0xff6b60, transparent: true, opacity: 0.5 })));
+      return g;
+    }
+    case 'keep_out_cylinder': {
+      const g = new THREE.Group();
+      const cyl = new THREE.CylinderGeometry(1, 1, 1, 28).rotateX(Math.PI / 2); // axis along the item's z
+      g.add(new THREE.Mesh(cyl, keepOut));
+      g.add(new THREE.LineSegments(new THREE.EdgesGeometry(cyl, 30), new THREE.LineBasicMaterial({ color: 0xff6b60, transparent: true, opacity: 0.6 })));
+      return g;
+    }
+    case 'keep_out_mesh': {
+      const g = new THREE.Group();
+      const c = meshCentroid(item.vertices_mm);
+      const n = item.vertices_mm.length;
+      const pos = new Float32Array(n * 3);
+      item.vertices_mm.forEach((v, k) => { for (let i = 0; i < 3; i++) pos[k * 3 + i] = (v[i] ?? 0) - c[i]; });
+      // Triangles that name a vertex the list does not have are left out (the station refuses them anyway).
+      const idx = item.triangles.filter((t) => t.length === 3 && t.every((k) => Number.isInteger(k) && k >= 0 && k < n)).flat();
+      const geo = new THREE.BufferGeometry();
+      geo.setAttribute('position', new THREE.BufferAttribute(pos, 3));
+      geo.setIndex(idx);
+      geo.computeVertexNormals();
+      g.add(new THREE.Mesh(geo, new THREE.MeshStandardMaterial({ color: 0xff3b30, transparent: true, opacity: 0.28, depthWrite: false, roughness: 0.8, side: THREE.DoubleSide })));
+      g.add(new THREE.LineSegments(new THREE.EdgesGeometry(geo, 20), new THREE.LineBasicMaterial({ color: 0xff6b60, transparent: true, opacity: 0.6 })));
+      g.userData.shapeKey = meshShapeKey(item);
       return g;
     }
     case 'keep_out_box': {
@@ -667,4 +723,17 @@ function makeItemObject(item: SceneItem): THREE.Object3D {
       return new THREE.Mesh(cyl, mat);
     }
   }
+}
+
+/** A keep-out mesh's centroid (mean of its vertices, mm): where the view places it and the gizmo holds it. */
+function meshCentroid(vertices: number[][]): number[] {
+  const c = [0, 0, 0];
+  for (const v of vertices) for (let i = 0; i < 3; i++) c[i] += Number.isFinite(v[i]) ? v[i] : 0;
+  return vertices.length ? c.map((x) => x / vertices.length) : c;
+}
+
+/** A keep-out mesh's shape whatever its place: its triangles and its vertices about the centroid (0.01 mm). */
+function meshShapeKey(item: { vertices_mm: number[][]; triangles: number[][] }): string {
+  const c = meshCentroid(item.vertices_mm);
+  return JSON.stringify([item.triangles, item.vertices_mm.map((v) => v.map((x, i) => Math.round((x - c[i]) * 100)))]);
 }
