@@ -1339,6 +1339,9 @@ function writeFallbackUrdf() {
   fallbackDir = fs.mkdtempSync(path.join(os.tmpdir(), 'telearm-e2e-meshes-'));
   fs.mkdirSync(path.join(fallbackDir, 'meshes'));
   fs.copyFileSync(path.join(dataDir, 'meshes', 'lower_arm_m_yup.dae'), path.join(fallbackDir, 'meshes', 'lower_arm_m_yup.dae'));
+  // The base's <collision> mesh: the station builds the planner's collision model from it and
+  // refuses a URDF whose collision mesh it cannot read (this case is about the visuals only).
+  fs.copyFileSync(path.join(dataDir, 'meshes', 'base.stl'), path.join(fallbackDir, 'meshes', 'base.stl'));
   fs.writeFileSync(path.join(fallbackDir, 'meshes', 'wrist.obj'), 'v 0 0 0\nv 0.01 0 0\nv 0 0.01 0\nf 1 2 3\n');
   fs.writeFileSync(path.join(fallbackDir, 'meshes', 'broken.dae'), '<COLLADA version="1.4.1"><asset><unit meter="0.001"/></asset><library_geometries><geometry');
   let xml = fs.readFileSync(path.join(dataDir, 'so101_class_meshes.urdf'), 'utf8');
