@@ -13,6 +13,10 @@ target_compile_definitions(telearm_backend_contract_tests PRIVATE TELEARM_CONTRA
 telearm_test(telearm_station_core_tests LABELS unit SOURCES station_test.cpp station_estop_test.cpp station_api_contract_test.cpp station_loop_test.cpp LIBS telearm_station telearm_backends telearm_kinematics)
 target_include_directories(telearm_station_core_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
 
+# The planning layer through the Station (issue 15): the planned mode, plan / execute, IK branches,
+# the C-space slice, the clearance guard, checked against FCL alone.
+telearm_test(telearm_station_planning_tests LABELS unit SOURCES station_planning_test.cpp LIBS telearm_station telearm_backends telearm_kinematics telearm_planning)
+
 # URDF-derived arms: the generic calibration and the Station on `sim` with so101_class.urdf.
 # The SO-101's jaw frame is checked against urdfdom's own product (tests/unit/kinematics/urdf_test_arms.hpp).
 find_package(urdfdom REQUIRED)
