@@ -122,7 +122,13 @@ if(TELEARM_FIRMWARE_ELF)
     SOURCES station_obstacle_avrsim_test.cpp
     LIBS telearm_station telearm_kinematics fmt::fmt)
   target_include_directories(station_obstacle_avrsim_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/cli)
-  foreach(t link_session_avrsim_test link_cli_avrsim_test link_corruption_avrsim_test station_obstacle_avrsim_test)
+  # Issue 15: the far side of the sphere in the planned mode through `telearm script`, on sim and
+  # avrsim, every state and every measured pulse checked against the collision geometry by FCL.
+  telearm_test(station_planned_script_test LABELS integration
+    SOURCES station_planned_script_test.cpp
+    LIBS telearm_station telearm_kinematics telearm_planning fmt::fmt)
+  target_include_directories(station_planned_script_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/cli)
+  foreach(t link_session_avrsim_test link_cli_avrsim_test link_corruption_avrsim_test station_obstacle_avrsim_test station_planned_script_test)
     target_compile_definitions(${t} PRIVATE ${link_defs})
     add_dependencies(${t} telearm-avrsim telearm_firmware telearm_thesis_fixture telearm)
   endforeach()
