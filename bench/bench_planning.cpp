@@ -4,6 +4,10 @@
 //                                  capsule-sphere pairs through our capsule clearance code
 //   collision/check/fcl/scene:K    the same checks, every pair through FCL (the peer, same binary)
 //   collision/distance/fcl   the closest distance with witness points (FCL), same scenes
+//   collision/live/so101/K   the station's clearance guard query (live_distance: coarse meshes,
+//                            fixed links out, mesh self pairs by contact) for the SO-101 among 4
+//                            primitives and a table (K = 1) or the 4 primitives alone (K = 0)
+//   collision/exact/so101/K  the exact distance on the full meshes, same scenes (the peer)
 //   planning/<arm>           RRT-Connect over seeded random scenes of 1-8 spheres and boxes (start
 //                            and goal drawn until connected without obstacles, obstacles kept 10 mm
 //                            off both): counters p50_ms, p95_ms, success (fraction), scenes
@@ -18,6 +22,7 @@
 #include <cmath>
 #include <memory>
 #include <random>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -105,6 +110,49 @@ void BM_distance(benchmark::State& state) {
   size_t k = 0;
   for (auto _ : state) {
     benchmark::DoNotOptimize(checkers[(k / 256) % checkers.size()]->distance(as_span(rig.qs[k % rig.qs.size()]), ws));
+    ++k;
+  }
+  state.counters["queries_per_s"] = benchmark::Counter(static_cast<double>(k), benchmark::Counter::kIsRate);
+}
+
+// The SO-101 (its ~400k-triangle meshes) among primitives near its workspace, with and without
+// a table under it: what the control loop pays for the clearance guard every cycle.
+struct So101Rig {
+  std::shared_ptr<const CollisionModel> model = CollisionModel::build(load_urdf_model(builtin_model_urdf_path("so101")));
+  std::vector<std::vector<Obstacle>> scenes[2];
+  std::vector<Eigen::VectorXd> qs;
+  So101Rig() {
+    std::mt19937_64 rng(1015);
+    std::uniform_real_distribution<double> u(-1, 1);
+    for (int s = 0; s < 8; ++s) {
+      std::vector<Obstacle> scene;
+      for (int k = 0; k < 4; ++k) {
+        const Eigen::Vector3d c(200 + 150 * u(rng), 200 * u(rng), 150 + 120 * u(rng));
+        if (k % 2 == 0) scene.push_back({"s", SphereObstacle{c, 25 + 15 * u(rng)}});
+        else scene.push_back({"b", box_between(c - Eigen::Vector3d(30, 30, 30), c + Eigen::Vector3d(30, 30, 30))});
+      }
+      scenes[0].push_back(scene);
+      scene.push_back({"table", box_between(Eigen::Vector3d(-400, -400, -30), Eigen::Vector3d(400, 400, -8))});
+      scenes[1].push_back(scene);
+    }
+    for (int k = 0; k < 512; ++k) qs.push_back(random_q(model->robot(), rng));
+  }
+};
+const So101Rig& so101_rig() {
+  static const So101Rig rig;
+  return rig;
+}
+
+void BM_so101_distance(benchmark::State& state, bool live) {
+  const So101Rig& rig = so101_rig();
+  std::vector<std::unique_ptr<CollisionChecker>> checkers;
+  for (const auto& scene : rig.scenes[state.range(0)]) checkers.push_back(std::make_unique<CollisionChecker>(rig.model, scene));
+  CheckerWorkspace ws(*checkers[0]);
+  size_t k = 0;
+  for (auto _ : state) {
+    const CollisionChecker& c = *checkers[(k / 64) % checkers.size()];
+    const std::span<const double> q = as_span(rig.qs[k % rig.qs.size()]);
+    benchmark::DoNotOptimize(live ? c.live_distance(q, ws) : c.distance(q, ws));
     ++k;
   }
   state.counters["queries_per_s"] = benchmark::Counter(static_cast<double>(k), benchmark::Counter::kIsRate);
@@ -201,6 +249,8 @@ void BM_plan(benchmark::State& state, const std::string& name) {
 BENCHMARK_CAPTURE(BM_check, ours, true)->Name("collision/check/ours")->ArgName("scene")->Arg(0)->Arg(1)->Arg(2);
 BENCHMARK_CAPTURE(BM_check, fcl, false)->Name("collision/check/fcl")->ArgName("scene")->Arg(0)->Arg(1)->Arg(2);
 BENCHMARK(BM_distance)->Name("collision/distance/fcl");
+BENCHMARK_CAPTURE(BM_so101_distance, live, true)->Name("collision/live/so101")->ArgName("table")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_so101_distance, exact, false)->Name("collision/exact/so101")->ArgName("table")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_plan, thesis, std::string("thesis-5dof"))->Name("planning/thesis-5dof")->Iterations(1)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_plan, so101, std::string("so101"))->Name("planning/so101")->Iterations(1)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_plan, ur5, std::string("ur5"))->Name("planning/ur5")->Iterations(1)->Unit(benchmark::kMillisecond);

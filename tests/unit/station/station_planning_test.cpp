@@ -155,6 +155,32 @@ TEST_F(StationPlanning, FarSideOfTheSphereIsReachedInThePlannedModeAndNothingEnt
             << r["plan"]["waypoints_deg"].size() << " waypoints in " << r["plan"]["planning_time_s"].get<double>() * 1e3 << " ms\n";
 }
 
+TEST_F(StationPlanning, WaypointPlaybackInThePlannedModeGoesAroundTheSphere) {
+  arm_at_start();
+  add_sphere();
+  // Out to the far side and back: both legs cross the sphere's plane, both are planned.
+  ok({{"type", "waypoints_set"}, {"waypoints", {{{"deg", {40, 40, 60, 40, 0}}}, {{"deg", {-40, 40, 60, 40, 0}}}}}});
+  ok({{"type", "mode"}, {"mode", "planned"}});
+  const json r = ok({{"type", "play"}});
+  ASSERT_TRUE(r.contains("plan")) << r.dump();
+  EXPECT_EQ(r["plan"]["legs"], 2);
+  // The far waypoint is on the path.
+  bool via_far = false;
+  for (const json& w : r["plan"]["waypoints_deg"]) via_far |= std::abs(w[0].get<double>() - 40) < 1e-6;
+  EXPECT_TRUE(via_far) << r["plan"].dump();
+  const planning::CollisionChecker checker = independent(sphere_scene());
+  watch_free(checker, [](const StationSnapshot& s) { return s.playback == PlaybackState::idle && s.state == StationState::hold; }, 30s);
+  ASSERT_TRUE(settled(5s));
+  EXPECT_LT(distance_to(station->snapshot(), near_pose), 1) << "back at the first pose";
+  // With a waypoint inside the sphere nothing moves.
+  ok({{"type", "waypoints_set"}, {"waypoints", {{{"deg", {0, 40, 60, 40, 0}}}}}});
+  const StationSnapshot before = station->snapshot();
+  const json bad = send({{"type", "play"}});
+  EXPECT_EQ(bad.value("code", ""), "no_path") << bad.dump();
+  EXPECT_NE(bad.value("error", "").find("leg 1"), std::string::npos) << bad.dump();
+  EXPECT_EQ(station->snapshot().q_commanded_rad, before.q_commanded_rad);
+}
+
 TEST_F(StationPlanning, PlanMovesNothingAndExecuteRunsItCheckedAgainstTheScene) {
   arm_at_start();
   add_sphere();
