@@ -361,8 +361,11 @@ async function fill(page, id, v) {
 /** The latest reply the page's own connection got to a message of `type` (from window.telearm.log). */
 const lastReply = (page, type) => page.evaluate((type) => window.telearm.log.filter((e) => e.sent.type === type && e.reply).at(-1)?.reply ?? null, type);
 
-e2e('planning views: plan around a keep-out sphere, preview, IK branch ghosts, C-space slice, Execute, clearance', async ({ open, consoleLog, shot }) => {
-  const { page } = await open();
+e2e('planning views: plan around a keep-out sphere, preview, IK branch ghosts, C-space slice, Execute, clearance', async ({ station, open, consoleLog, shot }) => {
+  // 3D at half the pixel ratio (as the clean tour): the preview redraws the view 30 times a second,
+  // and software WebGL at full size takes the CPU the simulator needs (its link watchdog fired once
+  // in a full e2e run on a busy 2-core machine). The checks here read no 3D pixels.
+  const { page } = await open(`${station.url}&pr=0.5`);
   const welcome = await page.evaluate(() => window.telearm.welcome);
   assert.ok(welcome.planning?.algorithms?.includes('rrt_connect'), `welcome.planning: ${JSON.stringify(welcome.planning)}`);
   assert.ok(welcome.modes?.includes('planned'), `welcome.modes: ${JSON.stringify(welcome.modes)}`);
