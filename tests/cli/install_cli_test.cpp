@@ -18,6 +18,8 @@
 #include <sstream>
 #include <vector>
 
+#include <unistd.h>
+
 namespace telearm::testing {
 namespace {
 
@@ -174,6 +176,25 @@ TEST_F(Installed, TheDebHasItsFieldsAndRunsFromWhereItUnpacks) {
             std::string::npos)
       << doc.out;
   expect_run_serves_its_own_ui(unpacked / "usr/bin", unpacked / "usr/share/telearm", root_, env());
+
+  // As a Debian user installs it: apt-get install ./telearm.deb in a clean Debian 12 root (apt
+  // brings the declared dependencies from the mirror, nothing else), then the installed station
+  // on sim and on avrsim and the installed fk (scripts/deb-check). It needs root, debootstrap
+  // and the Debian mirror; where one is missing it says so and checks the rest only.
+  const bool root = ::geteuid() == 0;
+  const bool debootstrap = run_command_env("", "command -v debootstrap").exit_code == 0;
+  const bool mirror = run_command_env("", "curl -sfI --max-time 15 http://deb.debian.org/debian/dists/bookworm/Release").exit_code == 0;
+  if (!(root && debootstrap && mirror)) {
+    std::cout << "deb-check in a clean root: not run (" << (!root ? "not root" : !debootstrap ? "no debootstrap" : "the Debian mirror does not answer")
+              << "); run scripts/deb-check " << deb.string() << " where it can\n";
+    return;
+  }
+  const auto t1 = std::chrono::steady_clock::now();
+  const auto check = run_command_env("", std::string(TELEARM_TEST_SOURCE_DIR) + "/scripts/deb-check " + deb.string());
+  const double check_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+  EXPECT_EQ(check.exit_code, 0) << check.out << check.err;
+  EXPECT_NE(check.out.find("passed"), std::string::npos) << check.out << check.err;
+  std::cout << "deb-check in a clean Debian 12 root: " << check_s << " s\n" << check.out;
 }
 #endif
 

@@ -265,7 +265,10 @@ json Station::welcome() {
                       {"frame", model_.joint_index(i)},
                       // The servo channel that drives it (-1: virtual), so the page can put a
                       // bus servo's faults (state device.servos[].channel) on the joint's row.
-                      {"servo_channel", calibration_.joints[static_cast<size_t>(i)].servo_channel}});
+                      {"servo_channel", calibration_.joints[static_cast<size_t>(i)].servo_channel},
+                      // Where the joint turns: about z of frames[frame] * T_frame_axis (the
+                      // page's ghosts put the arm at joint values the state never carried).
+                      {"T_frame_axis", Pose3x4::from(model_.actuated_joint(i).T_before).m}});
   const int frames = snapshot().frame_count;
   json links = json::array();
   for (int f = 0; f + 1 < frames; ++f) links.push_back({{"from", f}, {"to", f + 1}, {"radius_mm", options_.limits.link_radius_mm}});
