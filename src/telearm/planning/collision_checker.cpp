@@ -15,6 +15,7 @@
 #include <algorithm>
 #include <stdexcept>
 
+#include <fcl/geometry/shape/ellipsoid.h>
 #include <fmt/format.h>
 
 namespace telearm::planning {
@@ -106,6 +107,10 @@ CollisionChecker::CollisionChecker(std::shared_ptr<const CollisionModel> model, 
       body.link = static_cast<int>(l);
       body.kind = b.kind;
       body.exact = b.geometry;
+      if (b.kind == BodyKind::sphere) {
+        const double r = static_cast<const fcl::Sphered&>(*b.geometry).radius;
+        body.against_mesh = with_aabb(std::make_shared<fcl::Ellipsoidd>(r, r, r));
+      }
       body.coarse = b.coarse;
       body.coarse_error_mm = b.coarse_error_mm;
       body.padded = grown(b.kind, b.geometry, pad);
@@ -122,6 +127,7 @@ CollisionChecker::CollisionChecker(std::shared_ptr<const CollisionModel> model, 
     std::visit(Overload{
                    [&](const SphereObstacle& o) {
                      s.geometry = with_aabb(std::make_shared<fcl::Sphered>(o.radius_mm));
+                     s.against_mesh = with_aabb(std::make_shared<fcl::Ellipsoidd>(o.radius_mm, o.radius_mm, o.radius_mm));
                      s.T_base.translation() = o.center_mm;
                      s.own_sphere = true;
                    },
@@ -252,12 +258,13 @@ Clearance CollisionChecker::distance(std::span<const double> q, CheckerWorkspace
   const double traversal_error = live ? kLiveAbsError_mm : 0.0;
   // `error`: how much closer the true surfaces may be than the ones measured (live queries on
   // the coarse meshes); the reported distance is the measured one minus it, at least 0.
-  // FCL 0.7 gives the witness points of a mesh against a sphere each in its own object's frame
-  // (against other shapes, and between meshes, in the base frame): `a_mesh` says the first is a
-  // mesh, and those points are brought to the base frame (tests/unit/planning/live_distance_test.cpp
-  // checks every pair's points against the distance and the sphere's surface).
+  // FCL 0.7's sphere-triangle distance (the mesh-vs-sphere leaf) leaves the distance unset when
+  // the sphere meets the triangle's plane region and returns its points in the two objects' own
+  // frames: a sphere measured against a mesh goes through GJK as an equal ellipsoid instead
+  // (`against_mesh`), which answers in the base frame like every other pair
+  // (tests/unit/planning/live_distance_test.cpp checks every pair's points and distance).
   auto consider = [&](const Geometry* ga, const Eigen::Isometry3d& Ta, const Geometry* gb, const Eigen::Isometry3d& Tb, double lower_bound,
-                      PairId pair, double error, bool a_mesh) {
+                      PairId pair, double error) {
     if (best.contact || lower_bound - error >= best.distance_mm) return;  // cannot be closer than what is known
     fcl::DistanceResultd result;
     const double d = fcl::distance(ga, Ta, gb, Tb, request, result) - error - (error > 0 ? traversal_error : 0.0);
@@ -267,10 +274,6 @@ Clearance CollisionChecker::distance(std::span<const double> q, CheckerWorkspace
       best.distance_mm = d;
       best.point_a_mm = result.nearest_points[0];
       best.point_b_mm = result.nearest_points[1];
-      if (a_mesh && gb->getNodeType() == fcl::GEOM_SPHERE) {
-        best.point_a_mm = Ta * best.point_a_mm;
-        best.point_b_mm = Tb * best.point_b_mm;
-      }
       return;
     }
     // In contact (or, on coarse meshes, possibly): a contact point of the two for both witnesses.
@@ -283,7 +286,12 @@ Clearance CollisionChecker::distance(std::span<const double> q, CheckerWorkspace
     else best.point_a_mm = best.point_b_mm = (result.nearest_points[0] + result.nearest_points[1]) / 2;
   };
   // The geometry a query measures: live queries take the coarse copy of a mesh.
-  const auto geometry = [&](const Body& b) { return live && b.coarse ? b.coarse.get() : b.exact.get(); };
+  const auto geometry = [&](const Body& b, bool other_is_mesh) {
+    if (other_is_mesh && b.against_mesh) return b.against_mesh.get();
+    return live && b.coarse ? b.coarse.get() : b.exact.get();
+  };
+  const auto scene_geometry = [&](const Scene& o, bool body_is_mesh) { return body_is_mesh && o.against_mesh ? o.against_mesh.get() : o.geometry.get(); };
+  const auto is_mesh = [](const Geometry* g) { return g->getObjectType() == fcl::OT_BVH; };
   const auto error = [&](const Body& b) { return live && b.coarse ? b.coarse_error_mm : 0.0; };
   for (int b = 0; b < static_cast<int>(bodies_.size()); ++b) {
     const Body& body = bodies_[static_cast<size_t>(b)];
@@ -294,7 +302,8 @@ Clearance CollisionChecker::distance(std::span<const double> q, CheckerWorkspace
     for (int o = 0; o < static_cast<int>(objects_.size()); ++o) {
       const Scene& s = objects_[static_cast<size_t>(o)];
       const double lower = (ws.bound_center_mm[k] - s.bound_center_mm).norm() - body.bound_radius_mm - s.bound_radius_mm;
-      consider(geometry(body), ws.T_base_body[k], s.geometry.get(), s.T_base, lower, {body.link, -1, o}, error(body), body.kind == BodyKind::mesh);
+      consider(geometry(body, is_mesh(s.geometry.get())), ws.T_base_body[k], scene_geometry(s, body.kind == BodyKind::mesh), s.T_base, lower,
+               {body.link, -1, o}, error(body));
     }
   }
   for (const auto& [la, lb] : model_->self_pairs())
@@ -317,7 +326,8 @@ Clearance CollisionChecker::distance(std::span<const double> q, CheckerWorkspace
           best.point_a_mm = best.point_b_mm = cres.getContact(0).pos;
           continue;
         }
-        consider(geometry(A), ws.T_base_body[ka], geometry(B), ws.T_base_body[kb], lower, {la, lb, -1}, error(A) + error(B), A.kind == BodyKind::mesh);
+        consider(geometry(A, B.kind == BodyKind::mesh), ws.T_base_body[ka], geometry(B, A.kind == BodyKind::mesh), ws.T_base_body[kb], lower,
+                 {la, lb, -1}, error(A) + error(B));
       }
   return best;
 }

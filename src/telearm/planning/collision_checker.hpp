@@ -125,6 +125,7 @@ class CollisionChecker {
     // padded, padded2: grown by padding and by twice it (null for meshes, which cannot grow)
     std::shared_ptr<const fcl::CollisionGeometry<double>> exact, padded, padded2;
     std::shared_ptr<const fcl::CollisionGeometry<double>> coarse;  // meshes: for live_distance
+    std::shared_ptr<const fcl::CollisionGeometry<double>> against_mesh;  // spheres: an equal ellipsoid for distances to meshes
     double coarse_error_mm = 0;
     double bound_radius_mm = 0;
     double capsule_radius_mm = 0;
@@ -133,6 +134,7 @@ class CollisionChecker {
   std::vector<std::vector<int>> link_bodies_;
   struct Scene {
     std::shared_ptr<const fcl::CollisionGeometry<double>> geometry, padded;  // padded: for mesh links
+    std::shared_ptr<const fcl::CollisionGeometry<double>> against_mesh;      // spheres: an equal ellipsoid for distances to meshes
     Eigen::Isometry3d T_base = Eigen::Isometry3d::Identity();
     Eigen::Vector3d bound_center_mm = Eigen::Vector3d::Zero();
     double bound_radius_mm = 0;

@@ -62,7 +62,20 @@ class StationPlanning : public ::testing::Test {
   }
   void arm_at_start() {
     ok({{"type", "arm"}});
-    ok({{"type", "joint_target"}, {"deg", {-40, 40, 60, 40, 0}}});
+    move_to({-40, 40, 60, 40, 0});
+  }
+  // A joint target, then wait until the command is there (the loop may not have taken the input
+  // yet when the reply comes) and the arm has followed.
+  void move_to(const std::vector<double>& deg) {
+    ok({{"type", "joint_target"}, {"deg", deg}});
+    ASSERT_TRUE(station->wait_for(
+        [&](const StationSnapshot& x) {
+          for (size_t i = 0; i < deg.size(); ++i)
+            if (std::abs(x.q_commanded_rad[i] / kDeg - deg[i]) > 0.01) return false;
+          return true;
+        },
+        15s))
+        << motion::to_string(station->snapshot().step);
     ASSERT_TRUE(settled(10s)) << motion::to_string(station->snapshot().step);
   }
   void add_sphere() {
@@ -112,6 +125,15 @@ class StationPlanning : public ::testing::Test {
     ADD_FAILURE() << "not done within the deadline";
     return checked;
   }
+  // A done condition for watch_free: the playback was seen running and is over, at rest (the
+  // reply to play / execute comes before the loop has taken the path).
+  static std::function<bool(const StationSnapshot&)> playback_over() {
+    auto seen = std::make_shared<bool>(false);
+    return [seen](const StationSnapshot& s) {
+      *seen = *seen || s.playback == PlaybackState::playing;
+      return *seen && s.playback == PlaybackState::idle && s.state == StationState::hold;
+    };
+  }
   double distance_to(const StationSnapshot& s, const Eigen::Isometry3d& T) const {
     return (Eigen::Vector3d(s.T_base_tool_commanded.m[3], s.T_base_tool_commanded.m[7], s.T_base_tool_commanded.m[11]) - T.translation()).norm();
   }
@@ -134,8 +156,7 @@ TEST_F(StationPlanning, FarSideOfTheSphereIsReachedInThePlannedModeAndNothingEnt
 
   // Back to the start, then the planned mode: the same request goes around.
   ok({{"type", "mode"}, {"mode", "direct"}});
-  ok({{"type", "joint_target"}, {"deg", {-40, 40, 60, 40, 0}}});
-  ASSERT_TRUE(settled(10s));
+  move_to({-40, 40, 60, 40, 0});
   ok({{"type", "mode"}, {"mode", "planned"}});
   const json r = ok(pose);
   ASSERT_TRUE(r.contains("plan")) << r.dump();
@@ -169,7 +190,7 @@ TEST_F(StationPlanning, WaypointPlaybackInThePlannedModeGoesAroundTheSphere) {
   for (const json& w : r["plan"]["waypoints_deg"]) via_far |= std::abs(w[0].get<double>() - 40) < 1e-6;
   EXPECT_TRUE(via_far) << r["plan"].dump();
   const planning::CollisionChecker checker = independent(sphere_scene());
-  watch_free(checker, [](const StationSnapshot& s) { return s.playback == PlaybackState::idle && s.state == StationState::hold; }, 30s);
+  watch_free(checker, playback_over(), 30s);
   ASSERT_TRUE(settled(5s));
   EXPECT_LT(distance_to(station->snapshot(), near_pose), 1) << "back at the first pose";
   // With a waypoint inside the sphere nothing moves.
@@ -216,7 +237,7 @@ TEST_F(StationPlanning, PlanMovesNothingAndExecuteRunsItCheckedAgainstTheScene) 
   e = ok({{"type", "execute"}});
   EXPECT_EQ(e["plan_id"], plan["id"]);
   const planning::CollisionChecker checker = independent(sphere_scene());
-  watch_free(checker, [](const StationSnapshot& s) { return s.playback == PlaybackState::idle && s.state == StationState::hold; }, 20s);
+  watch_free(checker, playback_over(), 20s);
   ASSERT_TRUE(settled(5s));
   const StationSnapshot end = station->snapshot();
   const json& last = plan["waypoints_deg"].back();
@@ -457,10 +478,9 @@ TEST_F(StationPlanning, TheStatesEllipsoidIsTheJacobiansSingularValues) {
       }
     }
   ASSERT_LT(smallest, 0.1 * svd.singularValues()[2]) << "no near-singular configuration in range (the case is void)";
-  json target = json::array();
+  std::vector<double> target;
   for (double v : flattest) target.push_back(v / kDeg);
-  ok({{"type", "joint_target"}, {"deg", target}});
-  ASSERT_TRUE(settled(10s));
+  move_to(target);
   const json flat = station->state();
   std::vector<double> qf;
   for (double d : flat["q_commanded_deg"]) qf.push_back(d * kDeg);
@@ -487,7 +507,7 @@ TEST_F(StationPlanning, MeshAndCylinderObstaclesAreAvoided) {
   post.length_mm = 300;
   // The independent check takes the crate as its box (a closed surface's inside is solid there).
   const planning::CollisionChecker checker = independent({{"crate", box}, {"post", post}});
-  watch_free(checker, [](const StationSnapshot& s) { return s.playback == PlaybackState::idle && s.state == StationState::hold; }, 20s);
+  watch_free(checker, playback_over(), 20s);
   ASSERT_TRUE(settled(5s));
   EXPECT_NEAR(station->snapshot().q_commanded_rad[0] / kDeg, 40, 0.05);
   // Scene limits: a mesh item with an index outside its vertices is refused naming it.
