@@ -70,14 +70,6 @@ double JsonFields::positive(const std::string& key) {
   return d;
 }
 
-std::int64_t JsonFields::integer_in(const std::string& key, std::int64_t lo, std::int64_t hi) {
-  const json& v = at(key);
-  if (!v.is_number_integer()) fail(where_, fmt::format("\"{}\": expected an integer, got {}", key, shown(v)));
-  const std::int64_t i = v.get<std::int64_t>();
-  if (i < lo || i > hi) fail(where_, fmt::format("\"{}\": expected an integer in [{}, {}], got {}", key, lo, hi, i));
-  return i;
-}
-
 std::vector<double> JsonFields::numbers(const std::string& key, std::size_t count) {
   const json& v = at(key);
   if (!v.is_array() || v.size() != count)

@@ -27,7 +27,6 @@ class JsonFields {
   double number_in(const std::string& key, double lo, double hi);
   double number_or(const std::string& key, double fallback, double lo, double hi);
   double positive(const std::string& key);
-  std::int64_t integer_in(const std::string& key, std::int64_t lo, std::int64_t hi);
   /// Exactly `count` finite numbers.
   std::vector<double> numbers(const std::string& key, std::size_t count);
   Eigen::Vector3d vec3(const std::string& key);
