@@ -26,6 +26,32 @@ before(async () => {
 after(async () => { await browser?.close(); });
 
 /**
+ * A keep-out sphere placed with the scene panel as a user does it: "+ sphere", then its centre and
+ * radius fields, all in one turn of the page (each edit builds on the station's last push, so a
+ * push landing between two of them would undo the first); waits for the scene to hold it there
+ * (to the 0.1 mm the fields show). Returns its id.
+ */
+async function placeSphereWithPanel(page, centre, radius, what) {
+  await tid(page, 'add-sphere').click();
+  await waitFor(page, () => window.telearm.scene.items.some((i) => i.kind === 'keep_out_sphere'), null, 5000, 'the sphere in a scene push');
+  const id = await page.evaluate(() => window.telearm.scene.items.find((i) => i.kind === 'keep_out_sphere').id);
+  await page.evaluate(([id, fields]) => {
+    for (const [k, v] of fields) {
+      const el = document.querySelector(`[data-testid="scene-${k}-${id}"]`);
+      el.focus();
+      el.value = v.toFixed(1);
+      el.dispatchEvent(new Event('change', { bubbles: true }));
+      el.blur();
+    }
+  }, [id, [['x', centre[0]], ['y', centre[1]], ['z', centre[2]], ['radius', radius]]]);
+  await waitFor(page, ([id, c, r]) => {
+    const s = window.telearm.scene.items.find((i) => i.id === id);
+    return s && Math.hypot(...s.center_mm.map((v, i) => v - c[i])) < 0.2 && Math.abs(s.radius_mm - r) < 0.2;
+  }, [id, centre.map((v) => Number(v.toFixed(1))), Number(radius.toFixed(1))], 5000, what);
+  return id;
+}
+
+/**
  * A test case with its own station; screenshots and console errors go to the artifacts folder.
  * `stationArgs`: extra `telearm run` arguments (an array, or a function called when the case
  * runs, so that skipped cases prepare nothing); `robot`: the backend (default avrsim).
@@ -275,22 +301,7 @@ e2e('a keep-out sphere across the path keeps the tool outside', async ({ open, s
   const mid = A.position_mm.map((v, i) => (v + B.position_mm[i]) / 2);
   const radius = Math.max(10, Math.min(25, dist(A.position_mm, B.position_mm) / 5));
   // Place the sphere with the UI: "+ sphere", then its fields.
-  await tid(page, 'add-sphere').click();
-  await waitFor(page, () => window.telearm.scene.items.some((i) => i.kind === 'keep_out_sphere'), null, 5000, 'the sphere in a scene push');
-  const id = await page.evaluate(() => window.telearm.scene.items.find((i) => i.kind === 'keep_out_sphere').id);
-  await page.evaluate(([id, fields]) => {
-    for (const [k, v] of fields) {
-      const el = document.querySelector(`[data-testid="scene-${k}-${id}"]`);
-      el.focus();
-      el.value = v.toFixed(1);
-      el.dispatchEvent(new Event('change', { bubbles: true }));
-      el.blur();
-    }
-  }, [id, [['x', mid[0]], ['y', mid[1]], ['z', mid[2]], ['radius', radius]]]);
-  await waitFor(page, ([id, c, r]) => {
-    const s = window.telearm.scene.items.find((i) => i.id === id);
-    return s && Math.hypot(...s.center_mm.map((v, i) => v - c[i])) < 0.2 && Math.abs(s.radius_mm - r) < 0.2;
-  }, [id, mid, Number(radius.toFixed(1))], 5000, 'the sphere at the midpoint');
+  const id = await placeSphereWithPanel(page, mid, radius, 'the sphere at the midpoint');
   step('sphere placed');
   await shot(page, 'sphere');
   // Sample the measured tool point during the whole crossing.
@@ -384,24 +395,7 @@ e2e('planning views: plan around a keep-out sphere, preview, IK branch ghosts, C
 
   // The sphere, placed with the scene panel ("+ sphere", then its fields).
   step('sphere');
-  await tid(page, 'add-sphere').click();
-  await waitFor(page, () => window.telearm.scene.items.some((i) => i.kind === 'keep_out_sphere'), null, 5000, 'the sphere in a scene push');
-  const id = await page.evaluate(() => window.telearm.scene.items.find((i) => i.kind === 'keep_out_sphere').id);
-  // All four fields in one turn of the page, as a user's edits are: each edit builds on the
-  // station's last push, so a push landing between two of them would undo the first.
-  await page.evaluate(([id, fields]) => {
-    for (const [k, v] of fields) {
-      const el = document.querySelector(`[data-testid="scene-${k}-${id}"]`);
-      el.focus();
-      el.value = v.toFixed(1);
-      el.dispatchEvent(new Event('change', { bubbles: true }));
-      el.blur();
-    }
-  }, [id, [['x', centre[0]], ['y', centre[1]], ['z', centre[2]], ['radius', radius]]]);
-  await waitFor(page, ([id, c, r]) => {
-    const s = window.telearm.scene.items.find((i) => i.id === id);
-    return s && Math.hypot(...s.center_mm.map((v, i) => v - c[i])) < 0.2 && Math.abs(s.radius_mm - r) < 0.2;
-  }, [id, centre.map((v) => Number(v.toFixed(1))), radius], 5000, 'the sphere at M\'s tool point');
+  const id = await placeSphereWithPanel(page, centre, radius, 'the sphere at M\'s tool point');
 
   // Clearance: the page's line and read-out are the state's pair and distance.
   await waitFor(page, () => {

@@ -5,6 +5,7 @@
 // mapped back through the calibration and FK, and that tool point must never be inside the
 // sphere, while the tool still travels along the drag up to the sphere.
 #include "run_command.hpp"
+#include "thesis_obstacle_case.hpp"
 
 #include "telearm/kinematics/forward_kinematics.hpp"
 #include "telearm/kinematics/rotation.hpp"
@@ -25,21 +26,9 @@ using telearm::testing::run_command;
 namespace {
 constexpr double kDeg = M_PI / 180;
 
-struct ThesisArm {
-  telearm::RobotModel model = telearm::thesis_5dof_model();
-  telearm::Calibration calibration = telearm::Calibration::thesis_default(model);
-  Eigen::Isometry3d pose(double q1_deg) const {
-    const std::array<double, 5> q = {q1_deg * kDeg, 40 * kDeg, 60 * kDeg, 40 * kDeg, 0};
-    return telearm::tool_pose(model, std::span<const double>(q.data(), q.size()));
-  }
-};
+using ThesisArm = telearm::testing::ThesisObstacleCase;
 
-std::string pose_line(const Eigen::Isometry3d& T) {
-  const telearm::ZyxAngles a = telearm::zyx_from_rotation(T.linear());
-  const Eigen::Vector3d p = T.translation();
-  return fmt::format("{{\"type\":\"tool_pose\",\"position_mm\":[{:.4f},{:.4f},{:.4f}],\"zyx_deg\":[{:.5f},{:.5f},{:.5f}]}}\n",
-                     p.x(), p.y(), p.z(), a.yaw_rad / kDeg, a.pitch_rad / kDeg, a.roll_rad / kDeg);
-}
+std::string pose_line(const Eigen::Isometry3d& T) { return "{\"type\":\"tool_pose\"," + ThesisArm::pose_fields(T) + "}\n"; }
 
 }  // namespace
 
@@ -76,19 +65,9 @@ TEST(StationObstacleAvrsim, DraggedToolNeverEntersTheSphereOnTheRealFirmware) {
   int samples = 0;
   double closest = INFINITY, max_y = -INFINITY;
   while (std::getline(in, line)) {
-    const json j = json::parse(line, nullptr, false);
-    if (j.is_discarded() || j.value("event", "") != "pulses") continue;
-    const auto& us = j["pulse_us"];
-    bool all = true;
-    std::array<double, 5> q{};
-    for (int i = 0; i < 5; ++i) {
-      const json& v = us[static_cast<size_t>(i)];  // null while a pin has no pulses
-      const double p = v.is_number() ? v.get<double>() : 0;
-      if (!(p > 0)) all = false;
-      q[static_cast<size_t>(i)] = s.calibration.joint_rad(i, s.calibration.servo_deg_from_pulse(p));
-    }
-    if (!all) continue;  // outputs off (before arming)
-    const Eigen::Vector3d p = telearm::tool_pose(s.model, std::span<const double>(q.data(), q.size())).translation();
+    const std::optional<std::array<double, 5>> q = s.measured_q(json::parse(line, nullptr, false));
+    if (!q) continue;  // not a pulse line, or outputs off (before arming)
+    const Eigen::Vector3d p = telearm::tool_pose(s.model, std::span<const double>(q->data(), q->size())).translation();
     closest = std::min(closest, (p - centre).norm());
     max_y = std::max(max_y, p.y());
     ++samples;

@@ -5,6 +5,7 @@
 // on avrsim every pulse width simavr measured on the servo pins (through the calibration), are
 // checked against the arm's collision geometry by FCL alone, and the far pose must be reached.
 #include "run_command.hpp"
+#include "thesis_obstacle_case.hpp"
 
 #include "telearm/kinematics/forward_kinematics.hpp"
 #include "telearm/kinematics/rotation.hpp"
@@ -28,20 +29,7 @@ using telearm::testing::run_command;
 namespace {
 constexpr double kDeg = M_PI / 180;
 
-struct Case {
-  telearm::RobotModel model = telearm::thesis_5dof_model();
-  telearm::Calibration calibration = telearm::Calibration::thesis_default(model);
-  Eigen::Isometry3d pose(double q1_deg) const {
-    const std::array<double, 5> q = {q1_deg * kDeg, 40 * kDeg, 60 * kDeg, 40 * kDeg, 0};
-    return telearm::tool_pose(model, std::span<const double>(q.data(), q.size()));
-  }
-};
-
-std::string pose_fields(const Eigen::Isometry3d& T) {
-  const telearm::ZyxAngles a = telearm::zyx_from_rotation(T.linear());
-  return fmt::format("\"position_mm\":[{:.6f},{:.6f},{:.6f}],\"zyx_deg\":[{:.6f},{:.6f},{:.6f}]", T.translation().x(), T.translation().y(),
-                     T.translation().z(), a.yaw_rad / kDeg, a.pitch_rad / kDeg, a.roll_rad / kDeg);
-}
+using Case = telearm::testing::ThesisObstacleCase;
 
 void far_side(const std::string& robot) {
   const Case c;
@@ -57,7 +45,7 @@ void far_side(const std::string& robot) {
       "{{\"type\":\"tool_pose\",{}}}\n"
       "{{\"type\":\"wait_until\",\"settled\":true,\"timeout_s\":30}}\n"
       "{{\"type\":\"disarm\"}}\n",
-      centre.x(), centre.y(), centre.z(), pose_fields(c.pose(40)));
+      centre.x(), centre.y(), centre.z(), Case::pose_fields(c.pose(40)));
   const std::string log = (dir / "avrsim.jsonl").string();
   std::string args = fmt::format("script --robot {} --state-hz 50 --db {}", robot, (dir / "rec.sqlite").string());
   if (robot == "avrsim") args += fmt::format(" --avrsim-log {} --avrsim-report-hz 100", log);
@@ -109,18 +97,9 @@ void far_side(const std::string& robot) {
     int samples = 0;
     double closest_pulses = INFINITY;
     for (std::string line; std::getline(in, line);) {
-      const json j = json::parse(line, nullptr, false);
-      if (j.is_discarded() || j.value("event", "") != "pulses") continue;
-      std::vector<double> q(5);
-      bool all = true;
-      for (int i = 0; i < 5; ++i) {
-        const json& v = j["pulse_us"][static_cast<size_t>(i)];
-        const double p = v.is_number() ? v.get<double>() : 0;
-        if (!(p > 0)) all = false;
-        q[static_cast<size_t>(i)] = c.calibration.joint_rad(i, c.calibration.servo_deg_from_pulse(p));
-      }
-      if (!all) continue;
-      closest_pulses = std::min(closest_pulses, clearance(q));
+      const std::optional<std::array<double, 5>> q = c.measured_q(json::parse(line, nullptr, false));
+      if (!q) continue;
+      closest_pulses = std::min(closest_pulses, clearance(std::vector<double>(q->begin(), q->end())));
       ++samples;
     }
     EXPECT_GT(samples, 100) << log;

@@ -59,8 +59,6 @@ std::shared_ptr<const Geometry> grown(BodyKind kind, const std::shared_ptr<const
   return nullptr;
 }
 
-constexpr double kLiveAbsError_mm = 0.0;
-
 bool fcl_collide(const Geometry* a, const Eigen::Isometry3d& Ta, const Geometry* b, const Eigen::Isometry3d& Tb) {
   static const fcl::CollisionRequestd request;
   fcl::CollisionResultd result;
@@ -251,11 +249,11 @@ Clearance CollisionChecker::distance(std::span<const double> q, CheckerWorkspace
   Clearance best;
   if (static_cast<int>(q.size()) != model_->robot().dof()) return best;
   place(q, ws);
-  // With the nearest points (base frame: both shapes are posed in it). Live queries let the BVH
-  // traversal stop once no unvisited part can be kLiveAbsError_mm closer than the best found (a
-  // flat face parallel to a table otherwise visits every triangle): that much is subtracted too.
-  fcl::DistanceRequestd request(true, false, 0.0, live ? kLiveAbsError_mm : 0.0);
-  const double traversal_error = live ? kLiveAbsError_mm : 0.0;
+  fcl::DistanceRequestd request(true);  // with the nearest points (base frame: both shapes are posed in it)
+  // FCL's own GJK for the live query: the libccd wrapper news two objects for every shape pair
+  // and mesh triangle it measures (measured: ~7x fewer allocations a query on the thesis arm,
+  // ~57x on the SO-101; still not none, see docs/planning.md).
+  if (live) request.gjk_solver_type = fcl::GST_INDEP;
   // `error`: how much closer the true surfaces may be than the ones measured (live queries on
   // the coarse meshes); the reported distance is the measured one minus it, at least 0.
   // FCL 0.7's sphere-triangle distance (the mesh-vs-sphere leaf) leaves the distance unset when
@@ -267,7 +265,7 @@ Clearance CollisionChecker::distance(std::span<const double> q, CheckerWorkspace
                       PairId pair, double error) {
     if (best.contact || lower_bound - error >= best.distance_mm) return;  // cannot be closer than what is known
     fcl::DistanceResultd result;
-    const double d = fcl::distance(ga, Ta, gb, Tb, request, result) - error - (error > 0 ? traversal_error : 0.0);
+    const double d = fcl::distance(ga, Ta, gb, Tb, request, result) - error;
     if (d > 0 && d >= best.distance_mm) return;
     best.pair = pair;
     if (d > 0) {

@@ -257,19 +257,24 @@ Planner::~Planner() = default;
 
 double Planner::padding_mm() const noexcept { return impl_->padding; }
 
-bool Planner::path_valid(const std::vector<Eigen::VectorXd>& waypoints, double step_rad, Invalidity* why) const {
+bool path_valid(const CollisionChecker& checker, CheckerWorkspace& ws, const std::vector<Eigen::VectorXd>& waypoints, double step_rad,
+                Invalidity* why) {
   for (size_t i = 0; i < waypoints.size(); ++i) {
-    if (!strict_->is_valid(as_span(waypoints[i]), impl_->strict_ws, why)) return false;
+    if (!checker.is_valid(as_span(waypoints[i]), ws, why)) return false;
     if (i == 0) continue;
     const Eigen::VectorXd d = waypoints[i] - waypoints[i - 1];
     const int n = static_cast<int>(std::ceil(d.norm() / step_rad));
     Eigen::VectorXd q(d.size());
     for (int k = 1; k < n; ++k) {
       q = waypoints[i - 1] + (static_cast<double>(k) / n) * d;
-      if (!strict_->is_valid(as_span(q), impl_->strict_ws, why)) return false;
+      if (!checker.is_valid(as_span(q), ws, why)) return false;
     }
   }
   return true;
+}
+
+bool Planner::path_valid(const std::vector<Eigen::VectorXd>& waypoints, double step_rad, Invalidity* why) const {
+  return planning::path_valid(*strict_, impl_->strict_ws, waypoints, step_rad, why);
 }
 
 PlanResult Planner::plan(const PlanRequest& request) {

@@ -127,6 +127,11 @@ class Planner {
 std::vector<Eigen::VectorXd> ik_candidates(const RobotModel& robot, const Eigen::Isometry3d& T_base_tool, const Eigen::VectorXd& start,
                                            const PlannerOptions& options, std::string* ik_description = nullptr);
 
+/// Every state at most `step_rad` apart along the polyline valid for `checker` (Planner::path_valid
+/// without a planner: e.g. a kept plan re-checked against a changed scene).
+bool path_valid(const CollisionChecker& checker, CheckerWorkspace& ws, const std::vector<Eigen::VectorXd>& waypoints, double step_rad,
+                Invalidity* why = nullptr);
+
 /// The reach bound R of each actuated joint (mm, or 1 for prismatic joints): no arm body point
 /// is farther than R_i from joint i's axis. Used for the sound padding.
 Eigen::VectorXd reach_bounds_mm(const CollisionModel& model);

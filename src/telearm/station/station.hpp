@@ -221,7 +221,10 @@ class Station final : public server::StationApi {
   /// (the registry's `runs`); `done` gets the reply.
   void run(const api::Message& m, std::uint64_t epoch, std::function<void(nlohmann::json)> done);
   /// Throws std::invalid_argument naming `where` when deg is outside the joint's range.
-  void check_joint_deg(std::string_view where, std::size_t joint, double deg) const;
+  void check_joint_deg(std::string_view where, std::size_t joint, double deg, std::string_view field = "deg") const;
+  /// Motion (inputs, trajectories, planned paths) needs ARMED, HOLD or MOVING, and no e-stop
+  /// latched since the last snapshot; throws CommandError bad_state naming `type` otherwise.
+  void require_armed(std::string_view type) const;
   /// Hands a prepared plan to the control loop (mode trajectory), unless an e-stop came since
   /// `epoch` or the station is not armed.
   void start_plan(std::string_view type, std::shared_ptr<Plan> plan, double speed, std::uint64_t epoch, Mode mode = Mode::trajectory);
@@ -238,6 +241,8 @@ class Station final : public server::StationApi {
   nlohmann::json cspace_slice_command(const api::CspaceSlice& c);
   /// The planned mode: a tool pose or joint target planned to and executed at once.
   nlohmann::json plan_and_go(const api::Command& c, std::string_view type, std::uint64_t epoch);
+  /// Planned motion needs the arm armed and no planned path running (CommandError bad_state).
+  void require_ready_to_plan_motion(std::string_view type) const;
   /// The planned mode's waypoint playback: every leg planned, then played as one path.
   nlohmann::json plan_waypoints(const api::Play& c, std::string_view type, std::uint64_t epoch);
   /// A planner over the current scene (its checker padded by half the stop distance), with the

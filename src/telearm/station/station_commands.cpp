@@ -212,9 +212,7 @@ struct Station::Commands {
   }
   // Motion inputs need the armed station and the mode that takes them.
   json post(motion::OperatorInput& in) {
-    const StationSnapshot snap = s.snapshot();
-    if (snap.state != StationState::armed && snap.state != StationState::moving && snap.state != StationState::hold)
-      throw CommandError(api::ErrorCode::bad_state, fmt::format("{}: the station is {}; arm it first", type, to_string(snap.state)));
+    s.require_armed(type);
     Mode mode;
     {
       std::lock_guard lock(s.inbox_mu_);
@@ -585,16 +583,21 @@ void Station::run(const api::Message& m, std::uint64_t epoch, std::function<void
     }));
 }
 
-void Station::check_joint_deg(std::string_view where, size_t joint, double deg) const {
+void Station::check_joint_deg(std::string_view where, size_t joint, double deg, std::string_view field) const {
   const double lo = servo_->lower(static_cast<int>(joint)) / kDeg, hi = servo_->upper(static_cast<int>(joint)) / kDeg;
   if (deg < lo - 1e-6 || deg > hi + 1e-6)
-    throw std::invalid_argument(fmt::format("{}: \"deg\"[{}] = {} is outside the joint's range [{:.2f}, {:.2f}] deg", where, joint, deg, lo, hi));
+    throw std::invalid_argument(fmt::format("{}: \"{}\"[{}] = {} is outside the joint's range [{:.2f}, {:.2f}] deg", where, field, joint, deg, lo, hi));
+}
+
+void Station::require_armed(std::string_view type) const {
+  // The latch counts before the loop's next snapshot shows ESTOP (an e-stop just now).
+  const StationState state = estop_latched_.load() ? StationState::estop : snapshot().state;
+  if (state != StationState::armed && state != StationState::hold && state != StationState::moving)
+    throw CommandError(api::ErrorCode::bad_state, fmt::format("{}: the station is {}; arm it first", type, to_string(state)));
 }
 
 void Station::start_plan(std::string_view type, std::shared_ptr<Plan> plan, double speed, std::uint64_t epoch, Mode mode) {
-  const StationState state = snapshot().state;
-  if (state != StationState::armed && state != StationState::hold && state != StationState::moving)
-    throw CommandError(api::ErrorCode::bad_state, fmt::format("{}: the station is {}; arm it first", type, to_string(state)));
+  require_armed(type);
   std::lock_guard lock(inbox_mu_);
   if (epoch != estop_epoch_.load()) voided(type);
   inbox_.mode = mode;

@@ -141,7 +141,8 @@ json detail::health_json(const StationSnapshot& s) {
         {"cycle_p99_us", s.cycle_p99_us},
         {"cycle_max_us", s.cycle_max_us},
         {"jitter_p99_us", s.jitter_p99_us},
-        {"pulses_refused", s.pulses_refused}}}
+        {"pulses_refused", s.pulses_refused},
+        {"clearance_us", s.clearance_cycle_us}}}
   };
 }
 

@@ -209,10 +209,7 @@ json Station::plan_command(const api::PlanPath& c, std::string_view type, std::u
     Eigen::VectorXd goal(n);
     for (int i = 0; i < n; ++i) {
       const double d = (*c.joints_deg)[static_cast<size_t>(i)];
-      const double lo = servo_->lower(i) / kDeg, hi = servo_->upper(i) / kDeg;
-      if (d < lo - 1e-6 || d > hi + 1e-6)
-        throw std::invalid_argument(fmt::format("{}: \"{}\"[{}] = {} is outside the joint's range [{:.2f}, {:.2f}] deg", type,
-                                                type == "plan" ? "joints_deg" : "deg", i, d, lo, hi));
+      check_joint_deg(type, static_cast<size_t>(i), d, type == "plan" ? "joints_deg" : "deg");
       goal[i] = d * kDeg;
     }
     req.goal_q = goal;
@@ -256,9 +253,9 @@ json Station::execute_command(std::string_view type, std::uint64_t epoch) {
   // The scene may have changed since: the path is checked again, at the finer step.
   const std::shared_ptr<const planning::CollisionChecker> checker = current_checker();
   if (!checker) throw CommandError(api::ErrorCode::bad_state, fmt::format("{}: this station runs without collision geometry", type));
-  planning::Planner recheck(checker);
+  planning::CheckerWorkspace ws(*checker);
   planning::Invalidity why;
-  if (!recheck.path_valid(path->waypoints, 0.1 * kDeg, &why))
+  if (!planning::path_valid(*checker, ws, path->waypoints, 0.1 * kDeg, &why))
     throw CommandError(api::ErrorCode::no_path, fmt::format("{}: plan {} now collides ({}): the scene changed; plan again", type, path->id, checker->describe(why, {})));
   Mode mode;
   {
@@ -333,6 +330,12 @@ json Station::cspace_slice_command(const api::CspaceSlice& c) {
           {"blocked_count", count}};
 }
 
+void Station::require_ready_to_plan_motion(std::string_view type) const {
+  require_armed(type);
+  if (snapshot().playback != PlaybackState::idle)
+    throw CommandError(api::ErrorCode::bad_state, fmt::format("{}: a planned path is running; wait for it or stop it first", type));
+}
+
 json Station::plan_and_go(const api::Command& c, std::string_view type, std::uint64_t epoch) {
   api::PlanPath req;
   if (const auto* pose = std::get_if<api::ToolPose>(&c)) {
@@ -343,11 +346,7 @@ json Station::plan_and_go(const api::Command& c, std::string_view type, std::uin
   } else {
     throw std::logic_error("plan_and_go: expected tool_pose or joint_target");
   }
-  const StationSnapshot snap = snapshot();
-  if (snap.state != StationState::armed && snap.state != StationState::hold && snap.state != StationState::moving)
-    throw CommandError(api::ErrorCode::bad_state, fmt::format("{}: the station is {}; arm it first", type, to_string(snap.state)));
-  if (snap.playback != PlaybackState::idle)
-    throw CommandError(api::ErrorCode::bad_state, fmt::format("{}: a planned path is running; wait for it or stop it first", type));
+  require_ready_to_plan_motion(type);
   json reply = plan_command(req, type, epoch);
   execute_command(type, epoch);
   return reply;
@@ -362,11 +361,7 @@ json Station::plan_waypoints(const api::Play& c, std::string_view type, std::uin
   if (list.empty()) throw CommandError(api::ErrorCode::bad_state, "play: no waypoints (waypoint_add or waypoints_set first)");
   if (c.space && (*c.space == api::Space::task) == list.front().joint)
     throw CommandError(api::ErrorCode::bad_state, "play: \"space\" does not match the waypoints' kind");
-  const StationSnapshot now = snapshot();
-  if (now.state != StationState::armed && now.state != StationState::hold && now.state != StationState::moving)
-    throw CommandError(api::ErrorCode::bad_state, fmt::format("{}: the station is {}; arm it first", type, to_string(now.state)));
-  if (now.playback != PlaybackState::idle)
-    throw CommandError(api::ErrorCode::bad_state, fmt::format("{}: a planned path is running; wait for it or stop it first", type));
+  require_ready_to_plan_motion(type);
   planning::PlannerOptions po;
   const std::unique_ptr<planning::Planner> planner = make_planner(type, po);
   const StationSnapshot snap = snapshot();

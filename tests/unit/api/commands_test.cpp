@@ -128,6 +128,21 @@ TEST(ApiCommands, WhatTheRegistryRefusesDecodeRefusesKeepingTheId) {
   refused({{"type", "mode"}, {"mode", "direct"}, {"id", {{"x", 1}}}}, "\"id\"", nullptr);  // an object id is no id
   refused({{"type", "wait_until"}, {"settled", false}}, "expected true", nullptr);
   refused({{"type", "wait_until"}, {"timeout_s", 1}}, "got neither", nullptr);
+  // plan: exactly one goal, a pose goal whole; cspace_slice: two different whole joint indices.
+  const json zeros = json::array({0, 0, 0, 0, 0});
+  refused({{"type", "plan"}, {"id", 7}}, "got neither", 7);
+  refused({{"type", "plan"}, {"joints_deg", zeros}, {"position_mm", {1, 2, 3}}, {"zyx_deg", {0, 0, 0}}}, "got both", nullptr);
+  refused({{"type", "plan"}, {"position_mm", {1, 2, 3}}}, "got only \"position_mm\"", nullptr);
+  refused({{"type", "plan"}, {"zyx_deg", {0, 0, 0}}}, "got only \"zyx_deg\"", nullptr);
+  refused({{"type", "plan"}, {"joints_deg", zeros}, {"algorithm", "astar"}}, "\"algorithm\"", nullptr);
+  refused({{"type", "plan"}, {"joints_deg", zeros}, {"time_budget_s", 0}}, "\"time_budget_s\"", nullptr);
+  refused({{"type", "plan"}, {"joints_deg", zeros}, {"seed", -1}}, "\"seed\"", nullptr);
+  refused({{"type", "cspace_slice"}, {"joints", {0.5, 1}}}, "\"joints\"[0]: expected a joint index", nullptr);
+  refused({{"type", "cspace_slice"}, {"joints", {-1, 1}}}, "\"joints\"[0]", nullptr);
+  refused({{"type", "cspace_slice"}, {"joints", {2, 2}}}, "two different joints", nullptr);
+  refused({{"type", "cspace_slice"}, {"joints", {0, 1}}, {"cells", 4}}, "\"cells\"", nullptr);
+  refused({{"type", "cspace_slice"}, {"joints", {0, 1}}, {"fixed_deg", {1, 2}}}, "\"fixed_deg\"", nullptr);
+  refused({{"type", "ik_branches"}, {"position_mm", {1, 2, 3}}}, "\"zyx_deg\"", nullptr);
 }
 
 TEST(ApiCommands, TheEstopDecodesWhateverElseItHolds) {

@@ -105,3 +105,4 @@ TEST(LiveDistance, NeverExceedsTheExactDistanceOnTheSo101Meshes) {
 
 }  // namespace
 }  // namespace telearm::planning
+

@@ -103,6 +103,58 @@ TEST(Scene, BadItemsNameTheItemAndTheField) {
   EXPECT_NE(error_of(json::array()).find("expected an object"), std::string::npos);
 }
 
+// Keep-out cylinders and meshes (obstacles for the collision layer, no motion fixture).
+TEST(Scene, CylindersAndMeshesRoundTripAndBadOnesAreNamed) {
+  const json doc = json::parse(R"({"version":1,"items":[
+    {"id":"c1","kind":"keep_out_cylinder","center_mm":[100,0,50],"axis":[0,0,2],"radius_mm":20,"length_mm":200},
+    {"id":"c2","kind":"keep_out_cylinder","center_mm":[0,100,50],"radius_mm":5,"length_mm":10},
+    {"id":"m1","kind":"keep_out_mesh","vertices_mm":[[0,0,0],[10,0,0],[0,10,0],[0,0,10]],"triangles":[[0,1,2],[0,1,3],[1,2,3]]}
+  ]})");
+  const Scene s = Scene::from_json(doc);
+  ASSERT_EQ(s.items().size(), 3u);
+  EXPECT_TRUE(s.items()[0].collision_only());
+  EXPECT_TRUE(s.fixtures(true).empty()) << "no motion fixture from them";
+  const json again = s.to_json();
+  EXPECT_EQ(Scene::from_json(again).to_json(), again);
+  EXPECT_DOUBLE_EQ(again["items"][0]["axis"][2].get<double>(), 1.0) << "the axis is stored normalised";
+  EXPECT_EQ(again["items"][1]["axis"], json::array({0.0, 0.0, 1.0})) << "the default axis";
+  EXPECT_EQ(again["items"][2]["triangles"].size(), 3u);
+
+  const auto bad = [&](const char* item) {
+    json d = {{"version", 1}, {"items", json::array({json::parse(item)})}};
+    return error_of(d);
+  };
+  EXPECT_NE(bad(R"({"kind":"keep_out_cylinder","center_mm":[0,0,0],"axis":[0,0,0],"radius_mm":1,"length_mm":1})").find("axis"), std::string::npos);
+  EXPECT_NE(bad(R"({"kind":"keep_out_cylinder","center_mm":[0,0,0],"radius_mm":0,"length_mm":1})").find("radius_mm"), std::string::npos);
+  EXPECT_NE(bad(R"({"kind":"keep_out_cylinder","center_mm":[0,0,0],"radius_mm":1})").find("length_mm"), std::string::npos);
+  EXPECT_NE(bad(R"({"kind":"keep_out_mesh","vertices_mm":[[0,0,0],[1,0,0]],"triangles":[[0,1,1]]})").find("\"vertices_mm\": expected an array of 3.."),
+            std::string::npos);
+  EXPECT_NE(bad(R"({"kind":"keep_out_mesh","vertices_mm":[[0,0,0],[1,0,0],[0,"y",0]],"triangles":[[0,1,2]]})").find("\"vertices_mm\"[2]"),
+            std::string::npos);
+  EXPECT_NE(bad(R"({"kind":"keep_out_mesh","vertices_mm":[[0,0,0],[1,0,0],[0,1,1e9]],"triangles":[[0,1,2]]})").find("outside"), std::string::npos);
+  EXPECT_NE(bad(R"({"kind":"keep_out_mesh","vertices_mm":[[0,0,0],[1,0,0],[0,1,0]],"triangles":[]})").find("\"triangles\": expected an array of 1.."),
+            std::string::npos);
+  EXPECT_NE(bad(R"({"kind":"keep_out_mesh","vertices_mm":[[0,0,0],[1,0,0],[0,1,0]],"triangles":[[0,1,2.5]]})").find("\"triangles\"[0]"),
+            std::string::npos);
+  EXPECT_NE(bad(R"({"kind":"keep_out_mesh","vertices_mm":[[0,0,0],[1,0,0],[0,1,0]],"triangles":[[0,1,1]]})").find("three different vertices"),
+            std::string::npos);
+  EXPECT_NE(bad(R"({"kind":"keep_out_mesh","vertices_mm":[[0,0,0],[1,0,0],[0,1,0]]})").find("triangles"), std::string::npos);
+
+  // All the scene's meshes together stay within the bound: a second large mesh is refused.
+  json big = {{"kind", "keep_out_mesh"}, {"vertices_mm", json::array()}, {"triangles", json::array()}};
+  for (int i = 0; i < 12000; ++i) big["vertices_mm"].push_back({i * 0.01, (i % 7) * 1.0, (i % 3) * 1.0});
+  for (int i = 0; i + 2 < 12000; ++i) big["triangles"].push_back({i, i + 1, i + 2});
+  Scene t;
+  t.add(Scene::item_from_json(big, "big"));
+  try {
+    t.add(Scene::item_from_json(big, "big2"));
+    ADD_FAILURE() << "a second 12 000-vertex mesh was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("20000 triangles"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(t.items().size(), 1u) << "nothing was added";
+}
+
 TEST(Scene, NonFiniteNumbersAreRefused) {
   json d = full_scene();
   d["items"][0]["radius_mm"] = std::numeric_limits<double>::infinity();  // dumps as null

@@ -31,6 +31,20 @@ Eigen::Isometry3d fk_pose(const RobotModel& m, std::initializer_list<double> q_d
   return tool_pose(m, std::span<const double>(q.data(), q.size()));
 }
 
+// The Jacobian's position rows by central differences of the tool point: independent of the
+// station's geometric Jacobian.
+Eigen::MatrixXd numeric_position_jacobian(const RobotModel& m, const std::vector<double>& q) {
+  const int n = static_cast<int>(q.size());
+  Eigen::MatrixXd J(3, n);
+  for (int i = 0; i < n; ++i) {
+    std::vector<double> a = q, b = q;
+    a[static_cast<size_t>(i)] += 1e-6;
+    b[static_cast<size_t>(i)] -= 1e-6;
+    J.col(i) = (tool_pose(m, std::span<const double>(a.data(), a.size())).translation() - tool_pose(m, std::span<const double>(b.data(), b.size())).translation()) / 2e-6;
+  }
+  return J;
+}
+
 json pose_fields(const Eigen::Isometry3d& T) {
   const ZyxAngles a = zyx_from_rotation(T.linear());
   return {{"position_mm", {T.translation().x(), T.translation().y(), T.translation().z()}},
@@ -200,6 +214,35 @@ TEST_F(StationPlanning, WaypointPlaybackInThePlannedModeGoesAroundTheSphere) {
   EXPECT_EQ(bad.value("code", ""), "no_path") << bad.dump();
   EXPECT_NE(bad.value("error", "").find("leg 1"), std::string::npos) << bad.dump();
   EXPECT_EQ(station->snapshot().q_commanded_rad, before.q_commanded_rad);
+}
+
+TEST_F(StationPlanning, AnEstopDuringAPlannedPathStopsItAndNothingResumesIt) {
+  arm_at_start();
+  add_sphere();
+  ok({{"type", "plan"}, {"joints_deg", {40, 40, 60, 40, 0}}});
+  ok({{"type", "execute"}});
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.playback == PlaybackState::playing && x.playback_t_s > 0.3; }, 10s));
+  ok({{"type", "estop"}});
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::estop && x.playback == PlaybackState::idle; }, 1s));
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.backend.device == DeviceStatus::estop && !x.backend.outputs_on; }, 1s));
+  const StationSnapshot stopped = station->snapshot();
+  std::this_thread::sleep_for(300ms);
+  EXPECT_EQ(station->snapshot().q_commanded_rad, stopped.q_commanded_rad) << "the command moved after the e-stop";
+  // Reset and arm: the path does not resume, and execute refuses (the arm is not at its start).
+  ok({{"type", "reset"}});
+  ok({{"type", "arm"}});
+  std::this_thread::sleep_for(300ms);
+  const StationSnapshot rearmed = station->snapshot();
+  EXPECT_EQ(rearmed.playback, PlaybackState::idle);
+  EXPECT_NE(rearmed.state, StationState::moving);
+  const json e = send({{"type", "execute"}});
+  EXPECT_EQ(e.value("code", ""), "bad_state") << e.dump();
+  // In the planned mode a target sent while e-stopped is refused and plans nothing.
+  ok({{"type", "estop"}});
+  ok({{"type", "mode"}, {"mode", "planned"}});
+  const json r = send({{"type", "joint_target"}, {"deg", {40, 40, 60, 40, 0}}});
+  EXPECT_EQ(r.value("code", ""), "bad_state") << r.dump();
+  EXPECT_EQ(station->snapshot().playback, PlaybackState::idle);
 }
 
 TEST_F(StationPlanning, PlanMovesNothingAndExecuteRunsItCheckedAgainstTheScene) {
@@ -439,14 +482,7 @@ TEST_F(StationPlanning, TheStatesEllipsoidIsTheJacobiansSingularValues) {
   // station's geometric Jacobian), then their SVD.
   std::vector<double> q;
   for (double d : st["q_commanded_deg"]) q.push_back(d * kDeg);
-  Eigen::MatrixXd J(3, 5);
-  for (int i = 0; i < 5; ++i) {
-    std::vector<double> a = q, b = q;
-    a[static_cast<size_t>(i)] += 1e-6;
-    b[static_cast<size_t>(i)] -= 1e-6;
-    J.col(i) = (tool_pose(model, std::span<const double>(a.data(), 5)).translation() - tool_pose(model, std::span<const double>(b.data(), 5)).translation()) / 2e-6;
-  }
-  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(J, Eigen::ComputeFullU);
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(numeric_position_jacobian(model, q), Eigen::ComputeFullU);
   for (int k = 0; k < 3; ++k) {
     EXPECT_NEAR(st["ellipsoid"]["radii_mm_s"][static_cast<size_t>(k)].get<double>(), svd.singularValues()[k], 1e-3 * svd.singularValues()[0]) << k;
     const Eigen::Vector3d axis(st["ellipsoid"]["axes"][static_cast<size_t>(k)][0], st["ellipsoid"]["axes"][static_cast<size_t>(k)][1],
@@ -457,14 +493,7 @@ TEST_F(StationPlanning, TheStatesEllipsoidIsTheJacobiansSingularValues) {
   // value on a grid over the elbow and the wrist (inside the ranges), commanded and compared.
   const RobotModel& m = station->model();
   const auto numeric_svd = [&](const std::vector<double>& qv) {
-    Eigen::MatrixXd Jn(3, 5);
-    for (int i = 0; i < 5; ++i) {
-      std::vector<double> a = qv, b = qv;
-      a[static_cast<size_t>(i)] += 1e-6;
-      b[static_cast<size_t>(i)] -= 1e-6;
-      Jn.col(i) = (tool_pose(model, std::span<const double>(a.data(), 5)).translation() - tool_pose(model, std::span<const double>(b.data(), 5)).translation()) / 2e-6;
-    }
-    return Eigen::JacobiSVD<Eigen::MatrixXd>(Jn).singularValues();
+    return Eigen::JacobiSVD<Eigen::MatrixXd>(numeric_position_jacobian(model, qv)).singularValues();
   };
   std::vector<double> flattest;
   double smallest = INFINITY;
