@@ -10,7 +10,6 @@
 
 #include "telearm/kinematics/rotation.hpp"
 
-#include <Eigen/Cholesky>
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -40,7 +39,7 @@ std::optional<IkMode> ik_mode_from_string(std::string_view s) noexcept {
 
 namespace {
 
-// Fixed sizes per joint count: Eigen then unrolls the small products and the Cholesky
+// Fixed sizes per joint count: the compiler then unrolls the small products and the Cholesky
 // factorisation (the dynamic-size paths were 5x slower at these sizes).
 template <int N>
 using JMat = Eigen::Matrix<double, 6, N>;
@@ -80,6 +79,33 @@ Eigen::Vector3d rotation_vector(const Eigen::Matrix3d& R) {
 constexpr double kMaxStepRad = 0.7, kLambda0 = 1e-2, kLambdaDown = 0.5, kLambdaUp = 8, kLambdaMax = 1e4;
 constexpr double kSlowRatio = 0.9;
 constexpr int kSlowSteps = 8;
+
+// Solves A x = b for a symmetric positive definite A (J^T J + lambda I with lambda > 0) by an
+// in-place Cholesky factorisation. Written out because Eigen's fixed-size LLT costs GCC about 4 s
+// of template instantiation per joint count (half this file's build time) for the same arithmetic.
+template <int N>
+NVec<N> spd_solve(NMat<N> A, NVec<N> x) {
+  for (int j = 0; j < N; ++j) {
+    double d = A(j, j);
+    for (int k = 0; k < j; ++k) d -= A(j, k) * A(j, k);
+    d = std::sqrt(std::max(d, 1e-300));
+    A(j, j) = d;
+    for (int i = j + 1; i < N; ++i) {
+      double s = A(i, j);
+      for (int k = 0; k < j; ++k) s -= A(i, k) * A(j, k);
+      A(i, j) = s / d;
+    }
+  }
+  for (int i = 0; i < N; ++i) {  // L y = b
+    for (int k = 0; k < i; ++k) x[i] -= A(i, k) * x[k];
+    x[i] /= A(i, i);
+  }
+  for (int i = N - 1; i >= 0; --i) {  // L^T x = y
+    for (int k = i + 1; k < N; ++k) x[i] -= A(k, i) * x[k];
+    x[i] /= A(i, i);
+  }
+  return x;
+}
 
 template <int N>
 class Solver {
@@ -199,9 +225,9 @@ class Solver {
       NVec<N> dq;
       JMat<N> Jm = J;
       for (int pass = 0; pass < 2; ++pass) {
-        NMat<N> A = Jm.transpose() * Jm;
+        NMat<N> A = Jm.transpose().lazyProduct(Jm);
         A.diagonal().array() += lambda;
-        dq = A.llt().solve(Jm.transpose() * ev.e);
+        dq = spd_solve<N>(A, Jm.transpose().lazyProduct(ev.e));
         bool held = false;
         for (int i = 0; i < N; ++i) {
           const Joint& j = m_.actuated_joint(i);
