@@ -112,19 +112,32 @@ TEST(Fixtures, RejectsBadDefinitions) {
 
 TEST(CapsuleDistances, MatchBruteForce) {
   std::mt19937_64 rng(55);
-  for (int k = 0; k < 500; ++k) {
+  for (int k = 0; k < 1000; ++k) {
     const Eigen::Vector3d a = random_vec(rng, 50), b = random_vec(rng, 50);
     const KeepOutSphere s{random_vec(rng, 50), 5};
     const KeepOutBox box{Eigen::Vector3d(-10, -5, -8), Eigen::Vector3d(12, 6, 9)};
-    double best_s = INFINITY, best_b = INFINITY;
-    for (int i = 0; i <= 20000; ++i) {
-      const Eigen::Vector3d p = a + (b - a) * (i / 20000.0);
-      best_s = std::min(best_s, (p - s.center).norm());
-      best_b = std::min(best_b, point_box_distance(p, box.min, box.max));
-    }
-    ASSERT_NEAR(capsule_sphere_clearance(a, b, 3, s), best_s - 3 - 5, 1e-2);
-    ASSERT_LE(capsule_sphere_clearance(a, b, 3, s), best_s - 8 + 1e-12);
-    ASSERT_NEAR(capsule_box_clearance(a, b, 3, box), best_b - 3, 1e-2);
+    // The distance from a point moving along the segment to a convex set is convex in the
+    // segment parameter: a coarse scan brackets the minimum and a ternary search narrows it.
+    auto minimise = [&](auto dist) {
+      constexpr int kScan = 200;
+      int best_i = 0;
+      for (int i = 1; i <= kScan; ++i)
+        if (dist(a + (b - a) * (i / double(kScan))) < dist(a + (b - a) * (best_i / double(kScan)))) best_i = i;
+      double lo = std::max(0, best_i - 1) / double(kScan), hi = std::min(kScan, best_i + 1) / double(kScan);
+      for (int it = 0; it < 100; ++it) {
+        const double m1 = lo + (hi - lo) / 3, m2 = hi - (hi - lo) / 3;
+        if (dist(a + (b - a) * m1) < dist(a + (b - a) * m2))
+          hi = m2;
+        else
+          lo = m1;
+      }
+      return dist(a + (b - a) * ((lo + hi) / 2));
+    };
+    const double best_s = minimise([&](const Eigen::Vector3d& p) { return (p - s.center).norm(); });
+    const double best_b = minimise([&](const Eigen::Vector3d& p) { return point_box_distance(p, box.min, box.max); });
+    ASSERT_NEAR(capsule_sphere_clearance(a, b, 3, s), best_s - 3 - 5, 1e-6);
+    ASSERT_LE(capsule_sphere_clearance(a, b, 3, s), best_s - 8 + 1e-9);
+    ASSERT_NEAR(capsule_box_clearance(a, b, 3, box), best_b - 3, 1e-6);
     ASSERT_LE(capsule_box_clearance(a, b, 3, box), best_b - 3 + 1e-9);
   }
 }
