@@ -31,6 +31,7 @@ find_package(CLI11 REQUIRED)
 find_package(fmt REQUIRED)
 find_package(Threads REQUIRED)
 find_package(Boost 1.74 REQUIRED COMPONENTS system)
+find_package(OpenSSL REQUIRED)  # the server's TLS (src/telearm/server/tls.cpp, Beast over Asio's SSL)
 # Collision geometry and motion planning (src/telearm/planning): FCL, OMPL, assimp for meshes.
 find_package(fcl 0.7 REQUIRED)
 find_package(ompl 1.5 REQUIRED)

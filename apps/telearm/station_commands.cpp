@@ -5,6 +5,7 @@
 
 #include "telearm/model/model_file.hpp"
 #include "telearm/model/urdf_import.hpp"
+#include "telearm/server/tls.hpp"
 #include "telearm/server/web_server.hpp"
 #include "telearm/station/lerobot_calibration.hpp"
 #include "telearm/station/robot_backend.hpp"
@@ -13,21 +14,26 @@
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
+#include <arpa/inet.h>
 #include <unistd.h>
 
 #include <csignal>
 #include <cstdlib>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <optional>
 #include <sstream>
+#include <string>
 #include <thread>
 #include <tuple>
 #include <type_traits>
+#include <vector>
 
 namespace telearm::cli {
 
@@ -212,6 +218,29 @@ std::string web_dir(const std::string& given) {
   return "";
 }
 
+// 127.0.0.0/8, ::1 and "localhost": only this machine can connect.
+bool listen_is_loopback(const std::string& listen) {
+  if (listen == "localhost") return true;
+  unsigned char a[16];
+  if (inet_pton(AF_INET, listen.c_str(), a) == 1) return a[0] == 127;
+  if (inet_pton(AF_INET6, listen.c_str(), a) != 1) return false;
+  static constexpr unsigned char kLoopback6[16] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1};
+  static constexpr unsigned char kMapped4[12] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0xff, 0xff};
+  return std::memcmp(a, kLoopback6, 16) == 0 || (std::memcmp(a, kMapped4, 12) == 0 && a[12] == 127);
+}
+
+// The names a self-signed certificate is made for: the listen address (when it names one) and
+// this machine's host name, besides localhost and the loopback addresses (tls.hpp).
+std::vector<std::string> certificate_names(const std::string& listen) {
+  std::vector<std::string> names{listen};
+  char host[256] = {};
+  if (gethostname(host, sizeof host - 1) == 0 && host[0]) {
+    names.emplace_back(host);
+    if (std::strchr(host, '.') == nullptr) names.emplace_back(std::string(host) + ".local");
+  }
+  return names;
+}
+
 }  // namespace
 
 void add_station_commands(CLI::App& app) {
@@ -221,6 +250,8 @@ void add_station_commands(CLI::App& app) {
     std::string listen = "127.0.0.1", token, web;
     unsigned short port = 8080;
     double telemetry_hz = 50;
+    bool tls = false, insecure_http = false;
+    std::string cert, key, tls_dir;
   };
   auto rc = std::make_shared<RunCli>();
   rc->station.db = default_recording_path();
@@ -232,7 +263,24 @@ void add_station_commands(CLI::App& app) {
   run->add_option("--token", rc->token, "Access token (default: a fresh random one per start)");
   run->add_option("--web-dir", rc->web, "The built UI (default: the installed share/telearm/web, else web/dist of this source tree)");
   run->add_option("--telemetry-hz", rc->telemetry_hz, "State push rate to the browsers")->capture_default_str();
+  run->add_flag("--tls", rc->tls,
+                "Serve HTTPS and WSS (first use makes a self-signed certificate in the config folder; its SHA-256 "
+                "fingerprint is printed beside the link)");
+  run->add_option("--cert", rc->cert, "TLS certificate chain (PEM) to use instead of the self-signed one (with --key; implies --tls)");
+  run->add_option("--key", rc->key, "Its private key (PEM, mode 0600)");
+  run->add_option("--tls-dir", rc->tls_dir, "Where the self-signed pair is kept (default: $XDG_CONFIG_HOME/telearm/tls or ~/.config/telearm/tls)");
+  run->add_flag("--insecure-http", rc->insecure_http,
+                "Allow plain HTTP on a non-loopback address (the token and every command travel in clear text)");
   run->callback([rc] {
+    if (rc->cert.empty() != rc->key.empty()) throw std::invalid_argument("--cert and --key: give both (a certificate and its private key) or neither");
+    if (!rc->cert.empty()) rc->tls = true;
+    if (rc->tls && rc->insecure_http) throw std::invalid_argument("--insecure-http: not with --tls (TLS is not plain HTTP)");
+    if (!rc->tls && !rc->insecure_http && !listen_is_loopback(rc->listen))
+      throw std::invalid_argument(fmt::format(
+          "--listen {}: not a loopback address, and plain HTTP would carry the access token and every command in clear "
+          "text to anyone on the path (who could then drive the arm). Add --tls (HTTPS with a self-signed certificate, or "
+          "--cert/--key), or --insecure-http if the network is yours alone.",
+          rc->listen));
     if (!(rc->telemetry_hz >= 1 && rc->telemetry_hz <= 500))
       throw std::invalid_argument(fmt::format("--telemetry-hz: expected 1..500, got {}", rc->telemetry_hz));
     if (!rc->token.empty() && rc->token.size() < 8) throw std::invalid_argument("--token: expected at least 8 characters");
@@ -251,6 +299,15 @@ void add_station_commands(CLI::App& app) {
     so.token = rc->token;
     so.static_dir = web_dir(rc->web);
     so.telemetry_hz = rc->telemetry_hz;
+    std::optional<server::TlsIdentity> tls_id;
+    if (rc->tls) {
+      tls_id = rc->cert.empty() ? server::ensure_self_signed(rc->tls_dir.empty() ? server::default_config_dir() + "/tls" : rc->tls_dir,
+                                                             certificate_names(rc->listen))
+                                : server::load_identity(rc->cert, rc->key);
+      so.tls = true;
+      so.tls_cert_file = tls_id->cert_file;
+      so.tls_key_file = tls_id->key_file;
+    }
     server::WebServer web(so, *st);
     // The welcome's mesh_url values are /meshes/<path relative to the URDF's directory>
     // (package://NAME/ maps to that directory too): serve that directory there (for a URDF
@@ -262,6 +319,12 @@ void add_station_commands(CLI::App& app) {
     web.start();
     // The first line is the link alone (tools and tests read it); the rest is for people.
     std::printf("%s\n", web.url().c_str());
+    if (tls_id)
+      std::printf("telearm station: TLS certificate %s%s (%s), SHA-256 %s: check that the browser shows this fingerprint\n",
+                  tls_id->cert_file.c_str(), tls_id->created ? ", made now" : "", tls_id->subject.c_str(), tls_id->fingerprint_sha256.c_str());
+    else if (!listen_is_loopback(rc->listen))
+      std::printf("telearm station: WARNING plain HTTP on %s (--insecure-http): the token and every command are readable on the network\n",
+                  rc->listen.c_str());
     std::printf("telearm station: %s on %s; UI %s; Ctrl-C stops (the arm is disarmed first)\n", st->model().name().c_str(),
                 st->backend().describe().c_str(), so.static_dir.empty() ? "NOT BUILT (npm run build in web/)" : so.static_dir.c_str());
     std::fflush(stdout);

@@ -1,5 +1,5 @@
 # The telearm CLI run as a real subprocess (label: cli).
-telearm_test(telearm_cli_tests LABELS cli SOURCES kinematics_cli_test.cpp recording_cli_test.cpp station_cli_test.cpp LIBS telearm_kinematics telearm_station nlohmann_json::nlohmann_json)
+telearm_test(telearm_cli_tests LABELS cli SOURCES kinematics_cli_test.cpp recording_cli_test.cpp station_cli_test.cpp run_access_cli_test.cpp LIBS telearm_kinematics telearm_station nlohmann_json::nlohmann_json)
 target_compile_definitions(telearm_cli_tests PRIVATE TELEARM_CLI="$<TARGET_FILE:telearm>")
 add_dependencies(telearm_cli_tests telearm)
 telearm_test(telearm_json_line_scanner_tests LABELS unit SOURCES json_line_scanner_test.cpp LIBS nlohmann_json::nlohmann_json)

@@ -6,10 +6,11 @@ add_library(telearm_server STATIC
   http_session.cpp
   http_util.cpp
   lease.cpp
+  tls.cpp
   web_server.cpp
   ws_session.cpp)
 target_include_directories(telearm_server PUBLIC ${PROJECT_SOURCE_DIR}/src)
-target_link_libraries(telearm_server PUBLIC telearm_api nlohmann_json::nlohmann_json Threads::Threads PRIVATE Boost::boost Boost::system)
+target_link_libraries(telearm_server PUBLIC telearm_api nlohmann_json::nlohmann_json Threads::Threads PRIVATE Boost::boost Boost::system OpenSSL::SSL OpenSSL::Crypto)
 telearm_warnings(telearm_server)
 telearm_unity(telearm_server)
 telearm_sanitized_glue(telearm_server)

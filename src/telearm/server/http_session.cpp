@@ -50,9 +50,28 @@ HttpSession::~HttpSession() {
   srv_.remove_http(id_);
 }
 
+template <class Then>
+void HttpSession::after_handshake(Then then) {
+  if (!stream_.is_tls()) return then();
+  // A client that opens a connection and never completes the handshake holds its slot no longer
+  // than one that never sends a request.
+  stream_.next_layer().expires_after(std::max(srv_.opt.header_timeout, std::chrono::milliseconds(1)));
+  stream_.async_handshake([self = shared_from_this(), then = std::move(then)](beast::error_code ec) mutable {
+    if (ec) {
+      // Plain HTTP to the HTTPS port, a client that refuses the certificate, a scanner: closed.
+      ++self->srv_.c_errors;
+      ++self->srv_.c_tls_failures;
+      return;
+    }
+    then();
+  });
+}
+
 void HttpSession::run() {
   srv_.add_http(id_, shared_from_this());
-  net::dispatch(stream_.get_executor(), beast::bind_front_handler(&HttpSession::do_read, shared_from_this()));
+  net::dispatch(stream_.get_executor(), [self = shared_from_this()] {
+    self->after_handshake([self] { self->do_read(); });
+  });
 }
 
 /// Over a connection limit (conn_refusal_begin done): 503 without reading a request, then close.
@@ -60,22 +79,26 @@ void HttpSession::run_refused(std::string text) {
   refusing_ = true;
   srv_.add_http(id_, shared_from_this());
   net::dispatch(stream_.get_executor(), [self = shared_from_this(), text = std::move(text)]() mutable {
-    self->reply_and_close(http::status::service_unavailable, std::move(text));
+    self->after_handshake([self, text = std::move(text)]() mutable {
+      self->reply_and_close(http::status::service_unavailable, std::move(text));
+    });
   });
 }
 
 void HttpSession::post_close() {
-  net::post(stream_.get_executor(), [self = shared_from_this()] { self->stream_.close(); });
+  net::post(stream_.get_executor(), [self = shared_from_this()] {
+    if (!self->upgraded_) self->stream_.next_layer().close();
+  });
 }
 
 void HttpSession::do_read() {
-  if (srv_.stopping) return stream_.close();
+  if (srv_.stopping) return stream_.next_layer().close();
   parser_.emplace();
   parser_->header_limit(kHeaderLimitBytes);
   parser_->body_limit(kBodyLimitBytes);
   // The whole request within header_timeout, counted from the connection or the last response:
   // an idle or slowly dribbling connection (authenticated or not) holds its slot no longer.
-  stream_.expires_after(std::max(srv_.opt.header_timeout, std::chrono::milliseconds(1)));
+  stream_.next_layer().expires_after(std::max(srv_.opt.header_timeout, std::chrono::milliseconds(1)));
   http::async_read(stream_, buf_, *parser_, beast::bind_front_handler(&HttpSession::on_read, shared_from_this()));
 }
 
@@ -125,7 +148,7 @@ void HttpSession::linger() {
   if (ec) return;  // ~HttpSession closes the socket
   buf_.clear();
   lingered_ = 0;
-  stream_.expires_after(kLingerTime);
+  stream_.next_layer().expires_after(kLingerTime);
   do_drain();
 }
 
@@ -146,14 +169,15 @@ void HttpSession::finish_headers(http::response<Body>& res, unsigned version, bo
   res.set("Referrer-Policy", "no-referrer");  // the token is in the page URL
   res.set(http::field::cache_control, "no-cache");
   if (set_cookie_)
-    res.set(http::field::set_cookie, std::string(kCookieName) + "=" + srv_.token + "; Path=/; HttpOnly; SameSite=Strict");
+    res.set(http::field::set_cookie, std::string(kCookieName) + "=" + srv_.token +
+                                         (stream_.is_tls() ? "; Path=/; Secure; HttpOnly; SameSite=Strict" : "; Path=/; HttpOnly; SameSite=Strict"));
 }
 
 template <class Body>
 void HttpSession::send(http::response<Body>&& res) {
   auto sp = std::make_shared<http::response<Body>>(std::move(res));
   const bool close = sp->need_eof();
-  stream_.expires_after(kWriteTimeout);
+  stream_.next_layer().expires_after(kWriteTimeout);
   http::async_write(stream_, *sp, [self = shared_from_this(), sp, close](beast::error_code ec, std::size_t) {
     if (ec) return;
     if (close) return self->linger();
@@ -207,11 +231,13 @@ void HttpSession::handle(http::request<http::string_body> req) {
       return refuse(req, http::status::unauthorized,
                     any_token ? "401 wrong token\n" : "401 missing token: connect to /ws?token=TOKEN (printed by telearm run)\n");
     const auto origin = req.find(http::field::origin);
-    if (origin != req.end() && !srv_.origin_allowed(sv(origin->value())))
+    const auto host = req.find(http::field::host);
+    if (origin != req.end() && !srv_.origin_allowed(sv(origin->value()), host == req.end() ? std::string_view{} : sv(host->value())))
       return refuse(req, http::status::forbidden, "403 foreign Origin: " + std::string(sv(origin->value())) + "\n");
-    stream_.expires_never();
+    stream_.next_layer().expires_never();
     const std::uint64_t ws_id = srv_.new_id();
-    auto ws = std::make_shared<WsSession>(srv_, stream_.release_socket(), ws_id);
+    upgraded_ = true;
+    auto ws = std::make_shared<WsSession>(srv_, std::move(stream_), ws_id);
     if (slot_) srv_.conn_adopt_ws(ws_id, *slot_);  // the connection keeps its slot as a WebSocket
     slot_.reset();
     ws->run(std::move(req));

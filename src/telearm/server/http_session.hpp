@@ -9,6 +9,7 @@
 // registry holds a weak_ptr. ~HttpSession gives the connection-limit slot back.
 #pragma once
 
+#include "telearm/server/any_stream.hpp"
 #include "telearm/server/http_util.hpp"
 #include "telearm/server/web_server.hpp"
 
@@ -24,8 +25,9 @@ namespace telearm::server::detail {
 // HTTP session (static files, /api/*, and the WebSocket upgrade hand-over)
 class HttpSession : public std::enable_shared_from_this<HttpSession> {
  public:
-  HttpSession(WebServer::Impl& srv, tcp::socket&& socket, std::uint64_t id)
-      : srv_(srv), stream_(std::move(socket)), id_(id) {}
+  /// `tls`: the server's TLS context (ServerOptions::tls), or null for plain HTTP.
+  HttpSession(WebServer::Impl& srv, tcp::socket&& socket, net::ssl::context* tls, std::uint64_t id)
+      : srv_(srv), stream_(std::move(socket), tls), id_(id) {}
   ~HttpSession();
 
   /// The connection-limit slot (conn_admit) this connection holds until it closes.
@@ -37,6 +39,9 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   void post_close();
 
  private:
+  // TLS: the handshake (within header_timeout) before `then`; plain: `then` at once.
+  template <class Then>
+  void after_handshake(Then then);
   void do_read();
   void on_read(beast::error_code ec, std::size_t);
 
@@ -59,7 +64,8 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   void refuse(const http::request<http::string_body>& req, http::status status, std::string body);
 
   WebServer::Impl& srv_;
-  beast::tcp_stream stream_;
+  AnyStream stream_;
+  bool upgraded_ = false;  // stream_ went to a WsSession: nothing here may touch it again
   const std::uint64_t id_;
   beast::flat_buffer buf_;
   std::optional<http::request_parser<http::string_body>> parser_;

@@ -21,6 +21,7 @@
 #pragma once
 
 #include "telearm/api/replies.hpp"
+#include "telearm/server/any_stream.hpp"
 #include "telearm/server/http_util.hpp"
 #include "telearm/server/web_server.hpp"
 
@@ -70,6 +71,7 @@ struct WebServer::Impl {
   std::string token;
 
   // I/O
+  std::optional<net::ssl::context> tls;  // options.tls: the server context every connection shares
   std::unique_ptr<net::io_context> ioc;
   std::optional<Strand> strand;
   std::optional<net::executor_work_guard<net::io_context::executor_type>> work;
@@ -222,7 +224,13 @@ struct WebServer::Impl {
     lat_count = std::min(lat_count + 1, lat_ring.size());
   }
 
-  bool origin_allowed(std::string_view origin) const {
+  /// The page's own origin (scheme://Host, the Host header already checked), or one of the
+  /// station's addresses: a page served from elsewhere may not open /ws with the cookie.
+  bool origin_allowed(std::string_view origin, std::string_view host) const {
+    const std::string_view scheme = tls ? "https://" : "http://";
+    if (!host.empty() && origin.size() == scheme.size() + host.size() && origin.substr(0, scheme.size()) == scheme &&
+        origin.substr(scheme.size()) == host)
+      return true;
     return std::find(allowed_origins.begin(), allowed_origins.end(), origin) != allowed_origins.end();
   }
   /// `refused` (if given) gets the 404 text when an extra root refuses the file type.
@@ -252,7 +260,7 @@ struct WebServer::Impl {
   std::size_t conn_refusing = 0;
   std::map<net::ip::address, std::size_t> conn_by_address;
   std::map<std::uint64_t, net::ip::address> conn_ws;  // upgraded connections, by WsSession id
-  std::atomic<std::uint64_t> c_refused{0}, c_accept_errors{0}, c_timeouts{0};
+  std::atomic<std::uint64_t> c_refused{0}, c_accept_errors{0}, c_timeouts{0}, c_tls_failures{0};
   std::optional<net::steady_timer> accept_timer;  // server strand
   std::chrono::milliseconds accept_backoff{0};
   net::ip::address listen_address;

@@ -100,7 +100,8 @@ json WebServer::Impl::stats_json() const {
             {"states_sent", c_states_sent.load()}, {"states_skipped", c_states_skipped.load()},
             {"messages_in", c_messages_in.load()}, {"messages_forwarded", c_forwarded.load()},
             {"errors", c_errors.load()},           {"http_requests", c_http.load()},
-            {"estops", c_estops.load()},
+            {"estops", c_estops.load()},           {"tls", tls.has_value()},
+            {"tls_failures", c_tls_failures.load()},
             {"telemetry_hz", opt.telemetry_hz},    {"lease_holder", current_holder() ? json(current_holder()) : json(nullptr)}};
   return j;
 }
@@ -108,6 +109,16 @@ json WebServer::Impl::stats_json() const {
 unsigned short WebServer::Impl::start() {
   if (started) throw std::logic_error("WebServer::start() called twice");
   started = true;
+  if (opt.tls) {
+    tls.emplace(net::ssl::context::tls_server);
+    tls->set_options(net::ssl::context::default_workarounds | net::ssl::context::no_sslv2 | net::ssl::context::no_sslv3 |
+                     net::ssl::context::no_tlsv1 | net::ssl::context::no_tlsv1_1 | net::ssl::context::single_dh_use);
+    beast::error_code tec;
+    tls->use_certificate_chain_file(opt.tls_cert_file, tec);
+    if (tec) throw std::runtime_error("TLS: cannot use the certificate '" + opt.tls_cert_file + "': " + tec.message());
+    tls->use_private_key_file(opt.tls_key_file, net::ssl::context::pem, tec);
+    if (tec) throw std::runtime_error("TLS: cannot use the private key '" + opt.tls_key_file + "': " + tec.message());
+  }
   ioc = std::make_unique<net::io_context>(2);
   strand.emplace(net::make_strand(*ioc));
 
@@ -141,8 +152,9 @@ unsigned short WebServer::Impl::start() {
     host = addr.to_string();
   url_host = host;
   const std::string p = ":" + std::to_string(port);
-  allowed_origins = {"http://127.0.0.1" + p, "http://localhost" + p, "http://" + host + p};
-  if (addr.is_v6()) allowed_origins.push_back("http://[::1]" + p);
+  const std::string scheme = tls ? "https://" : "http://";
+  allowed_origins = {scheme + "127.0.0.1" + p, scheme + "localhost" + p, scheme + host + p};
+  if (addr.is_v6()) allowed_origins.push_back(scheme + "[::1]" + p);
   host_check_init(addr);
 
   try {
@@ -195,13 +207,13 @@ void WebServer::Impl::on_accept(beast::error_code ec, tcp::socket socket) {
     const net::ip::address who = client_address(remote.address());
     std::string refusal = conn_admit(who);
     if (refusal.empty()) {
-      auto s = std::make_shared<HttpSession>(*this, std::move(socket), new_id());
+      auto s = std::make_shared<HttpSession>(*this, std::move(socket), tls ? &*tls : nullptr, new_id());
       s->hold_slot(who);
       s->run();
     } else {
       ++c_refused;
       if (conn_refusal_begin()) {
-        std::make_shared<HttpSession>(*this, std::move(socket), new_id())->run_refused(std::move(refusal));
+        std::make_shared<HttpSession>(*this, std::move(socket), tls ? &*tls : nullptr, new_id())->run_refused(std::move(refusal));
       } else {
         ++c_errors;
         socket.close(ignore);
@@ -361,7 +373,7 @@ unsigned short WebServer::start() { return impl_->start(); }
 void WebServer::stop() { impl_->stop(); }
 
 std::string WebServer::url() const {
-  return "http://" + impl_->url_host + ":" + std::to_string(impl_->port) + "/?token=" + impl_->token;
+  return (impl_->tls ? "https://" : "http://") + impl_->url_host + ":" + std::to_string(impl_->port) + "/?token=" + impl_->token;
 }
 
 unsigned short WebServer::port() const { return impl_->port; }
@@ -394,6 +406,7 @@ ServerCounters WebServer::counters() const {
   }
   c.connections_refused = i.c_refused;
   c.accept_errors = i.c_accept_errors;
+  c.tls_failures = i.c_tls_failures;
   c.timeouts = i.c_timeouts;
   std::vector<double> v;
   {

@@ -1,4 +1,5 @@
-// The station's HTTP + WebSocket server (docs/api.md "Access"): static files of the built UI, the
+// The station's HTTP + WebSocket server (docs/api.md "Access"; HTTPS and WSS with ServerOptions::tls):
+// static files of the built UI, the
 // v1 message API on /ws, the control lease, and the telemetry push. It owns access (token, Origin,
 // lease) and rates; everything a message means is the StationApi's business.
 //
@@ -46,6 +47,10 @@ struct ServerOptions {
   /// A request (header and its <= 16 KiB body) must arrive within this after the connection opens
   /// or the previous response; otherwise the connection is closed (also bounds keep-alive idling).
   std::chrono::milliseconds header_timeout{5000};
+  // --- TLS (docs/api.md "TLS"): HTTPS and WSS on the same port, nothing in clear text
+  bool tls = false;             ///< serve TLS 1.2+ with the PEM pair below (tls.hpp makes or checks one)
+  std::string tls_cert_file;    ///< certificate chain (PEM)
+  std::string tls_key_file;     ///< its private key (PEM)
 };
 
 struct ServerCounters {
@@ -62,6 +67,7 @@ struct ServerCounters {
   std::uint64_t connections_refused = 0;  ///< over max_connections(_per_address): 503 and closed
   std::uint64_t accept_errors = 0;        ///< failed accepts (EMFILE, ...); each waits a back-off before the next
   std::uint64_t timeouts = 0;             ///< connections closed for no request within header_timeout
+  std::uint64_t tls_failures = 0;         ///< TLS handshakes that failed (plain HTTP to HTTPS, refused certificate)
   /// Input-to-reply-written latency of the last (up to) 4096 replies, in milliseconds.
   double reply_p50_ms = 0;
   double reply_p99_ms = 0;
@@ -82,8 +88,8 @@ class WebServer {
   /// threads; if the lease was held, calls StationApi::on_lease_lost(). Idempotent.
   void stop();
 
-  /// `http://HOST:PORT/?token=TOKEN` with the listen address as HOST (127.0.0.1 for 0.0.0.0 and
-  /// ::, IPv6 in brackets). Valid after start().
+  /// `http://HOST:PORT/?token=TOKEN` (`https://` with options.tls) with the listen address as
+  /// HOST (127.0.0.1 for 0.0.0.0 and ::, IPv6 in brackets). Valid after start().
   std::string url() const;
   unsigned short port() const;
   const std::string& token() const;

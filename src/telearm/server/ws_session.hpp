@@ -10,6 +10,7 @@
 #pragma once
 
 #include "telearm/api/replies.hpp"
+#include "telearm/server/any_stream.hpp"
 #include "telearm/server/http_util.hpp"
 #include "telearm/server/web_server.hpp"
 
@@ -34,8 +35,9 @@ struct Outgoing {
 // WebSocket session
 class WsSession : public std::enable_shared_from_this<WsSession> {
  public:
-  WsSession(WebServer::Impl& srv, tcp::socket&& socket, std::uint64_t id)
-      : srv_(srv), strand_(socket.get_executor()), ws_(std::move(socket)), id_(id), kill_timer_(strand_) {}
+  /// Takes the upgraded connection's stream (plain or TLS, handshake done) from its HttpSession.
+  WsSession(WebServer::Impl& srv, AnyStream&& stream, std::uint64_t id)
+      : srv_(srv), strand_(stream.get_executor()), ws_(std::move(stream)), id_(id), kill_timer_(strand_) {}
   ~WsSession();
 
   std::uint64_t id() const { return id_; }
@@ -68,7 +70,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
 
   WebServer::Impl& srv_;
   net::any_io_executor strand_;
-  websocket::stream<beast::tcp_stream> ws_;
+  websocket::stream<AnyStream> ws_;
   const std::uint64_t id_;
   net::steady_timer kill_timer_;
   beast::flat_buffer rbuf_;

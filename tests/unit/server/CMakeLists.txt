@@ -4,3 +4,8 @@ telearm_test(telearm_server_tests LABELS unit
   SOURCES web_server_test.cpp
   LIBS telearm_server Boost::boost Boost::system)
 target_include_directories(telearm_server_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
+# The TLS identity (tls.cpp) and HTTPS / WSS with Beast's SSL client.
+telearm_test(telearm_tls_tests LABELS unit
+  SOURCES tls_test.cpp
+  LIBS telearm_server Boost::boost Boost::system OpenSSL::SSL OpenSSL::Crypto)
+target_include_directories(telearm_tls_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)

@@ -1,0 +1,97 @@
+// any_stream.hpp — internal to src/telearm/server: one connection's byte stream, plain TCP or TLS
+// over TCP, chosen when the connection is accepted (ServerOptions::tls). Both sessions and the
+// WebSocket stream run on it unchanged: it is an AsyncReadStream / AsyncWriteStream whose
+// read_some / write_some go to the TLS stream or straight to the socket, and its next_layer() is
+// the beast::tcp_stream either way, so timeouts (expires_after) and get_lowest_layer(...).close()
+// work as they do on a plain stream. Moving it moves the TLS session with it (the WebSocket
+// upgrade hands the whole stream over, not just the socket).
+#pragma once
+
+#include "telearm/server/http_util.hpp"
+
+#include <boost/asio/ssl.hpp>
+#include <boost/beast/ssl.hpp>
+#include <boost/beast/websocket/ssl.hpp>
+
+#include <optional>
+#include <utility>
+
+namespace telearm::server::detail {
+
+class AnyStream {
+ public:
+  using executor_type = beast::tcp_stream::executor_type;
+  using next_layer_type = beast::tcp_stream;
+  using lowest_layer_type = beast::tcp_stream;
+
+  /// Plain TCP when `tls` is null, else a TLS server stream on `tls`'s context (handshake() first).
+  AnyStream(tcp::socket&& socket, net::ssl::context* tls) {
+    if (tls)
+      tls_.emplace(beast::tcp_stream(std::move(socket)), *tls);
+    else
+      plain_.emplace(std::move(socket));
+  }
+  AnyStream(AnyStream&&) = default;
+  AnyStream& operator=(AnyStream&&) = default;
+
+  bool is_tls() const { return tls_.has_value(); }
+  executor_type get_executor() { return next_layer().get_executor(); }
+  beast::tcp_stream& next_layer() { return tls_ ? tls_->next_layer() : *plain_; }
+  beast::tcp_stream& lowest_layer() { return next_layer(); }
+  tcp::socket& socket() { return next_layer().socket(); }
+
+  /// The TLS server handshake (a no-op that completes at once on a plain stream).
+  template <class Handler>
+  void async_handshake(Handler&& h) {
+    if (tls_) return tls_->async_handshake(net::ssl::stream_base::server, std::forward<Handler>(h));
+    net::post(get_executor(), [h = std::forward<Handler>(h)]() mutable { h(beast::error_code{}); });
+  }
+
+  template <class MutableBufferSequence, class ReadHandler>
+  BOOST_ASIO_INITFN_RESULT_TYPE(ReadHandler, void(beast::error_code, std::size_t))
+  async_read_some(const MutableBufferSequence& buffers, ReadHandler&& handler) {
+    return net::async_initiate<ReadHandler, void(beast::error_code, std::size_t)>(
+        [this](auto&& h, const MutableBufferSequence& b) {
+          if (tls_)
+            tls_->async_read_some(b, std::move(h));
+          else
+            plain_->async_read_some(b, std::move(h));
+        },
+        handler, buffers);
+  }
+
+  template <class ConstBufferSequence, class WriteHandler>
+  BOOST_ASIO_INITFN_RESULT_TYPE(WriteHandler, void(beast::error_code, std::size_t))
+  async_write_some(const ConstBufferSequence& buffers, WriteHandler&& handler) {
+    return net::async_initiate<WriteHandler, void(beast::error_code, std::size_t)>(
+        [this](auto&& h, const ConstBufferSequence& b) {
+          if (tls_)
+            tls_->async_write_some(b, std::move(h));
+          else
+            plain_->async_write_some(b, std::move(h));
+        },
+        handler, buffers);
+  }
+
+  // The WebSocket close handshake's teardown (found by argument-dependent lookup): TLS sends its
+  // close_notify first; a plain stream shuts the socket down.
+  friend void teardown(beast::role_type role, AnyStream& s, beast::error_code& ec) {
+    if (s.tls_)
+      beast::teardown(role, *s.tls_, ec);
+    else
+      beast::teardown(role, *s.plain_, ec);
+  }
+  template <class TeardownHandler>
+  friend void async_teardown(beast::role_type role, AnyStream& s, TeardownHandler&& handler) {
+    if (s.tls_)
+      beast::async_teardown(role, *s.tls_, std::forward<TeardownHandler>(handler));
+    else
+      beast::async_teardown(role, *s.plain_, std::forward<TeardownHandler>(handler));
+  }
+
+ private:
+  std::optional<beast::tcp_stream> plain_;
+  std::optional<beast::ssl_stream<beast::tcp_stream>> tls_;
+};
+
+}  // namespace telearm::server::detail
