@@ -13,3 +13,11 @@ target_compile_definitions(telearm_bench PRIVATE
   TELEARM_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
   TELEARM_AVRSIM_EXE="${CMAKE_BINARY_DIR}/apps/telearm-avrsim/telearm-avrsim"
   TELEARM_FIRMWARE_ELF="${TELEARM_FIRMWARE_ELF}")
+# camera/*: capture cost per frame (bench_camera.cpp), when telearm_camera is built (FFmpeg found).
+if(TARGET telearm_camera)
+  find_program(TELEARM_FFMPEG_EXE ffmpeg)
+  target_sources(telearm_bench PRIVATE bench_camera.cpp)
+  target_include_directories(telearm_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/unit/camera)
+  target_link_libraries(telearm_bench PRIVATE telearm_camera PkgConfig::TELEARM_FFMPEG)
+  target_compile_definitions(telearm_bench PRIVATE TELEARM_FFMPEG_EXE="${TELEARM_FFMPEG_EXE}")
+endif()
