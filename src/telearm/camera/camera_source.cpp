@@ -394,7 +394,8 @@ struct CameraSource::Capture {
 
   // One packet of the video stream: skip, pass through, or decode and encode.
   std::optional<SourceFailure> handle_packet() {
-    if (!pace(pkt)) return std::nullopt;  // stopped while pacing
+    if (!pace(pkt)) return std::nullopt;  // stopped while pacing: not counted at all
+    owner.count_captured();
     const auto captured = Clock::now();
     const std::int64_t unix_us =
         std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
@@ -463,7 +464,6 @@ struct CameraSource::Capture {
       if (pkt->stream_index == stream_index) {
         if (!got_frame) owner.set_state(CameraState::kStreaming);
         got_frame = true;
-        owner.count_captured();
         f = handle_packet();
       }
       av_packet_unref(pkt);
@@ -570,22 +570,23 @@ void CameraSource::publish(std::shared_ptr<CameraFrame> frame, bool passed_throu
   const int w = frame->width;
   const int h = frame->height;
   const auto captured = frame->captured;
-  std::uint64_t seq = 0;
   {
+    // The counters change under the slot's lock too, so whoever sees frame N in latest() also
+    // sees it counted in stats() (lock order: slot, then stats).
     std::lock_guard lk(slot_mu_);
-    seq = frame->seq = ++seq_;
+    frame->seq = ++seq_;
+    {
+      std::lock_guard sl(stats_mu_);
+      ++(passed_through ? stats_.frames_passed_through : stats_.frames_encoded);
+      stats_.last_seq = frame->seq;
+      stats_.width = w;
+      stats_.height = h;
+      recent_.push_back(captured);
+      while (!recent_.empty() && captured - recent_.front() > 2s) recent_.pop_front();
+    }
     latest_ = std::move(frame);
   }
   slot_cv_.notify_all();
-  {
-    std::lock_guard lk(stats_mu_);
-    ++(passed_through ? stats_.frames_passed_through : stats_.frames_encoded);
-    stats_.last_seq = seq;
-    stats_.width = w;
-    stats_.height = h;
-    recent_.push_back(captured);
-    while (!recent_.empty() && captured - recent_.front() > 2s) recent_.pop_front();
-  }
   if (on_frame_) on_frame_();
 }
 
