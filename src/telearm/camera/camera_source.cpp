@@ -36,7 +36,17 @@ enum class Kind { kV4l2, kHttp, kLavfi };
 struct ParsedSource {
   Kind kind;
   std::string url;  // what avformat_open_input gets: the device path, the URL, the graph
+  std::string shown;  // the source for messages (stats().last_error reaches browser pages):
+                      // an HTTP URL's user:password replaced by ***
 };
+
+std::string without_credentials(const std::string& url) {
+  const auto host_at = url.find("://") + 3;
+  const auto path_at = url.find_first_of("/?#", host_at);
+  const auto at = url.rfind('@', path_at == std::string::npos ? url.size() : path_at);
+  if (at == std::string::npos || at < host_at) return url;
+  return url.substr(0, host_at) + "***" + url.substr(at);
+}
 
 constexpr const char* kAcceptedForms =
     "expected /dev/videoN (or /dev/v4l/by-id/... / by-path/...), http://HOST/... or "
@@ -48,14 +58,14 @@ ParsedSource parse_source(const std::string& s) {
   if (starts_with(s, "/dev/video")) {
     const std::string n = s.substr(std::strlen("/dev/video"));
     if (!n.empty() && std::all_of(n.begin(), n.end(), [](char c) { return c >= '0' && c <= '9'; }))
-      return {Kind::kV4l2, s};
+      return {Kind::kV4l2, s, s};
   } else if (starts_with(s, "/dev/v4l/by-id/") || starts_with(s, "/dev/v4l/by-path/")) {
-    if (s.back() != '/') return {Kind::kV4l2, s};
+    if (s.back() != '/') return {Kind::kV4l2, s, s};
   } else if (starts_with(s, "http://") || starts_with(s, "https://")) {
     const auto host_at = s.find("://") + 3;
-    if (s.size() > host_at && s[host_at] != '/') return {Kind::kHttp, s};
+    if (s.size() > host_at && s[host_at] != '/') return {Kind::kHttp, s, without_credentials(s)};
   } else if (starts_with(s, "lavfi:")) {
-    if (s.size() > std::strlen("lavfi:")) return {Kind::kLavfi, s.substr(std::strlen("lavfi:"))};
+    if (s.size() > std::strlen("lavfi:")) return {Kind::kLavfi, s.substr(std::strlen("lavfi:")), s};
   }
   fail("camera source", fmt::format("{}; got '{}'", kAcceptedForms, s));
 }
@@ -245,11 +255,17 @@ struct CameraSource::Capture {
   bool past_deadline() const { return Clock::now().time_since_epoch().count() > deadline_ns.load(); }
 
   std::string failure_text(const std::string& step, int err) {
-    std::string text = stalled ? fmt::format("{}: no data from {} for {} ms (stalled)", step, opt.source,
+    std::string text = stalled ? fmt::format("{}: no data from {} for {} ms (stalled)", step, src.shown,
                                              opt.stall_timeout.count())
-                               : fmt::format("{} {}: {}", step, opt.source, av_error(err));
+                               : fmt::format("{} {}: {}", step, src.shown, av_error(err));
     if (!t_log_errors.empty()) text += " (" + t_log_errors + ")";
     t_log_errors.clear();
+    if (src.kind == Kind::kHttp && src.url != src.shown) {  // in case FFmpeg's own text quoted the URL with its password
+      const auto host_at = src.url.find("://") + 3;
+      const std::string userinfo = src.url.substr(host_at, src.url.find('@', host_at) - host_at);
+      for (auto at = text.find(userinfo); at != std::string::npos; at = text.find(userinfo, at + 3))
+        text.replace(at, userinfo.size(), "***");
+    }
     return text;
   }
 
@@ -282,10 +298,10 @@ struct CameraSource::Capture {
     if (r < 0 && src.kind == Kind::kV4l2 && !owner.stop_requested_) r = open_input(false);  // no MJPEG mode
     if (r == AVERROR_DEMUXER_NOT_FOUND)
       return SourceFailure{fmt::format("this FFmpeg has no input format for {} (libavdevice without v4l2/lavfi?)",
-                                       opt.source), true};
+                                       src.shown), true};
     if (r < 0) return SourceFailure{failure_text("open", r), src.kind == Kind::kLavfi};
     stream_index = av_find_best_stream(fmt_ctx, AVMEDIA_TYPE_VIDEO, -1, -1, nullptr, 0);
-    if (stream_index < 0) return SourceFailure{fmt::format("open {}: no video stream", opt.source), src.kind == Kind::kLavfi};
+    if (stream_index < 0) return SourceFailure{fmt::format("open {}: no video stream", src.shown), src.kind == Kind::kLavfi};
     const AVStream* st = fmt_ctx->streams[stream_index];
     time_base = st->time_base;
     const AVCodecDescriptor* d = avcodec_descriptor_get(st->codecpar->codec_id);
@@ -297,7 +313,7 @@ struct CameraSource::Capture {
     const AVCodecParameters* par = fmt_ctx->streams[stream_index]->codecpar;
     const AVCodec* codec = avcodec_find_decoder(par->codec_id);
     if (!codec)
-      return SourceFailure{fmt::format("{}: no decoder for its codec '{}'", opt.source, avcodec_get_name(par->codec_id)), true};
+      return SourceFailure{fmt::format("{}: no decoder for its codec '{}'", src.shown, avcodec_get_name(par->codec_id)), true};
     dec = avcodec_alloc_context3(codec);
     int r = avcodec_parameters_to_context(dec, par);
     dec->thread_count = 1;  // the station's cores belong to its control loop first
@@ -516,7 +532,7 @@ void CameraSource::run() {
       try {
         failure = capture.stream(got_frame);
       } catch (const std::exception& e) {  // bad_alloc and the like: treated as a source failure
-        failure = SourceFailure{fmt::format("capture from {}: {}", options_.source, e.what())};
+        failure = SourceFailure{fmt::format("capture from {}: {}", src.shown, e.what())};
       }
     }
     if (!failure || stop_requested_) break;

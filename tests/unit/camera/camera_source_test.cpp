@@ -235,6 +235,24 @@ TEST(CameraSource, AnUnusableLavfiGraphFailsWithFfmpegsReason) {
   EXPECT_EQ(cs.stats().state, cam::CameraState::kFailed) << "a failure stays visible after stop()";
 }
 
+TEST(CameraSource, ARefusedHttpSourceIsRetriedAndItsPasswordNeverShown) {
+  const int port = ct::free_loopback_port();  // nobody listens there
+  cam::CameraOptions opt;
+  opt.source = "http://operator:s3cret@127.0.0.1:" + std::to_string(port) + "/video";
+  opt.reconnect_initial = 10ms;
+  opt.reconnect_max = 20ms;
+  cam::CameraSource cs(opt);
+  cs.start();
+  ASSERT_TRUE(eventually([&] { return cs.stats().reconnects >= 3; }, 10000ms)) << cs.stats().last_error;
+  const auto s = cs.stats();
+  EXPECT_EQ(s.state, cam::CameraState::kReconnecting);
+  EXPECT_NE(s.last_error.find("open http://***@127.0.0.1:" + std::to_string(port) + "/video"), std::string::npos)
+      << s.last_error;
+  EXPECT_NE(s.last_error.find("refused"), std::string::npos) << s.last_error;
+  EXPECT_EQ(s.last_error.find("s3cret"), std::string::npos) << s.last_error;
+  EXPECT_EQ(s.last_error.find("operator"), std::string::npos) << s.last_error;
+}
+
 TEST(CameraSource, OnFrameMustBeSetBeforeStart) {
   cam::CameraSource cs(lavfi("testsrc2=size=64x64:rate=5"));
   cs.start();
