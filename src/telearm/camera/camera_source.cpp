@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdarg>
 #include <cstring>
@@ -295,7 +296,15 @@ struct CameraSource::Capture {
 
   std::optional<SourceFailure> open() {
     int r = open_input(true);
-    if (r < 0 && src.kind == Kind::kV4l2 && !owner.stop_requested_) r = open_input(false);  // no MJPEG mode
+    // A device without an MJPEG mode refuses the format: open it again in its own (YUYV mostly).
+    // A missing, busy or forbidden device would only say so twice.
+    if (r < 0 && src.kind == Kind::kV4l2 && !owner.stop_requested_ && r != AVERROR(ENOENT) &&
+        r != AVERROR(EACCES) && r != AVERROR(EBUSY) && !stalled) {
+      t_log_errors.clear();
+      r = open_input(false);
+    }
+    if (r == AVERROR(EACCES) && src.kind == Kind::kV4l2)
+      t_log_errors += (t_log_errors.empty() ? "" : "; ") + std::string("the station's user needs read/write access to the device, e.g. the video group");
     if (r == AVERROR_DEMUXER_NOT_FOUND)
       return SourceFailure{fmt::format("this FFmpeg has no input format for {} (libavdevice without v4l2/lavfi?)",
                                        src.shown), true};
