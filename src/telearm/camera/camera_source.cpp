@@ -249,9 +249,12 @@ struct CameraSource::Capture {
     }
     return 0;
   }
+  // Before each open and after each packet read: a new progress deadline, and FFmpeg's log lines
+  // of what went well so far forgotten (a failure's message carries only its own).
   void arm_deadline() {
     deadline_ns = (Clock::now() + opt.stall_timeout).time_since_epoch().count();
     stalled = false;
+    t_log_errors.clear();
   }
   bool past_deadline() const { return Clock::now().time_since_epoch().count() > deadline_ns.load(); }
 

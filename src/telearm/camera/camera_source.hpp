@@ -99,7 +99,8 @@ class CameraSource {
   CameraSource(const CameraSource&) = delete;
   CameraSource& operator=(const CameraSource&) = delete;
 
-  // Starts the capture thread (no-op when running). Returns at once; the source opens in the thread.
+  // Starts the capture thread (no-op when started and not stopped: after kFailed, stop() then
+  // start() tries again). Returns at once; the source opens in the thread.
   void start();
   // Interrupts the source and joins the thread; returns within about 100 ms of FFmpeg's polling
   // plus one frame's decode/encode, even while the source blocks. The last frame stays in latest().

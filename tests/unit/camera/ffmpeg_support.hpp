@@ -50,8 +50,10 @@ inline int free_loopback_port() {
   return port;
 }
 
-// True when something listens on 127.0.0.1:port, read from /proc/net/tcp so that the check does
-// not use up the single connection `ffmpeg -listen 1` serves.
+// True when something listens on 127.0.0.1:port or has accepted a connection there (`ffmpeg
+// -listen 1` closes its listening socket once its one client is in, and a client retrying every
+// few ms can get in between two looks), read from /proc/net/tcp so that the check does not use up
+// that single connection.
 inline bool loopback_listening(int port) {
   std::ifstream in("/proc/net/tcp");
   std::string line;
@@ -61,7 +63,7 @@ inline bool loopback_listening(int port) {
   while (std::getline(in, line)) {
     char local[64], remote[64], state[8];
     if (std::sscanf(line.c_str(), "%*s %63s %63s %7s", local, remote, state) == 3 && want == std::string(local) &&
-        std::string(state) == "0A")
+        (std::string(state) == "0A" || std::string(state) == "01"))
       return true;
   }
   return false;
@@ -93,7 +95,7 @@ class FfmpegMjpegServer {
   FfmpegMjpegServer(const FfmpegMjpegServer&) = delete;
   FfmpegMjpegServer& operator=(const FfmpegMjpegServer&) = delete;
 
-  // Waits until it listens; false at the deadline or if it exited.
+  // Waits until it listens (or already serves its client); false at the deadline or if it exited.
   bool wait_listening(std::chrono::milliseconds timeout) {
     const auto end = std::chrono::steady_clock::now() + timeout;
     while (std::chrono::steady_clock::now() < end) {
