@@ -320,6 +320,110 @@ TEST(CameraSource, OversizedMjpegOverHttpIsScaledAndReencoded) {
   EXPECT_GE(s.frames_encoded, 3u);
 }
 
+// A minimal MJPEG-over-HTTP camera on loopback: to each client, one multipart/x-mixed-replace
+// response repeating the same JPEG about 30 times a second (a fake camera's own pacing).
+class MultipartCamera {
+ public:
+  explicit MultipartCamera(std::string jpeg) : jpeg_(std::move(jpeg)) {
+    fd_ = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    socklen_t len = sizeof a;
+    if (fd_ < 0 || ::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0 || ::listen(fd_, 8) != 0 ||
+        ::getsockname(fd_, reinterpret_cast<sockaddr*>(&a), &len) != 0)
+      throw std::runtime_error("MultipartCamera: cannot listen on loopback");
+    port_ = ntohs(a.sin_port);
+    thread_ = std::thread([this] { serve(); });
+  }
+  ~MultipartCamera() {
+    stop_ = true;
+    ::shutdown(fd_, SHUT_RDWR);
+    ::close(fd_);
+    thread_.join();
+  }
+  std::string url() const { return "http://127.0.0.1:" + std::to_string(port_) + "/?action=stream"; }
+
+ private:
+  bool send_all(int c, const std::string& data) {
+    for (std::size_t off = 0; off < data.size();) {
+      const ssize_t n = ::send(c, data.data() + off, data.size() - off, MSG_NOSIGNAL);
+      if (n <= 0) return false;
+      off += static_cast<std::size_t>(n);
+    }
+    return true;
+  }
+  void serve() {
+    while (!stop_) {
+      const int c = ::accept(fd_, nullptr, nullptr);
+      if (c < 0) return;
+      std::string request;
+      char buf[1024];
+      while (request.find("\r\n\r\n") == std::string::npos) {
+        const ssize_t n = ::recv(c, buf, sizeof buf, 0);
+        if (n <= 0) break;
+        request.append(buf, static_cast<std::size_t>(n));
+      }
+      bool ok = send_all(c, "HTTP/1.0 200 OK\r\nContent-Type: multipart/x-mixed-replace;boundary=frame\r\n\r\n");
+      const std::string part = "--frame\r\nContent-Type: image/jpeg\r\nContent-Length: " +
+                               std::to_string(jpeg_.size()) + "\r\n\r\n" + jpeg_ + "\r\n";
+      while (ok && !stop_) {
+        ok = send_all(c, part);
+        std::this_thread::sleep_for(33ms);
+      }
+      ::close(c);
+    }
+  }
+
+  std::string jpeg_;
+  int fd_ = -1;
+  int port_ = 0;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
+
+// The pass-through rule, byte for byte: a JPEG within every bound is published as sent; one
+// without Huffman tables, or over max_frame_bytes, is decoded and encoded again.
+TEST(CameraSource, PassThroughOnlyWhatFitsEveryBoundAndCarriesItsTables) {
+  const auto image = ct::lavfi_first_frame("testsrc2=size=320x240:rate=30", 320, 240);
+  const std::string sharp = ct::encode_jpeg(image, 2, true);  // large: best quality
+  const std::string no_dht = ct::strip_huffman_tables(sharp);
+  ASSERT_LT(no_dht.size(), sharp.size());
+  ASSERT_EQ(ct::decode_jpeg(no_dht).width, 320) << "FFmpeg decodes DHT-less MJPEG with the standard tables";
+
+  struct Case {
+    std::string name;
+    std::string sent;
+    std::size_t max_frame_bytes;
+    bool passed_through;
+  };
+  for (const Case& c : {Case{"fits", sharp, 512 * 1024, true}, Case{"no Huffman tables", no_dht, 512 * 1024, false},
+                        Case{"over the byte bound", sharp, sharp.size() - 1, false}}) {
+    SCOPED_TRACE(c.name);
+    MultipartCamera camera(c.sent);
+    cam::CameraOptions opt;
+    opt.source = camera.url();
+    opt.max_frame_bytes = c.max_frame_bytes;
+    cam::CameraSource cs(opt);
+    cs.start();
+    const auto frames = next_frames(cs, 2, 20s);
+    ASSERT_EQ(frames.size(), 2u);
+    const auto& f = frames.back();
+    const auto s = cs.stats();
+    EXPECT_EQ(f->width, 320);
+    EXPECT_EQ(f->height, 240);
+    if (c.passed_through) {
+      EXPECT_EQ(f->jpeg, c.sent) << "passed-through bytes must be the camera's own";
+      EXPECT_EQ(s.frames_encoded, 0u);
+    } else {
+      EXPECT_NE(f->jpeg, c.sent);
+      EXPECT_LE(f->jpeg.size(), c.max_frame_bytes);
+      EXPECT_EQ(s.frames_passed_through, 0u);
+      EXPECT_LT(ct::max_block_mean_diff(ct::decode_jpeg(f->jpeg), image), 12.0);
+    }
+  }
+}
+
 // A TCP server on loopback that accepts connections and never sends a byte.
 class SilentServer {
  public:

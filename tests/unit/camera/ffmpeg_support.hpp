@@ -187,6 +187,62 @@ inline RgbImage lavfi_first_frame(const std::string& graph, int width, int heigh
   return img;
 }
 
+// `img` as one JPEG from libavcodec's mjpeg encoder (yuvj420p) at `qscale` (2 best .. 31);
+// `standard_huffman` uses the JPEG standard's tables (what a DHT-less MJPEG frame assumes)
+// instead of tables optimised for the image.
+inline std::string encode_jpeg(const RgbImage& img, int qscale, bool standard_huffman) {
+  const AVCodec* codec = avcodec_find_encoder(AV_CODEC_ID_MJPEG);
+  AVCodecContext* ctx = avcodec_alloc_context3(codec);
+  ctx->width = img.width;
+  ctx->height = img.height;
+  ctx->pix_fmt = AV_PIX_FMT_YUVJ420P;
+  ctx->time_base = AVRational{1, 30};
+  ctx->flags |= AV_CODEC_FLAG_QSCALE;
+  ctx->global_quality = FF_QP2LAMBDA * qscale;
+  AVDictionary* opts = nullptr;
+  if (standard_huffman) av_dict_set(&opts, "huffman", "default", 0);
+  const int opened = avcodec_open2(ctx, codec, &opts);
+  av_dict_free(&opts);
+  if (opened < 0) throw std::runtime_error("encode_jpeg: cannot open the mjpeg encoder");
+  AVFrame* f = av_frame_alloc();
+  f->format = AV_PIX_FMT_YUVJ420P;
+  f->width = img.width;
+  f->height = img.height;
+  av_frame_get_buffer(f, 0);
+  SwsContext* sws = sws_getContext(img.width, img.height, AV_PIX_FMT_RGB24, img.width, img.height,
+                                   AV_PIX_FMT_YUVJ420P, SWS_BILINEAR, nullptr, nullptr, nullptr);
+  const std::uint8_t* src[4] = {img.rgb.data(), nullptr, nullptr, nullptr};
+  const int src_stride[4] = {img.width * 3, 0, 0, 0};
+  sws_scale(sws, src, src_stride, 0, img.height, f->data, f->linesize);
+  sws_freeContext(sws);
+  f->quality = ctx->global_quality;
+  f->pts = 0;
+  AVPacket* pkt = av_packet_alloc();
+  std::string jpeg;
+  if (avcodec_send_frame(ctx, f) >= 0 && avcodec_receive_packet(ctx, pkt) >= 0)
+    jpeg.assign(reinterpret_cast<const char*>(pkt->data), static_cast<std::size_t>(pkt->size));
+  av_packet_free(&pkt);
+  av_frame_free(&f);
+  avcodec_free_context(&ctx);
+  if (jpeg.empty()) throw std::runtime_error("encode_jpeg: the encoder gave nothing");
+  return jpeg;
+}
+
+// The JPEG without its DHT segments, as many webcams send MJPEG (the decoder assumes the
+// standard tables).
+inline std::string strip_huffman_tables(const std::string& jpeg) {
+  std::string out = jpeg.substr(0, 2);
+  std::size_t i = 2;
+  while (i + 4 <= jpeg.size()) {
+    const auto m = static_cast<std::uint8_t>(jpeg[i + 1]);
+    if (m == 0xDA) break;  // SOS: the rest is scan data
+    const std::size_t len = (std::size_t{static_cast<std::uint8_t>(jpeg[i + 2])} << 8) | static_cast<std::uint8_t>(jpeg[i + 3]);
+    if (m != 0xC4) out += jpeg.substr(i, 2 + len);
+    i += 2 + len;
+  }
+  return out + jpeg.substr(i);
+}
+
 // Largest difference (0..255) between the mean colours of corresponding 16x16 blocks.
 inline double max_block_mean_diff(const RgbImage& a, const RgbImage& b) {
   if (a.width != b.width || a.height != b.height) throw std::runtime_error("max_block_mean_diff: sizes differ");
