@@ -160,6 +160,8 @@ TEST(CameraSource, MaxFpsSkipsFramesOfAFasterSource) {
   const auto s = cs.stats();
   const auto published = s.frames_encoded + s.frames_passed_through;
   EXPECT_GT(s.frames_skipped_rate, 3 * published) << "a 30 fps source at 5 fps skips about 5 of 6";
+  EXPECT_GT(s.fps_measured, 3.5);
+  EXPECT_LT(s.fps_measured, 6.5);
   EXPECT_EQ(s.frames_captured, published + s.frames_skipped_rate + s.frames_dropped_oversize + s.frames_failed);
 }
 
