@@ -501,7 +501,10 @@ struct CameraSource::Capture {
   }
 };
 
-CameraSource::CameraSource(CameraOptions options) : options_(std::move(options)) { check_options(options_); }
+CameraSource::CameraSource(CameraOptions options) : options_(std::move(options)) {
+  check_options(options_);
+  stats_.source = parse_source(options_.source).shown;
+}
 
 CameraSource::~CameraSource() { stop(); }
 

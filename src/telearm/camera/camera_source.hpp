@@ -88,6 +88,7 @@ struct CameraStats {
   int height = 0;
   double fps_measured = 0;  // published frames per second over the last 2 s (0 when none)
   std::string last_error;   // the latest failure, kept after recovery ("" if none yet)
+  std::string source;       // options().source as safe to show: an HTTP URL's user:password as ***
 };
 
 class CameraSource {

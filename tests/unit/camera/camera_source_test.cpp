@@ -253,6 +253,7 @@ TEST(CameraSource, ARefusedHttpSourceIsRetriedAndItsPasswordNeverShown) {
   EXPECT_NE(s.last_error.find("refused"), std::string::npos) << s.last_error;
   EXPECT_EQ(s.last_error.find("s3cret"), std::string::npos) << s.last_error;
   EXPECT_EQ(s.last_error.find("operator"), std::string::npos) << s.last_error;
+  EXPECT_EQ(s.source, "http://***@127.0.0.1:" + std::to_string(port) + "/video");
 }
 
 TEST(CameraSource, OnFrameMustBeSetBeforeStart) {
