@@ -1,6 +1,7 @@
 # Test suites, labelled for ctest -L: unit, cli, integration (real firmware in simavr), fuzz,
 # e2e (the browser UI in headless chromium against telearm run), security (attacks and device
-# faults replayed against telearm run).
+# faults replayed against telearm run), netem (the impaired-network proxy of tests/tools/netem).
+add_subdirectory(tools/netem)
 add_subdirectory(unit/api)
 add_subdirectory(unit/kinematics)
 add_subdirectory(unit/motion)
@@ -11,6 +12,7 @@ add_subdirectory(unit/bus)
 add_subdirectory(unit/server)
 add_subdirectory(unit/firmware)
 add_subdirectory(unit/avrsim)
+add_subdirectory(unit/netem)
 add_subdirectory(cli)
 add_subdirectory(integration)
 add_subdirectory(security)

@@ -1,0 +1,3 @@
+#include <gtest/gtest.h>
+#include "netem_proxy.hpp"
+TEST(Netem, Placeholder) {}
