@@ -26,6 +26,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <iostream>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <random>
@@ -116,6 +117,41 @@ End wait_end(int fd, milliseconds deadline) {
     if (r.end != End::open || r.bytes.empty()) return r.end;
   }
 }
+
+// Polls `pred` until it holds or the deadline passes (the proxy's counters have no condition
+// variable to wait on; 2 ms between looks keeps a busy two-core machine free).
+bool eventually(const std::function<bool()>& pred, milliseconds deadline) {
+  const auto end = Clock::now() + deadline;
+  while (!pred()) {
+    if (Clock::now() >= end) return false;
+    std::this_thread::sleep_for(2ms);
+  }
+  return true;
+}
+
+// A writer thread that is always joined: a failed ASSERT leaves the test with the socket shut
+// down, which ends a send() blocked on a full link, rather than with std::terminate.
+class Writer {
+ public:
+  Writer(int fd, const std::string& bytes) : fd_(fd), t_([fd, &bytes] { send_all(fd, bytes.data(), bytes.size()); }) {}
+  ~Writer() { join(); }
+  void join() {
+    if (!t_.joinable()) return;
+    if (!done_) {
+      ::shutdown(fd_, SHUT_RDWR);
+    }
+    t_.join();
+  }
+  void finish() {  // join, letting the writer finish on its own
+    done_ = true;
+    t_.join();
+  }
+
+ private:
+  int fd_;
+  bool done_ = false;
+  std::thread t_;
+};
 
 class Fd {
  public:
@@ -275,6 +311,26 @@ bool records_in_order(const std::string& all) {
   return true;
 }
 
+// The jitter draws as docs/netem.md "Seeds" defines them, written out again here: splitmix64
+// spreads (seed, connection index, stream) into an mt19937_64 seed; a draw is the top 53 bits
+// as a fraction of jitter_ms, rounded to whole microseconds.
+std::vector<double> documented_jitter_ms(std::uint64_t seed, std::uint64_t connection, std::uint64_t stream, std::int64_t jitter_ms,
+                                         std::size_t n) {
+  const auto splitmix = [](std::uint64_t x) {
+    x += 0x9E3779B97F4A7C15ull;
+    x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+    x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+    return x ^ (x >> 31);
+  };
+  std::mt19937_64 rng(splitmix(splitmix(splitmix(seed) ^ connection) ^ stream));
+  std::vector<double> ms;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double u = static_cast<double>(rng() >> 11) / 9007199254740992.0;  // 2^53
+    ms.push_back(static_cast<double>(std::llround(u * static_cast<double>(jitter_ms) * 1000.0)) / 1000.0);
+  }
+  return ms;
+}
+
 netem::Options options_to(unsigned short target_port) {
   netem::Options o;
   o.target_port = target_port;
@@ -307,6 +363,7 @@ TEST(NetemProxy, EchoesSeededPayloadByteIdenticalUnderJitter) {
     }
   });
   const auto back = read_for(c.get(), payload.size(), 60s);
+  if (back.bytes.size() != payload.size()) ::shutdown(c.get(), SHUT_RDWR);  // a writer stuck on a full link ends
   writer.join();
   ASSERT_EQ(back.bytes.size(), payload.size());
   EXPECT_TRUE(back.bytes == payload) << "the echo differs from what was sent";
@@ -338,6 +395,20 @@ TEST(NetemProxy, NoRecordArrivesBeforeItsDelay) {
       max_ms = std::max(max_ms, d);
     }
     EXPECT_LT(max_ms, 150.0 + 40.0 + 3000.0);  // loose: the machine is busy
+    // 15 ms apart, each record is normally one read, so one chunk with its own draw: then record
+    // i waits at least 150 ms plus draw i of the seed's up stream, computed here from the
+    // derivation docs/netem.md gives. (A busy machine may merge two records into one read.)
+    if (proxy.stats().chunks_up == kRecords) {
+      const auto jitter = documented_jitter_ms(o.seed, 0, 0, 40, kRecords);
+      std::size_t above_10ms = 0;
+      for (std::size_t i = 0; i < kRecords; ++i) {
+        EXPECT_GE(ms_between(sender.stamps[i], at[i]), 150.0 + jitter[i]) << "record " << i << ": its jitter draw was " << jitter[i] << " ms";
+        above_10ms += jitter[i] > 10.0;
+      }
+      EXPECT_GE(above_10ms, 10u) << "the draws are not spread over [0, 40] ms";
+    } else {
+      std::cerr << "reads merged records (" << proxy.stats().chunks_up << " chunks for " << kRecords << " records): jitter draws not checked\n";
+    }
   }
 }
 
@@ -477,8 +548,8 @@ TEST(NetemProxy, SeededDropDrawsRepeat) {
     for (int i = 0; i < kConns; ++i) {
       opened.push_back(Clock::now());
       fds.push_back(std::make_unique<Fd>(connect_loopback(proxy.port())));
-      const auto until = Clock::now() + 10s;  // accept order = connection index: one at a time
-      while (proxy.stats().connections_total < static_cast<std::uint64_t>(i + 1) && Clock::now() < until) std::this_thread::yield();
+      // accept order = connection index: one at a time
+      eventually([&] { return proxy.stats().connections_total >= static_cast<std::uint64_t>(i + 1); }, 10s);
     }
     seconds.assign(kConns, 0);  // 0: not dropped while watched
     std::vector<std::thread> watchers;
@@ -525,14 +596,14 @@ TEST(NetemProxy, ManySimultaneousConnectionsEchoAndClose) {
       Fd c(connect_loopback(proxy.port()));
       std::thread w([&] { send_all(c.get(), payload.data(), payload.size()); });
       const auto back = read_for(c.get(), payload.size(), 60s);
+      if (back.bytes.size() != payload.size()) ::shutdown(c.get(), SHUT_RDWR);
       w.join();
       ::shutdown(c.get(), SHUT_WR);  // a FIN the proxy passes on; the echo server's comes back
       if (back.bytes == payload && wait_end(c.get(), 30s) == End::eof) ++good;
     });
   for (auto& t : clients) t.join();
   EXPECT_EQ(good.load(), kConns);
-  const auto until = Clock::now() + 10s;
-  while (proxy.stats().connections > 0 && Clock::now() < until) std::this_thread::yield();
+  eventually([&] { return proxy.stats().connections == 0; }, 10s);
   const auto s = proxy.stats();
   EXPECT_EQ(s.connections_total, static_cast<std::uint64_t>(kConns));
   EXPECT_EQ(s.connections, 0u) << "orderly closes did not close the proxy's connections";
@@ -549,23 +620,23 @@ TEST(NetemProxy, BackPressureBoundsHeldBytesDuringAStall) {
   proxy.stall_for(1500ms);
   const auto t0 = Clock::now();
   const std::string payload = random_bytes(4 * 1024 * 1024, 31);
-  std::thread w([&] { send_all(c.get(), payload.data(), payload.size()); });
+  Writer w(c.get(), payload);
   // Filled to the limit and no further, and nothing delivered, while the stall lasts.
   const auto until = Clock::now() + 1200ms;
-  bool full = false;
-  while (Clock::now() < until) {
+  bool full = false, bounded = true;
+  while (Clock::now() < until && bounded) {
     const auto s = proxy.stats();
-    ASSERT_LE(s.held_bytes, 64u * 1024);
-    ASSERT_LE(s.max_held_bytes, 64u * 1024);
+    bounded = s.held_bytes <= 64u * 1024 && s.max_held_bytes <= 64u * 1024;
+    EXPECT_TRUE(bounded) << "held " << s.held_bytes << " bytes, at most " << s.max_held_bytes << ": over the 64 KiB limit";
     full = full || s.held_bytes == 64u * 1024;
-    std::this_thread::yield();
+    std::this_thread::sleep_for(2ms);  // sampling interval
   }
   EXPECT_TRUE(full) << "the proxy never held its limit: back-pressure was not reached";
   if (Clock::now() < t0 + 1500ms) {
     EXPECT_TRUE(sink.conns().empty() || sink.conns()[0].all.empty()) << "bytes were delivered during the stall";
   }
   ASSERT_TRUE(sink.wait([&](const auto& v) { return !v.empty() && v[0].all.size() == payload.size(); }, 60s));
-  w.join();
+  w.finish();
   EXPECT_TRUE(sink.conns()[0].all == payload);
   EXPECT_EQ(proxy.stats().max_held_bytes, 64u * 1024);
 }
@@ -580,11 +651,13 @@ TEST(NetemProxy, WebSocketEchoThroughProxyTakesTwoDelays) {
   net::io_context server_ioc;
   tcp::acceptor acceptor(server_ioc, tcp::endpoint(net::ip::make_address("127.0.0.1"), 0));
   std::thread server([&] {
-    tcp::socket s(server_ioc);
-    acceptor.accept(s);
-    ws::stream<tcp::socket> w(std::move(s));
-    w.accept();
     beast::error_code ec;
+    tcp::socket s(server_ioc);
+    acceptor.accept(s, ec);
+    if (ec) return;
+    ws::stream<tcp::socket> w(std::move(s));
+    w.accept(ec);
+    if (ec) return;
     for (;;) {
       beast::flat_buffer b;
       w.read(b, ec);
@@ -600,22 +673,29 @@ TEST(NetemProxy, WebSocketEchoThroughProxyTakesTwoDelays) {
   netem::Proxy proxy(o);
   net::io_context client_ioc;
   ws::stream<tcp::socket> client(client_ioc);
-  client.next_layer().connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), proxy.port()));
-  const auto h0 = Clock::now();
-  client.handshake("127.0.0.1:" + std::to_string(proxy.port()), "/ws");
-  EXPECT_GE(ms_between(h0, Clock::now()), 200.0) << "the handshake's request and reply each cross the link";
-  for (int i = 0; i < 4; ++i) {
-    const std::string msg = R"({"type":"ping","n":)" + std::to_string(i) + "}";
-    const auto t0 = Clock::now();
-    client.write(net::buffer(msg));
-    beast::flat_buffer b;
-    client.read(b);
-    const double rtt = ms_between(t0, Clock::now());
-    EXPECT_EQ(beast::buffers_to_string(b.data()), msg);
-    EXPECT_GE(rtt, 200.0) << "frame " << i;
-    EXPECT_LT(rtt, 5000.0) << "frame " << i;
+  try {
+    client.next_layer().connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), proxy.port()));
+    const auto h0 = Clock::now();
+    client.handshake("127.0.0.1:" + std::to_string(proxy.port()), "/ws");
+    EXPECT_GE(ms_between(h0, Clock::now()), 200.0) << "the handshake's request and reply each cross the link";
+    for (int i = 0; i < 4; ++i) {
+      const std::string msg = R"({"type":"ping","n":)" + std::to_string(i) + "}";
+      const auto t0 = Clock::now();
+      client.write(net::buffer(msg));
+      beast::flat_buffer b;
+      client.read(b);
+      const double rtt = ms_between(t0, Clock::now());
+      EXPECT_EQ(beast::buffers_to_string(b.data()), msg);
+      EXPECT_GE(rtt, 200.0) << "frame " << i;
+      EXPECT_LT(rtt, 5000.0) << "frame " << i;
+    }
+    client.close(ws::close_code::normal);
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "WebSocket client: " << e.what();
+    beast::error_code ignored;
+    client.next_layer().close(ignored);
+    Fd poke(connect_loopback(acceptor.local_endpoint().port()));  // a server still in accept() gets a socket that closes at once
   }
-  client.close(ws::close_code::normal);
   server.join();
 }
 
@@ -810,8 +890,9 @@ TEST(NetemCli, ForwardsWithDelayAndQuits) {
   if (pid == 0) {
     ::dup2(in[0], STDIN_FILENO);
     ::dup2(out[1], STDOUT_FILENO);
+    // --exit-on-stdin-eof: if the test fails before `quit`, closing the pipe still ends the child.
     ::execl(TELEARM_NETEM_EXE, TELEARM_NETEM_EXE, "--target", target.c_str(), "--up-delay-ms", "120", "--seed", "4",
-            static_cast<char*>(nullptr));
+            "--exit-on-stdin-eof", static_cast<char*>(nullptr));
     _exit(127);
   }
   ::close(in[0]);
