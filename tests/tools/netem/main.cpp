@@ -113,7 +113,10 @@ int main(int argc, char** argv) {
   std::unique_ptr<netem::Proxy> proxy;
   try {
     proxy = std::make_unique<netem::Proxy>(o);
-  } catch (const std::exception& e) {
+  } catch (const std::invalid_argument& e) {  // an option only the proxy can judge (the listen address)
+    std::cerr << "telearm-netem: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {  // cannot listen, cannot resolve the target
     std::cerr << "telearm-netem: " << e.what() << "\n";
     return 1;
   }
