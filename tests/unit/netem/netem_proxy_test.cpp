@@ -367,6 +367,8 @@ TEST(NetemProxy, EchoesSeededPayloadByteIdenticalUnderJitter) {
   writer.join();
   ASSERT_EQ(back.bytes.size(), payload.size());
   EXPECT_TRUE(back.bytes == payload) << "the echo differs from what was sent";
+  // The proxy counts a write when its completion runs, which may be just after the bytes came.
+  eventually([&] { return proxy.stats().bytes_down == payload.size(); }, 5s);
   const auto s = proxy.stats();
   EXPECT_EQ(s.bytes_up, payload.size());
   EXPECT_EQ(s.bytes_down, payload.size());
@@ -794,6 +796,7 @@ TEST(NetemCommands, SetChangesTheLinkAndStatsIsJson) {
   ASSERT_TRUE(send_all(c.get(), "ping", 4));
   EXPECT_EQ(read_for(c.get(), 4, 10s).bytes, "ping");
   EXPECT_GE(ms_between(t0, Clock::now()), 500.0) << "set delay_ms=250 was not applied to both directions";
+  eventually([&] { return proxy.stats().bytes_down == 4; }, 5s);  // counted when the write completes
   r = netem::run_line(proxy, "stats");
   ASSERT_EQ(r.error, "");
   const auto j = nlohmann::json::parse(r.out);
