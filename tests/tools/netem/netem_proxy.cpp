@@ -170,6 +170,8 @@ struct Proxy::Impl {
   std::optional<net::executor_work_guard<net::io_context::executor_type>> guard;
   net::steady_timer accept_backoff{ioc};
   std::thread thread;
+  unsigned short port = 0;     // set before the io thread starts, then read-only
+  std::string listen_address;  // likewise
   bool stopping = false;  // io thread
   std::map<std::uint64_t, std::shared_ptr<Connection>> conns;  // io thread: the open connections
 
@@ -525,6 +527,10 @@ Proxy::Proxy(Options opt) {
   if (!ec) p.acceptor.listen(net::socket_base::max_listen_connections, ec);
   if (ec)
     throw std::runtime_error("cannot listen on " + p.fixed.listen_host + ":" + std::to_string(p.fixed.listen_port) + ": " + ec.message());
+  const auto bound = p.acceptor.local_endpoint();
+  p.port = bound.port();
+  p.listen_address = (bound.address().is_v6() ? "[" + bound.address().to_string() + "]" : bound.address().to_string()) + ":" +
+                     std::to_string(p.port);
   p.epoch_ = Clock::now();
   p.guard.emplace(p.ioc.get_executor());
   p.accept();
@@ -549,17 +555,9 @@ void Proxy::stop() {
   p.thread.join();
 }
 
-unsigned short Proxy::port() const {
-  boost::system::error_code ec;
-  return impl_->acceptor.local_endpoint(ec).port();
-}
+unsigned short Proxy::port() const { return impl_->port; }
 
-std::string Proxy::listen_address() const {
-  boost::system::error_code ec;
-  const auto ep = impl_->acceptor.local_endpoint(ec);
-  const auto a = ep.address();
-  return (a.is_v6() ? "[" + a.to_string() + "]" : a.to_string()) + ":" + std::to_string(ep.port());
-}
+std::string Proxy::listen_address() const { return impl_->listen_address; }
 
 std::chrono::steady_clock::time_point Proxy::epoch() const { return impl_->epoch_; }
 

@@ -643,6 +643,43 @@ TEST(NetemProxy, BackPressureBoundsHeldBytesDuringAStall) {
   EXPECT_EQ(proxy.stats().max_held_bytes, 64u * 1024);
 }
 
+// Up 0 ms, down 200 ms: the echo server sees the bytes at once, the client 200 ms after that.
+TEST(NetemProxy, DirectionsAreImpairedSeparately) {
+  TestServer server(TestServer::Mode::echo);
+  auto o = options_to(server.port());
+  o.down.delay_ms = 200;
+  netem::Proxy proxy(o);
+  Fd c(connect_loopback(proxy.port()));
+  for (int i = 0; i < 3; ++i) {
+    const auto t0 = Clock::now();
+    ASSERT_TRUE(send_all(c.get(), "abcd", 4));
+    ASSERT_EQ(read_for(c.get(), 4, 10s).bytes, "abcd");
+    const auto t1 = Clock::now();
+    const auto conn = server.conns()[0];
+    ASSERT_EQ(conn.all.size(), 4u * static_cast<std::size_t>(i + 1));
+    const auto at_server = conn.reads.back().at;
+    EXPECT_LT(ms_between(t0, at_server), 150.0) << "the up direction was delayed too";  // loose: 0 ms asked
+    EXPECT_GE(ms_between(at_server, t1), 200.0) << "the down direction was not delayed 200 ms";
+  }
+}
+
+// A target that refuses: the client's connection is reset and counted.
+TEST(NetemProxy, RefusedTargetResetsTheClient) {
+  const int closed = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);  // bound, never listening: connect is refused
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(::bind(closed, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+  socklen_t len = sizeof a;
+  ::getsockname(closed, reinterpret_cast<sockaddr*>(&a), &len);
+  Fd keep(closed);
+  netem::Proxy proxy(options_to(ntohs(a.sin_port)));
+  Fd c(connect_loopback(proxy.port()));
+  EXPECT_EQ(wait_end(c.get(), 10s), End::reset);
+  EXPECT_TRUE(eventually([&] { return proxy.stats().connect_failures == 1 && proxy.stats().connections == 0; }, 5s));
+  EXPECT_EQ(proxy.stats().drops, 0u);
+}
+
 // A WebSocket handshake and frames through the proxy at 100 ms each way: every round trip
 // crosses the link twice.
 TEST(NetemProxy, WebSocketEchoThroughProxyTakesTwoDelays) {
