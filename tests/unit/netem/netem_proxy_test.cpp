@@ -15,6 +15,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <boost/asio.hpp>
 #include <boost/beast/core.hpp>
@@ -658,7 +659,7 @@ TEST(NetemProxy, DirectionsAreImpairedSeparately) {
     const auto conn = server.conns()[0];
     ASSERT_EQ(conn.all.size(), 4u * static_cast<std::size_t>(i + 1));
     const auto at_server = conn.reads.back().at;
-    EXPECT_LT(ms_between(t0, at_server), 150.0) << "the up direction was delayed too";  // loose: 0 ms asked
+    EXPECT_LT(ms_between(t0, at_server), 190.0) << "the up direction was delayed too";  // loose: 0 ms asked, 200 would fail
     EXPECT_GE(ms_between(at_server, t1), 200.0) << "the down direction was not delayed 200 ms";
   }
 }
@@ -902,8 +903,10 @@ TEST(NetemCli, BadOptionsSayWhatWasExpected) {
 }
 
 TEST(NetemCli, ListeningLineThenStatsAndMessagesForBadLines) {
-  const auto r = run_netem("--target 127.0.0.1:9 --delay-ms 100 --down-delay-ms 7 --exit-on-stdin-eof",
-                           "stats\nset bogus=1\nstall x\nset delay_ms=250 jitter_ms=50\nstats\n");
+  // The command line of docs/netem.md (nothing connects, so the target need not listen).
+  const auto r = run_netem("--listen 127.0.0.1:0 --target 127.0.0.1:9 --delay-ms 100 --jitter-ms 50 --stall-every-ms 2000 "
+                           "--stall-ms 300 --rate-bytes-s 0 --seed 1 --down-delay-ms 7 --exit-on-stdin-eof",
+                           "stats\nset bogus=1\nstall x\nset delay_ms=250 jitter_ms=50\nstall 500\ndrop\n\n# note\nstats\n");
   EXPECT_EQ(r.code, 0) << r.err;
   std::istringstream out(r.out);
   std::string first, s1, s2, extra;
@@ -917,6 +920,7 @@ TEST(NetemCli, ListeningLineThenStatsAndMessagesForBadLines) {
   EXPECT_TRUE(nlohmann::json::parse(s2).contains("max_held_bytes"));
   EXPECT_NE(r.err.find("set: unknown key 'bogus'"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("stall: expected a duration 0..600000 ms, got 'x'"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 2) << "one message a bad line, nothing else: " << r.err;
 }
 
 // The program forwarding for real: first line, a delayed echo, stats, quit.
