@@ -312,6 +312,9 @@ Message decode(const json& m, int dof) {
   }
   out.id = std::move(id);
   if (const auto it = m.find("t_s"); it != m.end()) out.t_s = it->get<double>();
+  if (const auto it = m.find("seq"); it != m.end()) out.seq = it->get<std::uint64_t>();
+  if (const auto it = m.find("t_client_ms"); it != m.end()) out.t_client_ms = it->get<double>();
+  if (const auto it = m.find("ttl_ms"); it != m.end()) out.ttl_ms = it->get<double>();
   out.raw = m;
   return out;
 }

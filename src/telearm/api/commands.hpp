@@ -128,10 +128,22 @@ using Command = std::variant<Hello, Heartbeat, Lease, Estop, Reset, Arm, Disarm,
 
 /// A decoded message: its registry entry, the envelope (id echoed in the reply, the script's
 /// time stamp) and the typed command.
+/// How the server judged a motion input's timing (server/input_clock.hpp): what the station's
+/// servo applies to it. The defaults are the servo's own (a local client, `telearm script`).
+struct InputTiming {
+  double stale_after_s = 0;  ///< velocity inputs stop this long after the last one; 0 = the servo's default
+  double speed_scale = 1;    ///< velocity inputs are scaled by this (0.25..1: slower as the round trip grows)
+};
+
 struct Message {
   const MessageSpec* spec = nullptr;
   nlohmann::json id;          // null when absent; a string or a number (the e-stop: anything)
   std::optional<double> t_s;  // `telearm script` only
+  // The input timing envelope (docs/api.md "Inputs over a real network"): the client's counter,
+  // its send time on its own clock, and how long the input stays valid.
+  std::optional<std::uint64_t> seq;
+  std::optional<double> t_client_ms, ttl_ms;
+  InputTiming timing;  // set by the server before the station sees the message
   Command command;
   /// The message as it came (for the recording's event log and the test fakes).
   nlohmann::json raw;

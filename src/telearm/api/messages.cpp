@@ -283,7 +283,9 @@ const MessageSpec* find(std::string_view type) noexcept {
   return nullptr;
 }
 
-bool is_envelope_field(std::string_view name) noexcept { return name == "type" || name == "id" || name == "t_s"; }
+bool is_envelope_field(std::string_view name) noexcept {
+  return name == "type" || name == "id" || name == "t_s" || name == "seq" || name == "t_client_ms" || name == "ttl_ms";
+}
 
 void check(const MessageSpec& spec, const json& m, int dof) {
   if (spec.any_fields) return;
@@ -300,13 +302,29 @@ void check(const MessageSpec& spec, const json& m, int dof) {
         fail(spec.type, "t_s", fmt::format("expected seconds since the script started (a number >= 0), got {}", shown(value)));
       continue;
     }
+    // The input timing envelope (docs/api.md "Inputs over a real network"), checked by the server.
+    if (key == "seq") {
+      if (!value.is_number_unsigned() && !(value.is_number_integer() && value.get<std::int64_t>() >= 0))
+        fail(spec.type, "seq", fmt::format("expected the client's message counter (an integer >= 0), got {}", shown(value)));
+      continue;
+    }
+    if (key == "t_client_ms") {
+      if (!value.is_number() || !std::isfinite(value.get<double>()))
+        fail(spec.type, "t_client_ms", fmt::format("expected the client's send time in milliseconds (a finite number), got {}", shown(value)));
+      continue;
+    }
+    if (key == "ttl_ms") {
+      if (!value.is_number() || !(value.get<double>() >= 10 && value.get<double>() <= 1000))
+        fail(spec.type, "ttl_ms", fmt::format("expected how long the input stays valid, 10..1000 ms, got {}", shown(value)));
+      continue;
+    }
     if (key == "type") continue;
     const auto f = std::find_if(spec.fields.begin(), spec.fields.end(), [&](const FieldSpec& x) { return x.name == key; });
     if (f == spec.fields.end()) {
       std::vector<std::string_view> names;
       for (const FieldSpec& x : spec.fields) names.push_back(x.name);
       throw std::invalid_argument(fmt::format("{}: unknown field \"{}\" (expected {})", spec.type, key,
-                                              names.empty() ? std::string("no fields besides type, id and t_s") : join(names, ", ")));
+                                              names.empty() ? std::string("no fields besides the envelope's") : join(names, ", ")));
     }
   }
   for (const FieldSpec& f : spec.fields) {

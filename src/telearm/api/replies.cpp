@@ -1,5 +1,7 @@
 #include "telearm/api/replies.hpp"
 
+#include <cmath>
+
 #include <utility>
 
 namespace telearm::api {
@@ -18,13 +20,15 @@ const char* to_string(ErrorCode c) noexcept {
     case ErrorCode::rate_limited: return "rate_limited";
     case ErrorCode::timeout: return "timeout";
     case ErrorCode::no_path: return "no_path";
+    case ErrorCode::stale_input: return "stale_input";
   }
   return "?";
 }
 
 std::vector<ErrorCode> error_codes() {
   return {ErrorCode::bad_message, ErrorCode::no_lease, ErrorCode::bad_state, ErrorCode::device, ErrorCode::not_found,
-          ErrorCode::voided,      ErrorCode::busy,     ErrorCode::rate_limited, ErrorCode::timeout, ErrorCode::no_path};
+          ErrorCode::voided,      ErrorCode::busy,     ErrorCode::rate_limited, ErrorCode::timeout, ErrorCode::no_path,
+          ErrorCode::stale_input};
 }
 
 Reply Reply::success(json id, json fields) {
@@ -61,6 +65,19 @@ json encode(const EstopConfirmed& m) {
   if (!m.ok) j["error"] = m.error;
   if (!m.id.is_null()) j["id"] = m.id;
   return j;
+}
+
+json encode(const LinkReport& m) {
+  auto num = [](double v) { return v < 0 ? json(nullptr) : json(std::round(v * 10) / 10); };
+  return {{"type", "link"},
+          {"rtt_ms", num(m.rtt_ms)},
+          {"rtt_min_ms", num(m.rtt_min_ms)},
+          {"jitter_ms", std::round(m.jitter_ms * 10) / 10},
+          {"stale_after_ms", std::round(m.stale_after_ms)},
+          {"speed_scale", std::round(m.speed_scale * 1000) / 1000},
+          {"last_age_ms", num(m.last_age_ms)},
+          {"dropped_old", m.dropped_old},
+          {"dropped_out_of_order", m.dropped_out_of_order}};
 }
 
 json encode(const LeaseChanged& m) { return {{"type", "lease"}, {"holder", m.holder ? json(m.holder) : json(nullptr)}}; }

@@ -17,7 +17,7 @@
 namespace telearm::api {
 
 /// docs/api.md "Error codes".
-enum class ErrorCode : std::uint8_t { bad_message, no_lease, bad_state, device, not_found, voided, busy, rate_limited, timeout, no_path };
+enum class ErrorCode : std::uint8_t { bad_message, no_lease, bad_state, device, not_found, voided, busy, rate_limited, timeout, no_path, stale_input };
 const char* to_string(ErrorCode c) noexcept;
 /// Every code, in the enum's order (for the docs test).
 std::vector<ErrorCode> error_codes();
@@ -54,6 +54,18 @@ struct ScenePush {
   nlohmann::json scene;  // a scene document (docs/api.md "Scene")
 };
 nlohmann::json encode(const ScenePush& m);
+
+/// Pushed to one client after each of the server's pings it answered (about 2 Hz): its link as
+/// the station measures it (docs/api.md "Inputs over a real network").
+struct LinkReport {
+  double rtt_ms = -1, rtt_min_ms = -1;  // -1: not measured yet
+  double jitter_ms = 0;
+  double stale_after_ms = 0;  // the window its jogs and twists get now
+  double speed_scale = 1;     // what its jogs and twists are scaled by now
+  double last_age_ms = -1;    // the estimated age of its last timed message
+  std::uint64_t dropped_old = 0, dropped_out_of_order = 0;
+};
+nlohmann::json encode(const LinkReport& m);
 
 /// Sent on connect and in answer to `hello`.
 struct Welcome {

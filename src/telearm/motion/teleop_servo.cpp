@@ -181,7 +181,8 @@ StepResult TeleopServo::step(const OperatorInput& input, double dt, double now_s
   // so silence must stop it. An absolute target (joint or tool pose) is a goal the motion
   // completes under the limits; stopping it is an explicit command (stop, lease loss).
   const bool velocity_input = held_.kind == InputKind::joint_jog || held_.kind == InputKind::tool_twist;
-  const bool stale = velocity_input && now_s - last_input_t_ > limits_.stale_after_s;
+  const double stale_after_s = held_.stale_after_s > 0 ? std::min(held_.stale_after_s, kMaxStaleAfterS) : limits_.stale_after_s;
+  const bool stale = velocity_input && now_s - last_input_t_ > stale_after_s;
   const size_t n = static_cast<size_t>(dof_);
   // w of the current command: last step's result (a Jacobian and a determinant saved per cycle).
   const double w_now = w_current_ >= 0 ? w_current_ : manipulability_of(fk_);

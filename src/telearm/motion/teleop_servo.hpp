@@ -63,6 +63,9 @@ enum class InputKind : std::uint8_t {
 struct OperatorInput {
   InputKind kind = InputKind::none;
   double t_s = 0;  // when the operator produced it (the staleness clock)
+  // Velocity inputs: stop this long after this one unless another comes (0 = the limits'
+  // stale_after_s; at most kMaxStaleAfterS): a remote client's window follows its jitter.
+  double stale_after_s = 0;
   std::array<double, kMaxDof> joints{};  // joint_target (rad) or joint_jog (rad/s)
   Eigen::Isometry3d T_base_tool = Eigen::Isometry3d::Identity();
   Eigen::Vector3d linear_mm_s = Eigen::Vector3d::Zero(), angular_rad_s = Eigen::Vector3d::Zero();
@@ -72,6 +75,9 @@ struct OperatorInput {
   // point with an orientation the arm cannot take (5 DOF) still goes to the nearest one.
   bool refuse_out_of_reach = false;
 };
+
+/// The longest a velocity input may keep the arm moving without a newer one, whoever asks.
+inline constexpr double kMaxStaleAfterS = 0.3;
 
 struct ServoLimits {
   double joint_margin_rad = 2.0 * M_PI / 180;  // stay this far inside the model's limits

@@ -5,6 +5,7 @@ add_library(telearm_server STATIC
   dispatch.cpp
   http_session.cpp
   http_util.cpp
+  input_clock.cpp
   lease.cpp
   tls.cpp
   web_server.cpp

@@ -72,6 +72,8 @@ void WsSession::on_accept(beast::error_code ec) {
   }
   open_ = true;
   srv_.add_ws(id_, shared_from_this());
+  ws_.control_callback([this](websocket::frame_type kind, beast::string_view payload) { on_control(kind, payload); });
+  schedule_ping();
   send_control(Outgoing{std::make_shared<const std::string>(to_text(api::addressed(srv_.station_welcome(), id_, nullptr))), std::nullopt, false});
   do_read();
 }
@@ -128,9 +130,13 @@ void WsSession::on_message(bool oversize, std::string_view text) {
   } catch (const api::DecodeError& e) {
     return reply_error(e.id().is_null() ? nullptr : &e.id(), api::ErrorCode::bad_message, e.what(), t_in);
   }
-  if (m.is<api::Estop>()) return on_estop(m.id, t_in);
+  if (m.is<api::Estop>()) return on_estop(m.id, t_in);  // never judged by its timing: always obeyed
   const json* id = m.id.is_null() ? nullptr : &m.id;
   const std::string_view type = m.type();
+  // Out-of-order and too old inputs are dropped; the rest carry the client's window and scale.
+  const InputVerdict verdict = clock_.judge(m, t_in);
+  if (!verdict.accepted) return reply_error(id, api::ErrorCode::stale_input, verdict.why, t_in);
+  m.timing = verdict.timing;
   if (m.is<api::Hello>()) return reply(api::addressed(srv_.station_welcome(), id_, m.id), t_in);
   if (m.is<api::Heartbeat>()) return reply(api::encode(api::Reply::success(m.id)), t_in);
   if (const auto* lease = std::get_if<api::Lease>(&m.command)) {
@@ -252,6 +258,41 @@ void WsSession::begin_close(const websocket::close_reason& reason, std::chrono::
   ws_.async_close(reason, [self = shared_from_this()](beast::error_code) { self->finish(); });
 }
 
+void WsSession::schedule_ping() {
+  ping_timer_.expires_after(kPingInterval);
+  ping_timer_.async_wait([self = shared_from_this()](beast::error_code ec) {
+    if (ec || self->closing_ || self->finished_) return;
+    // One ping at a time (Beast allows one); an unanswered one is given up after 5 s, so a
+    // client that ignores pings is simply not measured (the idle timeout drops a dead one).
+    if (!self->pinging_ && (!self->ping_out_ || Clock::now() - self->ping_out_->second > std::chrono::seconds(5))) {
+      self->pinging_ = true;
+      self->ping_out_.emplace(++self->ping_no_, Clock::now());
+      const std::string payload = "telearm " + std::to_string(self->ping_no_);
+      self->ws_.async_ping(websocket::ping_data(payload.c_str()), [self](beast::error_code) { self->pinging_ = false; });
+    }
+    self->schedule_ping();
+  });
+}
+
+void WsSession::on_control(websocket::frame_type kind, beast::string_view payload) {
+  if (kind != websocket::frame_type::pong || !ping_out_) return;
+  if (payload != "telearm " + std::to_string(ping_out_->first)) return;  // Beast's own idle pings, or a stale answer
+  const auto now = Clock::now();
+  clock_.on_pong(now - ping_out_->second, now);
+  ping_out_.reset();
+  const InputClockStats st = clock_.stats();
+  api::LinkReport r;
+  r.rtt_ms = st.rtt_ms;
+  r.rtt_min_ms = st.rtt_min_ms;
+  r.jitter_ms = st.jitter_ms;
+  r.stale_after_ms = st.stale_after_ms;
+  r.speed_scale = st.speed_scale;
+  r.last_age_ms = st.last_age_ms;
+  r.dropped_old = st.dropped_old;
+  r.dropped_out_of_order = st.dropped_out_of_order;
+  send_control(Outgoing{std::make_shared<const std::string>(to_text(api::encode(r))), std::nullopt, false});
+}
+
 // The connection is over (read/write error, close done, or cut): release everything once.
 void WsSession::finish() {
   if (finished_) return;
@@ -260,6 +301,7 @@ void WsSession::finish() {
   ctrl_.clear();
   pending_state_.reset();
   kill_timer_.cancel();
+  ping_timer_.cancel();
   beast::get_lowest_layer(ws_).close();  // aborts whatever is still pending
   if (open_) {
     open_ = false;

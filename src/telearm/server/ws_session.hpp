@@ -12,6 +12,7 @@
 #include "telearm/api/replies.hpp"
 #include "telearm/server/any_stream.hpp"
 #include "telearm/server/http_util.hpp"
+#include "telearm/server/input_clock.hpp"
 #include "telearm/server/web_server.hpp"
 
 #include <chrono>
@@ -37,7 +38,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
  public:
   /// Takes the upgraded connection's stream (plain or TLS, handshake done) from its HttpSession.
   WsSession(WebServer::Impl& srv, AnyStream&& stream, std::uint64_t id)
-      : srv_(srv), strand_(stream.get_executor()), ws_(std::move(stream)), id_(id), kill_timer_(strand_) {}
+      : srv_(srv), strand_(stream.get_executor()), ws_(std::move(stream)), id_(id), kill_timer_(strand_), ping_timer_(strand_) {}
   ~WsSession();
 
   std::uint64_t id() const { return id_; }
@@ -64,6 +65,9 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   void do_write();
   void on_write(beast::error_code ec, std::size_t);
   void begin_close(const websocket::close_reason& reason, std::chrono::milliseconds cut_after);
+  // The link clock (input_clock.hpp): a ping every kPingInterval, its pong's round trip.
+  void schedule_ping();
+  void on_control(websocket::frame_type kind, beast::string_view payload);
 
   // The connection is over (read/write error, close done, or cut): release everything once.
   void finish();
@@ -73,6 +77,12 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   websocket::stream<AnyStream> ws_;
   const std::uint64_t id_;
   net::steady_timer kill_timer_;
+  net::steady_timer ping_timer_;
+  static constexpr std::chrono::milliseconds kPingInterval{500};
+  InputClock clock_;
+  bool pinging_ = false;
+  std::uint64_t ping_no_ = 0;
+  std::optional<std::pair<std::uint64_t, Clock::time_point>> ping_out_;  // the unanswered ping
   beast::flat_buffer rbuf_;
   bool overflow_ = false;
   bool open_ = false, closing_ = false, finished_ = false, writing_ = false, paused_ = false;

@@ -81,6 +81,7 @@ struct Station::Commands {
   Station& s;
   std::string_view type;
   std::uint64_t epoch;
+  api::InputTiming timing = {};  // the server's judgement of a motion input (server/input_clock.hpp)
 
   // --- answered by the server over the WebSocket; alone (`telearm script`) there is one operator
   json operator()(const api::Hello&) { return {{"welcome", s.welcome()}}; }
@@ -185,7 +186,7 @@ struct Station::Commands {
   }
   json operator()(const api::JointJog& c) {
     motion::OperatorInput in = input(motion::InputKind::joint_jog);
-    for (std::size_t i = 0; i < c.deg_s.size(); ++i) in.joints[i] = c.deg_s[i] * kDeg;  // |v| <= 360 by the registry
+    for (std::size_t i = 0; i < c.deg_s.size(); ++i) in.joints[i] = c.deg_s[i] * kDeg * speed_scale();  // |v| <= 360 by the registry
     return post(in);
   }
   json operator()(const api::ToolPose& c) {
@@ -199,8 +200,8 @@ struct Station::Commands {
     if (lin.norm() > 1000 || ang.norm() > 360)
       throw std::invalid_argument(fmt::format("tool_twist: expected at most 1000 mm/s and 360 deg/s, got {:.1f} mm/s and {:.1f} deg/s", lin.norm(), ang.norm()));
     motion::OperatorInput in = input(motion::InputKind::tool_twist);
-    in.linear_mm_s = lin;
-    in.angular_rad_s = ang * kDeg;
+    in.linear_mm_s = lin * speed_scale();
+    in.angular_rad_s = ang * kDeg * speed_scale();
     in.twist_in_tool_frame = c.frame == api::TwistFrame::tool;
     return post(in);
   }
@@ -208,8 +209,11 @@ struct Station::Commands {
     motion::OperatorInput in;
     in.t_s = s.now_s();
     in.kind = kind;
+    in.stale_after_s = timing.stale_after_s;
     return in;
   }
+  // The server's latency rule (server/input_clock.hpp), bounded again here.
+  double speed_scale() const { return std::clamp(timing.speed_scale, 0.25, 1.0); }
   // Motion inputs need the armed station and the mode that takes them.
   json post(motion::OperatorInput& in) {
     s.require_armed(type);
@@ -557,7 +561,7 @@ void Station::run(const api::Message& m, std::uint64_t epoch, std::function<void
   if (planned_motion) runs = api::Runs::planner;
   JobThread* jobs = runs == api::Runs::device ? device_jobs_.get() : runs == api::Runs::storage ? storage_jobs_.get()
                   : runs == api::Runs::planner ? planner_jobs_.get() : nullptr;
-  if (!jobs) return done(reply_from(m.id, [&] { return std::visit(Commands{*this, spec.type, epoch}, m.command); }));
+  if (!jobs) return done(reply_from(m.id, [&] { return std::visit(Commands{*this, spec.type, epoch, m.timing}, m.command); }));
   // Slow work goes to its own thread (the message was checked when it was decoded, so a bad one
   // was answered at once and never queued); the reply follows from there.
   auto shared_done = std::make_shared<std::function<void(json)>>(std::move(done));
@@ -572,7 +576,7 @@ void Station::run(const api::Message& m, std::uint64_t epoch, std::function<void
       return;
     }
     (*shared_done)(reply_from(m.id, [&] {
-      if (!planned_motion) return std::visit(Commands{*this, m.type(), epoch}, m.command);
+      if (!planned_motion) return std::visit(Commands{*this, m.type(), epoch, m.timing}, m.command);
       if (const auto* play = std::get_if<api::Play>(&m.command)) return plan_waypoints(*play, m.type(), epoch);
       return plan_and_go(m.command, m.type(), epoch);
     }));

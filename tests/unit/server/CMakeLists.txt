@@ -9,3 +9,8 @@ telearm_test(telearm_tls_tests LABELS unit
   SOURCES tls_test.cpp
   LIBS telearm_server Boost::boost Boost::system OpenSSL::SSL OpenSSL::Crypto)
 target_include_directories(telearm_tls_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
+# The link clock (input_clock.cpp) on simulated links, and the server's pings end to end.
+telearm_test(telearm_input_clock_tests LABELS unit
+  SOURCES input_clock_test.cpp
+  LIBS telearm_server telearm_motion Boost::boost Boost::system)
+target_include_directories(telearm_input_clock_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
