@@ -2,6 +2,11 @@
 add_executable(telearm main.cpp kinematics_commands.cpp recording_commands.cpp link_commands.cpp station_commands.cpp calibrate_command.cpp api_commands.cpp
                devtools_commands.cpp resources.cpp serial_ports.cpp)
 target_link_libraries(telearm PRIVATE telearm_api telearm_kinematics telearm_station telearm_backends telearm_server telearm_link CLI11::CLI11 fmt::fmt nlohmann_json::nlohmann_json)
+# The camera view (telearm run --camera) when the FFmpeg libraries were found (src/telearm/camera).
+if(TARGET telearm_camera)
+  target_link_libraries(telearm PRIVATE telearm_camera)
+  target_compile_definitions(telearm PRIVATE TELEARM_HAVE_CAMERA=1)
+endif()
 telearm_warnings(telearm)
 telearm_unity(telearm)
 telearm_sanitized_glue(telearm)

@@ -6,6 +6,9 @@
 #include "telearm/model/model_file.hpp"
 #include "telearm/model/urdf_import.hpp"
 #include "telearm/server/tls.hpp"
+#ifdef TELEARM_HAVE_CAMERA
+#include "telearm/camera/camera_source.hpp"
+#endif
 #include "telearm/server/web_server.hpp"
 #include "telearm/station/lerobot_calibration.hpp"
 #include "telearm/station/robot_backend.hpp"
@@ -218,6 +221,40 @@ std::string web_dir(const std::string& given) {
   return "";
 }
 
+#ifdef TELEARM_HAVE_CAMERA
+// The capture library's latest-frame slot as the server's camera feed (server/camera_feed.hpp).
+class CameraSourceFeed : public server::CameraFeed {
+ public:
+  explicit CameraSourceFeed(camera::CameraSource& src) : src_(src) {}
+  server::CameraFeedFrame latest() override {
+    server::CameraFeedFrame f;
+    auto frame = src_.latest();
+    if (!frame) return f;
+    f.seq = frame->seq;
+    f.capture_unix_us = frame->capture_unix_us;
+    f.captured = frame->captured;
+    f.width = frame->width;
+    f.height = frame->height;
+    f.jpeg = std::shared_ptr<const std::string>(frame, &frame->jpeg);  // shares the frame's lifetime
+    return f;
+  }
+  server::CameraFeedStatus status() override {
+    const camera::CameraStats st = src_.stats();
+    server::CameraFeedStatus s;
+    s.state = camera::to_string(st.state);
+    s.error = st.last_error;
+    s.source = st.source;
+    s.max_fps = src_.options().max_fps;
+    s.max_width = src_.options().max_width;
+    s.max_height = src_.options().max_height;
+    return s;
+  }
+
+ private:
+  camera::CameraSource& src_;
+};
+#endif
+
 // 127.0.0.0/8, ::1 and "localhost": only this machine can connect.
 bool listen_is_loopback(const std::string& listen) {
   if (listen == "localhost") return true;
@@ -252,6 +289,8 @@ void add_station_commands(CLI::App& app) {
     double telemetry_hz = 50;
     bool tls = false, insecure_http = false;
     std::string cert, key, tls_dir;
+    std::string camera;
+    double camera_fps = 15;
   };
   auto rc = std::make_shared<RunCli>();
   rc->station.db = default_recording_path();
@@ -269,6 +308,10 @@ void add_station_commands(CLI::App& app) {
   run->add_option("--cert", rc->cert, "TLS certificate chain (PEM) to use instead of the self-signed one (with --key; implies --tls)");
   run->add_option("--key", rc->key, "Its private key (PEM, mode 0600)");
   run->add_option("--tls-dir", rc->tls_dir, "Where the self-signed pair is kept (default: $XDG_CONFIG_HOME/telearm/tls or ~/.config/telearm/tls)");
+  run->add_option("--camera", rc->camera,
+                  "Relay a camera to the page: /dev/videoN (V4L2, MJPEG or YUYV), an MJPEG-over-HTTP URL, or lavfi:GRAPH "
+                  "(a test pattern, e.g. lavfi:testsrc2=size=640x480:rate=30)");
+  run->add_option("--camera-fps", rc->camera_fps, "Camera frames per second at most (1..30)")->capture_default_str();
   run->add_flag("--insecure-http", rc->insecure_http,
                 "Allow plain HTTP on a non-loopback address (the token and every command travel in clear text)");
   run->callback([rc] {
@@ -309,6 +352,24 @@ void add_station_commands(CLI::App& app) {
       so.tls_key_file = tls_id->key_file;
     }
     server::WebServer web(so, *st);
+#ifdef TELEARM_HAVE_CAMERA
+    std::unique_ptr<camera::CameraSource> cam;
+    std::unique_ptr<CameraSourceFeed> cam_feed;
+    if (!rc->camera.empty()) {
+      if (!(rc->camera_fps >= 1 && rc->camera_fps <= 30)) throw std::invalid_argument(fmt::format("--camera-fps: expected 1..30, got {}", rc->camera_fps));
+      camera::CameraOptions co;
+      co.source = rc->camera;
+      co.max_fps = rc->camera_fps;
+      cam = std::make_unique<camera::CameraSource>(co);  // checks the source's form
+      cam_feed = std::make_unique<CameraSourceFeed>(*cam);
+      cam->on_frame([&web] { web.camera_frame_ready(); });
+      web.set_camera(cam_feed.get());
+    }
+#else
+    if (!rc->camera.empty())
+      throw std::invalid_argument("--camera: this telearm was built without the camera (FFmpeg's libavformat, libavcodec, libavdevice, libswscale: "
+                                  "install the packages in deps/debian-test.txt and build again)");
+#endif
     // The welcome's mesh_url values are /meshes/<path relative to the URDF's directory>
     // (package://NAME/ maps to that directory too): serve that directory there (for a URDF
     // built-in such as so101, its directory under models/).
@@ -317,6 +378,9 @@ void add_station_commands(CLI::App& app) {
       web.add_static_root("/meshes/", dir.string());
     }
     web.start();
+#ifdef TELEARM_HAVE_CAMERA
+    if (cam) cam->start();
+#endif
     // The first line is the link alone (tools and tests read it); the rest is for people.
     std::printf("%s\n", web.url().c_str());
     if (tls_id)
@@ -333,6 +397,9 @@ void add_station_commands(CLI::App& app) {
     std::printf("telearm station: stopping (%s)\n", sig == SIGINT ? "SIGINT" : "SIGTERM");
     std::fflush(stdout);
     web.stop();
+#ifdef TELEARM_HAVE_CAMERA
+    if (cam) cam->stop();
+#endif
     st->stop();
   });
 

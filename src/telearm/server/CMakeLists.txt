@@ -2,6 +2,7 @@
 # message API on /ws, the control lease and the telemetry push, in front of a StationApi.
 # Which file holds which part, and the threads: server_impl.hpp.
 add_library(telearm_server STATIC
+  camera_session.cpp
   dispatch.cpp
   http_session.cpp
   http_util.cpp

@@ -2,6 +2,8 @@
 // (see http_session.hpp; threads: server_impl.hpp).
 #include "telearm/server/http_session.hpp"
 
+#include "telearm/server/camera_session.hpp"
+
 #include "telearm/server/server_impl.hpp"
 #include "telearm/server/ws_session.hpp"
 
@@ -226,7 +228,8 @@ void HttpSession::handle(http::request<http::string_body> req) {
   const auto path = percent_decode(raw_path, false);
 
   if (websocket::is_upgrade(req)) {
-    if (!path || *path != "/ws") return refuse(req, http::status::not_found, "404 not found\n");
+    const bool camera = path && *path == "/camera" && srv_.camera;
+    if (!path || (*path != "/ws" && !camera)) return refuse(req, http::status::not_found, "404 not found\n");
     if (!authed)
       return refuse(req, http::status::unauthorized,
                     any_token ? "401 wrong token\n" : "401 missing token: connect to /ws?token=TOKEN (printed by telearm run)\n");
@@ -237,6 +240,14 @@ void HttpSession::handle(http::request<http::string_body> req) {
     stream_.next_layer().expires_never();
     const std::uint64_t ws_id = srv_.new_id();
     upgraded_ = true;
+    if (camera) {
+      auto cam = std::make_shared<CameraSession>(srv_, std::move(stream_), ws_id, *srv_.camera);
+      srv_.add_camera(ws_id, cam);
+      if (slot_) srv_.conn_adopt_ws(ws_id, *slot_);
+      slot_.reset();
+      cam->run(std::move(req));
+      return;
+    }
     auto ws = std::make_shared<WsSession>(srv_, std::move(stream_), ws_id);
     if (slot_) srv_.conn_adopt_ws(ws_id, *slot_);  // the connection keeps its slot as a WebSocket
     slot_.reset();

@@ -22,6 +22,7 @@
 
 #include "telearm/api/replies.hpp"
 #include "telearm/server/any_stream.hpp"
+#include "telearm/server/camera_feed.hpp"
 #include "telearm/server/http_util.hpp"
 #include "telearm/server/web_server.hpp"
 
@@ -49,6 +50,7 @@ inline constexpr std::size_t kReadChunk = 16384;
 
 class WsSession;
 class HttpSession;
+class CameraSession;
 
 }  // namespace detail
 
@@ -56,6 +58,7 @@ struct WebServer::Impl {
   // The sessions (ws_session.hpp, http_session.hpp) by their short names.
   using WsSession = detail::WsSession;
   using HttpSession = detail::HttpSession;
+  using CameraSession = detail::CameraSession;
 
   Impl(ServerOptions o, StationApi& s) : opt(std::move(o)), station(s), dof(s.dof()) {
     token = opt.token.empty() ? detail::random_token() : opt.token;
@@ -105,6 +108,27 @@ struct WebServer::Impl {
   std::uint64_t next_id = 1;
   std::uint64_t holder = 0;
   Clock::time_point holder_activity;
+
+  // The camera relay (/camera, camera_session.cpp): set before start(), under mu.
+  CameraFeed* camera = nullptr;
+  std::map<std::uint64_t, std::weak_ptr<CameraSession>> camera_sessions;
+  std::atomic<std::uint64_t> c_camera_frames{0};
+  void add_camera(std::uint64_t id, const std::shared_ptr<CameraSession>& s) {
+    std::lock_guard lk(mu);
+    camera_sessions[id] = s;
+  }
+  void remove_camera(std::uint64_t id) {
+    conn_release_ws(id);  // connection limits: the upgraded connection's slot
+    std::lock_guard lk(mu);
+    camera_sessions.erase(id);
+  }
+  std::vector<std::shared_ptr<CameraSession>> camera_snapshot() const {
+    std::vector<std::shared_ptr<CameraSession>> v;
+    std::lock_guard lk(mu);
+    for (const auto& [id, w] : camera_sessions)
+      if (auto s = w.lock()) v.push_back(std::move(s));
+    return v;
+  }
 
   // Telemetry (server strand only)
   std::optional<std::uint64_t> last_seq;
@@ -247,6 +271,12 @@ struct WebServer::Impl {
     }
     if (!w.is_object()) w = json::object();
     w["type"] = "welcome";
+    if (camera) {
+      const CameraFeedStatus st = camera->status();
+      w["camera"] = {{"url", "/camera"}, {"max_fps", st.max_fps}, {"width", st.max_width}, {"height", st.max_height}, {"source", st.source}};
+    } else {
+      w["camera"] = nullptr;
+    }
     return w;
   }
 

@@ -5,6 +5,7 @@
 // server_impl.hpp (WebServer::Impl), which also lists which file holds which part of the server.
 #include "telearm/server/web_server.hpp"
 
+#include "telearm/server/camera_session.hpp"
 #include "telearm/server/http_session.hpp"
 #include "telearm/server/http_util.hpp"
 #include "telearm/server/server_impl.hpp"
@@ -313,6 +314,7 @@ void WebServer::Impl::stop() {
         if (auto s = w.lock()) hs.push_back(std::move(s));
     }
     for (const auto& s : ws) s->post_close(websocket::close_code::going_away, "server stopping");
+    for (const auto& s : camera_snapshot()) s->post_close();
     for (const auto& s : hs) s->post_close();
   }
   work.reset();
@@ -378,6 +380,16 @@ std::string WebServer::url() const {
 
 unsigned short WebServer::port() const { return impl_->port; }
 
+void WebServer::set_camera(CameraFeed* feed) {
+  if (impl_->started) throw std::logic_error("WebServer::set_camera() after start()");
+  impl_->camera = feed;
+}
+
+void WebServer::camera_frame_ready() {
+  if (!impl_->started || impl_->stopping) return;
+  for (const auto& s : impl_->camera_snapshot()) s->post_frame_ready();
+}
+
 const std::string& WebServer::token() const { return impl_->token; }
 
 void WebServer::add_static_root(std::string url_prefix, std::string dir) {
@@ -407,6 +419,7 @@ ServerCounters WebServer::counters() const {
   c.connections_refused = i.c_refused;
   c.accept_errors = i.c_accept_errors;
   c.tls_failures = i.c_tls_failures;
+  c.camera_frames = i.c_camera_frames;
   c.timeouts = i.c_timeouts;
   std::vector<double> v;
   {

@@ -27,6 +27,7 @@
 #include <memory>
 #include <string>
 
+#include "telearm/server/camera_feed.hpp"
 #include "telearm/server/station_api.hpp"
 
 namespace telearm::server {
@@ -68,6 +69,7 @@ struct ServerCounters {
   std::uint64_t accept_errors = 0;        ///< failed accepts (EMFILE, ...); each waits a back-off before the next
   std::uint64_t timeouts = 0;             ///< connections closed for no request within header_timeout
   std::uint64_t tls_failures = 0;         ///< TLS handshakes that failed (plain HTTP to HTTPS, refused certificate)
+  std::uint64_t camera_frames = 0;        ///< camera frames fully written, all pages
   /// Input-to-reply-written latency of the last (up to) 4096 replies, in milliseconds.
   double reply_p50_ms = 0;
   double reply_p99_ms = 0;
@@ -99,6 +101,12 @@ class WebServer {
   void add_static_root(std::string url_prefix, std::string dir);
 
   ServerCounters counters() const;
+
+  /// The camera relayed on /camera to authenticated pages (docs/api.md "Camera"); before start().
+  /// The feed must outlive the server (or stop()).
+  void set_camera(CameraFeed* feed);
+  /// A new frame is in the feed: every camera page gets it if it is ready. Any thread, cheap.
+  void camera_frame_ready();
 
   struct Impl;
 

@@ -14,3 +14,8 @@ telearm_test(telearm_input_clock_tests LABELS unit
   SOURCES input_clock_test.cpp
   LIBS telearm_server telearm_motion Boost::boost Boost::system)
 target_include_directories(telearm_input_clock_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
+# The camera relay on /camera (camera_session.cpp); its JPEG frames come from the ffmpeg command.
+telearm_test(telearm_camera_relay_tests LABELS unit
+  SOURCES camera_relay_test.cpp
+  LIBS telearm_server Boost::boost Boost::system)
+target_include_directories(telearm_camera_relay_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
