@@ -152,6 +152,7 @@ class TeleopServo {
   /// The joint range the servo keeps to (limits with margins), rad.
   double lower(int joint) const noexcept { return lo_[static_cast<size_t>(joint)]; }
   double upper(int joint) const noexcept { return hi_[static_cast<size_t>(joint)]; }
+  double max_velocity(int joint) const noexcept { return vmax_[static_cast<size_t>(joint)]; }  // rad/s or mm/s
   /// One control cycle of length dt_s at time now_s. Never allocates.
   StepResult step(const OperatorInput& input, double dt_s, double now_s) noexcept;
 

@@ -262,6 +262,7 @@ json Station::welcome() {
     joints.push_back({{"name", model_.actuated_joint(i).name},
                       {"min_deg", servo_->lower(i) / kDeg},
                       {"max_deg", servo_->upper(i) / kDeg},
+                      {"max_velocity_deg_s", servo_->max_velocity(i) / kDeg},  // the servo's speed limit, scaled as min/max
                       {"home_deg", home[i] / kDeg},
                       {"frame", model_.joint_index(i)},
                       // The servo channel that drives it (-1: virtual), so the page can put a
