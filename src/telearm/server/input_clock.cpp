@@ -78,7 +78,8 @@ InputVerdict InputClock::judge(const api::Message& m, Clock::time_point arrival)
   if (is_velocity_input(m)) {
     // Only a client that sends its times gets a window of its own; others keep the servo's.
     if (m.t_client_ms) v.timing.stale_after_s = stale_after_ms_for(jitter_ms_) / 1000.0;
-    v.timing.speed_scale = speed_scale_for(rtt_ms_);
+    // The smallest recent round trip: the link's latency, not a scheduling hiccup of one ping.
+    v.timing.speed_scale = speed_scale_for(rtt_min_.empty() ? -1 : rtt_min_.front().v);
   }
   return v;
 }
@@ -89,7 +90,7 @@ InputClockStats InputClock::stats() const {
   s.rtt_min_ms = rtt_min_.empty() ? -1 : rtt_min_.front().v;
   s.jitter_ms = jitter_ms_;
   s.stale_after_ms = stale_after_ms_for(jitter_ms_);
-  s.speed_scale = speed_scale_for(rtt_ms_);
+  s.speed_scale = speed_scale_for(s.rtt_min_ms);
   s.last_age_ms = last_age_ms_;
   s.dropped_old = dropped_old_;
   s.dropped_out_of_order = dropped_order_;

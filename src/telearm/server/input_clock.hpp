@@ -23,7 +23,8 @@
 //   the servo's own bound too):
 //   a steady stream over a jittery link keeps moving, a gap longer than that still stops the arm.
 // - Speed scale: 1 up to 100 ms round trip, falling linearly to 0.25 at 400 ms and staying there
-//   (the operator's correction arrives a round trip late: slower motion, smaller overshoot).
+//   (the operator's correction arrives a round trip late: slower motion, smaller overshoot). The
+//   round trip is the smallest in the window: a link's latency, not one late pong on a busy host.
 #pragma once
 
 #include "telearm/api/commands.hpp"

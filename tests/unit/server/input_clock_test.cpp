@@ -71,7 +71,7 @@ TEST(InputClock, AgeAndJitterFollowTheSimulatedLink) {
     EXPECT_NEAR(clock.stats().jitter_ms, rfc_j, 1e-2) << "delay " << d_ms;  // arrivals are whole microseconds
     EXPECT_GT(clock.stats().jitter_ms, 5);  // U(0, 50): RFC 3550 gives about 16.7
     EXPECT_LT(clock.stats().jitter_ms, 30);
-    EXPECT_NEAR(clock.stats().speed_scale, InputClock::speed_scale_for(clock.stats().rtt_ms), 1e-12);
+    EXPECT_NEAR(clock.stats().speed_scale, InputClock::speed_scale_for(clock.stats().rtt_min_ms), 1e-12);
   }
 }
 
@@ -162,7 +162,7 @@ TEST(InputClockServer, PingsAreMeasuredAndReplayedInputsRefused) {
   EXPECT_TRUE((*link)["rtt_ms"].is_number());
   EXPECT_GE((*link)["rtt_ms"].get<double>(), 0);
   EXPECT_LT((*link)["rtt_ms"].get<double>(), 2000);
-  EXPECT_EQ((*link)["speed_scale"].get<double>(), InputClock::speed_scale_for((*link)["rtt_ms"].get<double>()));
+  EXPECT_NEAR((*link)["speed_scale"].get<double>(), InputClock::speed_scale_for((*link)["rtt_min_ms"].get<double>()), 1e-3);
   c.send({{"type", "lease"}, {"action", "take"}, {"id", 1}});
   ASSERT_TRUE(c.wait_reply(1));
   c.send({{"type", "heartbeat"}, {"id", 2}, {"seq", 10}, {"t_client_ms", 1000.0}});
