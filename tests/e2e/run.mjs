@@ -54,11 +54,12 @@ async function placeSphereWithPanel(page, centre, radius, what) {
 /**
  * A test case with its own station; screenshots and console errors go to the artifacts folder.
  * `stationArgs`: extra `telearm run` arguments (an array, or a function called when the case
- * runs, so that skipped cases prepare nothing); `robot`: the backend (default avrsim).
+ * runs, so that skipped cases prepare nothing); `robot`: the backend (default avrsim); `skip`: false
+ * or the reason the case cannot run here.
  */
-function e2e(name, fn, { timeout = 60000, stationArgs = [], robot = 'avrsim' } = {}) {
+function e2e(name, fn, { timeout = 60000, stationArgs = [], robot = 'avrsim', skip = false } = {}) {
   const slug = name.replace(/[^a-z0-9]+/gi, '-').replace(/^-|-$/g, '').toLowerCase();
-  test(name, { timeout, skip: only && !name.includes(only) ? `TELEARM_E2E_ONLY=${only}` : false }, async () => {
+  test(name, { timeout, skip: only && !name.includes(only) ? `TELEARM_E2E_ONLY=${only}` : skip }, async () => {
     const extra = typeof stationArgs === 'function' ? stationArgs() : stationArgs;
     const station = await startStation({ name: slug, artifacts, extra, robot });
     const pages = [];
@@ -1482,3 +1483,96 @@ e2e('bus arm: the SO-101 on emulated STS3215 servos arms, moves in direct, inver
   await waitFor(page, (j0) => Math.abs(window.telearm.lastState.gripper_joint.measured_deg - j0) > 20, jaw0, 10000, 'the jaw measured opening');
   await shot(page, 'bus-overload');
 }, { robot: 'bussim', stationArgs: ['--model', 'so101', '--bussim-args', '--error-bits 3:0x20'], timeout: 90000 });
+
+// ------------------------------------------------------------------ remote operation (issue 16)
+// The link badge and alarm (web/src/link_panel.ts), the input timing envelope on every message
+// (conn.ts), the commanded ghost's default on a slow link (overlays_panel.ts), the camera view.
+e2e('remote: every message carries seq and t_client_ms, the link badge shows RTT and state age, no alarm; the station killed raises the alarm within 2 s', async ({ station, open, consoleLog, shot }) => {
+  const { page } = await open();
+  // The station pings every 500 ms and reports after each answer: a finite RTT within a few s.
+  await waitFor(page, () => Number.isFinite(window.telearm.link?.rtt_ms) && Number.isFinite(window.telearm.link?.rtt_min_ms), null, 8000, 'a link report with a measured RTT');
+  await waitFor(page, () => !window.telearm.linkView.alarm && document.querySelector('[data-testid="link-alarm"]').hidden, null, 5000, 'no link alarm while states flow');
+  const got = await page.evaluate(() => {
+    const age = window.telearm.stateAgeMs; // refreshes the badge from the latest report first
+    const l = window.telearm.link;
+    return { l, age, text: Object.fromEntries(['rtt', 'age', 'jitter', 'scale', 'dropped'].map((k) =>
+      [k, document.querySelector(`[data-testid="link-${k}"]`).textContent])), sent: window.telearm.log.map((e) => e.sent), now: performance.timeOrigin + performance.now() };
+  });
+  // The age: since the last state (the station sends tens a second) + rtt_min/2; on loopback well under 200 ms.
+  assert.ok(got.age >= got.l.rtt_min_ms / 2 && got.age < 200, `state age ${got.age} ms (rtt_min ${got.l.rtt_min_ms} ms)`);
+  assert.equal(got.text.rtt, `${got.l.rtt_ms.toFixed(1)} (min ${got.l.rtt_min_ms.toFixed(1)})`);
+  assert.match(got.text.age, /^\d+$/);
+  assert.equal(got.text.jitter, got.l.jitter_ms.toFixed(1));
+  assert.equal(got.text.scale, got.l.speed_scale.toFixed(2));
+  assert.equal(got.text.dropped, String(got.l.dropped_old + got.l.dropped_out_of_order));
+  assert.equal(got.l.speed_scale, 1, 'loopback: no slow-down');
+  // The envelope on every logged message (hello, lease ...): seq strictly rising, t_client_ms this page's clock.
+  assert.ok(got.sent.length >= 1, 'some messages logged');
+  for (const [i, m] of got.sent.entries()) {
+    assert.ok(Number.isInteger(m.seq) && m.seq >= 0, `message ${i} ${JSON.stringify(m)}: no seq`);
+    if (i) assert.ok(m.seq > got.sent[i - 1].seq, `seq not rising: ${got.sent[i - 1].seq} then ${m.seq}`);
+    assert.ok(Math.abs(m.t_client_ms - got.now) < 60000 && m.t_client_ms <= got.now, `t_client_ms ${m.t_client_ms} vs now ${got.now}`);
+  }
+  // A jog stream is stamped too, and the station judges it timed: its timed-input count rises (link report's
+  // dropped counters stay 0, and no stale_input came back).
+  await arm(page);
+  await setMode(page, 'direct');
+  await page.keyboard.down('ArrowUp');
+  await waitFor(page, () => window.telearm.lastState?.state === 'MOVING', null, 5000, 'MOVING while the jog key is held');
+  await page.keyboard.up('ArrowUp');
+  const jogs = await page.evaluate(() => window.telearm.log.map((e) => e.sent).filter((m) => m.type === 'joint_jog'));
+  assert.ok(jogs.length >= 1 && jogs.every((m) => Number.isInteger(m.seq) && Number.isFinite(m.t_client_ms)), JSON.stringify(jogs.slice(0, 3)));
+  assert.equal(await page.evaluate(() => window.telearm.staleInputs), 0);
+  assert.deepEqual(await pageErrors(page, consoleLog), []);
+  // The predictive display: a report over 50 ms switches the ghost on (once per rise: the operator may turn it off again).
+  await tid(page, 'ov-ghost').click();
+  assert.equal(await page.evaluate(() => window.telearm.ghostOn), false);
+  const slow = { ...got.l, rtt_ms: 80, rtt_min_ms: 75 };
+  await page.evaluate((l) => window.telearm.onLinkReport(l), slow);
+  assert.equal(await page.evaluate(() => window.telearm.ghostOn), true, 'ghost on over 50 ms');
+  assert.equal(await tid(page, 'ov-ghost').isChecked(), true);
+  await tid(page, 'ov-ghost').click();
+  await page.evaluate((l) => window.telearm.onLinkReport(l), slow);
+  assert.equal(await page.evaluate(() => window.telearm.ghostOn), false, 'turned off on the slow link: stays off');
+  await tid(page, 'ov-ghost').click();
+  await shot(page, 'link');
+  // The station gone: no states, the socket closes; the alarm within 2 s of the kill.
+  const t0 = Date.now();
+  const stopped = station.stop();
+  await waitFor(page, () => !document.querySelector('[data-testid="link-alarm"]').hidden, null, 2000, 'the link alarm after the station was killed');
+  const ms = Date.now() - t0;
+  assert.ok(ms <= 2000, `alarm after ${ms} ms`);
+  assert.match(await tid(page, 'link-alarm').innerText(), /LINK ALARM/);
+  await stopped;
+  await shot(page, 'link-alarm');
+}, { timeout: 60000 });
+
+// The camera relay (telearm run --camera): lavfi's test pattern through the station to the page.
+const cameraReady = fs.existsSync('/work/briefs/camera-server-ready');
+e2e('remote: the camera view shows decoded 640x480 frames with a finite age and a rising count; PiP moves it over the 3D view', async ({ open, consoleLog, shot }) => {
+  const { page } = await open();
+  const cam = await page.evaluate(() => window.telearm.welcome.camera);
+  assert.ok(cam && typeof cam.url === 'string', `welcome.camera: ${JSON.stringify(cam)}`);
+  await waitFor(page, () => window.telearm.camera?.frames >= 2 && window.telearm.camera.state === 'streaming', null, 15000, 'camera frames drawn');
+  const a = await page.evaluate(() => ({ ...window.telearm.camera, img: document.querySelector('[data-testid="camera-img"]').naturalWidth }));
+  assert.equal(a.img, 640, `naturalWidth ${a.img}`);
+  assert.equal(a.last.width, 640);
+  assert.ok(Number.isFinite(a.ageMs) && a.ageMs >= 0 && a.ageMs < 2000, `frame age ${a.ageMs} ms`);
+  assert.match(await tid(page, 'camera-age').innerText(), /^\d+$/);
+  assert.match(await tid(page, 'camera-state').innerText(), /^streaming$/);
+  await waitFor(page, (n) => window.telearm.camera.frames >= n + 5, a.frames, 10000, 'five more camera frames');
+  await waitFor(page, () => Number(document.querySelector('[data-testid="camera-fps"]').textContent) > 0, null, 3000, 'a frame rate');
+  // Beside the 3D view, then picture-in-picture over it, and back.
+  const inView = () => page.evaluate(() => document.getElementById('view').contains(document.querySelector('[data-testid="camera-view"]')));
+  assert.equal(await inView(), false);
+  await tid(page, 'camera-pip').click();
+  assert.equal(await inView(), true);
+  await shot(page, 'camera-pip');
+  await tid(page, 'camera-pip').click();
+  assert.equal(await inView(), false);
+  const b = await page.evaluate(() => window.telearm.camera);
+  assert.ok(b.last.seq > a.last.seq, `seq ${a.last.seq} then ${b.last.seq}`);
+  assert.equal(b.badFrames, 0);
+  assert.deepEqual(await pageErrors(page, consoleLog), []);
+}, { stationArgs: ['--camera', 'lavfi:testsrc2=size=640x480:rate=15'], timeout: 60000,
+  skip: cameraReady ? false : 'the station has no camera relay yet (telearm run --camera; waits for /work/briefs/camera-server-ready)' });

@@ -1,12 +1,21 @@
 // The WebSocket link to the station: connect with the page's token, reconnect with backoff,
-// heartbeat every 500 ms, request/reply matching by id. Only the latest state is kept.
-import type { Msg, Reply, SceneDoc, StateMsg, Welcome } from './types';
+// heartbeat every 500 ms, request/reply matching by id. Only the latest state is kept. Every
+// message carries the input timing envelope (docs/api.md "Inputs over a real network"): a
+// strictly increasing seq and the send time on this page's clock, so the station can drop a
+// motion input that arrives out of order or too old.
+import type { LinkReport, Msg, Reply, SceneDoc, StateMsg, Welcome } from './types';
 
 interface Pending { msg: Msg; entry: LogEntry; resolve: (r: Reply) => void; timer: number }
 
 export type ConnStatus = 'connecting' | 'open' | 'disconnected' | 'no-token';
 
 export interface LogEntry { t: number; sent: Msg; reply?: Reply; t_reply?: number }
+
+/** The motion inputs the station judges by age and order (stale_input when too old or late). */
+export const MOTION_INPUTS: ReadonlySet<string> = new Set(['joint_jog', 'tool_twist', 'joint_target', 'tool_pose']);
+
+/** The send time the envelope carries: ms on this page's clock (wall-clock based, monotonic). */
+export const clientNowMs = (): number => performance.timeOrigin + performance.now();
 
 export class Connection {
   status: ConnStatus = 'connecting';
@@ -15,6 +24,12 @@ export class Connection {
   stateCount = 0;
   lastStateAt = 0;
   leaseHolder: number | null = null;
+  /** The station's latest link report for this connection (pushed after each answered ping), and when it came. */
+  link: LinkReport | null = null;
+  linkAt = 0;
+  /** Motion inputs of this page the station dropped as stale (stale_input replies): counted, not popped up. */
+  staleInputs = 0;
+  lastStale: string | null = null;
   readonly log: LogEntry[] = [];
   onWelcome: (w: Welcome) => void = () => {};
   onScene: (s: SceneDoc) => void = () => {};
@@ -22,9 +37,12 @@ export class Connection {
   onLease: (holder: number | null) => void = () => {};
   onReply: (msg: Msg, r: Reply) => void = () => {};
   onState: (s: StateMsg) => void = () => {};
+  onLink: (l: LinkReport) => void = () => {};
 
   private ws: WebSocket | null = null;
   private nextId = 1;
+  /** The envelope's seq: one counter for the page's life, so it rises across reconnects too. */
+  private nextSeq = 0;
   // Replies echo the message's "id" (docs/api.md: it is only the request's correlation id; items
   // and sessions are named by item_id / session). A caller's own id is kept, so several may be
   // in flight under one key: a FIFO per key.
@@ -134,12 +152,18 @@ export class Connection {
       case 'scene':
         if (m.scene) this.onScene(m.scene);
         break;
+      case 'link':
+        this.link = m as LinkReport;
+        this.linkAt = performance.now();
+        this.onLink(this.link);
+        break;
       case 'lease':
         this.leaseHolder = m.holder ?? null;
         this.onLease(this.leaseHolder);
         break;
       case 'reply': {
         const p = typeof m.id === 'number' || typeof m.id === 'string' ? this.takePending(m.id) : undefined;
+        if (m.code === 'stale_input') { this.staleInputs++; this.lastStale = String(m.error ?? ''); }
         if (p) {
           window.clearTimeout(p.timer);
           p.entry.reply = m; p.entry.t_reply = performance.now();
@@ -179,7 +203,10 @@ export class Connection {
       }, 5000);
       const list = this.pending.get(id);
       if (list) list.push(p); else this.pending.set(id, [p]);
-      this.ws!.send(JSON.stringify(full));
+      // Stamped at the send itself: the seq in send order, the time as late as possible.
+      const stamped = { ...full, seq: this.nextSeq++, t_client_ms: clientNowMs() };
+      entry.sent = stamped;
+      this.ws!.send(JSON.stringify(stamped));
     });
   }
 

@@ -5,11 +5,13 @@
 import './style.css';
 import { App } from './app';
 import { CalibrationPanel } from './calibration_panel';
+import { CameraPanel, type CameraInfoView } from './camera_panel';
 import { CspacePanel } from './cspace_panel';
 import { Connection, stationUrl } from './conn';
 import { ControlBar } from './control_bar';
 import { JogInput } from './jog_input';
 import { JointsPanel } from './joints_panel';
+import { LinkPanel, type LinkView } from './link_panel';
 import { MessagesPanel, type Note } from './messages_panel';
 import { ModePanel } from './mode_panel';
 import { ObjectsPanel } from './objects_panel';
@@ -22,7 +24,7 @@ import { RecordingPanel } from './recording_panel';
 import type { MeshGeometryInfo, ShapeBox, VisualsStatus } from './robot_visuals';
 import { ScenePanel } from './scene_panel';
 import { StatusPanel } from './status_panel';
-import type { CspaceSlice, IkBranch, Msg, Plan, Reply, SceneDoc, StateMsg, Welcome } from './types';
+import type { CspaceSlice, IkBranch, LinkReport, Msg, Plan, Reply, SceneDoc, StateMsg, Welcome } from './types';
 import { $ } from './ui';
 import { View3D } from './view3d';
 import { WaypointsPanel } from './waypoints_panel';
@@ -36,6 +38,8 @@ const messages = new MessagesPanel();
 const note = (text: string, kind: 'info' | 'error' = 'info') => messages.note(text, kind);
 view.onMeshFailure = (f) => note(`mesh ${f.path || '(no filename)'} of link ${f.link}${f.url ? ` (${f.url})` : ''}: ${f.reason}; drawn as a capsule`, 'error');
 conn.onReply = (msg, r) => {
+  // A stale motion input is counted in the link badge (conn.staleInputs), not one note per jog.
+  if (!r.ok && r.code === 'stale_input') return;
   if (!r.ok && msg.type !== 'heartbeat') note(`${msg.type}: ${r.code ?? 'error'}${r.error ? ' — ' + r.error : ''}`, 'error');
   // Mode planned: a tool pose or joint target planned a path and runs it; the panel shows it.
   if (r.ok && r.plan && (msg.type === 'tool_pose' || msg.type === 'joint_target' || msg.type === 'play')) planning.setPlan(r.plan as Plan, true);
@@ -56,6 +60,11 @@ const waypoints = new WaypointsPanel(app);
 const recording = new RecordingPanel(app);
 const calibration = new CalibrationPanel({ send: (m) => app.send(m), note, welcome: () => conn.welcome });
 new JogInput(app, joints, () => bar.estop());
+const link = new LinkPanel(conn);
+let camera: CameraPanel | null = null;
+conn.onLink = (l) => {
+  if (overlays.onRtt(l.rtt_ms)) note(`round trip ${l.rtt_ms?.toFixed(0)} ms: the commanded ghost is on (where the arm is going)`);
+};
 
 // ---------------------------------------------------------------- window.telearm (for tests and benchmarks)
 let fps = 0, statesPerS = 0, drawsPerS = 0, frameMs = 0;
@@ -64,7 +73,9 @@ interface TelearmGlobal { readonly lastState: StateMsg | null; readonly welcome:
   drawnItemPosition(id: string): number[] | null; drawnItemBox(id: string): { min: number[]; max: number[] } | null;
   readonly visuals: VisualsStatus & { capsules: number; balls: number }; visualBox(i: number, arm?: 'measured' | 'commanded'): ShapeBox | null;
   meshGeometry(i: number): MeshGeometryInfo | null; readonly renderInfo: { triangles: number; calls: number; pixelRatio: number };
-  readonly planView: PlanViewInfo; ghostFrames(q_deg: number[]): number[][] | null; readonly plan: Plan | null; readonly branches: IkBranch[]; readonly slice: CspaceSlice | null }
+  readonly planView: PlanViewInfo; ghostFrames(q_deg: number[]): number[][] | null; readonly plan: Plan | null; readonly branches: IkBranch[]; readonly slice: CspaceSlice | null;
+  readonly link: LinkReport | null; readonly linkView: LinkView; readonly stateAgeMs: number | null; readonly staleInputs: number; readonly camera: CameraInfoView | null;
+  readonly ghostOn: boolean; onLinkReport(l: LinkReport): void }
 const api: TelearmGlobal = {
   get lastState() { return conn.lastState; },
   get welcome() { return conn.welcome; },
@@ -99,6 +110,17 @@ const api: TelearmGlobal = {
   get plan() { return planning.plan; },
   get branches() { return planning.branches; },
   get slice() { return cspace.slice; },
+  /** The station's last link report, the badge's computed age and alarm (link_panel.ts), the stale_input replies counted. */
+  get link() { return conn.link; },
+  get linkView() { link.tick(); return link.view; },
+  get stateAgeMs() { link.tick(); return link.view.stateAgeMs; },
+  get staleInputs() { return conn.staleInputs; },
+  /** The camera panel's state, frames drawn, fps, frame age and image size; null without welcome.camera. */
+  get camera() { return camera?.info ?? null; },
+  /** Whether the 3D view draws the commanded ghost now. */
+  get ghostOn() { return view.overlays.ghost; },
+  /** Feeds a link report through the page's rules as if the station had sent it (tests of the ghost default). */
+  onLinkReport: (l: LinkReport) => conn.onLink(l),
   /** The last 3D render's triangles and draw calls (three's renderer.info), and the canvas's pixel ratio. */
   get renderInfo() {
     const r = view.renderer.info.render;
@@ -122,6 +144,10 @@ conn.onWelcome = (w) => {
     w.model.joints.map((j) => (j.T_frame_axis?.length === 12 ? j.T_frame_axis : undefined)), w.planning ?? undefined);
   bar.updateLease();
   void calibration.onWelcome(w);
+  // The camera view exists only while the welcome names a relay (telearm run --camera).
+  const cam = w.camera ?? null;
+  if (camera && (!cam || cam.url !== camera.camera.url)) { camera.destroy(); camera = null; }
+  if (cam && !camera) camera = new CameraPanel(cam, () => conn.link?.rtt_min_ms ?? null);
 };
 conn.onState = (st) => { plots.add(st); calibration.onState(st); };
 

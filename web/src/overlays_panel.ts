@@ -4,8 +4,14 @@ import type { PlanView } from './plan_view';
 import type { View3D } from './view3d';
 import { $ } from './ui';
 
+/** Over this round trip the commanded ghost goes on by itself; under GHOST_FAST_RTT_MS the link counts as fast again. */
+export const GHOST_ON_RTT_MS = 50;
+export const GHOST_FAST_RTT_MS = 40;
+
 export class OverlaysPanel {
   private readonly labelPool: HTMLDivElement[] = [];
+  /** The round trip is over GHOST_ON_RTT_MS (until it falls under GHOST_FAST_RTT_MS again). */
+  private slowLink = false;
 
   constructor(private readonly view: View3D, planView: PlanView) {
     const ov = (id: string, f: (on: boolean) => void) => {
@@ -19,6 +25,25 @@ export class OverlaysPanel {
     ov('ov-ghost', (on) => { view.overlays.ghost = on; });
     ov('ov-readout', (on) => { $('readout').hidden = !on; });
     ov('ov-ellipsoid', (on) => { planView.ellipsoidOn = on; const st = planView.lastState; if (st) planView.update(st); });
+  }
+
+  /**
+   * The predictive display's default: when the round trip rises over 50 ms the commanded ghost
+   * is switched on (the operator then sees where the arm is going, not only where it was). Only
+   * on that rise, so an operator who turns it off on a slow link keeps it off; 40 ms to fall back
+   * (a link near 50 ms does not flip it on again every report). Returns true if it switched it on.
+   */
+  onRtt(rttMs: number | null): boolean {
+    if (rttMs === null || !Number.isFinite(rttMs)) return false;
+    const wasSlow = this.slowLink;
+    this.slowLink = wasSlow ? rttMs >= GHOST_FAST_RTT_MS : rttMs > GHOST_ON_RTT_MS;
+    if (!this.slowLink || wasSlow) return false;
+    const el = $<HTMLInputElement>('ov-ghost');
+    if (el.checked) return false;
+    el.checked = true;
+    this.view.overlays.ghost = true;
+    this.view.dirty = true;
+    return true;
   }
 
   /** Each frame: the joint-angle labels over the view (when the sectors are on). */

@@ -49,6 +49,7 @@ export interface Welcome {
   modes?: string[];
   /** Null with `telearm run --no-collision` (no planning, no clearance). */
   planning?: PlanningInfo | null;
+  camera?: CameraInfo | null;
 }
 
 /** The closest pair of the commanded arm and the scene (or itself), base frame, mm. */
@@ -94,6 +95,13 @@ export interface StateMsg {
   grasped?: string | null;
   control?: { rate_hz?: number; overruns?: number; cycle_p99_us?: number };
 }
+
+/** The station's link report (docs/api.md), pushed after each answered WebSocket ping (every 500 ms). */
+export interface LinkReport { type: 'link'; rtt_ms: number | null; rtt_min_ms: number | null; jitter_ms: number;
+  stale_after_ms: number; speed_scale: number; last_age_ms: number | null; dropped_old: number; dropped_out_of_order: number }
+
+/** welcome.camera (docs/api.md): the camera relay's WebSocket path and what it sends; null without --camera. */
+export interface CameraInfo { url: string; max_fps: number; width: number; height: number; source?: string }
 
 export interface Reply { type: 'reply'; id?: number | string; ok: boolean; code?: string; error?: string; [k: string]: unknown }
 
