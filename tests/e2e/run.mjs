@@ -1527,14 +1527,19 @@ e2e('remote: every message carries seq and t_client_ms, the link badge shows RTT
   // The predictive display: a report over 50 ms switches the ghost on (once per rise: the operator may turn it off again).
   await tid(page, 'ov-ghost').click();
   assert.equal(await page.evaluate(() => window.telearm.ghostOn), false);
-  const slow = { ...got.l, rtt_ms: 80, rtt_min_ms: 75 };
-  await page.evaluate((l) => window.telearm.onLinkReport(l), slow);
-  assert.equal(await page.evaluate(() => window.telearm.ghostOn), true, 'ghost on over 50 ms');
-  assert.equal(await tid(page, 'ov-ghost').isChecked(), true);
-  await tid(page, 'ov-ghost').click();
-  await page.evaluate((l) => window.telearm.onLinkReport(l), slow);
-  assert.equal(await page.evaluate(() => window.telearm.ghostOn), false, 'turned off on the slow link: stays off');
-  await tid(page, 'ov-ghost').click();
+  // One turn of the page: the station's own reports (loopback, under 40 ms) cannot come between.
+  const g = await page.evaluate((l) => {
+    const box = document.querySelector('[data-testid="ov-ghost"]');
+    window.telearm.onLinkReport(l);
+    const on = [window.telearm.ghostOn, box.checked];
+    box.click();  // the operator turns it off on the slow link ...
+    window.telearm.onLinkReport(l);
+    const off = [window.telearm.ghostOn, box.checked];  // ... and it stays off
+    box.click();
+    return { on, off, back: window.telearm.ghostOn };
+  }, { ...got.l, rtt_ms: 80, rtt_min_ms: 75 });
+  assert.deepEqual(g, { on: [true, true], off: [false, false], back: true }, 'ghost: on over 50 ms, then the operator\'s choice');
+  assert.ok((await page.evaluate(() => window.telearm.notes.map((n) => n.text))).some((t) => /round trip 80 ms: the commanded ghost is on/.test(t)));
   await shot(page, 'link');
   // The station gone: no states, the socket closes; the alarm within 2 s of the kill.
   const t0 = Date.now();

@@ -1,7 +1,7 @@
-// The link badge in the status bar and the link alarm (docs/web.md "Remote operation"): how old
+// The link badge over the 3D view and the link alarm (docs/web.md "Remote operation"): how old
 // what the operator sees is, what the station does about the delay (speed scale, dropped inputs),
-// and a red banner when the states stop coming. Built here rather than in index.html so the
-// status bar keeps one owner per item.
+// and a red banner when the states stop coming. Built here (not in index.html), like the
+// camera view.
 import type { Connection } from './conn';
 import { fmt } from './ui';
 
@@ -40,17 +40,17 @@ export class LinkPanel {
   private readonly alarmEl: HTMLElement;
 
   constructor(private readonly conn: Connection) {
-    const badge = el('span', { class: 'item link-badge', 'data-testid': 'link-badge',
+    const badge = el('span', { class: 'link-badge', 'data-testid': 'link-badge',
       title: 'The network to the station: round trip (its minimum), jitter, how old the shown state is (since it arrived + half the minimum round trip), the speed scale the station applies to jogs for this delay, and your motion inputs it dropped (too old / out of order; refused here)' });
     this.rtt = el('b', { 'data-testid': 'link-rtt' }, '–');
     this.jitter = el('b', { 'data-testid': 'link-jitter' }, '–');
     this.age = el('b', { 'data-testid': 'link-age' }, '–');
     this.scale = el('b', { 'data-testid': 'link-scale' }, '–');
     this.dropped = el('b', { 'data-testid': 'link-dropped' }, '–');
-    badge.append('rtt ', this.rtt, ' ms · jit ', this.jitter, ' · age ', this.age, ' ms · ×', this.scale, ' · drop ', this.dropped);
-    // Before the spacer: the E-STOP stays at the right edge whatever the badge's width.
-    const bar = document.getElementById('statusbar')!;
-    bar.insertBefore(badge, bar.querySelector('.spacer'));
+    badge.append('rtt ', this.rtt, ' ms · jitter ', this.jitter, ' ms', document.createElement('br'), 'state age ', this.age, ' ms · speed ×', this.scale, ' · dropped ', this.dropped);
+    // Over the 3D view's top right corner, under the alarm's place: the status bar is full at
+    // common widths, and anything added there pushes the E-STOP out of sight.
+    document.getElementById('view')!.appendChild(badge);
     this.alarmEl = el('div', { id: 'link-alarm', 'data-testid': 'link-alarm', role: 'alert' });
     this.alarmEl.hidden = true;
     document.body.appendChild(this.alarmEl);
