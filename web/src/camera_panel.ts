@@ -58,6 +58,7 @@ export class CameraPanel {
   private next: Frame | null = null;
   private url: string | null = null;
   private readonly shownAt: number[] = [];
+  private lastShownAt = 0;
 
   /** rttMinMs: the link report's minimum round trip (the frame's age adds half of it). */
   constructor(readonly camera: CameraInfo, private readonly rttMinMs: () => number | null) {
@@ -206,12 +207,16 @@ export class CameraPanel {
     this.img.src = url;
   }
 
-  /** Frames drawn over the last second. */
+  /** Frames drawn over the last second; a picture that stopped changing is marked (its age shown is that frame's). */
   private updateStats(): void {
     const now = performance.now();
-    while (this.shownAt.length && now - this.shownAt[0] > 1000) this.shownAt.shift();
+    const last = this.shownAt.length ? this.shownAt[this.shownAt.length - 1] : this.lastShownAt;
+    while (this.shownAt.length && now - this.shownAt[0] > 1000) this.lastShownAt = this.shownAt.shift()!;
     this.info.fps = this.shownAt.length;
     const t = String(this.info.fps);
     if (this.fpsEl.textContent !== t) this.fpsEl.textContent = t;
+    const stalled = this.info.frames > 0 && now - last > 1000;
+    this.ageEl.classList.toggle('cam-stalled', stalled);
+    this.ageEl.title = stalled ? `no new frame for ${fmt((now - last) / 1000, 1)} s: the picture is older than this` : '';
   }
 }

@@ -23,6 +23,12 @@ export function stateAgeMs(sinceStateMs: number | null, rttMinMs: number | null 
   return sinceStateMs + (typeof rttMinMs === 'number' && Number.isFinite(rttMinMs) ? rttMinMs / 2 : 0);
 }
 
+/** Sets text and class only when they changed (the badge refreshes at 10 Hz). */
+function put(e: HTMLElement, text: string, cls = ''): void {
+  if (e.textContent !== text) e.textContent = text;
+  if (e.className !== cls) e.className = cls;
+}
+
 function el<K extends keyof HTMLElementTagNameMap>(tag: K, attrs: Record<string, string>, text = ''): HTMLElementTagNameMap[K] {
   const e = document.createElement(tag);
   for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, v);
@@ -71,17 +77,14 @@ export class LinkPanel {
     view.alarmReason = closed ? (conn.status === 'no-token' ? 'no token: not connected to the station' : 'the link to the station is closed — reconnecting; the arm is not under your control')
       : view.sinceStateMs === null ? 'connected, but no state from the station yet'
       : `no state from the station for ${fmt(view.sinceStateMs / 1000, 1)} s (over ${ALARM_AFTER_MS} ms): what you see is old`;
-    this.rtt.textContent = l ? `${fmt(l.rtt_ms, 1)} (min ${fmt(l.rtt_min_ms, 1)})` : '–';
-    this.jitter.textContent = l ? fmt(l.jitter_ms, 1) : '–';
-    this.age.textContent = fmt(view.stateAgeMs, 0);
-    this.age.className = view.stateAgeMs !== null && view.stateAgeMs > ALARM_AFTER_MS ? 'link-bad' : '';
-    this.scale.textContent = l ? fmt(l.speed_scale, 2) : '–';
-    this.scale.className = l && l.speed_scale < 1 ? 'link-warn' : '';
+    put(this.rtt, l ? `${fmt(l.rtt_ms, 1)} (min ${fmt(l.rtt_min_ms, 1)})` : '–');
+    put(this.jitter, l ? fmt(l.jitter_ms, 1) : '–');
+    put(this.age, fmt(view.stateAgeMs, 0), view.stateAgeMs !== null && view.stateAgeMs > ALARM_AFTER_MS ? 'link-bad' : '');
+    put(this.scale, l ? fmt(l.speed_scale, 2) : '–', l && l.speed_scale < 1 ? 'link-warn' : '');
     const old = l?.dropped_old ?? 0, order = l?.dropped_out_of_order ?? 0;
-    this.dropped.textContent = `${old + order}`;
+    put(this.dropped, `${old + order}`, old + order > 0 ? 'link-warn' : '');
     this.dropped.title = `station: ${old} too old, ${order} out of order; stale_input replies to this page: ${conn.staleInputs}` +
       (conn.lastStale ? ` (last: ${conn.lastStale})` : '');
-    this.dropped.className = old + order > 0 ? 'link-warn' : '';
     if (this.alarmEl.hidden === view.alarm) this.alarmEl.hidden = !view.alarm;
     const text = `LINK ALARM — ${view.alarmReason}`;
     if (view.alarm && this.alarmEl.textContent !== text) this.alarmEl.textContent = text;
