@@ -7,7 +7,8 @@
 import type { CameraInfo } from './types';
 import { fmt } from './ui';
 
-export type CameraState = 'connecting' | 'streaming' | 'reconnecting' | 'failed';
+/** The relay's own socket state here, or the station's capture state (camera_status; src/telearm/camera: stopped too). */
+export type CameraState = 'connecting' | 'streaming' | 'reconnecting' | 'failed' | 'stopped';
 
 export interface FrameHeader { seq: number; width: number; height: number; capture_unix_ms?: number; age_at_send_ms?: number }
 
@@ -151,8 +152,8 @@ export class CameraPanel {
       let m: { type?: string; state?: string; error?: string | null };
       try { m = JSON.parse(data); } catch { return; }
       if (m.type === 'camera_status' && typeof m.state === 'string') {
-        const s = (['streaming', 'connecting', 'reconnecting', 'failed'].includes(m.state) ? m.state : 'failed') as CameraState;
-        this.setState(s, m.error ?? null);
+        const known = ['streaming', 'connecting', 'reconnecting', 'failed', 'stopped'].includes(m.state);
+        this.setState((known ? m.state : 'failed') as CameraState, known ? m.error ?? null : `unknown camera state "${m.state}"${m.error ? ': ' + m.error : ''}`);
       }
       return;
     }
