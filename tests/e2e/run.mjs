@@ -1524,6 +1524,21 @@ e2e('remote: every message carries seq and t_client_ms, the link badge shows RTT
   assert.ok(jogs.length >= 1 && jogs.every((m) => Number.isInteger(m.seq) && Number.isFinite(m.t_client_ms)), JSON.stringify(jogs.slice(0, 3)));
   assert.equal(await page.evaluate(() => window.telearm.staleInputs), 0);
   assert.deepEqual(await pageErrors(page, consoleLog), []);
+  // A page whose stamps are 2 s behind (its inputs as if held up 2 s on the way): the station drops
+  // each jog as stale_input, the arm does not move, the page counts them with no note per jog.
+  await waitSettled(page);
+  const q0 = (await state(page)).q_commanded_deg;
+  await page.evaluate(() => { window.__origin = performance.timeOrigin; Object.defineProperty(performance, 'timeOrigin', { value: window.__origin - 2000, configurable: true }); });
+  await page.keyboard.down('ArrowUp');
+  try {
+    await waitFor(page, () => window.telearm.staleInputs >= 5, null, 5000, 'five stale_input replies to the held-up jogs');
+  } finally { await page.keyboard.up('ArrowUp'); }
+  await waitFor(page, () => Number(document.querySelector('[data-testid="link-dropped"]').textContent) >= 5, null, 3000, 'the dropped count in the badge');
+  assert.ok(maxAbsDiff((await state(page)).q_commanded_deg, q0) < 0.01, 'stale jogs moved nothing');
+  const notes = await page.evaluate(() => window.telearm.notes.filter((n) => /stale/.test(n.text)).length);
+  assert.equal(notes, 0, 'no note per stale jog');
+  assert.match(await tid(page, 'link-dropped').getAttribute('title'), /too old.*stale_input replies to this page: \d+ \(last: joint_jog: \d+ ms old/);
+  await page.evaluate(() => Object.defineProperty(performance, 'timeOrigin', { value: window.__origin, configurable: true }));
   // The predictive display: a report over 50 ms switches the ghost on (once per rise: the operator may turn it off again).
   await tid(page, 'ov-ghost').click();
   assert.equal(await page.evaluate(() => window.telearm.ghostOn), false);
