@@ -11,9 +11,6 @@ export type ConnStatus = 'connecting' | 'open' | 'disconnected' | 'no-token';
 
 export interface LogEntry { t: number; sent: Msg; reply?: Reply; t_reply?: number }
 
-/** The motion inputs the station judges by age and order (stale_input when too old or late). */
-export const MOTION_INPUTS: ReadonlySet<string> = new Set(['joint_jog', 'tool_twist', 'joint_target', 'tool_pose']);
-
 /** The send time the envelope carries: ms on this page's clock (wall-clock based, monotonic). */
 export const clientNowMs = (): number => performance.timeOrigin + performance.now();
 
@@ -27,7 +24,8 @@ export class Connection {
   /** The station's latest link report for this connection (pushed after each answered ping), and when it came. */
   link: LinkReport | null = null;
   linkAt = 0;
-  /** Motion inputs of this page the station dropped as stale (stale_input replies): counted, not popped up. */
+  /** Motion inputs of this page the station dropped as stale (stale_input replies; only motion inputs get
+   *  them): counted and shown in the link badge, not one note each. */
   staleInputs = 0;
   lastStale: string | null = null;
   readonly log: LogEntry[] = [];
