@@ -1568,7 +1568,6 @@ e2e('remote: every message carries seq and t_client_ms, the link badge shows RTT
 }, { timeout: 60000 });
 
 // The camera relay (telearm run --camera): lavfi's test pattern through the station to the page.
-const cameraReady = fs.existsSync('/work/briefs/camera-server-ready');
 e2e('remote: the camera view shows decoded 640x480 frames with a finite age and a rising count; PiP moves it over the 3D view', async ({ open, consoleLog, shot }) => {
   const { page } = await open();
   const cam = await page.evaluate(() => window.telearm.welcome.camera);
@@ -1590,9 +1589,9 @@ e2e('remote: the camera view shows decoded 640x480 frames with a finite age and 
   await shot(page, 'camera-pip');
   await tid(page, 'camera-pip').click();
   assert.equal(await inView(), false);
+  await shot(page, 'camera');
   const b = await page.evaluate(() => window.telearm.camera);
   assert.ok(b.last.seq > a.last.seq, `seq ${a.last.seq} then ${b.last.seq}`);
   assert.equal(b.badFrames, 0);
   assert.deepEqual(await pageErrors(page, consoleLog), []);
-}, { stationArgs: ['--camera', 'lavfi:testsrc2=size=640x480:rate=15'], timeout: 60000,
-  skip: cameraReady ? false : 'the station has no camera relay yet (telearm run --camera; waits for /work/briefs/camera-server-ready)' });
+}, { stationArgs: ['--camera', 'lavfi:testsrc2=size=640x480:rate=15'], timeout: 60000 });
