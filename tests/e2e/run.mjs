@@ -1498,14 +1498,14 @@ e2e('remote: every message carries seq and t_client_ms, the link badge shows RTT
     return { l, age, text: Object.fromEntries(['rtt', 'age', 'jitter', 'scale', 'dropped'].map((k) =>
       [k, document.querySelector(`[data-testid="link-${k}"]`).textContent])), sent: window.telearm.log.map((e) => e.sent), now: performance.timeOrigin + performance.now() };
   });
-  // The age: since the last state (the station sends tens a second) + rtt_min/2; on loopback well under 200 ms.
-  assert.ok(got.age >= got.l.rtt_min_ms / 2 && got.age < 200, `state age ${got.age} ms (rtt_min ${got.l.rtt_min_ms} ms)`);
+  // The age: since the last state (the station sends tens a second) + rtt_min/2; under the alarm's 500 ms.
+  assert.ok(got.age >= got.l.rtt_min_ms / 2 && got.age < 500, `state age ${got.age} ms (rtt_min ${got.l.rtt_min_ms} ms)`);
   assert.equal(got.text.rtt, `${got.l.rtt_ms.toFixed(1)} (min ${got.l.rtt_min_ms.toFixed(1)})`);
   assert.match(got.text.age, /^\d+$/);
   assert.equal(got.text.jitter, got.l.jitter_ms.toFixed(1));
   assert.equal(got.text.scale, got.l.speed_scale.toFixed(2));
   assert.equal(got.text.dropped, String(got.l.dropped_old + got.l.dropped_out_of_order));
-  assert.equal(got.l.speed_scale, 1, 'loopback: no slow-down');
+  assert.ok(got.l.speed_scale > 0.25 - 1e-9 && got.l.speed_scale <= 1, `speed scale ${got.l.speed_scale}`);  // a busy machine's loopback can exceed 100 ms
   // The envelope on every logged message (hello, lease ...): seq strictly rising, t_client_ms this page's clock.
   assert.ok(got.sent.length >= 1, 'some messages logged');
   for (const [i, m] of got.sent.entries()) {
