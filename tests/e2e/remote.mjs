@@ -2,8 +2,9 @@
 // ignore the self-signed certificate, then trusting a certificate this test makes, by its key),
 // and the page through telearm-netem (tests/tools/netem: delay, jitter, stalls) at 0, 100 and
 // 250 ms one-way delay with 50 ms jitter: a held jog key moves the arm without stopping, releasing
-// it stops the arm, the e-stop's answer comes within a round trip, a stall longer than the lease
-// timeout ends in HOLD, and no state ever shows a joint past its range or its speed limit.
+// it stops the arm, periodic 300 ms stalls stop it only while they last, the e-stop's answer comes
+// within a round trip, a stall longer than the lease timeout ends in HOLD, and no state ever shows
+// a joint past its range or its speed limit.
 // Env: as run.mjs, plus TELEARM_NETEM (the telearm-netem binary).
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
@@ -156,10 +157,10 @@ function remoteCase(delayMs) {
         const tUp = await page.evaluate(() => performance.now());
         await page.keyboard.up('ArrowUp');
         // 2. Released: the page sees the arm stopped within a round trip plus the deceleration.
-        await waitFor(page, () => {
-          const s = window.__states, n = s.length;
+        await waitFor(page, (tUp) => {
+          const s = window.__states.filter((x) => x.at > tUp), n = s.length;
           return n > 5 && s[n - 1].step !== 'moving' && s.slice(-5).every((x) => Math.abs(x.q[0] - s[n - 1].q[0]) < 0.01);
-        }, null, 10000, 'the arm at rest after the release');
+        }, tUp, 10000, 'the arm at rest after the release');
         const states = await page.evaluate(() => window.__states);
         const oneWay = delayMs + 50;
         // Stopped = the first state after the release whose joint no longer moves.
@@ -180,6 +181,28 @@ function remoteCase(delayMs) {
         assert.equal(stale.length, 0, `stale_stopping while the key was held: states ${stale.map((s) => s.seq).join(', ')}`);
         checkLimits(states, joints);
         const link = await page.evaluate(() => window.telearm.link ?? null);
+        // 2b. Periodic 300 ms stalls every second while the key is held: a stall is a real gap, so
+        // the arm may stop in it, but it moves again when the inputs flow, and stops at the release.
+        proxy.child.stdin.write('set stall_every_ms=1000 stall_ms=300\n');
+        await page.evaluate(() => { window.__states.length = 0; });
+        const qs0 = await page.evaluate(() => window.telearm.lastState.q_commanded_deg[0]);
+        await page.keyboard.down('ArrowDown');
+        await sleep(3500);
+        await page.keyboard.up('ArrowDown');
+        await waitFor(page, () => {
+          const s = window.__states, n = s.length;
+          return n > 5 && s[n - 1].step !== 'moving' && s.slice(-5).every((x) => Math.abs(x.q[0] - s[n - 1].q[0]) < 0.01);
+        }, null, 10000, 'the arm at rest after the release with stalls');
+        proxy.child.stdin.write('set stall_every_ms=0 stall_ms=0\n');
+        const stalled = await page.evaluate(() => window.__states);
+        const qs1 = stalled[stalled.length - 1].q[0];
+        assert.ok(qs0 - qs1 > 5, `with stalls the jog moved joint 1 by only ${(qs0 - qs1).toFixed(2)} deg (from ${qs0.toFixed(2)}; steps ${[...new Set(stalled.map((x) => x.state + '/' + x.step))].join(' ')})`);
+        // After every stop inside the hold, moving states follow (the stream resumed the arm).
+        const firstMove = stalled.findIndex((x) => x.step === 'moving');
+        const lastMove = stalled.map((x) => x.step).lastIndexOf('moving');
+        const resumed = stalled.slice(firstMove, lastMove + 1).filter((x, i, a) => i > 0 && x.step === 'moving' && a[i - 1].step !== 'moving').length;
+        fs.writeFileSync(path.join(artifacts, `${name}.stalls.json`), JSON.stringify({ moved_deg: qs0 - qs1, resumed }) + '\n');
+        checkLimits(stalled, joints);
         // 3. The e-stop's reply comes within a round trip (one way + 50 ms each way, + 100 ms).
         const estopMs = await page.evaluate(async () => {
           const t0 = performance.now();

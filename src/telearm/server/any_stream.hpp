@@ -32,7 +32,7 @@ class AnyStream {
       plain_.emplace(std::move(socket));
   }
   AnyStream(AnyStream&&) = default;
-  AnyStream& operator=(AnyStream&&) = default;
+  AnyStream& operator=(AnyStream&&) = delete;  // (ssl_stream cannot be assigned; nothing needs to)
 
   bool is_tls() const { return tls_.has_value(); }
   executor_type get_executor() { return next_layer().get_executor(); }

@@ -55,7 +55,6 @@ class CameraSession : public std::enable_shared_from_this<CameraSession> {
   std::string last_state_;
   std::shared_ptr<const std::string> out_text_;  // a status message being written
   std::string out_bin_;                          // the frame being written (header + JPEG)
-  bool out_is_text_ = false;
 };
 
 }  // namespace telearm::server::detail

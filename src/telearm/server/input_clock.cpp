@@ -21,8 +21,10 @@ double ms(InputClock::Clock::time_point t) {
 
 }  // namespace
 
-double InputClock::stale_after_ms_for(double jitter_ms) {
-  return std::clamp(100.0 + 3.0 * std::max(jitter_ms, 0.0), 100.0, kMaxStaleAfterMs);
+double InputClock::stale_after_ms_for(double jitter_ms, double longest_gap_ms) {
+  const double by_jitter = 100.0 + 3.0 * std::max(jitter_ms, 0.0);
+  const double by_gaps = longest_gap_ms > 0 ? longest_gap_ms + kGapMarginMs : 0.0;
+  return std::clamp(std::max(by_jitter, by_gaps), 100.0, kMaxStaleAfterMs);
 }
 
 double InputClock::speed_scale_for(double rtt_ms) {
@@ -35,9 +37,9 @@ void InputClock::push_min(std::deque<Sample>& d, Clock::time_point t, double v) 
   d.push_back({t, v});
 }
 
-void InputClock::expire(std::deque<Sample>& d, Clock::time_point now) {
+void InputClock::expire(std::deque<Sample>& d, Clock::time_point now, Clock::duration window) {
   // The newest sample always stays: a client that went quiet keeps its last estimate.
-  while (d.size() > 1 && now - d.front().t > kWindow) d.pop_front();
+  while (d.size() > 1 && now - d.front().t > window) d.pop_front();
 }
 
 void InputClock::on_pong(Clock::duration rtt, Clock::time_point now) {
@@ -76,8 +78,15 @@ InputVerdict InputClock::judge(const api::Message& m, Clock::time_point arrival)
     }
   }
   if (is_velocity_input(m)) {
+    if (last_velocity_arrival_) {
+      // A gap of a second or more is a pause between two jogs, not the stream's rhythm.
+      const double gap = std::chrono::duration<double, std::milli>(arrival - *last_velocity_arrival_).count();
+      if (gap < 1000) push_min(gap_max_, arrival, -gap);
+    }
+    expire(gap_max_, arrival, kGapWindow);
+    last_velocity_arrival_ = arrival;
     // Only a client that sends its times gets a window of its own; others keep the servo's.
-    if (m.t_client_ms) v.timing.stale_after_s = stale_after_ms_for(jitter_ms_) / 1000.0;
+    if (m.t_client_ms) v.timing.stale_after_s = stale_after_ms_for(jitter_ms_, longest_gap_ms()) / 1000.0;
     // The smallest recent round trip: the link's latency, not a scheduling hiccup of one ping.
     v.timing.speed_scale = speed_scale_for(rtt_min_.empty() ? -1 : rtt_min_.front().v);
   }
@@ -89,7 +98,8 @@ InputClockStats InputClock::stats() const {
   s.rtt_ms = rtt_ms_;
   s.rtt_min_ms = rtt_min_.empty() ? -1 : rtt_min_.front().v;
   s.jitter_ms = jitter_ms_;
-  s.stale_after_ms = stale_after_ms_for(jitter_ms_);
+  s.stale_after_ms = stale_after_ms_for(jitter_ms_, longest_gap_ms());
+  s.longest_gap_ms = longest_gap_ms();
   s.speed_scale = speed_scale_for(s.rtt_min_ms);
   s.last_age_ms = last_age_ms_;
   s.dropped_old = dropped_old_;

@@ -19,8 +19,9 @@
 //   beyond the fastest trip plus that trip. Older than `ttl_ms` (default kDefaultTtl, 10..1000)
 //   is dropped: after a stall the queued inputs arrive at once and would replay old intent.
 // - Jitter: RFC 3550's estimator, J += (|D| - J) / 16 with D the change of a between inputs.
-// - Staleness window for velocity inputs: 100 ms + 3 J, at most kMaxStaleAfterMs (300 ms,
-//   the servo's own bound too):
+// - Staleness window for velocity inputs: the larger of 100 ms + 3 J and the longest gap between
+//   their arrivals in the last kGapWindow plus kGapMarginMs (which also sees a sender whose timer
+//   runs late now and then); at most kMaxStaleAfterMs (300 ms, the servo's own bound too):
 //   a steady stream over a jittery link keeps moving, a gap longer than that still stops the arm.
 // - Speed scale: 1 up to 100 ms round trip, falling linearly to 0.25 at 400 ms and staying there
 //   (the operator's correction arrives a round trip late: slower motion, smaller overshoot). The
@@ -52,6 +53,7 @@ struct InputClockStats {
   double rtt_ms = -1;      ///< the last answered ping's round trip (-1: none yet)
   double rtt_min_ms = -1;  ///< the smallest in the window
   double jitter_ms = 0;    ///< RFC 3550 interarrival jitter of the timed inputs
+  double longest_gap_ms = 0;  ///< between the velocity inputs' arrivals, in the last kGapWindow
   double stale_after_ms = 0;
   double speed_scale = 1;
   double last_age_ms = -1;
@@ -63,6 +65,8 @@ class InputClock {
   using Clock = std::chrono::steady_clock;
   static constexpr std::chrono::seconds kWindow{10};
   static constexpr double kDefaultTtlMs = 500;
+  static constexpr std::chrono::seconds kGapWindow{3};
+  static constexpr double kGapMarginMs = 30;
 
   /// A ping answered after `rtt`, at `now`.
   void on_pong(Clock::duration rtt, Clock::time_point now = Clock::now());
@@ -74,7 +78,7 @@ class InputClock {
   InputClockStats stats() const;
 
   /// The rules alone (documented above), for the tests and the docs.
-  static double stale_after_ms_for(double jitter_ms);
+  static double stale_after_ms_for(double jitter_ms, double longest_gap_ms = 0);
   static double speed_scale_for(double rtt_ms);
 
  private:
@@ -84,13 +88,16 @@ class InputClock {
   };
   // A monotonic deque keeps the window's minimum in O(1) amortised.
   static void push_min(std::deque<Sample>& d, Clock::time_point t, double v);
-  static void expire(std::deque<Sample>& d, Clock::time_point now);
+  static void expire(std::deque<Sample>& d, Clock::time_point now, Clock::duration window = kWindow);
+  double longest_gap_ms() const { return gap_max_.empty() ? 0 : -gap_max_.front().v; }
 
   std::optional<std::uint64_t> last_seq_;
   std::deque<Sample> apparent_min_, rtt_min_;
   double rtt_ms_ = -1;
   std::optional<double> last_apparent_;
   double jitter_ms_ = 0;
+  std::optional<Clock::time_point> last_velocity_arrival_;
+  std::deque<Sample> gap_max_;  // negated gaps: push_min keeps the window's longest
   double last_age_ms_ = -1;
   std::uint64_t dropped_old_ = 0, dropped_order_ = 0, timed_ = 0;
 };

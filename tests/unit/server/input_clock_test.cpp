@@ -33,6 +33,8 @@ TEST(InputClock, TheServosBoundIsTheOneTheRulesUse) {
   EXPECT_DOUBLE_EQ(InputClock::stale_after_ms_for(0), 100);
   EXPECT_DOUBLE_EQ(InputClock::stale_after_ms_for(20), 160);
   EXPECT_DOUBLE_EQ(InputClock::stale_after_ms_for(1000), 300);  // never more, whatever the jitter
+  EXPECT_DOUBLE_EQ(InputClock::stale_after_ms_for(5, 140), 170);  // the gaps' rule wins
+  EXPECT_DOUBLE_EQ(InputClock::stale_after_ms_for(5, 900), 300);  // and is bounded too
   EXPECT_DOUBLE_EQ(InputClock::speed_scale_for(-1), 1);          // not measured yet
   EXPECT_DOUBLE_EQ(InputClock::speed_scale_for(80), 1);
   EXPECT_DOUBLE_EQ(InputClock::speed_scale_for(250), 0.625);
@@ -105,6 +107,26 @@ TEST(InputClock, AStallsQueuedInputsAreDroppedAndTheStreamResumes) {
   const auto on_time = clock.judge(jog(++seq, 5100, 150.0), at(5100 + 100));
   EXPECT_TRUE(on_time.accepted) << on_time.why;
   EXPECT_NEAR(on_time.age_ms, 100, 1e-3);
+}
+
+// A sender whose timer runs late now and then (a busy browser): the window follows its gaps.
+TEST(InputClock, AnIrregularSenderGetsAWiderWindowWithinTheBound) {
+  std::mt19937_64 rng(77);
+  std::uniform_real_distribution<double> u(0, 1);
+  InputClock steady, irregular;
+  const Clock::time_point t0 = Clock::now();
+  double t_steady = 0, t_irr = 0, w_steady = 0, w_irr = 0;
+  for (int i = 1; i <= 500; ++i) {
+    t_steady += 40;
+    t_irr += u(rng) < 0.1 ? 140 : 40;  // one send in ten 100 ms late
+    const auto at = [&](double ms) { return t0 + std::chrono::microseconds(static_cast<long>(ms * 1000)); };
+    w_steady = steady.judge(jog(static_cast<std::uint64_t>(i), t_steady), at(t_steady + 5)).timing.stale_after_s;
+    w_irr = irregular.judge(jog(static_cast<std::uint64_t>(i), t_irr), at(t_irr + 5)).timing.stale_after_s;
+  }
+  EXPECT_NEAR(w_steady, 0.1, 1e-9);    // a regular 25 Hz stream keeps the servo's 100 ms
+  EXPECT_NEAR(w_irr, 0.140 + 0.030, 1e-6);  // late sends widen it past their 140 ms gaps...
+  EXPECT_LE(w_irr, 0.3);               // ...never past the bound
+  EXPECT_NEAR(irregular.stats().longest_gap_ms, 140, 1e-3);
 }
 
 TEST(InputClock, OutOfOrderAndRepeatedInputsAreDropped) {
