@@ -245,21 +245,32 @@ TEST(WebServerTls, PlainHttpToTheTlsPortGetsNothingAndIsCounted) {
   EXPECT_EQ(https_get(ctx, rig.port, "/api/welcome?token=" + kToken).status, 200U);
 }
 
+// A WSS client over TLS trusting the rig's certificate, upgraded to /ws with `origin`; ec says how
+// the upgrade went.
+struct WssClient {
+  WssClient(const TlsRig& rig, const std::string& origin_scheme, beast::error_code& ec) : ctx(trusting(rig.id.cert_file)), ws(ioc, ctx) {
+    beast::get_lowest_layer(ws).expires_after(std::chrono::seconds(10));
+    beast::get_lowest_layer(ws).connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), rig.port));
+    ws.next_layer().set_verify_callback(ssl::host_name_verification("127.0.0.1"));
+    ws.next_layer().handshake(ssl::stream_base::client);
+    const std::string host = "127.0.0.1:" + std::to_string(rig.port);
+    ws.set_option(websocket::stream_base::decorator([origin = origin_scheme + host](websocket::request_type& req) {
+      req.set(http::field::origin, origin);
+    }));
+    ws.handshake(host, "/ws?token=" + kToken, ec);
+  }
+  ssl::context ctx;
+  net::io_context ioc;
+  websocket::stream<beast::ssl_stream<beast::tcp_stream>> ws;
+};
+
 TEST(WebServerTls, WssCarriesTheWelcomeAMessageAndItsReply) {
   TempDir d;
   TlsRig rig(d.path);
-  auto ctx = trusting(rig.id.cert_file);
-  net::io_context ioc;
-  websocket::stream<beast::ssl_stream<beast::tcp_stream>> ws(ioc, ctx);
-  beast::get_lowest_layer(ws).expires_after(std::chrono::seconds(10));
-  beast::get_lowest_layer(ws).connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), rig.port));
-  ws.next_layer().set_verify_callback(ssl::host_name_verification("127.0.0.1"));
-  ws.next_layer().handshake(ssl::stream_base::client);
-  const std::string host = "127.0.0.1:" + std::to_string(rig.port);
-  ws.set_option(websocket::stream_base::decorator([&](websocket::request_type& req) {
-    req.set(http::field::origin, "https://" + host);  // the page's own origin, as a browser sends it
-  }));
-  ws.handshake(host, "/ws?token=" + kToken);
+  beast::error_code ec;
+  WssClient c(rig, "https://", ec);  // the page's own origin, as a browser sends it
+  ASSERT_FALSE(ec) << ec.message();
+  auto& ws = c.ws;
   beast::flat_buffer buf;
   ws.read(buf);
   const json welcome = json::parse(beast::buffers_to_string(buf.data()));
@@ -283,17 +294,8 @@ TEST(WebServerTls, WssCarriesTheWelcomeAMessageAndItsReply) {
 TEST(WebServerTls, AForeignOriginIsRefusedOverWssToo) {
   TempDir d;
   TlsRig rig(d.path);
-  auto ctx = trusting(rig.id.cert_file);
-  net::io_context ioc;
-  websocket::stream<beast::ssl_stream<beast::tcp_stream>> ws(ioc, ctx);
-  beast::get_lowest_layer(ws).expires_after(std::chrono::seconds(10));
-  beast::get_lowest_layer(ws).connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), rig.port));
-  ws.next_layer().handshake(ssl::stream_base::client);
-  const std::string host = "127.0.0.1:" + std::to_string(rig.port);
-  // The plain-HTTP origin of the same host is another origin.
-  ws.set_option(websocket::stream_base::decorator([&](websocket::request_type& req) { req.set(http::field::origin, "http://" + host); }));
   beast::error_code ec;
-  ws.handshake(host, "/ws?token=" + kToken, ec);
+  WssClient c(rig, "http://", ec);  // the plain-HTTP origin of the same host is another origin
   // Declined (403; Beast 1.74 does not hand the refused response back), where the same request
   // with the https origin is accepted (WssCarriesTheWelcomeAMessageAndItsReply).
   EXPECT_EQ(ec, websocket::error::upgrade_declined) << ec.message();
