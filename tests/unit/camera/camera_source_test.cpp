@@ -79,8 +79,8 @@ TEST(CameraSource, LavfiFramesArriveInOrderAndDecodeToTheSourceImage) {
   const std::string graph = "testsrc2=size=640x480:rate=30";
   auto opt = lavfi(graph);
   opt.max_fps = 60;  // above the source rate: nothing skipped, so seq 1 is the graph's first frame
+  FirstFrame first;  // before the source: it outlives the capture thread that calls into it
   cam::CameraSource cs(opt);
-  FirstFrame first;
   first.attach(cs);
   cs.start();
   const auto frames = next_frames(cs, 10, 20s);
@@ -130,8 +130,8 @@ TEST(CameraSource, LargerSourcesAreScaledToFitKeepingAspect) {
     const std::string graph = "testsrc2=size=" + c.size + ":rate=30";
     auto opt = lavfi(graph);
     opt.max_fps = 60;
+    FirstFrame first;  // before the source: it outlives the capture thread that calls into it
     cam::CameraSource cs(opt);
-    FirstFrame first;
     first.attach(cs);
     cs.start();
     ASSERT_TRUE(eventually([&] { return first.get() != nullptr; }, 20000ms)) << cs.stats().last_error;
