@@ -13,10 +13,40 @@
 #include <boost/beast/ssl.hpp>
 #include <boost/beast/websocket/ssl.hpp>
 
+#include <memory>
 #include <optional>
 #include <utility>
 
 namespace telearm::server::detail {
+
+// One completion handler type for every read and write AnyStream passes down: the TLS and TCP
+// streams' operations are then instantiated once per buffer type, not once per Beast operation
+// that reads or writes (that doubled the server's build time when TLS came). The handler runs on
+// the stream's executor (the connection's strand) as before; what is lost is only Asio's
+// allocator and continuation hints, and one small allocation per operation.
+class ErasedIoHandler {
+ public:
+  template <class Handler>
+  explicit ErasedIoHandler(Handler&& h) : impl_(std::make_unique<Impl<std::decay_t<Handler>>>(std::forward<Handler>(h))) {}
+  void operator()(beast::error_code ec, std::size_t n) {
+    auto impl = std::move(impl_);  // the handler may start the next operation, which makes a new one
+    impl->call(ec, n);
+  }
+
+ private:
+  struct Base {
+    virtual ~Base() = default;
+    virtual void call(beast::error_code ec, std::size_t n) = 0;
+  };
+  template <class H>
+  struct Impl final : Base {
+    explicit Impl(H&& x) : h(std::move(x)) {}
+    explicit Impl(const H& x) : h(x) {}
+    void call(beast::error_code ec, std::size_t n) override { h(ec, n); }
+    H h;
+  };
+  std::unique_ptr<Base> impl_;
+};
 
 class AnyStream {
  public:
@@ -52,10 +82,11 @@ class AnyStream {
   async_read_some(const MutableBufferSequence& buffers, ReadHandler&& handler) {
     return net::async_initiate<ReadHandler, void(beast::error_code, std::size_t)>(
         [this](auto&& h, const MutableBufferSequence& b) {
+          ErasedIoHandler erased(std::move(h));
           if (tls_)
-            tls_->async_read_some(b, std::move(h));
+            tls_->async_read_some(b, std::move(erased));
           else
-            plain_->async_read_some(b, std::move(h));
+            plain_->async_read_some(b, std::move(erased));
         },
         handler, buffers);
   }
@@ -65,10 +96,11 @@ class AnyStream {
   async_write_some(const ConstBufferSequence& buffers, WriteHandler&& handler) {
     return net::async_initiate<WriteHandler, void(beast::error_code, std::size_t)>(
         [this](auto&& h, const ConstBufferSequence& b) {
+          ErasedIoHandler erased(std::move(h));
           if (tls_)
-            tls_->async_write_some(b, std::move(h));
+            tls_->async_write_some(b, std::move(erased));
           else
-            plain_->async_write_some(b, std::move(h));
+            plain_->async_write_some(b, std::move(erased));
         },
         handler, buffers);
   }
