@@ -66,6 +66,13 @@ TEST(RunAccess, BadTlsOptionsSayWhy) {
   r = run_command_env("", run_args(d) + " --tls --insecure-http");
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("not with --tls"), std::string::npos) << r.err;
+  // The camera's bad input is refused before anything starts, naming what was expected.
+  r = run_command_env("", run_args(d) + " --camera rtsp://cam.example/stream");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.err.find("lavfi:"), std::string::npos) << r.err;
+  r = run_command_env("", run_args(d) + " --camera lavfi:testsrc2 --camera-fps 100");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.err.find("--camera-fps: expected 1..30, got 100"), std::string::npos) << r.err;
   r = run_command_env("", run_args(d) + " --cert /nonexistent/c.pem --key /nonexistent/k.pem");
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.err.find("/nonexistent/k.pem"), std::string::npos) << r.err;
