@@ -3,7 +3,8 @@
 #             Installs only deps/debian.txt and builds only what it runs (RUN_TARGETS below);
 #             RUN_ARGS adds options to telearm run, e.g. make run RUN_ARGS="--port 0"
 # make demo   the CLI tour (kinematics, firmware in simavr, one move)
-# make test   build (Release and ASan+UBSan) and run every suite
+# make test   build (Release and ASan+UBSan) and run every suite (scripts/test; one after the
+#             other: make test-release test-asan)
 # make bench  build and run the benchmarks (JSON to build/bench.json)
 # make install  build what runs and install it: cmake --install under PREFIX (default /usr/local;
 #               DESTDIR stages it elsewhere), GNU layout (cmake/TelearmInstall.cmake)
@@ -53,7 +54,9 @@ run: build-run
 demo: build-run
 	scripts/demo
 
-test: bootstrap-test test-release test-asan
+# scripts/test: the Release suites run while the ASan tree builds at idle priority.
+test: bootstrap-test
+	scripts/test
 
 test-release: build
 	ctest --preset release

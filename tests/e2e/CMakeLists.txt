@@ -1,6 +1,8 @@
 # Browser tests (label e2e): tests/e2e/run.mjs drives Debian's chromium through playwright-core
 # against `telearm run --robot avrsim`, one station per case. Registered only when chromium and
 # web/node_modules are there; not under the sanitizer preset (the latency budgets are for Release).
+# RUN_SERIAL: measured, two of these side by side on 2 cores starve each other's simulators (the
+# firmware in simavr runs in real time): links were lost and held jogs went stale.
 find_program(TELEARM_NODE node)
 if(TELEARM_NODE AND EXISTS /usr/bin/chromium AND EXISTS ${PROJECT_SOURCE_DIR}/web/node_modules AND TARGET telearm
    AND TARGET telearm_web AND NOT TELEARM_SANITIZE)

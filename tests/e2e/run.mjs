@@ -1573,8 +1573,11 @@ e2e('remote: the camera view shows decoded 640x480 frames with a finite age and 
   const cam = await page.evaluate(() => window.telearm.welcome.camera);
   assert.ok(cam && typeof cam.url === 'string', `welcome.camera: ${JSON.stringify(cam)}`);
   await waitFor(page, () => window.telearm.camera?.frames >= 2 && window.telearm.camera.state === 'streaming', null, 15000, 'camera frames drawn');
-  const a = await page.evaluate(() => ({ ...window.telearm.camera, img: document.querySelector('[data-testid="camera-img"]').naturalWidth }));
-  assert.equal(a.img, 640, `naturalWidth ${a.img}`);
+  // The size the page decoded (recorded at each frame's load: the element's own naturalWidth is 0
+  // while the next frame's URL is loading).
+  const a = await page.evaluate(() => ({ ...window.telearm.camera }));
+  assert.equal(a.naturalWidth, 640, `naturalWidth ${a.naturalWidth}`);
+  assert.equal(a.naturalHeight, 480, `naturalHeight ${a.naturalHeight}`);
   assert.equal(a.last.width, 640);
   assert.ok(Number.isFinite(a.ageMs) && a.ageMs >= 0 && a.ageMs < 2000, `frame age ${a.ageMs} ms`);
   assert.match(await tid(page, 'camera-age').innerText(), /^\d+$/);

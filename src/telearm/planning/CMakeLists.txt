@@ -10,3 +10,12 @@ target_include_directories(telearm_planning SYSTEM PRIVATE ${OMPL_INCLUDE_DIR})
 target_link_libraries(telearm_planning PUBLIC telearm_motion telearm_kinematics Eigen3::Eigen
                                        PRIVATE fcl assimp::assimp ${telearm_ompl_library} fmt::fmt)
 telearm_warnings(telearm_planning)
+# Under the sanitizers, the two files whose FCL templates (BVH construction over the SO-101's
+# 320k triangles, the distance traversals) run in every mesh-loading test are built at -O2 and
+# without UBSan's checks (ASan's stay): UBSan's checks keep Eigen's fixed-size expressions inside
+# FCL from being inlined, and loading the SO-101's meshes took 16 s a test at -O1 and 12 s at -O2
+# with them, 4.1 s without (CollisionModel.So101LoadsItsStlMeshes). The rest of planning/ and
+# every caller keep both sanitizers.
+if(TELEARM_SANITIZE)
+  set_source_files_properties(collision_model.cpp collision_checker.cpp PROPERTIES COMPILE_OPTIONS "-O2;-fno-sanitize=undefined")
+endif()

@@ -118,13 +118,16 @@ TEST(CapsuleDistances, MatchBruteForce) {
     const KeepOutBox box{Eigen::Vector3d(-10, -5, -8), Eigen::Vector3d(12, 6, 9)};
     // The distance from a point moving along the segment to a convex set is convex in the
     // segment parameter: a coarse scan brackets the minimum and a ternary search narrows it.
+    // For a convex function the minimum lies within one scan step of the best scanned point,
+    // however coarse the scan; 60 ternary steps narrow that bracket (at most 17 mm) to 1e-9 mm.
     auto minimise = [&](auto dist) {
-      constexpr int kScan = 200;
+      constexpr int kScan = 20;
       int best_i = 0;
+      double best = dist(a);
       for (int i = 1; i <= kScan; ++i)
-        if (dist(a + (b - a) * (i / double(kScan))) < dist(a + (b - a) * (best_i / double(kScan)))) best_i = i;
+        if (const double d = dist(a + (b - a) * (i / double(kScan))); d < best) best = d, best_i = i;
       double lo = std::max(0, best_i - 1) / double(kScan), hi = std::min(kScan, best_i + 1) / double(kScan);
-      for (int it = 0; it < 100; ++it) {
+      for (int it = 0; it < 60; ++it) {
         const double m1 = lo + (hi - lo) / 3, m2 = hi - (hi - lo) / 3;
         if (dist(a + (b - a) * m1) < dist(a + (b - a) * m2))
           hi = m2;
