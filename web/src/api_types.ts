@@ -273,6 +273,38 @@ export interface CspaceSliceMsg {
   fixed_deg?: number[];
 }
 
+/** which input source drives the arm (docs/input.md); disengages the clutch */
+export interface InputSelectMsg {
+  type: 'input_select';
+  id?: number | string;
+  source: 'browser' | 'leader' | 'imu' | 'phone';
+  mapping?: 'absolute' | 'relative';
+}
+
+/** engage or disengage the selected device source */
+export interface ClutchMsg {
+  type: 'clutch';
+  id?: number | string;
+  engaged: boolean;
+}
+
+/** a source's motion scale */
+export interface InputScaleMsg {
+  type: 'input_scale';
+  id?: number | string;
+  source: 'browser' | 'leader' | 'imu' | 'phone';
+  scale: number;
+}
+
+/** the phone's orientation and its hold-to-move button */
+export interface InputSampleMsg {
+  type: 'input_sample';
+  id?: number | string;
+  source: 'phone';
+  orientation_wxyz: number[];
+  deadman: boolean;
+}
+
 /** Every message a client may send to the station. */
 export type ClientMessage =
   | HelloMsg
@@ -313,6 +345,10 @@ export type ClientMessage =
   | ExecuteMsg
   | IkBranchesMsg
   | CspaceSliceMsg
+  | InputSelectMsg
+  | ClutchMsg
+  | InputScaleMsg
+  | InputSampleMsg
 ;
 
 /** The messages that need no control lease. */

@@ -129,6 +129,26 @@ void read(const MessageSpec&, const json& m, CspaceSlice& c) {
   c.cells = static_cast<int>(number(m, "cells", 48));
   if (m.contains("fixed_deg")) c.fixed_deg = numbers(m, "fixed_deg");
 }
+void read(const MessageSpec& s, const json& m, InputSelect& c) {
+  c.source = *choice<InputSourceName>(s, m, "source");
+  c.mapping = choice<InputMapping>(s, m, "mapping");
+  if (c.mapping && c.source != InputSourceName::leader)
+    throw std::invalid_argument(fmt::format("input_select: \"mapping\": only the leader has one, got it for \"{}\"", m.at("source").get<std::string>()));
+}
+void read(const MessageSpec&, const json& m, Clutch& c) { c.engaged = m.at("engaged").get<bool>(); }
+void read(const MessageSpec& s, const json& m, InputScale& c) {
+  c.source = *choice<InputSourceName>(s, m, "source");
+  c.scale = number(m, "scale", 1);
+}
+void read(const MessageSpec&, const json& m, InputSample& c) {
+  c.source = InputSourceName::phone;  // the registry's only choice
+  const std::vector<double> q = numbers(m, "orientation_wxyz");
+  const double norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+  if (!(std::abs(norm - 1) <= 0.05))
+    throw std::invalid_argument(fmt::format("input_sample: \"orientation_wxyz\": expected a unit quaternion (norm 1 ± 0.05), got norm {:.3f}", norm));
+  for (std::size_t i = 0; i < 4; ++i) c.orientation_wxyz[i] = q[i];  // as sent (the hub normalises): encode gives it back
+  c.deadman = m.at("deadman").get<bool>();
+}
 void read(const MessageSpec&, const json& m, Wait& c) { c.s = number(m, "s", 0); }
 void read(const MessageSpec& s, const json& m, WaitUntil& c) {
   c.state = choice<StateName>(s, m, "state");
@@ -251,6 +271,29 @@ void write(const CspaceSlice& c, json& m) {
   m["joints"] = json::array({c.joint_x, c.joint_y});
   m["cells"] = c.cells;
   if (c.fixed_deg) m["fixed_deg"] = *c.fixed_deg;
+}
+const char* name(InputSourceName n) {
+  switch (n) {
+    case InputSourceName::browser: return "browser";
+    case InputSourceName::leader: return "leader";
+    case InputSourceName::imu: return "imu";
+    case InputSourceName::phone: return "phone";
+  }
+  return "browser";
+}
+void write(const InputSelect& c, json& m) {
+  m["source"] = name(c.source);
+  if (c.mapping) m["mapping"] = *c.mapping == InputMapping::absolute ? "absolute" : "relative";
+}
+void write(const Clutch& c, json& m) { m["engaged"] = c.engaged; }
+void write(const InputScale& c, json& m) {
+  m["source"] = name(c.source);
+  m["scale"] = c.scale;
+}
+void write(const InputSample& c, json& m) {
+  m["source"] = name(c.source);
+  m["orientation_wxyz"] = c.orientation_wxyz;
+  m["deadman"] = c.deadman;
 }
 void write(const Wait& c, json& m) { m["s"] = c.s; }
 void write(const WaitUntil& c, json& m) {

@@ -17,6 +17,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <array>
 #include <cstdint>
 #include <optional>
 #include <stdexcept>
@@ -34,6 +35,8 @@ enum class TwistFrame : std::uint8_t { base, tool };
 enum class RecordAction : std::uint8_t { start, stop };
 enum class PlanAlgorithm : std::uint8_t { rrt_connect, rrt_star, prm, kpiece };  // the registry's order
 enum class StateName : std::uint8_t { connecting, idle, armed, moving, hold, estop, link_lost };  // the registry's order
+enum class InputSourceName : std::uint8_t { browser, leader, imu, phone };  // the registry's order
+enum class InputMapping : std::uint8_t { absolute, relative };
 
 struct Vec3 {
   double x = 0, y = 0, z = 0;
@@ -111,6 +114,26 @@ struct CspaceSlice {
   int cells = 48;
   std::optional<std::vector<double>> fixed_deg;
 };
+// Input sources (docs/input.md): which one drives, its clutch and its scale; the phone's samples.
+struct InputSelect {
+  static constexpr std::string_view kType = "input_select";
+  static constexpr bool kEvent = true;
+  InputSourceName source = InputSourceName::browser;
+  std::optional<InputMapping> mapping;  // leader only: absolute (mirror, the default) or relative (clutched, scaled)
+};
+struct Clutch { static constexpr std::string_view kType = "clutch"; static constexpr bool kEvent = true; bool engaged = false; };
+struct InputScale {
+  static constexpr std::string_view kType = "input_scale";
+  static constexpr bool kEvent = true;
+  InputSourceName source = InputSourceName::browser;
+  double scale = 1;
+};
+struct InputSample {
+  static constexpr std::string_view kType = "input_sample";
+  InputSourceName source = InputSourceName::phone;
+  std::array<double, 4> orientation_wxyz{1, 0, 0, 0};  // a unit quaternion (checked: norm within 1 ± 0.05)
+  bool deadman = false;
+};
 struct Wait { static constexpr std::string_view kType = "wait"; double s = 0; };
 struct WaitUntil {
   static constexpr std::string_view kType = "wait_until";
@@ -124,7 +147,7 @@ using Command = std::variant<Hello, Heartbeat, Lease, Estop, Reset, Arm, Disarm,
                              ToolTwist, Stop, Gripper, SceneSet, SceneAdd, SceneUpdate, SceneRemove, WaypointAdd, WaypointsSet,
                              WaypointsClear, Play, Pause, Resume, Grasp, Release, Record, Sessions, Replay, CalibrationGet,
                              CalibrationRecord, CalibrationRecordOffset, CalibrationClear, CalibrationSave, PlanPath, Execute, IkBranches,
-                             CspaceSlice, Wait, WaitUntil>;
+                             CspaceSlice, InputSelect, Clutch, InputScale, InputSample, Wait, WaitUntil>;
 
 /// A decoded message: its registry entry, the envelope (id echoed in the reply, the script's
 /// time stamp) and the typed command.

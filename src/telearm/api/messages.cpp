@@ -33,6 +33,7 @@ FieldSpec array(std::string_view name, int max_items, std::string_view doc) { re
 
 constexpr double kSpeedMin = 0.05, kSpeedMax = 2;
 const std::vector<std::string_view> kModes = {"direct", "inverse", "restricted", "constrained", "trajectory", "planned"};
+const std::vector<std::string_view> kInputSources = {"browser", "leader", "imu", "phone"};
 const std::vector<std::string_view> kStates = {"CONNECTING", "IDLE", "ARMED", "MOVING", "HOLD", "ESTOP", "LINK_LOST"};
 
 // The vocabulary. Order and wording follow docs/api.md's "Messages to the station" table.
@@ -93,6 +94,16 @@ const std::vector<MessageSpec>& table() {
        {{"joints", FieldKind::numbers, true, 0, 0, {}, 2, "the two joint indices [x, y]"}, integer("cells", 8, 128, false),
         {"fixed_deg", FieldKind::numbers, false, 0, 360, {}, 0, "the other joints' angles (default: the commanded ones)"}},
        "collision map over two joints, the others fixed"},
+      {"input_select", true, false, Runs::inline_,
+       {choice("source", kInputSources), choice("mapping", {"absolute", "relative"}, false)},
+       "which input source drives the arm (docs/input.md); disengages the clutch"},
+      {"clutch", true, false, Runs::inline_, {boolean("engaged")}, "engage or disengage the selected device source"},
+      {"input_scale", true, false, Runs::inline_, {choice("source", kInputSources), number("scale", kInputScaleMin, kInputScaleMax)},
+       "a source's motion scale"},
+      {"input_sample", true, false, Runs::inline_,
+       {choice("source", {"phone"}), {"orientation_wxyz", FieldKind::numbers, true, 0, 1.05, {}, 4, "the device's unit quaternion, w first"},
+        boolean("deadman")},
+       "the phone's orientation and its hold-to-move button"},
       {"wait", true, true, Runs::script, {number("s", 0, 3600)}, "script only: keep running, emitting states"},
       {"wait_until", true, true, Runs::script,
        {choice("state", kStates, false), boolean("settled", false), number("timeout_s", 0, 3600, false)},

@@ -20,6 +20,9 @@
 
 namespace telearm::api {
 
+/// The motion scale an input source may have (input_scale; docs/input.md).
+inline constexpr double kInputScaleMin = 0.1, kInputScaleMax = 2;
+
 /// Where a message is answered.
 enum class Runs : std::uint8_t {
   server,   // the server answers it itself (hello, heartbeat, lease); the script runner too

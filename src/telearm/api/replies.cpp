@@ -97,6 +97,7 @@ json encode(const Welcome& w) {
             {"modes", w.modes},
             {"recording_available", w.recording_available},
             {"planning", w.planning},
+            {"input", w.input},
             {"grasped", w.grasped ? json(*w.grasped) : json(nullptr)}};
   if (w.client) j["client"] = *w.client;
   if (!w.id.is_null()) j["id"] = w.id;

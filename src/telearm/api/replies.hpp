@@ -77,6 +77,7 @@ struct Welcome {
   std::vector<std::string> modes;
   bool recording_available = false;
   nlohmann::json planning;                  // null: no collision geometry; else algorithms, slow_within_mm, stop_at_mm
+  nlohmann::json input;                     // the input sources (docs/input.md): sources, scale_min, scale_max, devices
   std::optional<std::string> grasped;       // the carried object
   std::optional<std::uint64_t> client;      // the server's connection id (added by the server)
   nlohmann::json id;                        // the hello's id when answering one

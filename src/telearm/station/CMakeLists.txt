@@ -1,10 +1,10 @@
 # station/: the Station core (control loop, state machine, modes, scene), calibration, the
 # recorder, and (telearm_backends) the robot backends it drives.
 find_package(SQLite3 REQUIRED)
-add_library(telearm_station calibration.cpp lerobot_calibration.cpp recorder.cpp scene.cpp json_fields.cpp station.cpp station_commands.cpp station_json.cpp station_planning.cpp
+add_library(telearm_station calibration.cpp input_hub.cpp lerobot_calibration.cpp recorder.cpp scene.cpp json_fields.cpp station.cpp station_commands.cpp station_input.cpp station_json.cpp station_planning.cpp
             script_line.cpp script_runner.cpp)
 target_include_directories(telearm_station PUBLIC ${PROJECT_SOURCE_DIR}/src)
-target_link_libraries(telearm_station PUBLIC telearm_api telearm_model telearm_motion telearm_planning telearm_backends nlohmann_json::nlohmann_json SQLite::SQLite3 Threads::Threads PRIVATE fmt::fmt)
+target_link_libraries(telearm_station PUBLIC telearm_api telearm_model telearm_motion telearm_input telearm_planning telearm_backends nlohmann_json::nlohmann_json SQLite::SQLite3 Threads::Threads PRIVATE fmt::fmt)
 telearm_warnings(telearm_station)
 telearm_unity(telearm_station)
 telearm_sanitized_glue(telearm_station)

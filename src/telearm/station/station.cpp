@@ -131,6 +131,12 @@ void Station::start(std::chrono::milliseconds connect_timeout) {
     running_ = false;
     throw;
   }
+  try {
+    inputs_.start();  // the leader arm and the IMU, when given: a device that cannot start stops the start
+  } catch (...) {
+    running_ = false;
+    throw;
+  }
   if (options_.manual_loop) return;  // the caller steps the loop (step())
   control_ = std::thread([this] { control_loop(); });
   housekeeping_ = std::thread([this] { housekeeping_loop(); });
@@ -146,6 +152,7 @@ void Station::stop() {
   planner_jobs_->stop();
   if (!running_.exchange(false)) return;
   if (control_.joinable()) control_.join();
+  inputs_.stop();
   snap_cv_.notify_all();
   if (housekeeping_.joinable()) housekeeping_.join();
   if (backend_->status().device == DeviceStatus::armed) backend_->disarm();
@@ -230,7 +237,7 @@ void Station::tick(double now, double dt) {
     std::unique_lock lock(inbox_mu_, std::try_to_lock);
     if (lock.owns_lock()) {
       active_.mode = inbox_.mode;
-      active_.gripper_open = inbox_.gripper_open;
+      active_.gripper_open = inbox_gripper_ = inbox_.gripper_open;
       if (inbox_.has_input) {
         active_.input = inbox_.input;
         active_.has_input = true;
@@ -253,6 +260,11 @@ void Station::tick(double now, double dt) {
         playback_speed_ = inbox_.play_speed;
       }
       active_.stop_generation = inbox_.stop_generation;
+      active_.source = inbox_.source;
+      active_.mapping = inbox_.mapping;
+      active_.scale = inbox_.scale;
+      active_.clutch_request = inbox_.clutch_request;
+      active_.clutch_engage = inbox_.clutch_engage;
     }
   }
   if (new_fixtures) servo_->set_fixtures(std::move(active_.fixtures));  // allocates: only on a scene edit
@@ -282,6 +294,9 @@ void Station::tick(double now, double dt) {
   bool moved = false;  // the command changed this cycle (braking and stale stopping included)
   if (!armed) {
     if (meas_valid) servo_->reset(std::span<const double>(work_.q_measured_rad.data(), n));
+    motion::OperatorInput none;
+    if (input_engaged_) input_disengage(none, now, "not armed (disarmed, e-stopped or the link lost)");
+    input_tick(now, dt, none, false);
     active_.has_input = false;
     playback_ = PlaybackState::idle;
     had_motion_since_arm_ = false;
@@ -294,11 +309,13 @@ void Station::tick(double now, double dt) {
       active_.has_input = false;
       in.kind = motion::InputKind::joint_jog;  // zero velocity: decelerate and hold
       in.t_s = now;
+      if (input_engaged_) input_disengage(in, now, "stopped (stop, an e-stop or the lease lost)");
     }
     if (active_.has_input) {
       in = active_.input;
       active_.has_input = false;
     }
+    input_tick(now, dt, in, true);  // a device source that drives replaces the input
     switch (play) {
       case Inbox::PlayCommand::start:
         if (plan_) {
@@ -368,6 +385,10 @@ void Station::tick(double now, double dt) {
 
   // 4. Pulses to the device (latest-value; the backend never blocks the loop).
   const auto q_cmd = servo_->q_commanded();
+  // The leader's gripper drives the jaw while it follows, and keeps it there after, until the
+  // operator's next gripper command (so disengaging never snaps the jaw back).
+  if (jaw_from_leader_ && !input_engaged_ && inbox_gripper_ != jaw_inbox_at_release_) jaw_from_leader_ = false;
+  if (jaw_from_leader_) active_.gripper_open = jaw_leader_open_;
   const double grip_deg = options_.gripper_closed_servo_deg +
                           active_.gripper_open * (options_.gripper_open_servo_deg - options_.gripper_closed_servo_deg);
   if (armed) {

@@ -27,6 +27,7 @@
 #pragma once
 
 #include "telearm/api/commands.hpp"
+#include "telearm/input/clutch.hpp"
 #include "telearm/kinematics/ik_analytic.hpp"
 #include "telearm/model/robot_model.hpp"
 #include "telearm/motion/coupling.hpp"
@@ -34,6 +35,7 @@
 #include "telearm/motion/trajectory.hpp"
 #include "telearm/server/station_api.hpp"
 #include "telearm/station/calibration.hpp"
+#include "telearm/station/input_hub.hpp"
 #include "telearm/station/job_thread.hpp"
 #include "telearm/station/robot_backend.hpp"
 #include "telearm/station/scene.hpp"
@@ -139,6 +141,20 @@ struct StationSnapshot {
   std::array<char, 160> clearance_between{};  // "link 'x' and obstacle 'y'" (NUL-terminated)
   double clearance_cycle_us = 0;     // the guard's share of the last cycle
   std::uint64_t pulses_refused = 0;  // commanded q outside what the calibration can send
+  // The input sources (input_hub.hpp, docs/input.md): which drives, its clutch, its scale.
+  InputSource input_source = InputSource::browser;
+  bool input_engaged = false;
+  input::FollowStatus input_status = input::FollowStatus::disengaged;
+  bool input_stale = false;            // the selected device source has no fresh sample
+  double input_scale = 1;
+  input::JointFollower::Mapping input_mapping = input::JointFollower::Mapping::absolute;
+  double input_error_rad = 0;          // leader: the largest |leader - follower| now
+  int input_error_joint = -1;
+  std::uint64_t input_clutch_seen = 0;  // the last clutch request the loop has acted on
+  std::array<char, 160> input_reason{};  // why it last disengaged or refused to engage
+  std::array<bool, kInputSources> input_available{};
+  std::array<double, kInputSources> input_age_s{};  // since the source's newest sample; < 0: none yet
+  std::array<std::uint64_t, kInputSources> input_samples{};
   struct Transition {
     double t_s = 0;
     StationState from = StationState::connecting, to = StationState::connecting;
@@ -183,6 +199,11 @@ class Station final : public server::StationApi {
   std::uint64_t estop_now(EstopConfirmed confirmed) override;
   void handle_async(const api::Message& message, std::uint64_t epoch, std::function<void(nlohmann::json)> done) override;
 
+  /// Before start(): the device behind an input source (leader or imu), started with the
+  /// station; a device that cannot start makes start() throw.
+  void add_input_device(InputSource source, std::unique_ptr<input::InputDevice> device) { inputs_.add_device(source, std::move(device)); }
+  [[nodiscard]] InputHub& inputs() noexcept { return inputs_; }
+
   [[nodiscard]] StationSnapshot snapshot() const;
   /// Waits until a snapshot newer than now satisfies pred (or the timeout passes).
   bool wait_for(const std::function<bool(const StationSnapshot&)>& pred, std::chrono::milliseconds timeout) const;
@@ -209,7 +230,18 @@ class Station final : public server::StationApi {
     enum class PlayCommand { none, start, pause, resume, stop } play = PlayCommand::none;
     double play_speed = 1;
     std::uint64_t stop_generation = 0;  // bumped by stop / lease loss: drop held velocity inputs
+    InputSource source = InputSource::browser;
+    input::JointFollower::Mapping mapping = input::JointFollower::Mapping::absolute;
+    std::array<double, kInputSources> scale{1, 1, 1, 1};
+    std::uint64_t clutch_request = 0;  // bumped by every clutch message (and input_select: disengage)
+    bool clutch_engage = false;
   };
+  /// The selected device source's newest sample through the clutch (control thread): the
+  /// servo's input for this cycle, or none. Engages, disengages and fills work_'s input fields.
+  void input_tick(double now_s, double dt_s, motion::OperatorInput& in, bool armed);
+  void input_disengage(motion::OperatorInput& in, double now_s, std::string_view why) noexcept;
+  /// Browser messages that move the arm are refused while another source drives.
+  void require_browser_drives(std::string_view type) const;
 
   void control_loop();
   void tick(double now_s, double dt_s);
@@ -274,6 +306,14 @@ class Station final : public server::StationApi {
   std::size_t cycle_n_ = 0;
   std::chrono::steady_clock::time_point rate_window_start_{};
   StationSnapshot work_;
+  input::JointFollower follower_;
+  input::OrientationClutch orientation_clutch_;
+  InputSource engaged_source_ = InputSource::browser;
+  bool input_engaged_ = false;
+  bool phone_wait_release_ = false;  // after a stale or refused engage: the deadman must be let go first
+  bool jaw_from_leader_ = false;      // the leader's gripper drives the jaw (until the next gripper command)
+  double jaw_leader_open_ = 0, jaw_inbox_at_release_ = -1, inbox_gripper_ = 0.5;  // the gripper command as the inbox has it
+  std::uint64_t seen_clutch_request_ = 0;
 
   mutable std::mutex inbox_mu_;
   Inbox inbox_;
@@ -340,6 +380,7 @@ class Station final : public server::StationApi {
 
   std::atomic<bool> running_{false};
   std::thread control_;
+  InputHub inputs_{[this] { return now_s(); }};
   std::thread housekeeping_;  // recording's events and link statistics (allocates; off the loop)
   void housekeeping_loop();
   void record_transitions_locked(const StationSnapshot& s);  // with recorder_mu_ held

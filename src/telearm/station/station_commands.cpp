@@ -212,11 +212,83 @@ struct Station::Commands {
     in.stale_after_s = timing.stale_after_s;
     return in;
   }
-  // The server's latency rule (server/input_clock.hpp), bounded again here.
-  double speed_scale() const { return std::clamp(timing.speed_scale, 0.25, 1.0); }
-  // Motion inputs need the armed station and the mode that takes them.
+  // The server's latency rule (server/input_clock.hpp), bounded again here, times the browser's
+  // motion scale (input_scale).
+  double speed_scale() const {
+    double browser = 1;
+    {
+      std::lock_guard lock(s.inbox_mu_);
+      browser = s.inbox_.scale[static_cast<std::size_t>(InputSource::browser)];
+    }
+    return std::clamp(timing.speed_scale, 0.25, 1.0) * browser;
+  }
+
+  // --- input sources (docs/input.md; the control loop's side: station_input.cpp) ---------------
+  static InputSource source_of(api::InputSourceName n) { return static_cast<InputSource>(static_cast<int>(n)); }
+  json operator()(const api::InputSelect& c) {
+    const InputSource src = source_of(c.source);
+    if (!s.inputs_.available(src))
+      throw CommandError(api::ErrorCode::bad_state, fmt::format("input_select: no {} was given to telearm run (--{} ...)", to_string(src), to_string(src)));
+    s.post_stop();  // no browser input held from before survives the change
+    {
+      std::lock_guard lock(s.inbox_mu_);
+      if (epoch != s.estop_epoch_.load()) voided(type);
+      s.inbox_.source = src;
+      if (src == InputSource::leader)
+        s.inbox_.mapping = c.mapping.value_or(api::InputMapping::absolute) == api::InputMapping::absolute ? input::JointFollower::Mapping::absolute
+                                                                                                       : input::JointFollower::Mapping::relative;
+      s.inbox_.clutch_request += 1;  // disengaged: the new source engages only when asked
+      s.inbox_.clutch_engage = false;
+    }
+    return json::object();
+  }
+  json operator()(const api::Clutch& c) {
+    InputSource src;
+    std::uint64_t request;
+    {
+      std::lock_guard lock(s.inbox_mu_);
+      src = s.inbox_.source;
+    }
+    if (c.engaged) {
+      s.require_armed(type);
+      if (src == InputSource::browser)
+        throw CommandError(api::ErrorCode::bad_state, "clutch: the browser has no clutch (its jogs move while a key or button is held); select a device source first");
+      if (src == InputSource::phone)
+        throw CommandError(api::ErrorCode::bad_state, "clutch: the phone's clutch is its hold-to-move button (input_sample deadman)");
+    }
+    {
+      std::lock_guard lock(s.inbox_mu_);
+      if (epoch != s.estop_epoch_.load()) voided(type);
+      request = ++s.inbox_.clutch_request;
+      s.inbox_.clutch_engage = c.engaged;
+    }
+    if (s.options_.manual_loop) return json::object();  // no loop to wait for (tests step it)
+    // The loop takes the references (or refuses) at its next cycle: answer with what it did.
+    s.wait_for([request](const StationSnapshot& x) { return x.input_clutch_seen >= request; }, std::chrono::milliseconds(1000));
+    const StationSnapshot snap = s.snapshot();
+    if (c.engaged && !(snap.input_engaged && snap.input_clutch_seen >= request))
+      throw CommandError(api::ErrorCode::bad_state, fmt::format("clutch: {}", snap.input_clutch_seen >= request ? std::string(snap.input_reason.data())
+                                                                                                            : std::string("the control loop did not answer")));
+    return {{"status", input::to_string(snap.input_status)}};
+  }
+  json operator()(const api::InputScale& c) {
+    std::lock_guard lock(s.inbox_mu_);
+    if (epoch != s.estop_epoch_.load()) voided(type);
+    s.inbox_.scale[static_cast<std::size_t>(source_of(c.source))] = c.scale;  // within the registry's range
+    return json::object();
+  }
+  json operator()(const api::InputSample& c) {
+    if (epoch != s.estop_epoch_.load()) voided(type);
+    input::OrientationSample o;
+    o.q_ref_device = Eigen::Quaterniond(c.orientation_wxyz[0], c.orientation_wxyz[1], c.orientation_wxyz[2], c.orientation_wxyz[3]);
+    o.deadman = c.deadman;
+    s.inputs_.publish(InputSource::phone, o);
+    return json::object();
+  }
+  // Motion inputs need the armed station, the browser as the source, and the mode that takes them.
   json post(motion::OperatorInput& in) {
     s.require_armed(type);
+    s.require_browser_drives(type);
     Mode mode;
     {
       std::lock_guard lock(s.inbox_mu_);
@@ -602,6 +674,7 @@ void Station::require_armed(std::string_view type) const {
 
 void Station::start_plan(std::string_view type, std::shared_ptr<Plan> plan, double speed, std::uint64_t epoch, Mode mode) {
   require_armed(type);
+  require_browser_drives(type);
   std::lock_guard lock(inbox_mu_);
   if (epoch != estop_epoch_.load()) voided(type);
   inbox_.mode = mode;

@@ -185,6 +185,34 @@ json Station::state() {
   return j;
 }
 
+namespace {
+// The input sources as the state carries them (docs/input.md).
+json input_json(const StationSnapshot& s) {
+  json sources = json::array();
+  for (int i = 0; i < kInputSources; ++i) {
+    const std::size_t u = static_cast<std::size_t>(i);
+    json e = {{"name", to_string(static_cast<InputSource>(i))}, {"available", s.input_available[u]}};
+    if (s.input_age_s[u] >= 0) {
+      e["age_ms"] = s.input_age_s[u] * 1000;
+      e["samples"] = s.input_samples[u];
+    }
+    sources.push_back(std::move(e));
+  }
+  json j = {{"source", to_string(s.input_source)},
+            {"engaged", s.input_engaged},
+            {"status", s.input_engaged ? input::to_string(s.input_status) : (s.input_stale && s.input_source != InputSource::browser ? "stale" : "disengaged")},
+            {"scale", s.input_scale},
+            {"reason", std::string(s.input_reason.data())},
+            {"sources", std::move(sources)}};
+  if (s.input_source == InputSource::leader) {
+    j["mapping"] = s.input_mapping == input::JointFollower::Mapping::absolute ? "absolute" : "relative";
+    j["error_deg"] = s.input_error_rad / kDeg;
+    j["error_joint"] = s.input_error_joint;
+  }
+  return j;
+}
+}  // namespace
+
 json Station::state_to_json(const StationSnapshot& s, const RobotModel& model) {
   const size_t n = static_cast<size_t>(s.dof);
   json qc = json::array(), qm = json::array();
@@ -251,6 +279,7 @@ json Station::state_to_json(const StationSnapshot& s, const RobotModel& model) {
   }
   j["clearance"] = clearance_json(s);
   j["ellipsoid"] = ellipsoid_json(s, model);
+  j["input"] = input_json(s);
   j.update(health_json(s));
   return j;
 }
@@ -305,6 +334,15 @@ json Station::welcome() {
     std::lock_guard lock(scene_mu_);
     if (!grasped_id_.empty()) w.grasped = grasped_id_;
   }
+  json sources = json::array(), devices = json::object();
+  for (int i = 0; i < kInputSources; ++i) {
+    const InputSource src = static_cast<InputSource>(i);
+    if (!inputs_.available(src)) continue;
+    sources.push_back(to_string(src));
+    if (const std::string d = inputs_.info(src).describe; !d.empty()) devices[to_string(src)] = d;
+  }
+  w.input = {{"sources", sources}, {"devices", devices}, {"scale_min", api::kInputScaleMin}, {"scale_max", api::kInputScaleMax},
+             {"engage_threshold_deg", input::JointFollower::Options{}.engage_threshold_rad / kDeg}};
   return api::encode(w);
 }
 

@@ -65,6 +65,11 @@ json valid(const MessageSpec& spec, int dof, std::mt19937& rng, bool all) {
     }
   }
   if (spec.type == CspaceSlice::kType) m["joints"] = json::array({static_cast<int>(u(rng) * 100) % (dof - 1), dof - 1});
+  if (spec.type == InputSample::kType) {  // a unit quaternion (decode checks the norm)
+    const double w = 2 * u(rng) - 1, x = 2 * u(rng) - 1, y = 2 * u(rng) - 1, z = 2 * u(rng) - 1, n = std::sqrt(w * w + x * x + y * y + z * z);
+    m["orientation_wxyz"] = json::array({w / n, x / n, y / n, z / n});
+  }
+  if (spec.type == InputSelect::kType && m.contains("mapping")) m["source"] = "leader";  // only the leader has a mapping
   return m;
 }
 
@@ -168,7 +173,7 @@ TEST(ApiCommands, OperatorEventsAreWhatTheOperatorDidNotTheMotionInputs) {
   std::mt19937 rng(3);
   for (const MessageSpec& spec : messages())
     if (is_operator_event(decode(valid(spec, 6, rng, true), 6).command)) events.insert(spec.type);
-  const std::set<std::string_view> expected = {"reset", "arm", "disarm", "mode", "stop", "scene_set", "scene_add",
+  const std::set<std::string_view> expected = {"reset", "arm", "disarm", "mode", "stop", "scene_set", "scene_add", "input_select", "clutch", "input_scale",
                                                "scene_update", "scene_remove", "play", "grasp", "release", "replay", "execute"};
   EXPECT_EQ(events, expected);
 }

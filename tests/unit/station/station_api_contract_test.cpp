@@ -47,6 +47,7 @@ json example(const api::FieldSpec& f, const json& home_deg) {
     case K::numbers: {
       if (f.count == 3) return json::array({0, 0, 0});
       if (f.count == 2) return json::array({0, 1});  // cspace_slice's two joints
+      if (f.count == 4) return json::array({1, 0, 0, 0});  // input_sample's unit quaternion
       if (f.name == "deg") return home_deg;
       return json(std::vector<double>(home_deg.size(), 0.0));
     }
