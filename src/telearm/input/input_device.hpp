@@ -12,7 +12,7 @@
 // station refuses to follow a stale or disagreeing one (docs/input.md "Engage, follow, stale").
 #pragma once
 
-#include "telearm/model/robot_model.hpp"  // kMaxDof
+#include "telearm/kinematics/ik_analytic.hpp"  // kMaxDof
 
 #include <Eigen/Geometry>
 
