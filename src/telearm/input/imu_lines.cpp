@@ -170,20 +170,30 @@ ImuLineResult parse_imu_line(std::string_view raw) {
   return {};  // ignored: banner, offsets, blank, other sensors
 }
 
-std::string format_imu_ang_line(const Eigen::Quaterniond& q_ref_device) {
+namespace {
+
+// One number: `decimals` fixed, or (< 0) the shortest %g that reads back as the same double.
+std::string num(double v, int decimals) {
+  return decimals < 0 ? fmt::format("{:.17g}", v) : fmt::format("{:.{}f}", v, decimals);
+}
+
+}  // namespace
+
+std::string format_imu_ang_line(const Eigen::Quaterniond& q_ref_device, int decimals) {
   const Eigen::Matrix3d m = q_ref_device.normalized().toRotationMatrix();
   // The firmware's Euler_angles() (pitch = -asin(m20)), with the pitch through atan2 instead: the
   // same angle, without asin's loss of precision near ±90°.
   const double pitch = std::atan2(-m(2, 0), std::hypot(m(2, 1), m(2, 2)));
   const double roll = std::atan2(m(2, 1), m(2, 2));
   const double yaw = std::atan2(m(1, 0), m(0, 0));
-  return fmt::format("!ANG:{:.17g},{:.17g},{:.17g}", deg(roll), deg(pitch), deg(yaw));
+  return fmt::format("!ANG:{},{},{}", num(deg(roll), decimals), num(deg(pitch), decimals), num(deg(yaw), decimals));
 }
 
-std::string format_imu_quat_line(const Eigen::Quaterniond& q_ref_device, bool commas) {
+std::string format_imu_quat_line(const Eigen::Quaterniond& q_ref_device, bool commas, int decimals) {
   const Eigen::Quaterniond q = q_ref_device.normalized();
-  if (commas) return fmt::format("q,{:.17g},{:.17g},{:.17g},{:.17g}", q.w(), q.x(), q.y(), q.z());
-  return fmt::format("Q {:.17g} {:.17g} {:.17g} {:.17g}", q.w(), q.x(), q.y(), q.z());
+  const char* sep = commas ? "," : " ";
+  return fmt::format("{}{}{}{}{}{}{}{}{}", commas ? "q" : "Q", sep, num(q.w(), decimals), sep, num(q.x(), decimals), sep,
+                     num(q.y(), decimals), sep, num(q.z(), decimals));
 }
 
 }  // namespace telearm::input

@@ -59,11 +59,12 @@ struct ImuLineResult {
 ImuLineResult parse_imu_line(std::string_view line);
 
 /// The firmware's Euler angles of `q` (degrees, the convention above), as an "!ANG:" line without
-/// the newline, with enough digits to round-trip a double. The simulator and the tests write these.
-std::string format_imu_ang_line(const Eigen::Quaterniond& q_ref_device);
+/// the newline: `decimals` after the point (the firmware's Serial.print(float) writes 2), or with
+/// decimals < 0 enough digits to round-trip a double. The simulator and the tests write these.
+std::string format_imu_ang_line(const Eigen::Quaterniond& q_ref_device, int decimals = -1);
 
-/// A "Q w x y z" line (or "q,w,x,y,z" with `commas`), round-trip precision, no newline.
-std::string format_imu_quat_line(const Eigen::Quaterniond& q_ref_device, bool commas = false);
+/// A "Q w x y z" line (or "q,w,x,y,z" with `commas`), no newline; `decimals` as above.
+std::string format_imu_quat_line(const Eigen::Quaterniond& q_ref_device, bool commas = false, int decimals = -1);
 
 /// `text` quoted for an error message: printable ASCII as it is, any other byte as \xNN, cut to
 /// at most `max_bytes` written with "... (N bytes)" after a cut.
