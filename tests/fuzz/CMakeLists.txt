@@ -51,3 +51,7 @@ telearm_fuzzer(telearm_fuzz_bus fuzz_bus_status.cpp bus)
 target_sources(telearm_fuzz_bus PRIVATE ${PROJECT_SOURCE_DIR}/src/telearm/bus/feetech.cpp
                                         ${PROJECT_SOURCE_DIR}/src/telearm/bus/dynamixel.cpp)
 target_include_directories(telearm_fuzz_bus PRIVATE ${PROJECT_SOURCE_DIR}/src)
+# The serial IMU line parser (docs/input-imu.md), compiled into the fuzzer for the same reason.
+telearm_fuzzer(telearm_fuzz_imu fuzz_imu_line.cpp imu Eigen3::Eigen fmt::fmt)
+target_sources(telearm_fuzz_imu PRIVATE ${PROJECT_SOURCE_DIR}/src/telearm/input/imu_lines.cpp)
+target_include_directories(telearm_fuzz_imu PRIVATE ${PROJECT_SOURCE_DIR}/src)

@@ -1,8 +1,9 @@
 // Writes the seed corpora of the fuzz targets: for the protocol parser every sample frame, back
 // to back and alone; for the firmware core, command sessions (arm, move, heartbeats, e-stop,
 // reset, config, legacy probe) behind each scenario byte; for the script line decoder, operator
-// messages from docs/api.md and one line of each bad class it refuses. Run by ctest before the
-// fuzzers (fixture fuzz_corpus), so the corpus always matches the current codec.
+// messages from docs/api.md and one line of each bad class it refuses; for the serial IMU line
+// parser, lines of both formats. Run by ctest before the fuzzers (fixture fuzz_corpus), so the
+// corpus always matches the current codec.
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
@@ -159,5 +160,24 @@ int main(int argc, char** argv) {
     append(bus_all, bytes);
   }
   write(bus_seeds, "all_back_to_back", bus_all);
+  // Serial IMU lines (docs/input-imu.md): the MinIMU-9 AHRS firmware's "!ANG:" output (plain, with
+  // its debug fields, its banner) and both spellings of the quaternion line.
+  const fs::path imu_seeds = root / "seeds" / "imu";
+  fs::create_directories(imu_seeds);
+  fs::create_directories(root / "work" / "imu");
+  const std::vector<std::pair<std::string, std::string>> imu = {
+      {"ang", "!ANG:1.23,-4.56,178.90\r"},
+      {"ang_an", "!ANG:0.12,-0.50,-91.37,AN:12,-3,4,5,6,255,100.00,-20.00,300.00"},
+      {"ang_dcm", "!ANG:-179.99,89.99,0.00,DCM:1.00,0.00,0.00,0.00,1.00,0.00,0.00,0.00,1.00"},
+      {"ang_full_precision", "!ANG:12.345678901234567,-33.000000000000007,147.75"},
+      {"banner", "Pololu MinIMU-9 + Arduino AHRS"},
+      {"quat_space", "Q 0.70710678118654757 0 0 0.70710678118654757"},
+      {"quat_comma", "q,0.9238795,0.3826834,0,0"},
+      {"quat_mixed", "Q 1, 0,\t0 , 0"},
+      {"quat_unnormalised", "Q 1.04 0 0 0"},
+      {"ang_bad_field", "!ANG:12.5,abc,3.0"},
+      {"quat_short", "Q 1 0 0"},
+  };
+  for (const auto& [name, text] : imu) write(imu_seeds, name, Bytes(text.begin(), text.end()));
   return 0;
 }

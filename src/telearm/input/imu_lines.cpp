@@ -182,10 +182,15 @@ std::string num(double v, int decimals) {
 std::string format_imu_ang_line(const Eigen::Quaterniond& q_ref_device, int decimals) {
   const Eigen::Matrix3d m = q_ref_device.normalized().toRotationMatrix();
   // The firmware's Euler_angles() (pitch = -asin(m20)), with the pitch through atan2 instead: the
-  // same angle, without asin's loss of precision near ±90°.
-  const double pitch = std::atan2(-m(2, 0), std::hypot(m(2, 1), m(2, 2)));
+  // same angle, without asin's loss of precision near ±90°. There (gimbal lock) only yaw - roll
+  // (or yaw + roll) is defined and roll from m21, m22 is rounding noise, so the yaw is taken from
+  // what is left once that roll and the pitch are undone: the line then still writes the rotation.
   const double roll = std::atan2(m(2, 1), m(2, 2));
-  const double yaw = std::atan2(m(1, 0), m(0, 0));
+  const double pitch = std::atan2(-m(2, 0), std::hypot(m(2, 1), m(2, 2)));
+  const Eigen::Matrix3d rz = m * (Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitY()) * Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitX()))
+                                     .toRotationMatrix()
+                                     .transpose();
+  const double yaw = std::atan2(rz(1, 0), rz(0, 0));
   return fmt::format("!ANG:{},{},{}", num(deg(roll), decimals), num(deg(pitch), decimals), num(deg(yaw), decimals));
 }
 

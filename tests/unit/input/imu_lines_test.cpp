@@ -178,3 +178,22 @@ TEST(ImuLineProperty, RandomRotationsRoundTripBothFormats) {
   EXPECT_LT(worst_q, 1e-9);
   EXPECT_LT(worst_qc, 1e-9);
 }
+
+// At and near ±90° pitch (gimbal lock: only yaw ∓ roll is defined) the "!ANG:" line must still
+// write the same rotation.
+TEST(ImuLineProperty, GimbalLockRoundTrips) {
+  std::mt19937_64 rng(1712);
+  std::uniform_real_distribution<double> angle(-kPi, kPi);
+  std::uniform_int_distribution<int> exponent(0, 15);
+  double worst = 0;
+  for (int i = 0; i < 2000; ++i) {
+    const double off = i % 2 == 0 ? 0.0 : std::pow(10.0, -exponent(rng));  // exactly at, or 1e-15..1 rad from, the lock
+    const double pitch = (i % 4 < 2 ? 1 : -1) * (kPi / 2 - off);
+    const Eigen::Quaterniond q = Eigen::AngleAxisd(angle(rng), Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitY()) *
+                                 Eigen::AngleAxisd(angle(rng), Eigen::Vector3d::UnitX());
+    const ImuLineResult r = parse_imu_line(format_imu_ang_line(q));
+    ASSERT_TRUE(r.is_orientation()) << format_imu_ang_line(q) << ": " << r.error;
+    worst = std::max(worst, r.q_ref_device.angularDistance(q));
+  }
+  EXPECT_LT(worst, 1e-9);
+}
