@@ -70,7 +70,7 @@ bench: build
 	build/release/bench/telearm_bench --benchmark_format=console --benchmark_out=build/bench.json --benchmark_out_format=json
 
 FUZZ_RUNS ?= 10000000
-FUZZ_TARGETS = protocol firmware script bus
+FUZZ_TARGETS = protocol firmware script bus imu
 FUZZ_DIR = build/asan/fuzz-long
 
 # The grown corpora stay in $(FUZZ_DIR)/work between runs; crashes land there as TARGET-crash-*.

@@ -7,7 +7,7 @@ if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
 endif()
 
 # A smoke run in make test (the 10^7-execution runs are make fuzz-long's): 10 s each finds a
-# regression the seeds reach, and keeps the four of them under a minute of CI on two cores.
+# regression the seeds reach, and keeps the five of them under a minute of CI on two cores.
 set(TELEARM_FUZZ_SECONDS 10 CACHE STRING "Seconds each fuzz ctest runs")
 
 add_executable(telearm_fuzz_seeds fuzz_seed_corpus.cpp)
