@@ -1,6 +1,14 @@
-# input/: operator input devices outside the browser (issue 17; docs/input.md) and the clutch
-# and scaling that turn their samples into the servo's inputs.
+# input/: operator input devices outside the browser (issue 17; docs/input.md), each its own
+# library behind the InputDevice seam (input_device.hpp), and the clutch and scaling that turn
+# their samples into the servo's inputs (telearm_input).
 add_library(telearm_input clutch.cpp)
 target_include_directories(telearm_input PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(telearm_input PUBLIC telearm_kinematics Eigen3::Eigen)
 telearm_warnings(telearm_input)
+
+# --- serial IMU (docs/input-imu.md): the orientation line parser and the SerialImu device ---
+add_library(telearm_input_imu STATIC imu_lines.cpp serial_imu.cpp)
+target_include_directories(telearm_input_imu PUBLIC ${PROJECT_SOURCE_DIR}/src)
+target_link_libraries(telearm_input_imu PUBLIC telearm_model Eigen3::Eigen Threads::Threads PRIVATE telearm_link fmt::fmt)
+telearm_warnings(telearm_input_imu)
+# --- end serial IMU ---
