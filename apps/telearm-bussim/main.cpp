@@ -10,6 +10,13 @@
 // a working bus with them; each is answered by a {"event":"faults",...} line with the new set):
 //   drop P | corrupt P | late-ms N | silent-id ID | silent-id none | error-bits ID:BITS | clear
 // With --exit-on-stdin-eof it stops when stdin closes (a parent's pipe: it dies with its parent).
+//
+// --control-pty LINK opens a second pty and links LINK to it (removed at exit; the ready line
+// carries "control_pty" and "control_link"): a test that did not start this process — `telearm
+// run --leader bussim` starts it — moves the servos "by hand" and reads registers back through
+// it, one command a line, each answered by one line:
+//   pos ID TICKS   -> "ok" | "error: ..."   (Present_Position; only while the servo's torque is off)
+//   get ID NAME    -> "ok VALUE" | "error: ..."   (any register, e.g. get 3 Torque_Enable)
 #include <fcntl.h>
 #include <poll.h>
 #include <pty.h>
@@ -23,6 +30,7 @@
 #include <csignal>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <map>
 #include <mutex>
 #include <nlohmann/json.hpp>
@@ -129,6 +137,90 @@ void apply_command(const std::string& line, telearm::bus::EmulatorOptions& o) {
   }
 }
 
+// One control-pty command against the emulator: the answer line (without its newline).
+std::string control_command(const std::string& line, telearm::bus::BusEmulator& emulator) {
+  std::istringstream in(line);
+  std::string key, id_text, value, extra;
+  in >> key >> id_text >> value >> extra;
+  const char* const forms = "expected: pos ID TICKS | get ID REGISTER";
+  try {
+    if (key == "pos" && !value.empty() && extra.empty()) {
+      const auto id = static_cast<std::uint8_t>(parse_int(id_text, 0, 253, "pos id"));
+      std::size_t used = 0;
+      long long ticks = 0;
+      try {
+        ticks = std::stoll(value, &used, 10);
+      } catch (const std::exception&) {
+        used = 0;
+      }
+      if (used != value.size()) throw std::invalid_argument("pos ticks '" + value + "' (expected an integer)");
+      emulator.set_present_position(id, ticks);
+      return "ok";
+    }
+    if (key == "get" && !value.empty() && extra.empty()) {
+      const auto id = static_cast<std::uint8_t>(parse_int(id_text, 0, 253, "get id"));
+      return "ok " + std::to_string(emulator.get(id, value));
+    }
+    return "error: command '" + line + "' (" + forms + ")";
+  } catch (const std::exception& e) {
+    return std::string("error: ") + e.what();
+  }
+}
+
+// Serves control commands on a pty master until `stop`. Nobody on the slave reads as POLLHUP:
+// wait for a test to open it.
+void serve_control(int master, telearm::bus::BusEmulator& emulator, const std::atomic<bool>& stop) {
+  std::string pending;
+  char chunk[512];
+  while (!stop) {
+    pollfd pfd{master, POLLIN, 0};
+    const int r = ::poll(&pfd, 1, 50);
+    if (r < 0 && errno != EINTR) return;
+    if (r <= 0) continue;
+    if (!(pfd.revents & POLLIN)) {
+      ::poll(nullptr, 0, 10);
+      continue;
+    }
+    const ssize_t n = ::read(master, chunk, sizeof chunk);
+    if (n <= 0) {
+      ::poll(nullptr, 0, 10);
+      continue;
+    }
+    pending.append(chunk, static_cast<std::size_t>(n));
+    for (auto nl = pending.find('\n'); nl != std::string::npos; nl = pending.find('\n')) {
+      std::string line = pending.substr(0, nl);
+      pending.erase(0, nl + 1);
+      if (!line.empty() && line.back() == '\r') line.pop_back();
+      if (line.empty()) continue;
+      const std::string answer = control_command(line, emulator) + "\n";
+      std::size_t done = 0;
+      while (done < answer.size() && !stop) {
+        const ssize_t w = ::write(master, answer.data() + done, answer.size() - done);
+        if (w > 0) done += static_cast<std::size_t>(w);
+        else if (w < 0 && (errno == EAGAIN || errno == EINTR)) ::poll(nullptr, 0, 5);
+        else break;
+      }
+    }
+  }
+}
+
+// A raw pty whose slave only the other side holds; returns the master, stores the slave's name.
+int open_raw_pty(std::string& name_out) {
+  int master = -1;
+  int slave = -1;
+  std::array<char, 256> name{};
+  if (openpty(&master, &slave, name.data(), nullptr, nullptr) != 0) throw sys_error("openpty");
+  // Raw line discipline: bytes as they come, no echo, no CR/LF or signal handling.
+  termios tio{};
+  if (tcgetattr(slave, &tio) != 0) throw sys_error("tcgetattr");
+  cfmakeraw(&tio);
+  if (tcsetattr(slave, TCSANOW, &tio) != 0) throw sys_error("tcsetattr");
+  ::close(slave);  // only the host holds the slave: replies nobody reads are not kept for later
+  fcntl(master, F_SETFD, FD_CLOEXEC);
+  name_out = name.data();
+  return master;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -160,6 +252,10 @@ int main(int argc, char** argv) {
   app.add_option("--tau-s", o.time_constant_s, "Time constant of the motion toward the goal, seconds")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  std::string control_link;
+  app.add_option("--control-pty", control_link,
+                 "Link this path to a second pty that takes 'pos ID TICKS' (move a servo by hand, torque off) and "
+                 "'get ID REGISTER', answering 'ok [VALUE]' or 'error: ...'");
   bool exit_on_eof = false;
   app.add_flag("--exit-on-stdin-eof", exit_on_eof, "Stop when stdin closes (run by a parent process)");
   try {
@@ -176,17 +272,21 @@ int main(int argc, char** argv) {
     for (const auto& spec : error_bits) parse_error_bits(spec, o.error_bits);
     telearm::bus::BusEmulator emulator(o);
 
-    int master = -1;
-    int slave = -1;
-    std::array<char, 256> name{};
-    if (openpty(&master, &slave, name.data(), nullptr, nullptr) != 0) throw sys_error("openpty");
-    // Raw line discipline: bytes as they come, no echo, no CR/LF or signal handling.
-    termios tio{};
-    if (tcgetattr(slave, &tio) != 0) throw sys_error("tcgetattr");
-    cfmakeraw(&tio);
-    if (tcsetattr(slave, TCSANOW, &tio) != 0) throw sys_error("tcsetattr");
-    ::close(slave);  // only the host holds the slave: replies nobody reads are not kept for later
-    fcntl(master, F_SETFD, FD_CLOEXEC);
+    std::string name;
+    const int master = open_raw_pty(name);
+    int control_master = -1;
+    std::string control_name;
+    if (!control_link.empty()) {
+      namespace fs = std::filesystem;
+      std::error_code ec;
+      const auto st = fs::symlink_status(control_link, ec);
+      if (!ec && fs::exists(st) && !fs::is_symlink(st))
+        throw std::invalid_argument("--control-pty '" + control_link + "' exists and is not a symlink (expected a free path or an old link)");
+      control_master = open_raw_pty(control_name);
+      fs::remove(control_link, ec);
+      fs::create_symlink(control_name, control_link, ec);
+      if (ec) throw std::runtime_error("--control-pty '" + control_link + "': cannot link it to " + control_name + ": " + ec.message());
+    }
 
     struct sigaction sa{};
     sa.sa_handler = on_stop_signal;
@@ -196,11 +296,15 @@ int main(int argc, char** argv) {
     signal(SIGPIPE, SIG_IGN);
 
     nlohmann::ordered_json ready = {{"event", "ready"},
-                                    {"pty", name.data()},
+                                    {"pty", name},
                                     {"protocol", telearm::bus::protocol_name(o.protocol)},
                                     {"model", o.model},
                                     {"ids", o.ids},
                                     {"pid", getpid()}};
+    if (control_master >= 0) {
+      ready["control_pty"] = control_name;
+      ready["control_link"] = control_link;
+    }
     std::printf("%s\n", ready.dump().c_str());
     std::fflush(stdout);
 
@@ -241,10 +345,18 @@ int main(int argc, char** argv) {
         }
       }
     });
+    std::thread control;
+    if (control_master >= 0) control = std::thread([&] { serve_control(control_master, emulator, g_stop); });
     telearm::bus::EmulatorServer::serve(emulator, master, g_stop);
     g_stop = true;
     commands.join();
+    if (control.joinable()) control.join();
     ::close(master);
+    if (control_master >= 0) {
+      ::close(control_master);
+      std::error_code ec;
+      std::filesystem::remove(control_link, ec);
+    }
     const auto st = emulator.stats();
     const nlohmann::ordered_json stop = {{"event", "stop"},
                                          {"reason", g_signal ? "signal" : g_stdin_closed ? "stdin_closed" : "pty_failed"},

@@ -494,6 +494,24 @@ void BusEmulator::set_position(std::uint8_t id, double ticks) {
   const_cast<EmulatedServo&>(require(id)).set_position(ticks);
 }
 
+void BusEmulator::set_present_position(std::uint8_t id, std::int64_t present_ticks) {
+  std::lock_guard lock(mutex_);
+  auto& s = const_cast<EmulatedServo&>(require(id));
+  if (s.get("Torque_Enable") != 0)
+    throw std::invalid_argument("bus emulator: servo id " + std::to_string(id) +
+                                " has torque on: its own position model holds the horn (expected Torque_Enable 0 to move it "
+                                "by hand)");
+  const bool feetech = model_.protocol == Protocol::feetech;
+  const Register& present = model_.require("Present_Position");
+  const std::int64_t lo = feetech ? 0 : present.min, hi = feetech ? 4095 : present.max;
+  if (present_ticks < lo || present_ticks > hi)
+    throw std::invalid_argument("bus emulator: Present_Position " + std::to_string(present_ticks) + " for servo id " +
+                                std::to_string(id) + " (expected " + std::to_string(lo) + ".." + std::to_string(hi) + ")");
+  // The inverse of refresh_feedback: Feetech Present = Actual - Offset, Dynamixel Present = Actual + Offset.
+  const auto offset = static_cast<double>(s.get("Homing_Offset"));
+  s.set_position(feetech ? static_cast<double>(present_ticks) + offset : static_cast<double>(present_ticks) - offset);
+}
+
 void BusEmulator::power_cycle() {
   std::lock_guard lock(mutex_);
   for (auto& s : servos_) s.power_cycle();

@@ -103,6 +103,12 @@ class BusEmulator {
   [[nodiscard]] std::int64_t get(std::uint8_t id, std::string_view name) const;
   void poke(std::uint8_t id, std::string_view name, std::int64_t value);
   void set_position(std::uint8_t id, double ticks);
+  // The horn turned by hand until Present_Position reads `present_ticks` (the register's frame,
+  // through the servo's Homing_Offset): a leader arm's servos are moved this way. Only while the
+  // servo's torque is off; with torque on the emulator's own position model holds the horn, so
+  // this throws std::invalid_argument saying so (as it does for ticks outside the register's
+  // reading range: Feetech 0..4095, Dynamixel its 4-byte range).
+  void set_present_position(std::uint8_t id, std::int64_t present_ticks);
   void power_cycle();
   // Replaces the fault injection (drop, corrupt, late, silent servo, error bits) while serving,
   // for tests that break a working bus; every other field of `faults` is ignored.
