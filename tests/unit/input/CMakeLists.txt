@@ -1,0 +1,17 @@
+# tests/unit/input: the operator input devices (src/telearm/input).
+
+# ---- the bus-servo leader (bus_leader.hpp) ----
+# Unit: the calibration's tick -> rad / gripper maps against LeRobot's formulas and the
+# follower's own map and parser (telearm_station). Integration: the leader against the bus
+# emulator on a real pty, both protocols, and against telearm-bussim's control pty.
+telearm_test(telearm_bus_leader_unit_tests LABELS unit
+  SOURCES bus_leader_calibration_test.cpp
+  LIBS telearm_input_bus telearm_station telearm_kinematics)
+if(TARGET telearm-bussim)
+  telearm_test(telearm_bus_leader_tests LABELS integration
+    SOURCES bus_leader_test.cpp
+    LIBS telearm_input_bus telearm_bus telearm_link util)
+  add_dependencies(telearm_bus_leader_tests telearm-bussim)
+  target_include_directories(telearm_bus_leader_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
+  target_compile_definitions(telearm_bus_leader_tests PRIVATE TELEARM_BUSSIM_EXE="$<TARGET_FILE:telearm-bussim>")
+endif()
