@@ -94,6 +94,7 @@ struct Case {
   bus::Protocol protocol;
   const char* model;
 };
+void PrintTo(const Case& c, std::ostream* os) { *os << c.name; }
 
 // A LeRobot leader calibration for an SO-101-like arm (numbers of the kind its homing gives).
 // Homing offsets small enough for Feetech's +-2047.
@@ -331,8 +332,7 @@ TEST_P(BusLeaderTest, MissingIdsAtStartAreARefusalNamingThem) {
   const Case& c = GetParam();
   testing::EmulatedBus rig(emulator_options(c, {1, 2, 4, 5}));
   BusLeaderOptions o = leader_options(c);
-  o.reply_timeout = 30ms;
-  o.start_timeout = 300ms;
+  o.start_timeout = 300ms;  // one round of PINGs: 100 ms reply timeout, a retry, two servos missing
   RecordingSink sink;  // outlives the device, whose thread calls it
   auto leader = make_bus_leader(rig.pty, o);
   try {
@@ -356,6 +356,24 @@ TEST_P(BusLeaderTest, MissingIdsAtStartAreARefusalNamingThem) {
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("/nonexistent/ttyUSB9"), std::string::npos) << e.what();
   }
+}
+
+// The adapter unplugged (the emulator's pty master closed under the leader): a device_error
+// saying the bus went away, not connected, and stop() still returns.
+TEST_P(BusLeaderTest, ALostBusIsADeviceErrorAndStopStillReturns) {
+  const Case& c = GetParam();
+  auto rig = std::make_unique<testing::EmulatedBus>(emulator_options(c));
+  RecordingSink sink;  // outlives the device, whose thread calls it
+  auto leader = make_bus_leader(rig->pty, leader_options(c));
+  leader->start(sink);
+  ASSERT_TRUE(sink.wait([](const Samples& s, const Errors&) { return !s.empty(); }, 5s));
+  EXPECT_TRUE(leader->stats().connected);
+  rig.reset();
+  ASSERT_TRUE(sink.wait([](const Samples&, const Errors& e) {
+    return std::any_of(e.begin(), e.end(), [](const std::string& x) { return x.find("the bus went away") != std::string::npos; });
+  }, 5s)) << (sink.errors().empty() ? "no errors" : sink.errors().back());
+  EXPECT_FALSE(leader->stats().connected);
+  leader->stop();
 }
 
 INSTANTIATE_TEST_SUITE_P(Protocols, BusLeaderTest,
