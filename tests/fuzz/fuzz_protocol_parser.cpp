@@ -54,6 +54,7 @@ void check_frame(const proto::Frame& f, const uint8_t* data, size_t size) {
   ok += check_decode<proto::Nack>(f, bytes);
   ok += check_decode<proto::Telemetry>(f, bytes);
   ok += check_decode<proto::ConfigReply>(f, bytes);
+  ok += check_decode<proto::LeaderSample>(f, bytes);
   INVARIANT(ok <= 1, "frame type 0x%02x decodes as %d message types", f.type, ok);
 }
 

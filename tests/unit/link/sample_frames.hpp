@@ -100,6 +100,11 @@ inline std::vector<SampleFrame> sample_frames(uint32_t seed) {
   cr.req_seq = u8();
   cr.config = random_config(rng);
   v.push_back({"config_reply", encode_to_vector(cr, u8())});
+  proto::LeaderSample ls;
+  ls.sample_seq = u16();
+  for (auto& c : ls.counts) c = static_cast<uint16_t>(u16() & proto::kLeaderAdcMaxCounts);
+  ls.uptime_ms = u32();
+  v.push_back({"leader_sample", encode_to_vector(ls, u8())});
   return v;
 }
 

@@ -152,6 +152,48 @@ TEST(Messages, IdentifyReplyRoundTrip) {
   }
 }
 
+TEST(Messages, LeaderSampleRoundTrip) {
+  proto::LeaderSample m;
+  m.sample_seq = 0xBEEF;
+  const uint16_t counts[6] = {0, 1, 511, 512, 1022, 1023};  // both ends of the 10-bit range
+  for (int i = 0; i < 6; ++i) m.counts[i] = counts[i];
+  m.uptime_ms = 0x12345678u;
+  const auto bytes = encode_to_vector(m, 0x33);
+  // Layout by hand: 18-byte payload, little-endian, counter first and uptime last.
+  ASSERT_EQ(bytes.size(), 26u);
+  EXPECT_EQ(bytes[1], 18);
+  EXPECT_EQ(bytes[3], 0x86);
+  EXPECT_EQ(bytes[4], 0xEF);
+  EXPECT_EQ(bytes[5], 0xBE);
+  EXPECT_EQ(bytes[10], 0xFF);  // counts[2] = 511 = 0x01FF at offset 4 + 2 + 2 * 2
+  EXPECT_EQ(bytes[11], 0x01);
+  EXPECT_EQ(bytes[18], 0x78);
+  EXPECT_EQ(bytes[21], 0x12);
+  const auto out = round_trip(m, 0x33);
+  EXPECT_EQ(out.sample_seq, 0xBEEF);
+  for (int i = 0; i < 6; ++i) EXPECT_EQ(out.counts[i], counts[i]) << i;
+  EXPECT_EQ(out.uptime_ms, 0x12345678u);
+}
+
+TEST(Messages, LeaderSampleRefusesCountsAbove10Bits) {
+  proto::LeaderSample m;
+  m.counts[2] = 1024;
+  EXPECT_TRUE(encode_to_vector(m, 1).empty());  // the encoder never writes one
+  // A frame with a high bit set (valid CRC) decodes as kBadValue, a short one as kBadLength.
+  proto::Frame f;
+  f.type = static_cast<uint8_t>(proto::MsgType::kLeaderSample);
+  f.length = proto::kLeaderSampleWireSize;
+  for (auto& b : f.payload) b = 0;
+  f.payload[2 + 2 * 2 + 1] = 0x04;  // counts[2] = 0x0400
+  proto::LeaderSample out;
+  EXPECT_EQ(proto::decode(f, out), proto::DecodeStatus::kBadValue);
+  f.payload[2 + 2 * 2 + 1] = 0x03;  // 0x0300 = 768: fine
+  EXPECT_EQ(proto::decode(f, out), proto::DecodeStatus::kOk);
+  EXPECT_EQ(out.counts[2], 768);
+  f.length = proto::kLeaderSampleWireSize - 1;
+  EXPECT_EQ(proto::decode(f, out), proto::DecodeStatus::kBadLength);
+}
+
 TEST(Messages, AckNackRoundTrip) {
   const auto ack = round_trip(proto::Ack{42, 0x03, 0x21}, 12);
   EXPECT_EQ(ack.acked_seq, 42);
@@ -340,6 +382,7 @@ TEST(Messages, EverySampleDecodesAsItsOwnTypeOnly) {
     proto::Identify a; proto::Heartbeat b; proto::Disarm c; proto::Estop d; proto::Reset e;
     proto::ConfigGet g; proto::Arm h; proto::SetTargets i; proto::ConfigSet j;
     proto::IdentifyReply k; proto::Ack l; proto::Nack m; proto::Telemetry n; proto::ConfigReply o;
+    proto::LeaderSample q;
     ok += proto::decode(f, a) == proto::DecodeStatus::kOk;
     ok += proto::decode(f, b) == proto::DecodeStatus::kOk;
     ok += proto::decode(f, c) == proto::DecodeStatus::kOk;
@@ -354,6 +397,7 @@ TEST(Messages, EverySampleDecodesAsItsOwnTypeOnly) {
     ok += proto::decode(f, m) == proto::DecodeStatus::kOk;
     ok += proto::decode(f, n) == proto::DecodeStatus::kOk;
     ok += proto::decode(f, o) == proto::DecodeStatus::kOk;
+    ok += proto::decode(f, q) == proto::DecodeStatus::kOk;
     EXPECT_EQ(ok, 1) << s.name;
   }
 }

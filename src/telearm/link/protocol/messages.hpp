@@ -118,6 +118,16 @@ struct ConfigReply {
   DeviceConfig config;
 };
 
+// Leader firmware only: the six potentiometers' latest ADC conversions (10-bit, 0..1023 against
+// AVcc), sent every kLeaderSamplePeriodMs while the host talks. sample_seq counts samples since
+// boot (wraps), so the host sees lost ones; uptime_ms is the device clock when it was taken.
+struct LeaderSample {
+  uint16_t sample_seq = 0;
+  uint16_t counts[kLeaderChannelCount] = {};
+  uint32_t uptime_ms = 0;
+};
+constexpr uint8_t kLeaderSampleWireSize = 2 + kLeaderChannelCount * 2 + 4;
+
 // ---- validation shared by both ends -----------------------------------------------------------
 
 // Why a configuration is refused; kOk when the device may store it.
@@ -287,6 +297,18 @@ inline size_t encode(const ConfigReply& m, uint8_t seq, uint8_t* out, size_t cap
   return w.finish();
 }
 
+// 18 + 8 = 26 bytes on the wire: 200 a second use 45 % of 115200 baud.
+inline size_t encode(const LeaderSample& m, uint8_t seq, uint8_t* out, size_t capacity) {
+  for (uint8_t i = 0; i < kLeaderChannelCount; ++i) {
+    if (m.counts[i] > kLeaderAdcMaxCounts) return 0;
+  }
+  FrameWriter w(out, capacity, seq, MsgType::kLeaderSample);
+  w.u16(m.sample_seq);
+  for (uint8_t i = 0; i < kLeaderChannelCount; ++i) w.u16(m.counts[i]);
+  w.u32(m.uptime_ms);
+  return w.finish();
+}
+
 // ---- decode -----------------------------------------------------------------------------------
 
 inline DecodeStatus decode(const Frame& f, Identify&) {
@@ -434,6 +456,23 @@ inline DecodeStatus decode(const Frame& f, ConfigReply& m) {
   out.req_seq = r.u8();
   detail::read_config(r, out.config);
   if (!r.ok() || !r.at_end()) return DecodeStatus::kBadLength;
+  m = out;
+  return DecodeStatus::kOk;
+}
+
+inline DecodeStatus decode(const Frame& f, LeaderSample& m) {
+  const DecodeStatus s = detail::check_header(f, MsgType::kLeaderSample, kLeaderSampleWireSize);
+  if (s != DecodeStatus::kOk) return s;
+  PayloadReader r(f);
+  LeaderSample out;
+  out.sample_seq = r.u16();
+  for (uint8_t i = 0; i < kLeaderChannelCount; ++i) out.counts[i] = r.u16();
+  out.uptime_ms = r.u32();
+  if (!r.ok() || !r.at_end()) return DecodeStatus::kBadLength;
+  // A 10-bit converter: the six high bits of every count are reserved (zero).
+  for (uint8_t i = 0; i < kLeaderChannelCount; ++i) {
+    if (out.counts[i] > kLeaderAdcMaxCounts) return DecodeStatus::kBadValue;
+  }
   m = out;
   return DecodeStatus::kOk;
 }

@@ -31,6 +31,7 @@ inline const char* msg_type_name(uint8_t type) {
     case MsgType::kNack: return "NACK";
     case MsgType::kTelemetry: return "TELEMETRY";
     case MsgType::kConfigReply: return "CONFIG_REPLY";
+    case MsgType::kLeaderSample: return "LEADER_SAMPLE";
   }
   return "unknown";
 }

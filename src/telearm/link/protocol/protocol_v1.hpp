@@ -63,6 +63,7 @@ enum class MsgType : uint8_t {
   kNack = 0x83,
   kTelemetry = 0x84,
   kConfigReply = 0x85,
+  kLeaderSample = 0x86,  // leader firmware only (name "telearm-leader"): 6 ADC counts, 200 Hz
 };
 
 enum class DeviceState : uint8_t {
@@ -91,6 +92,12 @@ constexpr uint8_t kTelemetryFlagWatchdogReset = 0x04;   // last reset came from 
 // CONFIG flags byte.
 constexpr uint8_t kConfigFlagHoldHomeAtBoot = 0x01;  // emit home pulses at boot (else outputs off)
 constexpr uint8_t kConfigFlagsKnown = kConfigFlagHoldHomeAtBoot;
+
+// Leader firmware (telearm_fw_leader): six potentiometers on ADC0..ADC5, 10-bit counts against
+// AVcc, streamed as LEADER_SAMPLE every kLeaderSamplePeriodMs while the host is talking.
+constexpr uint8_t kLeaderChannelCount = 6;
+constexpr uint16_t kLeaderAdcMaxCounts = 1023;
+constexpr uint8_t kLeaderSamplePeriodMs = 5;  // 200 Hz
 
 
 }  // namespace protocol
