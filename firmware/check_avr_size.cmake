@@ -1,5 +1,9 @@
 # Reports an AVR ELF's flash and static RAM use and fails when either exceeds its budget.
-# Usage: cmake -DAVR_SIZE=avr-size -DELF=x.elf -DREPORT=out.txt -DFLASH_LIMIT=n -DRAM_LIMIT=n -P this
+# Usage: cmake -DAVR_SIZE=avr-size -DELF=x.elf -DREPORT=out.txt -DFLASH_LIMIT=n -DRAM_LIMIT=n
+#              [-DNAME=image] -P this
+if(NOT NAME)
+  set(NAME telearm_fw)
+endif()
 execute_process(COMMAND ${AVR_SIZE} -A ${ELF} OUTPUT_VARIABLE out RESULT_VARIABLE rc)
 if(NOT rc EQUAL 0)
   message(FATAL_ERROR "avr-size failed on ${ELF}")
@@ -17,7 +21,7 @@ math(EXPR flash "${text} + ${data}")      # .data's initial values live in flash
 math(EXPR ram "${data} + ${bss} + ${noinit}")
 math(EXPR flash_pct "100 * ${flash} / 32768")
 math(EXPR ram_pct "100 * ${ram} / 2048")
-set(line "telearm_fw: flash ${flash} B (${flash_pct}% of 32768, limit ${FLASH_LIMIT}), static RAM ${ram} B (${ram_pct}% of 2048, limit ${RAM_LIMIT})")
+set(line "${NAME}: flash ${flash} B (${flash_pct}% of 32768, limit ${FLASH_LIMIT}), static RAM ${ram} B (${ram_pct}% of 2048, limit ${RAM_LIMIT})")
 message(STATUS "${line}")
 if(flash GREATER FLASH_LIMIT OR ram GREATER RAM_LIMIT)
   file(REMOVE ${REPORT})

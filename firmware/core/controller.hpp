@@ -15,6 +15,12 @@
 #include "firmware/core/rate_limiter.hpp"
 #include "telearm/link/protocol/protocol.hpp"
 
+#if defined(TELEARM_FW_LEADER) && TELEARM_FW_LEADER
+#define TELEARM_FW_IS_LEADER 1
+#else
+#define TELEARM_FW_IS_LEADER 0
+#endif
+
 namespace telearm {
 namespace fw {
 
@@ -47,7 +53,8 @@ class Controller {
       s.hold();
       hal_.servo_write(i, s.current_us);
     }
-    set_outputs((config_.flags & proto::kConfigFlagHoldHomeAtBoot) != 0);
+    // The leader drives no servo, whatever its EEPROM says.
+    set_outputs(!TELEARM_FW_IS_LEADER && (config_.flags & proto::kConfigFlagHoldHomeAtBoot) != 0);
     state_ = proto::DeviceState::kDisarmed;
   }
 
@@ -87,6 +94,9 @@ class Controller {
         now_ - last_telemetry_ms_ >= config_.telemetry_period_ms) {
       if (send_telemetry()) last_telemetry_ms_ = now_;
     }
+#if TELEARM_FW_IS_LEADER
+    update_leader_stream();
+#endif
 
     const uint16_t loop_us = static_cast<uint16_t>((hal_.micros16() - t0) & kMicros16Mask);
     if (loop_us > loop_time_max_us_) loop_time_max_us_ = loop_us;
@@ -149,12 +159,18 @@ class Controller {
     switch (static_cast<proto::MsgType>(f.type)) {
       case proto::MsgType::kIdentify: {
         proto::Identify m;
-        if (check(f, proto::decode(f, m))) send_identify(f.seq);
+        if (check(f, proto::decode(f, m))) {
+          send_identify(f.seq);
+          start_leader_stream();
+        }
         return;
       }
       case proto::MsgType::kHeartbeat: {
         proto::Heartbeat m;
-        if (check(f, proto::decode(f, m))) send_ack(f, 0);
+        if (check(f, proto::decode(f, m))) {
+          send_ack(f, 0);
+          start_leader_stream();
+        }
         return;
       }
       case proto::MsgType::kSetTargets:
@@ -245,6 +261,12 @@ class Controller {
   }
 
   void on_arm(const proto::Frame& f, const proto::Arm& m) {
+#if TELEARM_FW_IS_LEADER
+    // The leader only reads its potentiometers: it drives no servo and never arms.
+    (void)m;
+    send_nack(f, proto::NackReason::kState, static_cast<uint8_t>(state_));
+    return;
+#endif
     if (state_ == proto::DeviceState::kEstop) {
       send_nack(f, proto::NackReason::kState, static_cast<uint8_t>(state_));
       return;
@@ -363,6 +385,40 @@ class Controller {
     send(proto::encode(n, tx_seq_, tx_, sizeof tx_));
   }
 
+  // Leader: LEADER_SAMPLE every kLeaderSamplePeriodMs from the first IDENTIFY or HEARTBEAT on
+  // (a silent host is never flooded) until the host's frames stop for watchdog_ms, as an armed
+  // follower's watchdog would; then nothing until the next IDENTIFY or HEARTBEAT. A no-op in
+  // the follower build.
+  void start_leader_stream() {
+#if TELEARM_FW_IS_LEADER
+    if (!streaming_) {
+      streaming_ = true;
+      last_sample_ms_ = now_ - proto::kLeaderSamplePeriodMs;  // the first sample at once
+    }
+#endif
+  }
+
+#if TELEARM_FW_IS_LEADER
+  void update_leader_stream() {
+    if (!streaming_) return;
+    if (now_ - last_valid_rx_ms_ > config_.watchdog_ms) {
+      streaming_ = false;
+      return;
+    }
+    if (now_ - last_sample_ms_ < proto::kLeaderSamplePeriodMs) return;
+    proto::LeaderSample m;
+    m.sample_seq = sample_seq_;
+    hal_.adc_read(m.counts);
+    m.uptime_ms = now_;
+    if (!send(proto::encode(m, tx_seq_, tx_, sizeof tx_))) return;  // TX full: retry next loop
+    ++sample_seq_;
+    // On the 5 ms grid, so the average rate is exact; a loop that fell a period behind (an
+    // EEPROM write) restarts the grid instead of sending a burst.
+    last_sample_ms_ += proto::kLeaderSamplePeriodMs;
+    if (now_ - last_sample_ms_ >= proto::kLeaderSamplePeriodMs) last_sample_ms_ = now_;
+  }
+#endif
+
   bool send_telemetry() {
     const bool sent = send(proto::encode(telemetry(), tx_seq_, tx_, sizeof tx_));
     if (sent) loop_time_max_us_ = 0;
@@ -399,6 +455,11 @@ class Controller {
   uint32_t uart_framing_errors_ = 0;
   uint32_t tx_dropped_ = 0;
   uint16_t loop_time_max_us_ = 0;
+#if TELEARM_FW_IS_LEADER
+  bool streaming_ = false;
+  uint16_t sample_seq_ = 0;
+  uint32_t last_sample_ms_ = 0;
+#endif
 };
 
 }  // namespace fw

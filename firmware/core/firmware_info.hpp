@@ -8,7 +8,13 @@
 namespace telearm {
 namespace fw {
 
+// The leader build (telearm_fw_leader, -DTELEARM_FW_LEADER=1) names itself so a host can tell
+// a leader arm from a follower before it sends anything that moves.
+#if defined(TELEARM_FW_LEADER) && TELEARM_FW_LEADER
+constexpr char kDeviceName[] = "telearm-leader";
+#else
 constexpr char kDeviceName[] = "telearm-fw";
+#endif
 constexpr uint8_t kFirmwareMajor = 0;
 constexpr uint8_t kFirmwareMinor = 1;
 constexpr uint8_t kFirmwarePatch = 0;

@@ -55,6 +55,13 @@ constexpr uint8_t kPortBMask = _BV(PB1) | _BV(PB2) | _BV(PB3);
 constexpr uint8_t kChannelPortD[kServoChannels] = {_BV(PD3), _BV(PD5), _BV(PD6), 0, 0, 0};
 constexpr uint8_t kChannelPortB[kServoChannels] = {0, 0, 0, _BV(PB1), _BV(PB2), _BV(PB3)};
 
+#if defined(TELEARM_FW_LEADER) && TELEARM_FW_LEADER
+constexpr uint8_t kAdcChannels = telearm::protocol::kLeaderChannelCount;
+constexpr uint8_t kAdmuxAvcc = _BV(REFS0);  // AVcc reference, right-adjusted result
+volatile uint16_t g_adc_counts[kAdcChannels] = {};
+uint8_t g_adc_channel = 0;  // being converted now
+#endif
+
 }  // namespace
 
 // MCUSR must be read and the watchdog disabled before anything else runs: after a watchdog
@@ -110,6 +117,22 @@ ISR(TIMER1_COMPB_vect) {
 }
 
 ISR(TIMER0_COMPA_vect, ISR_NOBLOCK) { g_millis = g_millis + 1; }
+
+#if defined(TELEARM_FW_LEADER) && TELEARM_FW_LEADER
+// Leader: one conversion after another round ADC0..ADC5, each started by the previous one's
+// completion, so the main loop never waits for the converter. The result is read before the
+// multiplexer moves on (a MUX change takes effect at the next start, so this order is exact);
+// interrupts are back on at once so the Timer1 and USART handlers are never held up.
+ISR(ADC_vect, ISR_NOBLOCK) {
+  const uint16_t counts = ADC;  // ADCL then ADCH, as the datasheet requires
+  const uint8_t ch = g_adc_channel;
+  g_adc_counts[ch] = counts;
+  const uint8_t next = static_cast<uint8_t>(ch + 1 < kAdcChannels ? ch + 1 : 0);
+  g_adc_channel = next;
+  ADMUX = static_cast<uint8_t>(kAdmuxAvcc | next);
+  ADCSRA |= _BV(ADSC);
+}
+#endif
 
 ISR(USART_RX_vect) {
   const uint8_t status = UCSR0A;  // error flags belong to the byte in UDR0: read them first
@@ -180,6 +203,17 @@ void AvrHal::init() {
   OCR1B = static_cast<uint16_t>(g_next_compare - kGuardTicks);
   TIFR1 = _BV(OCF1A) | _BV(OCF1B);
   TIMSK1 = _BV(OCIE1A) | _BV(OCIE1B);
+
+#if defined(TELEARM_FW_LEADER) && TELEARM_FW_LEADER
+  // ADC: AVcc reference, 16 MHz / 128 = 125 kHz (within the 50..200 kHz the datasheet asks for
+  // full 10-bit resolution), 13 ADC clocks = 104 us a conversion; digital input buffers off on
+  // A0..A5 (they would draw current at mid-rail voltages).
+  DIDR0 = 0x3F;
+  g_adc_channel = 0;
+  ADMUX = kAdmuxAvcc;
+  ADCSRA = _BV(ADEN) | _BV(ADIE) | _BV(ADPS2) | _BV(ADPS1) | _BV(ADPS0);
+  ADCSRA |= _BV(ADSC);  // completes after sei(); the interrupt chains the rest
+#endif
 
   // Last line of defence against a hung main loop; the loop kicks it every iteration and the
   // EEPROM writer between bytes.
@@ -263,6 +297,14 @@ void AvrHal::eeprom_write(uint16_t address, const uint8_t* data, uint8_t length)
 void AvrHal::watchdog_kick() { wdt_reset(); }
 
 bool AvrHal::reset_was_watchdog() { return (g_reset_flags & _BV(WDRF)) != 0; }
+
+#if defined(TELEARM_FW_LEADER) && TELEARM_FW_LEADER
+void AvrHal::adc_read(uint16_t counts[6]) {
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+    for (uint8_t i = 0; i < kAdcChannels; ++i) counts[i] = g_adc_counts[i];
+  }
+}
+#endif
 
 }  // namespace fw
 }  // namespace telearm
