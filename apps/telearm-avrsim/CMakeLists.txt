@@ -13,6 +13,7 @@ telearm_unity(telearm_avrsim_core)
 
 add_executable(telearm-avrsim
   main.cpp
+  adc_inputs.cpp
   eeprom_image.cpp
   json_line_writer.cpp
   pty_link.cpp

@@ -5,6 +5,8 @@
 //   line 1: {"event":"ready","pty":"/dev/pts/N",...}          (the host opens "pty")
 //   then  : {"event":"pulses","t_s":..,"pulse_us":[6],"period_us":[6][,"measured_deg":[6]]}
 //   last  : {"event":"stop","reason":..,...}
+// ADC pins (a potentiometer leader, docs/input-pot-leader.md): --adc CH=MV, --adc-script FILE,
+// --adc-pty LINK.
 // Diagnostics go to stderr; stdout carries only JSON lines. Reference: docs/avrsim.md.
 #include <poll.h>
 #include <signal.h>
@@ -23,6 +25,7 @@
 #include <string>
 #include <vector>
 
+#include "adc_inputs.hpp"
 #include "eeprom_image.hpp"
 #include "json_line_writer.hpp"
 #include "pty_link.hpp"
@@ -62,6 +65,9 @@ struct Options {
   int simavr_log_level = 2;  // LOG_ERROR
   bool servo_model = false;
   telearm::avrsim::ServoResponseParams servo;
+  std::vector<std::string> adc;
+  std::string adc_script;
+  std::string adc_pty_link;
 };
 
 struct ReportTimer {
@@ -109,6 +115,12 @@ void add_options(CLI::App& app, Options& o) {
   app.add_option("--simavr-log", o.simavr_log_level, "simavr log level to stderr (0 none, 2 errors, 3 warnings, 4 trace, 5 debug)")
       ->capture_default_str()
       ->check(CLI::Range(0, 5));
+  app.add_option("--adc", o.adc,
+                 "Initial voltage on an ADC pin, CH=MILLIVOLTS (CH 0..7, 0..5000 mV against AVcc 5000 mV); repeatable");
+  app.add_option("--adc-script", o.adc_script,
+                 "ADC changes at simulated times: lines \"t_ms ch millivolts\", '#' comments");
+  app.add_option("--adc-pty", o.adc_pty_link,
+                 "A second pty, symlinked at this path, taking lines \"adc CH MILLIVOLTS\" (answers ok / error: ...)");
   app.add_flag("--servo-model", o.servo_model,
                "Add \"measured_deg\": hobby-servo response (rate-limited first-order) per channel");
   app.add_option("--servo-s-per-60deg", o.servo.seconds_per_60deg, "Servo rated speed, seconds per 60 degrees")
@@ -150,6 +162,16 @@ int run(const Options& o) {
   if (o.servo_model) model = o.servo;
   telearm::avrsim::ServoPinMonitor monitor(mcu, model);
 
+  // ADC pins: initial values before the first instruction, then the script and the pty.
+  std::unique_ptr<telearm::avrsim::AdcInputs> adc;
+  std::unique_ptr<telearm::avrsim::AdcPty> adc_pty;
+  if (!o.adc.empty() || !o.adc_script.empty() || !o.adc_pty_link.empty()) {
+    adc = std::make_unique<telearm::avrsim::AdcInputs>(mcu);
+    for (const auto& a : o.adc) adc->set(telearm::avrsim::parse_adc_assignment(a));
+    if (!o.adc_script.empty()) adc->schedule(telearm::avrsim::load_adc_script(o.adc_script));
+    if (!o.adc_pty_link.empty()) adc_pty = std::make_unique<telearm::avrsim::AdcPty>(*adc, o.adc_pty_link);
+  }
+
   // Set up before the first instruction so the trace starts at reset; simavr flushes it from its
   // own cycle timer.
   std::unique_ptr<avr_vcd_t> vcd;
@@ -180,6 +202,7 @@ int run(const Options& o) {
                                   {"pid", getpid()},
                                   {"channels", channels_json()}};
   if (!o.pty_link.empty()) ready["pty_link"] = o.pty_link;
+  if (adc_pty) ready["adc_pty"] = {{"pty", adc_pty->pty_path()}, {"link", adc_pty->link()}};
   if (!o.eeprom_path.empty()) ready["eeprom"] = {{"path", o.eeprom_path}, {"loaded", eeprom_loaded}};
   if (!out.write_required(ready.dump())) return 1;
 
@@ -219,6 +242,7 @@ int run(const Options& o) {
     double wait_s = 0.0;
     do {
       bridge.service();
+      if (adc_pty) adc_pty->service();
       if (g_stop_signal) reason = "signal";
       if (out.broken()) reason = "stdout_closed";
       if (!reason.empty()) break;
@@ -233,6 +257,7 @@ int run(const Options& o) {
       }
       std::vector<pollfd> fds;
       if (bridge.wait_fd() >= 0) fds.push_back({bridge.wait_fd(), bridge.wait_events(), 0});
+      if (adc_pty && adc_pty->wait_fd() >= 0) fds.push_back({adc_pty->wait_fd(), POLLIN, 0});
       if (stdin_open) fds.push_back({STDIN_FILENO, POLLIN, 0});
       if (fds.empty() && wait_s <= 0.0) break;
       const auto ns = static_cast<long>(std::min(wait_s, 0.05) * 1e9);
@@ -267,7 +292,7 @@ int run(const Options& o) {
     if (cycle == 0) return nullptr;
     return std::round(static_cast<double>(cycle) / mcu.f_cpu_hz() * 1e7) / 1e7;
   };
-  const nlohmann::ordered_json stop = {{"event", "stop"},
+  nlohmann::ordered_json stop = {{"event", "stop"},
                                        {"reason", reason},
                                        {"t_s", std::round(mcu.time_s() * 1e6) / 1e6},
                                        {"wall_s", std::round(wall_s * 1e6) / 1e6},
@@ -279,6 +304,8 @@ int run(const Options& o) {
                                        {"last_byte_from_mcu_t_s", cycle_time(st.last_from_mcu_cycle)},
                                        {"reports_dropped", out.dropped()},
                                        {"pacer_rebases", pacer.rebase_count()}};
+  if (adc) stop["adc_changes"] = adc->applied();
+  if (adc_pty) stop["adc_pty_errors"] = adc_pty->errors();
   out.write_required(stop.dump());
   return exit_code;
 }
