@@ -128,6 +128,15 @@ if(TELEARM_FIRMWARE_ELF)
     SOURCES station_planned_script_test.cpp
     LIBS telearm_station telearm_kinematics telearm_planning fmt::fmt)
   target_include_directories(station_planned_script_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/cli)
+  # ---- issue 17: the potentiometer leader (leader firmware in simavr, ADC pins via --adc-pty) ----
+  if(TELEARM_LEADER_FIRMWARE_ELF AND TARGET telearm_fw_leader)
+    telearm_test(pot_leader_avrsim_test LABELS integration
+      SOURCES pot_leader_avrsim_test.cpp link_corrupting_proxy.cpp
+      LIBS telearm_input_pot_leader telearm_link util)
+    target_compile_definitions(pot_leader_avrsim_test PRIVATE TELEARM_AVRSIM_EXE="$<TARGET_FILE:telearm-avrsim>"
+      TELEARM_FIRMWARE_ELF="${TELEARM_FIRMWARE_ELF}" TELEARM_LEADER_FIRMWARE_ELF="${TELEARM_LEADER_FIRMWARE_ELF}")
+    add_dependencies(pot_leader_avrsim_test telearm-avrsim telearm_firmware telearm_fw_leader)
+  endif()
   foreach(t link_session_avrsim_test link_cli_avrsim_test link_corruption_avrsim_test station_obstacle_avrsim_test station_planned_script_test)
     target_compile_definitions(${t} PRIVATE ${link_defs})
     add_dependencies(${t} telearm-avrsim telearm_firmware telearm_thesis_fixture telearm)

@@ -249,14 +249,15 @@ void PotLeader::start(Sink& sink) {
         next_identify = Clock::now() + options_.identify_retry;
       }
       const std::size_t n = transport_->read_some(buf, std::chrono::milliseconds(20));
-      for (std::size_t i = 0; i < n && !reply; ++i) {
+      // The whole chunk goes through the parser, also after the reply: the frame that follows
+      // it must stay whole for the reader thread.
+      for (std::size_t i = 0; i < n; ++i) {
         auto status = parser_.feed(buf[i]);
         for (;;) {
           proto::IdentifyReply r;
-          if (status == proto::ParseStatus::kFrame && proto::decode(parser_.frame(), r) == proto::DecodeStatus::kOk &&
-              r.req_seq == identify_seq) {
+          if (!reply && status == proto::ParseStatus::kFrame &&
+              proto::decode(parser_.frame(), r) == proto::DecodeStatus::kOk && r.req_seq == identify_seq) {
             reply = r;
-            break;
           }
           if (!parser_.pending()) break;
           status = parser_.poll();
@@ -347,7 +348,12 @@ void PotLeader::handle_frame(const proto::Frame& f) {
   const JointSample s = calibration_.to_sample(m.counts, m.sample_seq);
   {
     std::lock_guard lock(mu_);
-    if (last_seq_) lost_ += static_cast<std::uint16_t>(m.sample_seq - *last_seq_ - 1);
+    if (last_seq_) {
+      const auto ahead = static_cast<std::uint16_t>(m.sample_seq - *last_seq_);
+      if (ahead == 0) return;  // the same sample again (a line that repeats bytes): delivered once
+      // Far "behind" is a device that restarted its counter (a reset), not 65000 lost samples.
+      if (ahead < 0x8000u) lost_ += ahead - 1u;
+    }
     last_seq_ = m.sample_seq;
     ++stats_.samples;
     stats_.connected = true;
