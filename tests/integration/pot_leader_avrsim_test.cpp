@@ -9,6 +9,8 @@
 #include <cmath>
 #include <condition_variable>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <mutex>
 #include <random>
 #include <string>
@@ -250,4 +252,162 @@ TEST(PotLeaderAvrsim, CorruptedFramesAreCountedAndSamplesContinue) {
               static_cast<unsigned long long>(c.device_frames), static_cast<unsigned long long>(c.device_corrupted),
               static_cast<unsigned long long>(c.junk_runs), got.size(),
               static_cast<unsigned long long>(leader.lost_samples()), static_cast<unsigned long long>(leader.stats().errors));
+}
+
+namespace {
+
+namespace proto = telearm::protocol;
+
+// Reads frames from `t` into `frames` until pred(frames) holds; false at the deadline.
+template <class Pred>
+bool read_frames_until(telearm::link::Transport& t, proto::FrameParser& parser, std::vector<proto::Frame>& frames,
+                       std::chrono::milliseconds timeout, Pred pred) {
+  const auto deadline = Clock::now() + timeout;
+  std::uint8_t buf[512];
+  while (!pred(frames)) {
+    if (Clock::now() >= deadline) return false;
+    const std::size_t n = t.read_some(buf, 20ms);
+    for (std::size_t i = 0; i < n; ++i) {
+      auto st = parser.feed(buf[i]);
+      for (;;) {
+        if (st == proto::ParseStatus::kFrame) frames.push_back(parser.frame());
+        if (!parser.pending()) break;
+        st = parser.poll();
+      }
+    }
+  }
+  return true;
+}
+
+template <class Msg>
+void send(telearm::link::Transport& t, const Msg& m, std::uint8_t seq) {
+  std::uint8_t buf[proto::kMaxFrameSize];
+  const std::size_t n = proto::encode(m, seq, buf, sizeof buf);
+  t.write(std::span<const std::uint8_t>(buf, n));
+}
+
+std::vector<proto::LeaderSample> leader_samples(const std::vector<proto::Frame>& frames) {
+  std::vector<proto::LeaderSample> out;
+  for (const auto& f : frames) {
+    proto::LeaderSample s;
+    if (proto::decode(f, s) == proto::DecodeStatus::kOk) out.push_back(s);
+  }
+  return out;
+}
+
+// The device clock of the latest TELEMETRY (0 if none yet).
+std::uint32_t telemetry_uptime(const std::vector<proto::Frame>& frames) {
+  std::uint32_t t = 0;
+  for (const auto& f : frames) {
+    proto::Telemetry m;
+    if (proto::decode(f, m) == proto::DecodeStatus::kOk) t = m.uptime_ms;
+  }
+  return t;
+}
+
+}  // namespace
+
+// The firmware side of the protocol, frame by frame: silent until the host talks, 200 Hz on the
+// device's own 5 ms grid while it does, quiet again watchdog_ms (250) after its last frame, and
+// ARM refused — the leader drives no servo.
+TEST(PotLeaderAvrsim, FirmwareStreamsOnlyWhileTheHostTalksAndNeverArms) {
+  ti::PotLeaderSim sim(ti::default_pot_leader_calibration(), sim_options());
+  const std::array<int, 6> counts = {0, 1023, 100, 900, 511, 700};
+  sim.set_counts(counts);
+  auto t = sim.transport_factory()();
+  proto::FrameParser parser;
+  std::vector<proto::Frame> frames;
+  // 300 ms of device time (its TELEMETRY clock) with a silent host: no LEADER_SAMPLE.
+  ASSERT_TRUE(read_frames_until(*t, parser, frames, 5s, [](const auto& f) { return telemetry_uptime(f) >= 300; }));
+  EXPECT_TRUE(leader_samples(frames).empty()) << "the leader streamed to a host that never spoke";
+
+  // One HEARTBEAT, then silence: samples for ~250 ms, then none while 200 ms more pass.
+  send(*t, proto::Heartbeat{}, 1);
+  frames.clear();
+  ASSERT_TRUE(read_frames_until(*t, parser, frames, 5s, [](const auto& f) {
+    const auto s = leader_samples(f);
+    return !s.empty() && telemetry_uptime(f) >= s.back().uptime_ms + 200;
+  }));
+  const auto s = leader_samples(frames);
+  ASSERT_GE(s.size(), 2u);
+  for (std::size_t i = 1; i < s.size(); ++i) {
+    EXPECT_EQ(static_cast<std::uint16_t>(s[i].sample_seq - s[i - 1].sample_seq), 1) << i;
+    EXPECT_EQ(s[i].uptime_ms - s[i - 1].uptime_ms, 5u) << i;  // the 200 Hz grid, in device time
+  }
+  for (const auto& m : s)
+    for (int ch = 0; ch < 6; ++ch) EXPECT_EQ(m.counts[ch], counts[static_cast<std::size_t>(ch)]) << "channel " << ch;
+  const std::uint32_t streamed_ms = s.back().uptime_ms - s.front().uptime_ms;
+  EXPECT_GE(streamed_ms, 240u);  // watchdog_ms 250 after the HEARTBEAT, on the 5 ms grid
+  EXPECT_LE(streamed_ms, 260u);
+
+  // ARM: NACK state, and TELEMETRY keeps saying outputs off and DISARMED.
+  send(*t, proto::Arm{}, 2);
+  frames.clear();
+  proto::Nack nack;
+  ASSERT_TRUE(read_frames_until(*t, parser, frames, 5s, [&](const auto& f) {
+    for (const auto& x : f)
+      if (proto::decode(x, nack) == proto::DecodeStatus::kOk && nack.acked_seq == 2) return true;
+    return false;
+  }));
+  EXPECT_EQ(nack.reason, proto::NackReason::kState);
+  EXPECT_EQ(nack.acked_type, static_cast<std::uint8_t>(proto::MsgType::kArm));
+  const std::uint32_t after_arm = telemetry_uptime(frames);
+  ASSERT_TRUE(read_frames_until(*t, parser, frames, 5s, [&](const auto& f) { return telemetry_uptime(f) > after_arm + 60; }));
+  for (const auto& x : frames) {
+    proto::Telemetry m;
+    if (proto::decode(x, m) != proto::DecodeStatus::kOk) continue;
+    EXPECT_EQ(m.state, proto::DeviceState::kDisarmed);
+    EXPECT_EQ(m.flags & proto::kTelemetryFlagOutputsOn, 0);
+  }
+}
+
+// --adc-script: the pots move at the scripted simulated instants (device clock), and a bad
+// script line stops the simulator with a message naming the line.
+TEST(PotLeaderAvrsim, AdcScriptAppliesAtSimulatedTimes) {
+  const auto dir = std::filesystem::temp_directory_path() / ("telearm-adcscript-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const auto script = dir / "pots.txt";
+  std::ofstream(script) << "# t_ms ch mV\n0 0 1000\n\n1500 0 4000   # A0 to 818 counts\n1800 1 0\n";
+  auto o = sim_options();
+  o.extra_args = {"--adc-script", script.string()};
+  ti::PotLeaderSim sim(ti::default_pot_leader_calibration(), o);
+  auto leader = sim.make_device();
+  RecordingSink sink;
+  leader->start(sink);
+  // Samples carry counts through the calibration; compare in counts (q / rad_per_count + 511.5).
+  const double rpc = ti::default_pot_leader_calibration().joints[0].rad_per_count;
+  auto counts = [&](const ti::JointSample& s, int ch) { return static_cast<int>(std::lround(s.q[static_cast<std::size_t>(ch)] / rpc + 511.5)); };
+  ASSERT_TRUE(sink.wait_for(10s, [&](const auto& s, const auto&) { return !s.empty() && counts(s.back().sample, 1) == 0; }));
+  leader->stop();
+  // device_seq n was taken at device time (first uptime) + 5 n ms; find the switch points.
+  const auto got = sink.samples();
+  ASSERT_FALSE(got.empty());
+  int before = 0, after = 0;
+  for (const auto& r : got) {
+    const int c0 = counts(r.sample, 0);
+    if (c0 == 1000 * 1023 / 5000) ++before;
+    else if (c0 == 4000 * 1023 / 5000) ++after;
+    else ADD_FAILURE() << "A0 read " << c0 << " counts, expected 204 or 818";
+  }
+  EXPECT_GT(before, 0) << "connected after the first scripted change";
+  EXPECT_GT(after, 0);
+  // A0 changed about 300 ms (60 samples at 5 ms) before A1 did.
+  std::size_t a0_switch = 0, a1_switch = 0;
+  for (std::size_t i = 0; i < got.size(); ++i) {
+    if (!a0_switch && counts(got[i].sample, 0) == 818) a0_switch = got[i].sample.device_seq;
+    if (!a1_switch && counts(got[i].sample, 1) == 0) a1_switch = got[i].sample.device_seq;
+  }
+  EXPECT_NEAR(static_cast<double>(a1_switch) - static_cast<double>(a0_switch), 60.0, 1.0);
+
+  const auto bad = dir / "bad.txt";
+  std::ofstream(bad) << "0 0 1000\n100 9 2500\n";
+  o.extra_args = {"--adc-script", bad.string()};
+  try {
+    ti::PotLeaderSim broken(ti::default_pot_leader_calibration(), o);
+    ADD_FAILURE() << "a script with channel 9 was accepted";
+  } catch (const std::runtime_error& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find(bad.string() + " line 2: expected an ADC channel 0..7"), std::string::npos) << m;
+  }
+  std::filesystem::remove_all(dir);
 }
