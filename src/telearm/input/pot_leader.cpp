@@ -44,7 +44,8 @@ double number_field(const json& obj, const char* key, const std::string& where) 
 }
 
 void only_keys(const json& obj, std::initializer_list<const char*> keys, const std::string& where) {
-  for (const auto& [k, v] : obj.items()) {
+  for (const auto& item : obj.items()) {
+    const std::string k = item.key();
     if (std::none_of(keys.begin(), keys.end(), [&](const char* known) { return k == known; })) {
       std::string list;
       for (const char* known : keys) list += std::string(list.empty() ? "" : ", ") + "\"" + known + "\"";
