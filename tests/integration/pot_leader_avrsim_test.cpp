@@ -155,6 +155,7 @@ TEST(PotLeaderAvrsim, FollowsAMovingLeader) {
   std::mt19937 rng(20261218);
   std::uniform_real_distribution<double> q(-2.2, 2.2), g(0.0, 1.0);
   std::vector<double> previous(5, 0.0);
+  double previous_grip = 0.5;
   for (int pose = 0; pose < 6; ++pose) {
     std::vector<double> want(5);
     for (auto& v : want) v = q(rng);
@@ -176,8 +177,26 @@ TEST(PotLeaderAvrsim, FollowsAMovingLeader) {
     for (std::size_t j = 0; j < 5; ++j) moved = std::max(moved, std::abs(want[j] - previous[j]));
     EXPECT_GT(moved, 10 * cal.joints[0].rad_per_count);
     previous = want;
+    previous_grip = grip;
   }
   EXPECT_EQ(sink.errors().size(), 0u);
+  // The ADC pty refuses a bad line with the reason, and the pots stay where they were.
+  try {
+    sim.set_millivolts(9, 100);
+    ADD_FAILURE() << "channel 9 accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("refused: error: expected an ADC channel 0..7 in 'adc 9 100', got '9'"),
+              std::string::npos) << e.what();
+  }
+  try {
+    sim.set_millivolts(0, 5001);
+    ADD_FAILURE() << "5001 mV accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("expected millivolts 0..5000 (AVcc)"), std::string::npos) << e.what();
+  }
+  const auto seen = sink.samples().size();
+  ASSERT_TRUE(sink.wait_for(3s, [&](const auto& s, const auto&) { return s.size() >= seen + 10; }));
+  EXPECT_TRUE(matches(cal, sink.samples().back().sample, previous, previous_grip)) << "a refused line moved a pot";
 }
 
 TEST(PotLeaderAvrsim, SimulatorKilledIsADeviceErrorAndSamplesStop) {
