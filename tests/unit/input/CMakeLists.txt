@@ -26,3 +26,8 @@ if(TARGET telearm-bussim)
   target_include_directories(telearm_bus_leader_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
   target_compile_definitions(telearm_bus_leader_tests PRIVATE TELEARM_BUSSIM_EXE="$<TARGET_FILE:telearm-bussim>")
 endif()
+
+# ---- potentiometer leader: calibration file, conversion (label unit) ---------------------------
+telearm_test(telearm_pot_leader_tests LABELS unit
+  SOURCES pot_leader_calibration_test.cpp
+  LIBS telearm_input_pot_leader)
