@@ -226,7 +226,7 @@ TEST(SerialImuPty, SimulatorKilledMeansDisconnectedAndReported) {
   // whole window. (A measured window, not a wait for something.)
   const double cpu0 = cpu_seconds();
   const auto t0 = Clock::now();
-  sink.wait(500ms, [](const Samples&, const Errors&) { return false; });
+  sink.wait(1500ms, [](const Samples&, const Errors&) { return false; });
   const double wall_s = std::chrono::duration<double>(Clock::now() - t0).count();
   EXPECT_LT(cpu_seconds() - cpu0, 0.25 * wall_s);
   EXPECT_EQ(sink.errors().size(), 1u);  // the loss is reported once, the retries are not errors

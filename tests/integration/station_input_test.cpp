@@ -1,0 +1,218 @@
+// Issue 17's input sources through the whole station: a simulated potentiometer leader (our
+// leader firmware in simavr, its ADC pins set through telearm-avrsim's --adc-pty) drives the
+// follower (our follower firmware in a second simavr) through the engage guard, the ramp,
+// following, the clutch, the relative mapping with scaling and the stale stop; a serial IMU
+// (telearm-imu-sim on a real pty) turns the tool through the clutch. The checks are the
+// follower firmware's own telemetry (the measured pulses, through the calibration) and the
+// kinematics, not the station's intent alone.
+#include "cli/process_helpers.hpp"
+
+#include "telearm/input/pot_leader.hpp"
+#include "telearm/input/serial_imu.hpp"
+#include "telearm/model/builtin_models.hpp"
+#include "telearm/station/station.hpp"
+
+#include <signal.h>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <vector>
+
+namespace telearm::station {
+namespace {
+
+using namespace std::chrono_literals;
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+constexpr double kDeg = M_PI / 180;
+
+class StationInput : public ::testing::Test {
+ protected:
+  void start_station(std::unique_ptr<input::InputDevice> device, InputSource source, const RobotModel& model = thesis_5dof_model()) {
+    ::setenv("TELEARM_FIRMWARE_ELF", TELEARM_FIRMWARE_ELF, 1);
+    StationOptions o;
+    o.collision = false;
+    BackendOptions bo;
+    bo.self_exe = TELEARM_AVRSIM_EXE;  // telearm-avrsim is found next to it
+    station = std::make_unique<Station>(model, Calibration::thesis_default(model), make_backend("avrsim", bo), o);
+    station->add_input_device(source, std::move(device));
+    station->start(20s);
+    ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::idle && x.measured_valid; }, 20s))
+        << to_string(station->snapshot().state);
+    ok({{"type", "arm"}});
+    ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::armed; }, 5s));
+  }
+  void TearDown() override {
+    if (station) station->stop();
+  }
+  json send(const json& m) { return station->handle(m); }
+  void ok(const json& m) {
+    const json r = send(m);
+    ASSERT_TRUE(r.value("ok", false)) << m.dump() << " -> " << r.dump();
+  }
+  std::vector<double> q_commanded() const {
+    const StationSnapshot s = station->snapshot();
+    return {s.q_commanded_rad.begin(), s.q_commanded_rad.begin() + s.dof};
+  }
+  // The follower's measured joints (its firmware's telemetry) within tol of q (rad), at rest.
+  bool wait_measured(const std::vector<double>& q, double tol_rad, std::chrono::milliseconds timeout) {
+    return station->wait_for(
+        [&](const StationSnapshot& x) {
+          if (!x.measured_valid) return false;
+          for (std::size_t i = 0; i < q.size(); ++i)
+            if (std::abs(x.q_measured_rad[i] - q[i]) > tol_rad) return false;
+          return true;
+        },
+        timeout);
+  }
+  std::unique_ptr<Station> station;
+};
+
+input::PotLeaderSimOptions leader_sim_options() {
+  input::PotLeaderSimOptions o;
+  o.avrsim_exe = TELEARM_AVRSIM_EXE;
+  o.leader_elf = TELEARM_LEADER_FIRMWARE_ELF;
+  return o;
+}
+
+TEST_F(StationInput, PotLeaderEngagesOnlyWhenCloseRampsInFollowsClutchesScalesAndHoldsWhenStale) {
+  const input::PotLeaderCalibration cal = input::default_pot_leader_calibration();
+  input::PotLeaderSim leader(cal, leader_sim_options());
+  ASSERT_NO_FATAL_FAILURE(start_station(leader.make_device(), InputSource::leader));
+  const std::vector<double> q0 = q_commanded();
+  ASSERT_EQ(q0.size(), 5u);
+  std::array<double, 5> lq{};
+  auto set_leader = [&](std::initializer_list<double> offsets_deg) {
+    std::size_t i = 0;
+    for (double d : offsets_deg) {
+      lq[i] = q0[i] + d * kDeg;
+      ++i;
+    }
+    leader.set_angles(lq);
+  };
+  auto leader_seen = [&](const std::array<double, 5>& want) {  // the station has the leader's new pose
+    return station->wait_for(
+        [&](const StationSnapshot& x) {
+          (void)x;
+          const SourceSample s = station->inputs().latest(InputSource::leader);
+          if (!s.joints) return false;
+          for (std::size_t i = 0; i < 5; ++i)
+            if (std::abs(s.q.q[i] - want[i]) > 0.6 * kDeg) return false;
+          return true;
+        },
+        5s);
+  };
+
+  // The browser drives until the leader is selected; then the browser's jogs are refused.
+  set_leader({40, 0, 0, 0, 0});
+  ASSERT_TRUE(leader_seen(lq));
+  ok({{"type", "input_select"}, {"source", "leader"}});
+  json r = send({{"type", "joint_jog"}, {"deg_s", {10, 0, 0, 0, 0}}});
+  EXPECT_EQ(r.value("code", ""), "bad_state") << r.dump();
+  EXPECT_NE(r.value("error", "").find("the leader drives the arm"), std::string::npos) << r.dump();
+
+  // 40 degrees apart on joint 0: the engage guard refuses, naming the joint, and nothing moves.
+  r = send({{"type", "clutch"}, {"engaged", true}});
+  EXPECT_EQ(r.value("code", ""), "bad_state") << r.dump();
+  EXPECT_TRUE(r.value("error", "").find("differ by 39.") != std::string::npos || r.value("error", "").find("differ by 40.") != std::string::npos)
+      << r.dump();  // 40 degrees to the leader's half-count resolution
+  EXPECT_NE(r.value("error", "").find("at joint 0"), std::string::npos) << r.dump();
+  EXPECT_FALSE(station->wait_for([&](const StationSnapshot& x) { return std::abs(x.q_commanded_rad[0] - q0[0]) > 0.1 * kDeg; }, 400ms));
+
+  // 12 degrees apart: engages, ramps in no faster than the ramp speed (0.5 rad/s: 12 deg in
+  // >= 0.42 s), then follows; the follower's firmware reports the leader's pose.
+  set_leader({12, 0, -8, 0, 0});
+  ASSERT_TRUE(leader_seen(lq));
+  const auto t_engage = Clock::now();
+  r = send({{"type", "clutch"}, {"engaged", true}});
+  ASSERT_TRUE(r.value("ok", false)) << r.dump();
+  EXPECT_EQ(r.value("status", ""), "ramping");
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.input_status == input::FollowStatus::following; }, 5s));
+  EXPECT_GE(std::chrono::duration<double>(Clock::now() - t_engage).count(), 0.4);
+  ASSERT_TRUE(wait_measured({lq.begin(), lq.end()}, 1.5 * kDeg, 5s));
+  EXPECT_EQ(Station::state_to_json(station->snapshot(), station->model())["input"]["status"], "following");
+
+  // Moving the leader moves the follower (measured by its firmware).
+  set_leader({-15, 10, 5, 20, -30});
+  ASSERT_TRUE(wait_measured({lq.begin(), lq.end()}, 1.5 * kDeg, 8s));
+
+  // Disengaged, the leader moves freely and the follower stays.
+  ok({{"type", "clutch"}, {"engaged", false}});
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::hold; }, 3s));  // decelerated
+  const std::vector<double> q_held = q_commanded();
+  set_leader({0, 0, 0, 0, 0});
+  ASSERT_TRUE(leader_seen(lq));
+  EXPECT_FALSE(station->wait_for([&](const StationSnapshot& x) { return std::abs(x.q_commanded_rad[0] - q_held[0]) > 0.5 * kDeg; }, 400ms));
+
+  // The relative mapping at scale 0.5: engaging takes both poses as references (no jump,
+  // though they differ by 15 degrees now); 20 degrees on the leader are 10 on the follower.
+  ok({{"type", "input_select"}, {"source", "leader"}, {"mapping", "relative"}});
+  ok({{"type", "input_scale"}, {"source", "leader"}, {"scale", 0.5}});
+  ok({{"type", "clutch"}, {"engaged", true}});
+  EXPECT_FALSE(station->wait_for([&](const StationSnapshot& x) { return std::abs(x.q_commanded_rad[0] - q_held[0]) > 0.5 * kDeg; }, 300ms));
+  set_leader({20, 0, 0, 0, 0});
+  std::vector<double> want = q_held;
+  want[0] += 0.5 * 20 * kDeg;
+  ASSERT_TRUE(wait_measured(want, 1.5 * kDeg, 8s));
+
+  // The leader's simulator dies: within the stale window plus a cycle the follower stops
+  // following and holds (HOLD), and says why; it does not re-engage by itself.
+  ASSERT_EQ(::kill(leader.pid(), SIGKILL), 0);
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return !x.input_engaged && x.state == StationState::hold; }, 3s))
+      << to_string(station->snapshot().state);
+  const StationSnapshot s = station->snapshot();
+  EXPECT_NE(std::string(s.input_reason.data()).find("stale"), std::string::npos) << s.input_reason.data();
+  r = send({{"type", "clutch"}, {"engaged", true}});
+  EXPECT_EQ(r.value("code", ""), "bad_state") << r.dump();
+}
+
+TEST_F(StationInput, SerialImuTurnsTheToolThroughTheClutchAndStopsWhenItGoesSilent) {
+  // 20 deg/s of yaw about the IMU's vertical (NED: down), 50 lines a second.
+  const auto log = std::filesystem::temp_directory_path() / ("station_imu_" + std::to_string(::getpid()) + ".log");
+  telearm::testing::Background sim(std::string(TELEARM_IMU_SIM_EXE) + " --format quat --rate-hz 50 --yaw-deg-s 20", log.string());
+  const std::string pty = sim.read_line(10s);
+  ASSERT_EQ(pty.rfind("/dev/", 0), 0u) << pty;
+  ASSERT_NO_FATAL_FAILURE(start_station(input::make_serial_imu(pty, 115200), InputSource::imu));
+  ok({{"type", "mode"}, {"mode", "inverse"}});
+  ok({{"type", "input_select"}, {"source", "imu"}});
+  // The tool turns in place by the IMU's rotation since engaging, as far as the five-joint arm
+  // can (the turn's part about the tool's approach axis: the wrist's roll): the tool's commanded
+  // frame (FK of the commanded joints) turns, its point stays.
+  auto R = [](const StationSnapshot& x) {
+    Eigen::Matrix3d m;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) m(r, c) = x.T_base_tool_commanded.m[static_cast<std::size_t>(4 * r + c)];
+    return m;
+  };
+  auto p = [](const StationSnapshot& x) {
+    return Eigen::Vector3d(x.T_base_tool_commanded.m[3], x.T_base_tool_commanded.m[7], x.T_base_tool_commanded.m[11]);
+  };
+  const StationSnapshot before = station->snapshot();
+  ok({{"type", "clutch"}, {"engaged", true}});
+  ASSERT_TRUE(station->wait_for([&](const StationSnapshot& x) { return Eigen::AngleAxisd(R(x) * R(before).transpose()).angle() > 10 * kDeg; }, 5s));
+  const StationSnapshot turned = station->snapshot();
+  EXPECT_LT((p(turned) - p(before)).norm(), 2.0);
+  // About the tool's approach axis (z of the tool frame), the one turn a five-joint arm's wrist
+  // makes in place.
+  const Eigen::AngleAxisd turn(R(turned) * R(before).transpose());
+  EXPECT_GT(std::abs(turn.axis().dot(R(before).col(2))), 0.95) << turn.axis().transpose() << " vs approach " << R(before).col(2).transpose();
+  // Disengaged: the IMU keeps turning, the tool does not.
+  ok({{"type", "clutch"}, {"engaged", false}});
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::hold; }, 3s));
+  const StationSnapshot held = station->snapshot();
+  EXPECT_FALSE(station->wait_for([&](const StationSnapshot& x) { return Eigen::AngleAxisd(R(x) * R(held).transpose()).angle() > 0.5 * kDeg; }, 400ms));
+  // Engaged again, then the IMU goes silent: stale, the arm holds.
+  ok({{"type", "clutch"}, {"engaged", true}});
+  sim.stop();
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return !x.input_engaged && x.state == StationState::hold; }, 3s));
+  EXPECT_NE(std::string(station->snapshot().input_reason.data()).find("stale"), std::string::npos);
+  std::error_code ec;
+  std::filesystem::remove(log, ec);
+}
+
+}  // namespace
+}  // namespace telearm::station
