@@ -1,7 +1,8 @@
 # The `telearm` command line: one executable, one file per group of subcommands.
 add_executable(telearm main.cpp kinematics_commands.cpp recording_commands.cpp link_commands.cpp station_commands.cpp calibrate_command.cpp api_commands.cpp
-               devtools_commands.cpp resources.cpp serial_ports.cpp)
-target_link_libraries(telearm PRIVATE telearm_api telearm_kinematics telearm_station telearm_backends telearm_server telearm_link CLI11::CLI11 fmt::fmt nlohmann_json::nlohmann_json)
+               devtools_commands.cpp input_options.cpp resources.cpp serial_ports.cpp)
+target_link_libraries(telearm PRIVATE telearm_api telearm_kinematics telearm_station telearm_backends telearm_server telearm_link
+                      telearm_input_pot_leader telearm_input_bus telearm_input_imu CLI11::CLI11 fmt::fmt nlohmann_json::nlohmann_json)
 # The camera view (telearm run --camera) when the FFmpeg libraries were found (src/telearm/camera).
 if(TARGET telearm_camera)
   target_link_libraries(telearm PRIVATE telearm_camera)

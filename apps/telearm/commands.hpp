@@ -60,7 +60,15 @@ struct StationCliOptions {
   // Bus servos (feetech:DEV, dynamixel:DEV, bussim): docs/bus-servos.md.
   unsigned bus_baud = 1'000'000;
   std::string bus_model, bus_ids, bus_centers, bus_dirs, bussim_args;
+  // Input devices (docs/input.md): a leader arm and a serial IMU (apps/telearm/input_options.cpp).
+  std::string leader, leader_calibration, leader_ids, imu;
+  unsigned leader_baud = 0;  // 0: the kind's usual (115200 our leader firmware, 1000000 bus servos)
 };
+/// The leader and IMU options (add_station_options calls it).
+void add_input_options(CLI::App* cmd, StationCliOptions& o);
+/// The devices those options name, added to the station before it starts (throws
+/// std::invalid_argument for a malformed option, naming it).
+void add_input_devices(station::Station& station, const StationCliOptions& o);
 void add_station_options(CLI::App* cmd, StationCliOptions& o);
 std::unique_ptr<station::Station> make_station(const StationCliOptions& o);
 

@@ -114,6 +114,7 @@ void add_station_options(CLI::App* cmd, StationCliOptions& o) {
   cmd->add_option("--bus-centers", o.bus_centers, "Bus servos: per channel the tick at servo 90 deg, comma-separated (default 2048 each)");
   cmd->add_option("--bus-dirs", o.bus_dirs, "Bus servos: per channel 1, or -1 for a servo whose ticks fall as its angle grows");
   cmd->add_option("--bussim-args", o.bussim_args, "bussim: more telearm-bussim options, e.g. \"--drop 0.05 --seed 3\" (fault injection)");
+  add_input_options(cmd, o);
 }
 
 namespace {
@@ -205,7 +206,9 @@ std::unique_ptr<station::Station> make_station(const StationCliOptions& o) {
     if (!parent.empty()) std::filesystem::create_directories(parent);
     so.recording_db = o.db;
   }
-  return std::make_unique<station::Station>(std::move(model), std::move(cal), station::make_backend(robot, bo), so, std::move(scene));
+  auto st = std::make_unique<station::Station>(std::move(model), std::move(cal), station::make_backend(robot, bo), so, std::move(scene));
+  add_input_devices(*st, o);
+  return st;
 }
 
 namespace {

@@ -79,6 +79,42 @@ TEST(RunAccess, BadTlsOptionsSayWhy) {
   fs::remove_all(d);
 }
 
+// The input devices' options (docs/input.md): each malformed one is refused before anything
+// starts, naming the option, what was expected and what came; a device that cannot be opened
+// stops the start with its path.
+TEST(RunInput, BadLeaderAndImuOptionsSayWhatWasExpected) {
+  const fs::path d = temp_dir("input");
+  const std::pair<std::string, std::string> cases[] = {
+      {"--leader bogus", "--leader: expected avrsim, serial:DEV, feetech:DEV or dynamixel:DEV, got 'bogus'"},
+      {"--leader serial:", "--leader serial:: expected a device after the colon"},
+      {"--imu /dev/x", "--imu: expected serial:DEV[@BAUD], got '/dev/x'"},
+      {"--imu serial:/dev/x@fast", "expected a baud rate after '@', got 'fast'"},
+      {"--leader-ids 1", "need --leader"},
+      {"--leader feetech:/dev/x --leader-ids 1,300", "--leader-ids: expected servo ids 0..252 separated by commas, got '1,300'"},
+      {"--leader avrsim --leader-calibration /nonexistent/leader.json", "--leader-calibration: "},
+      {"--leader serial:/nonexistent/tty", "/nonexistent/tty"},
+      {"--imu serial:/nonexistent/imu", "/nonexistent/imu"},
+  };
+  for (const auto& [args, want] : cases) {
+    const auto r = run_command_env("", run_args(d) + " " + args);
+    EXPECT_NE(r.exit_code, 0) << args;
+    EXPECT_NE(r.err.find(want), std::string::npos) << args << ": " << r.err;
+    EXPECT_EQ(r.out.find("http://"), std::string::npos) << args << ": the station started: " << r.out;
+  }
+  fs::remove_all(d);
+}
+
+TEST(RunInput, TheSimulatedLeaderStartsWithTheStationAndSaysHowToMoveIt) {
+  const fs::path d = temp_dir("leader");
+  Background st(run_args(d) + " --leader avrsim", (d / "err.txt").string());
+  const std::string link = st.read_line(std::chrono::seconds(30));
+  ASSERT_EQ(link.rfind("http://127.0.0.1:", 0), 0U) << link << telearm::testing::slurp(d / "err.txt");
+  EXPECT_NE(telearm::testing::slurp(d / "err.txt").find("simulated leader arm: set its pots with lines 'adc CH MILLIVOLTS' on "), std::string::npos)
+      << telearm::testing::slurp(d / "err.txt");
+  EXPECT_EQ(st.stop(), 0);
+  fs::remove_all(d);
+}
+
 TEST(RunAccess, TlsOnAllInterfacesWithTheSelfSignedPairAndItsPrintedFingerprint) {
   const fs::path d = temp_dir("tls");
   const fs::path tls_dir = d / "tls";

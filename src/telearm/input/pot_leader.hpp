@@ -159,6 +159,8 @@ class PotLeaderSim {
   /// The leader's serial pty (open it through transport_factory(), not by path).
   [[nodiscard]] const std::string& pty() const;
   [[nodiscard]] pid_t pid() const;
+  /// Its --adc-pty: lines "adc CH MILLIVOLTS" move the simulated pots (answered "ok" or "error: ...").
+  [[nodiscard]] const std::string& adc_pty() const noexcept { return adc_link_; }
   [[nodiscard]] link::TransportFactory transport_factory() const;
   /// A PotLeader on this simulator with the same calibration.
   [[nodiscard]] std::unique_ptr<PotLeader> make_device(PotLeaderOptions options = {}) const;
