@@ -140,8 +140,8 @@ if(TELEARM_FIRMWARE_ELF)
     if(TARGET telearm-imu-sim)
       telearm_test(station_input_test LABELS integration
         SOURCES station_input_test.cpp
-        LIBS telearm_input_pot_leader telearm_input_imu telearm_station telearm_backends)
-      target_include_directories(station_input_test PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+        LIBS telearm_input_pot_leader telearm_input_imu telearm_input_bus telearm_bus telearm_station telearm_backends util)
+      target_include_directories(station_input_test PRIVATE ${PROJECT_SOURCE_DIR}/tests ${PROJECT_SOURCE_DIR}/tests/support)
       target_compile_definitions(station_input_test PRIVATE TELEARM_AVRSIM_EXE="$<TARGET_FILE:telearm-avrsim>"
         TELEARM_FIRMWARE_ELF="${TELEARM_FIRMWARE_ELF}" TELEARM_LEADER_FIRMWARE_ELF="${TELEARM_LEADER_FIRMWARE_ELF}"
         TELEARM_IMU_SIM_EXE="$<TARGET_FILE:telearm-imu-sim>")

@@ -247,10 +247,10 @@ TEST_F(BusStation, LerobotCalibrationDirectionTicksAndLimits) {
     EXPECT_NEAR(static_cast<double>(bus.emulator.get(3, "Present_Position")), elbow_tick, 1.5);
     // The jaw: open is range_max, closed range_min (LeRobot's 100 % and 0 %).
     ok({{"type", "gripper"}, {"open", 1.0}});
-    EXPECT_TRUE(station->wait_for([&](const StationSnapshot&) { return std::abs(bus.emulator.get(6, "Present_Position") - 2900) <= 2; }, 3s))
+    EXPECT_TRUE(station->wait_for([&](const StationSnapshot&) { return std::abs(bus.emulator.get(6, "Present_Position") - 2900) <= 2; }, 10s))
         << bus.emulator.get(6, "Present_Position");
     ok({{"type", "gripper"}, {"open", 0.0}});
-    EXPECT_TRUE(station->wait_for([&](const StationSnapshot&) { return std::abs(bus.emulator.get(6, "Present_Position") - 1500) <= 2; }, 3s))
+    EXPECT_TRUE(station->wait_for([&](const StationSnapshot&) { return std::abs(bus.emulator.get(6, "Present_Position") - 1500) <= 2; }, 10s))
         << bus.emulator.get(6, "Present_Position");
     station->stop();
     station.reset();

@@ -7,6 +7,9 @@
 // kinematics, not the station's intent alone.
 #include "cli/process_helpers.hpp"
 
+#include "emulated_bus.hpp"
+
+#include "telearm/input/bus_leader.hpp"
 #include "telearm/input/pot_leader.hpp"
 #include "telearm/input/serial_imu.hpp"
 #include "telearm/model/builtin_models.hpp"
@@ -168,6 +171,57 @@ TEST_F(StationInput, PotLeaderEngagesOnlyWhenCloseRampsInFollowsClutchesScalesAn
   EXPECT_NE(std::string(s.input_reason.data()).find("stale"), std::string::npos) << s.input_reason.data();
   r = send({{"type", "clutch"}, {"engaged", true}});
   EXPECT_EQ(r.value("code", ""), "bad_state") << r.dump();
+}
+
+// An unpowered bus-servo arm (six emulated Feetech STS3215 on a real pty; their positions set
+// "by hand" while their torque is off) leads the follower (the firmware's logic: the sim backend).
+TEST_F(StationInput, BusLeaderDrivesTheFollowerAndASilentServoStopsIt) {
+  bus::EmulatorOptions eo;
+  eo.protocol = bus::Protocol::feetech;
+  eo.model = "sts3215";
+  eo.ids = {1, 2, 3, 4, 5, 6};
+  telearm::testing::EmulatedBus rig(eo);
+  input::BusLeaderOptions lo;
+  lo.reply_timeout = 50ms;  // a busy machine's pty
+  const RobotModel model = thesis_5dof_model();
+  StationOptions o;
+  o.collision = false;
+  station = std::make_unique<Station>(model, Calibration::thesis_default(model), make_backend("sim", {}), o);
+  station->add_input_device(InputSource::leader, input::make_bus_leader(rig.pty, lo));
+  station->start(10s);
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::idle; }, 10s));
+  ok({{"type", "arm"}});
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::armed; }, 5s));
+  const std::vector<double> q0 = q_commanded();
+  // The default leader map: tick 2048 = 0 rad, 4096 ticks a turn (docs/input-bus.md).
+  auto set_leader = [&](const std::vector<double>& q) {
+    for (std::size_t i = 0; i < 5; ++i) rig.emulator.set_present_position(static_cast<std::uint8_t>(i + 1), std::lround(2048 + q[i] * 4096 / (2 * M_PI)));
+    rig.emulator.set_present_position(6, 2048);
+  };
+  std::vector<double> q = q0;
+  q[1] += 6 * kDeg;
+  q[3] -= 9 * kDeg;
+  set_leader(q);
+  ok({{"type", "input_select"}, {"source", "leader"}});
+  ASSERT_TRUE(station->wait_for([&](const StationSnapshot&) {
+    const SourceSample x = station->inputs().latest(InputSource::leader);
+    return x.joints && std::abs(x.q.q[3] - q[3]) < 0.2 * kDeg;
+  }, 5s));
+  ok({{"type", "clutch"}, {"engaged", true}});
+  ASSERT_TRUE(wait_measured(q, 0.5 * kDeg, 8s));
+  q[0] += 20 * kDeg;
+  q[2] += 10 * kDeg;
+  set_leader(q);
+  ASSERT_TRUE(wait_measured(q, 0.5 * kDeg, 8s));
+  // Servo 3 stops answering: the leader drops its samples (never half a pose), the stream goes
+  // stale and the follower holds.
+  bus::EmulatorOptions faults = eo;
+  faults.silent_id = 3;
+  rig.emulator.set_faults(faults);
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return !x.input_engaged && x.state == StationState::hold; }, 5s))
+      << to_string(station->snapshot().state) << " " << station->snapshot().input_reason.data();
+  EXPECT_NE(std::string(station->snapshot().input_reason.data()).find("stale"), std::string::npos);
+  EXPECT_GE(station->inputs().info(InputSource::leader).device_errors, 1u);
 }
 
 TEST_F(StationInput, SerialImuTurnsTheToolThroughTheClutchAndStopsWhenItGoesSilent) {
