@@ -3,9 +3,9 @@
 # fk/kdl. bench_kinematics.cpp provides main(). Run with --benchmark_format=json.
 find_package(benchmark REQUIRED)
 find_package(orocos_kdl REQUIRED)
-add_executable(telearm_bench bench_kinematics.cpp bench_protocol.cpp bench_teleop.cpp bench_ik_numeric.cpp bench_link.cpp bench_station.cpp bench_server.cpp bench_estop.cpp bench_bus.cpp bench_planning.cpp bench_remote.cpp)
+add_executable(telearm_bench bench_kinematics.cpp bench_protocol.cpp bench_teleop.cpp bench_ik_numeric.cpp bench_link.cpp bench_station.cpp bench_server.cpp bench_estop.cpp bench_bus.cpp bench_planning.cpp bench_remote.cpp bench_input.cpp)
 target_include_directories(telearm_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/support ${PROJECT_SOURCE_DIR}/tests/unit/server ${orocos_kdl_INCLUDE_DIRS})
-target_link_libraries(telearm_bench PRIVATE telearm_kinematics telearm_motion telearm_planning telearm_station telearm_backends telearm_protocol telearm_link telearm_bus telearm_server Boost::boost Boost::system OpenSSL::SSL OpenSSL::Crypto
+target_link_libraries(telearm_bench PRIVATE telearm_kinematics telearm_motion telearm_planning telearm_station telearm_backends telearm_protocol telearm_link telearm_bus telearm_server telearm_input_pot_leader Boost::boost Boost::system OpenSSL::SSL OpenSSL::Crypto
                                             ${orocos_kdl_LIBRARIES} benchmark::benchmark fmt::fmt)
 telearm_warnings(telearm_bench)
 # link/ack_rate_avrsim runs the built firmware in the built simulator (skipped if either is missing).
