@@ -9,6 +9,7 @@ import { CameraPanel, type CameraInfoView } from './camera_panel';
 import { CspacePanel } from './cspace_panel';
 import { Connection, stationUrl } from './conn';
 import { ControlBar } from './control_bar';
+import { InputPanel } from './input_panel';
 import { JogInput } from './jog_input';
 import { JointsPanel } from './joints_panel';
 import { LinkPanel, type LinkView } from './link_panel';
@@ -16,6 +17,7 @@ import { MessagesPanel, type Note } from './messages_panel';
 import { ModePanel } from './mode_panel';
 import { ObjectsPanel } from './objects_panel';
 import { OverlaysPanel } from './overlays_panel';
+import { PhoneTilt } from './phone_tilt';
 import { PlanView, type PlanViewInfo } from './plan_view';
 import { PlanningPanel } from './planning_panel';
 import { Plots } from './plots';
@@ -24,6 +26,7 @@ import { RecordingPanel } from './recording_panel';
 import type { MeshGeometryInfo, ShapeBox, VisualsStatus } from './robot_visuals';
 import { ScenePanel } from './scene_panel';
 import { StatusPanel } from './status_panel';
+import { TouchJog } from './touch_jog';
 import type { CspaceSlice, IkBranch, LinkReport, Msg, Plan, Reply, SceneDoc, StateMsg, Welcome } from './types';
 import { $ } from './ui';
 import { View3D } from './view3d';
@@ -31,6 +34,7 @@ import { WaypointsPanel } from './waypoints_panel';
 
 // ---------------------------------------------------------------- connection, view, panels
 const conn = new Connection(stationUrl());
+let lastSampleRefusal = '';
 const view = new View3D($('view'));
 const planView = new PlanView(view);
 const plots = new Plots($('plots'));
@@ -40,6 +44,13 @@ view.onMeshFailure = (f) => note(`mesh ${f.path || '(no filename)'} of link ${f.
 conn.onReply = (msg, r) => {
   // A stale motion input is counted in the link badge (conn.staleInputs), not one note per jog.
   if (!r.ok && r.code === 'stale_input') return;
+  // The phone's samples stream at the sensor's rate: a refusal is noted when its reason changes, not 60 times a second.
+  if (msg.type === ('input_sample' as string)) {
+    const why = r.ok ? '' : `${r.code ?? 'error'}${r.error ? ' — ' + r.error : ''}`;
+    if (why && why !== lastSampleRefusal) note(`input_sample: ${why}`, 'error');
+    lastSampleRefusal = why;
+    return;
+  }
   if (!r.ok && msg.type !== 'heartbeat') note(`${msg.type}: ${r.code ?? 'error'}${r.error ? ' — ' + r.error : ''}`, 'error');
   // Mode planned: a tool pose or joint target planned a path and runs it; the panel shows it.
   if (r.ok && r.plan && (msg.type === 'tool_pose' || msg.type === 'joint_target' || msg.type === 'play')) planning.setPlan(r.plan as Plan, true);
@@ -59,7 +70,12 @@ const objects = new ObjectsPanel(app, scene);
 const waypoints = new WaypointsPanel(app);
 const recording = new RecordingPanel(app);
 const calibration = new CalibrationPanel({ send: (m) => app.send(m), note, welcome: () => conn.welcome });
-new JogInput(app, joints, () => bar.estop());
+const touch = new TouchJog(() => bar.estop());
+const jog = new JogInput(app, joints, () => bar.estop(), touch);
+const input = new InputPanel(app);
+const tilt = new PhoneTilt(app, () => touch.deadman, $<HTMLButtonElement>('phone-tilt'));
+touch.onDeadman = () => tilt.onDeadman();
+input.onSource = (s) => tilt.onSourceChanged(s);
 const link = new LinkPanel(conn);
 let camera: CameraPanel | null = null;
 conn.onLink = (l) => {
@@ -75,7 +91,8 @@ interface TelearmGlobal { readonly lastState: StateMsg | null; readonly welcome:
   meshGeometry(i: number): MeshGeometryInfo | null; readonly renderInfo: { triangles: number; calls: number; pixelRatio: number };
   readonly planView: PlanViewInfo; ghostFrames(q_deg: number[]): number[][] | null; readonly plan: Plan | null; readonly branches: IkBranch[]; readonly slice: CspaceSlice | null;
   readonly link: LinkReport | null; readonly linkView: LinkView; readonly stateAgeMs: number | null; readonly staleInputs: number; readonly camera: CameraInfoView | null;
-  readonly ghostOn: boolean; onLinkReport(l: LinkReport): void }
+  readonly ghostOn: boolean; onLinkReport(l: LinkReport): void;
+  readonly input: { touch: TouchJog['info']; tilt: PhoneTilt['info']; jogTicks: number; pad: JogInput['pad'] } }
 const api: TelearmGlobal = {
   get lastState() { return conn.lastState; },
   get welcome() { return conn.welcome; },
@@ -121,6 +138,8 @@ const api: TelearmGlobal = {
   get ghostOn() { return view.overlays.ghost; },
   /** Feeds a link report through the page's rules as if the station had sent it (tests of the ghost default). */
   onLinkReport: (l: LinkReport) => conn.onLink(l),
+  /** The operator inputs as the page reads them: touch controls, phone tilt, jog ticks run, the gamepad after its dead zones. */
+  get input() { return { touch: touch.info, tilt: tilt.info, jogTicks: jog.ticks, pad: jog.pad }; },
   /** The last 3D render's triangles and draw calls (three's renderer.info), and the canvas's pixel ratio. */
   get renderInfo() {
     const r = view.renderer.info.render;
@@ -138,6 +157,7 @@ conn.onWelcome = (w) => {
   modelFrames = -1;
   objects.onWelcome(w);
   modes.onWelcome(w);
+  input.onWelcome(w);
   planning.onWelcome(w);
   cspace.onWelcome(w);
   planView.setModel(w.model.joints.map((j, i) => j.frame ?? i), w.model.gripper_joint?.frame ?? -1,
@@ -154,6 +174,7 @@ conn.onState = (st) => { plots.add(st); calibration.onState(st); };
 function updateDom(st: StateMsg): void {
   status.render(st, statesPerS);
   modes.render(st);
+  input.render(st);
   bar.render(st);
   recording.render(st);
   joints.render(st);

@@ -1,0 +1,85 @@
+// "Input": which source drives the arm (the page itself, a leader arm, an IMU, the phone), the
+// clutch (Engage / Disengage), the selected source's motion scale and the station's read-out of
+// it: status, why it last let go, the leader's disagreement, each source's sample age.
+import type { App } from './app';
+import { sendInput, type InputSourceName, type InputState, type InputWelcome } from './input_types';
+import { $, Throttle, fmt, setHtml } from './ui';
+import type { Msg, StateMsg, Welcome } from './types';
+
+const SOURCE_TITLES: Record<string, string> = {
+  browser: 'This page: keys, gamepad, touch jog, sliders and the gizmo',
+  leader: 'A leader arm: the follower copies its joints while engaged',
+  imu: 'An IMU: the tool turns with it while engaged',
+  phone: 'This phone\'s orientation sensor (Phone tilt): the deadman is the clutch',
+};
+
+export class InputPanel {
+  private info: InputWelcome | null = null;
+  private scaleDragging = false;
+  private readonly scaleOut: Throttle;
+  onSource: (source: string) => void = () => {};
+  private lastSource = '';
+
+  constructor(private readonly app: App) {
+    // The scale at most 10 times a second while dragged, the last value on release.
+    this.scaleOut = new Throttle(100, (m) => void app.send(m));
+    const scale = $<HTMLInputElement>('input-scale');
+    scale.addEventListener('input', () => {
+      this.scaleDragging = true;
+      $('input-scale-val').textContent = Number(scale.value).toFixed(2);
+      const source = (app.conn.lastState as (StateMsg & { input?: InputState }) | null)?.input?.source ?? 'browser';
+      this.scaleOut.push({ type: 'input_scale', source, scale: Number(scale.value) } as unknown as Msg);  // input_types.ts: sendInput
+    });
+    scale.addEventListener('change', () => { this.scaleOut.flush(); this.scaleDragging = false; });
+    $('input-engage').onclick = () => {
+      const engaged = (app.conn.lastState as (StateMsg & { input?: InputState }) | null)?.input?.engaged ?? false;
+      void sendInput(app, { type: 'clutch', engaged: !engaged });
+    };
+  }
+
+  onWelcome(w: Welcome): void {
+    this.info = (w as Welcome & { input?: InputWelcome }).input ?? null;
+    const box = $('input-sources');
+    box.innerHTML = '';
+    const has = !!this.info?.sources?.length;
+    $('input-none').hidden = has;
+    $('input-controls').hidden = !has;
+    if (!this.info || !has) return;
+    const scale = $<HTMLInputElement>('input-scale');
+    scale.min = String(this.info.scale_min);
+    scale.max = String(this.info.scale_max);
+    for (const name of this.info.sources) {
+      const b = document.createElement('button');
+      b.dataset.source = name;
+      b.dataset.testid = `input-source-${name}`;
+      b.textContent = name;
+      b.title = SOURCE_TITLES[name] ?? name;
+      b.onclick = () => void sendInput(this.app, { type: 'input_select', source: name as InputSourceName });
+      box.appendChild(b);
+    }
+  }
+
+  render(st: StateMsg): void {
+    const inp = (st as StateMsg & { input?: InputState }).input;
+    if (!inp) { setHtml('input-status', this.info ? 'input: waiting for the station\'s input state' : ''); return; }
+    if (inp.source !== this.lastSource) { this.lastSource = inp.source; this.onSource(inp.source); }
+    document.querySelectorAll<HTMLButtonElement>('#input-sources button').forEach((b) => b.classList.toggle('active', b.dataset.source === inp.source));
+    const engage = $<HTMLButtonElement>('input-engage');
+    engage.textContent = inp.engaged ? 'Disengage' : 'Engage';
+    engage.classList.toggle('warn', inp.engaged);
+    // The page's own input has no clutch; the phone's clutch is its deadman (hold to move).
+    engage.disabled = inp.source === 'browser' || inp.source === 'phone';
+    engage.title = inp.source === 'browser' ? 'The page\'s own input needs no clutch'
+      : inp.source === 'phone' ? 'The phone\'s clutch is the HOLD TO MOVE button' : 'Engage: take the device\'s pose now as the reference (the arm does not jump)';
+    if (!this.scaleDragging) {
+      $<HTMLInputElement>('input-scale').value = String(inp.scale);
+      $('input-scale-val').textContent = fmt(inp.scale, 2);
+    }
+    const parts = [`<b>${inp.source}</b>`, inp.engaged ? 'engaged' : 'not engaged', inp.status];
+    if (inp.reason) parts.push(`last let go: ${inp.reason}`);
+    if (inp.source === 'leader' && inp.error_deg !== undefined) parts.push(`leader−follower ${fmt(inp.error_deg, 1)}°`);
+    setHtml('input-status', parts.join(' · '));
+    setHtml('input-source-list', (inp.sources ?? []).map((s) =>
+      `<span class="${s.available ? 'src-ok' : 'src-off'}" data-testid="input-src-${s.name}">${s.name} ${s.available ? '✓' : '✗'}${s.age_ms !== undefined ? ` ${fmt(s.age_ms, 0)} ms` : ''}</span>`).join(' · '));
+  }
+}
