@@ -143,17 +143,24 @@ export async function openUi(browser, url, { viewport = { width: 1400, height: 9
 
 /**
  * An init script (openUi's initScript): navigator.getGamepads returns one connected pad,
- * window.__pad, whose axes the test sets with setGamepadAxes. Chromium headless has no gamepad.
+ * window.__pad, whose axes and buttons the test sets with setGamepadAxes and setGamepadButtons. Chromium headless has no gamepad.
  */
 export function installSyntheticGamepad() {
   const pad = { id: 'telearm-e2e synthetic pad', index: 0, connected: true, mapping: 'standard', timestamp: 0,
-    axes: [0, 0, 0, 0], buttons: [], vibrationActuator: null };
+    axes: [0, 0, 0, 0], buttons: Array.from({ length: 17 }, () => ({ pressed: false, touched: false, value: 0 })), vibrationActuator: null };
   window.__pad = pad;
   Object.defineProperty(navigator, 'getGamepads', { configurable: true, value: () => [pad, null, null, null] });
 }
 
 export const setGamepadAxes = (page, axes) =>
   page.evaluate((axes) => { window.__pad.axes = axes; window.__pad.timestamp = performance.now(); }, axes);
+
+/** Sets the synthetic pad's buttons (standard mapping index → value 0..1; pressed above 0.5), e.g. { 4: 1 } holds LB, the deadman. */
+export const setGamepadButtons = (page, values) =>
+  page.evaluate((values) => {
+    for (const [i, v] of Object.entries(values)) window.__pad.buttons[Number(i)] = { pressed: v > 0.5, touched: v > 0, value: v };
+    window.__pad.timestamp = performance.now();
+  }, values);
 
 /**
  * Every error the page showed or got: error notes of the messages panel (window.telearm.notes,

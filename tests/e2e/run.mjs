@@ -9,7 +9,7 @@ import fs from 'node:fs';
 import http from 'node:http';
 import os from 'node:os';
 import path from 'node:path';
-import { startStation, launchBrowser, openUi, lastPulses, sleep, repoRoot, webDir, installSyntheticGamepad, setGamepadAxes, pageErrors } from './lib.mjs';
+import { startStation, launchBrowser, openUi, lastPulses, sleep, repoRoot, webDir, installSyntheticGamepad, setGamepadAxes, setGamepadButtons, pageErrors } from './lib.mjs';
 import { pointsToSurface } from './mesh_distance.mjs';
 
 const artifacts = process.env.TELEARM_E2E_ARTIFACTS ?? path.join(repoRoot, 'build', 'e2e-artifacts');
@@ -883,15 +883,17 @@ async function holdKeys(page, keys, until, what, timeout = 4000) {
   return { start, end: await state(page) };
 }
 
-/** Like holdKeys, with the synthetic gamepad's axes deflected instead; they return to 0 after. */
+/** Like holdKeys, with the synthetic gamepad's axes deflected and LB (the deadman) held instead; both return to rest after. */
 async function holdPad(page, axes, until, what, timeout = 4000) {
   await waitSettled(page);
   const start = await state(page);
+  await setGamepadButtons(page, { 4: 1 });
   await setGamepadAxes(page, axes);
   try {
     await waitUntilState(page, until, start, timeout, what);
   } finally {
     await setGamepadAxes(page, [0, 0, 0, 0]);
+    await setGamepadButtons(page, { 4: 0 });
   }
   return { start, end: await state(page) };
 }

@@ -1,0 +1,235 @@
+// Browser tests of the operator inputs on the page (ctest e2e_input, label e2e), against the real
+// `telearm run --robot avrsim`: the touch layout on an emulated phone (390×844, touch, pixel ratio
+// 3) with its hold-to-move deadman, joystick, z slider, twist pad and big E-STOP; the phone's
+// orientation (synthetic deviceorientation events) through the station's "phone" source; the
+// gamepad (a synthetic pad in the standard mapping) with its dead zones and LB deadman; the Input
+// panel's controls. Touches are real touch events (CDP Input.dispatchTouchEvent), several fingers
+// at once. Env: as run.mjs (TELEARM_EXE, TELEARM_E2E_ARTIFACTS, TELEARM_E2E_ONLY).
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import fs from 'node:fs';
+import path from 'node:path';
+import { startStation, launchBrowser, repoRoot, webDir, installSyntheticGamepad, setGamepadAxes, setGamepadButtons, pageErrors } from './lib.mjs';
+
+const artifacts = process.env.TELEARM_E2E_ARTIFACTS ?? path.join(repoRoot, 'build', 'e2e-artifacts');
+fs.mkdirSync(artifacts, { recursive: true });
+const only = process.env.TELEARM_E2E_ONLY ?? '';
+let browser;
+
+before(async () => {
+  assert.ok(fs.existsSync(path.join(webDir, 'index.html')), `${webDir}/index.html missing: build the UI first (cmake target telearm_web, or npm run build in web/)`);
+  browser = await launchBrowser();
+});
+after(async () => { await browser?.close(); });
+
+const PHONE = { viewport: { width: 390, height: 844 }, isMobile: true, hasTouch: true, deviceScaleFactor: 3 };
+const DESKTOP = { viewport: { width: 1400, height: 900 } };
+
+/** A case with its own station and one page (contextOptions: the emulated device); artifacts on failure. */
+function e2e(name, fn, { timeout = 90000, contextOptions = DESKTOP, initScript = null } = {}) {
+  const slug = `input-${name.replace(/[^a-z0-9]+/gi, '-').replace(/^-|-$/g, '').toLowerCase()}`;
+  test(name, { timeout, skip: only && !name.includes(only) ? `TELEARM_E2E_ONLY=${only}` : false }, async () => {
+    const station = await startStation({ name: slug, artifacts });
+    const consoleLog = [];
+    const context = await browser.newContext(contextOptions);
+    if (initScript) await context.addInitScript(initScript);
+    const page = await context.newPage();
+    page.on('console', (m) => { if (m.type() === 'error') consoleLog.push(`console.error: ${m.text()}`); });
+    page.on('pageerror', (e) => consoleLog.push(`pageerror: ${e.message}`));
+    try {
+      // 3D at half the pixel ratio: no pixels are checked, and software WebGL at 3× takes the CPU the simulator needs.
+      const resp = await page.goto(`${station.url}&pr=0.5`);
+      assert.equal(resp?.status(), 200, `GET ${station.url} → ${resp?.status()}`);
+      await waitFor(page, () => window.telearm && window.telearm.welcome && window.telearm.lastState, null, 15000, 'welcome and a first state');
+      await fn({ page, context, station, consoleLog, shot: (tag) => page.screenshot({ path: path.join(artifacts, `${slug}-${tag}.png`) }) });
+    } catch (e) {
+      await page.screenshot({ path: path.join(artifacts, `${slug}-failure.png`) }).catch(() => {});
+      if (consoleLog.length) fs.writeFileSync(path.join(artifacts, `${slug}.console.txt`), consoleLog.join('\n') + '\n');
+      throw e;
+    } finally {
+      await context.close().catch(() => {});
+      await station.stop();
+    }
+  });
+}
+
+// ------------------------------------------------------------------ helpers
+const tid = (page, id) => page.locator(`[data-testid="${id}"]`);
+const state = (page) => page.evaluate(() => window.telearm.lastState);
+
+async function waitFor(page, fn, arg, timeout = 10000, what = 'condition') {
+  try {
+    await page.waitForFunction(fn, arg, { timeout, polling: 10 });
+  } catch (e) {
+    const st = await state(page).catch(() => null);
+    throw new Error(`timed out after ${timeout} ms waiting for ${what}; station ${st?.state}, mode ${st?.mode}, input ${JSON.stringify(st?.input)}\n${e.message}`);
+  }
+}
+const waitStationState = (page, s, timeout = 10000) => waitFor(page, (s) => window.telearm.lastState?.state === s, s, timeout, `station state ${s}`);
+
+async function arm(page) {
+  await waitFor(page, () => window.telearm.lastState?.lease?.you === true, null, 5000, 'the lease (auto-take on load)');
+  await waitFor(page, () => ['IDLE', 'ARMED', 'HOLD', 'MOVING'].includes(window.telearm.lastState?.state), null, 20000, 'the station ready (IDLE)');
+  await tid(page, 'arm').click();
+  await waitFor(page, () => ['ARMED', 'MOVING', 'HOLD'].includes(window.telearm.lastState?.state), null, 10000, 'ARMED after the Arm button');
+}
+
+async function setMode(page, mode) {
+  await tid(page, `mode-${mode}`).click();
+  await waitFor(page, (m) => window.telearm.lastState?.mode === m, mode, 5000, `mode ${mode}`);
+}
+
+/** Commanded and measured agree within 1° and hold still for 200 ms. */
+async function waitSettled(page, timeout = 10000) {
+  await page.evaluate(() => { window.__settle = { q: null, since: 0 }; });
+  await waitFor(page, () => {
+    const st = window.telearm.lastState, w = window.__settle;
+    const ok = st.q_commanded_deg.every((q, i) => Math.abs(q - st.q_measured_deg[i]) < 1);
+    const same = w.q && w.q.every((q, i) => Math.abs(q - st.q_commanded_deg[i]) < 0.05);
+    if (!ok || !same) { w.q = st.q_commanded_deg.slice(); w.since = performance.now(); return false; }
+    return performance.now() - w.since > 200;
+  }, null, timeout, 'the arm settled');
+}
+
+const toolOf = (st) => { const f = st.frames_commanded.at(-1); return [f[3], f[7], f[11]]; };
+/** The commanded tool frame's rotation (row-major 3×3). */
+const rotOf = (st) => { const f = st.frames_commanded.at(-1); return [[f[0], f[1], f[2]], [f[4], f[5], f[6]], [f[8], f[9], f[10]]]; };
+
+/**
+ * A "nothing moves" check with a deadline, not a sleep: waits until the page has run `ticks` more
+ * jog ticks and received `states` more states since `since`, then returns what was sent meanwhile.
+ */
+async function afterTicks(page, since, ticks = 12, states = 12) {
+  await waitFor(page, ([t0, s0, n, m]) => window.telearm.input.jogTicks >= t0 + n && window.telearm.stateCount >= s0 + m,
+    [since.ticks, since.states, ticks, states], 5000, `${ticks} jog ticks and ${states} states`);
+  return page.evaluate((t0) => window.telearm.log.filter((e) => e.t > t0).map((e) => e.sent), since.t);
+}
+const mark = (page) => page.evaluate(() => ({ t: performance.now(), ticks: window.telearm.input.jogTicks, states: window.telearm.stateCount }));
+const isMotion = (m) => ['tool_twist', 'joint_jog', 'joint_target', 'tool_pose', 'gripper'].includes(m.type);
+const nonZeroTwist = (m) => m.type === 'tool_twist' && [...m.linear_mm_s, ...m.angular_deg_s].some((v) => v !== 0);
+
+/** Real touch events through CDP: several fingers at once, each by its id. touchEnd names the fingers lifted. */
+class Fingers {
+  constructor(cdp) { this.cdp = cdp; this.pts = new Map(); }
+  list() { return [...this.pts].map(([id, p]) => ({ id, x: p.x, y: p.y, radiusX: 4, radiusY: 4, force: 1 })); }
+  async down(id, x, y) { this.pts.set(id, { x, y }); await this.cdp.send('Input.dispatchTouchEvent', { type: 'touchStart', touchPoints: this.list() }); }
+  async move(id, x, y) { this.pts.set(id, { x, y }); await this.cdp.send('Input.dispatchTouchEvent', { type: 'touchMove', touchPoints: this.list() }); }
+  async up(id) {
+    const p = this.pts.get(id);
+    this.pts.delete(id);
+    await this.cdp.send('Input.dispatchTouchEvent', { type: 'touchEnd', touchPoints: [{ id, x: p.x, y: p.y }] });
+  }
+  async upAll() { for (const id of [...this.pts.keys()]) await this.up(id); }
+}
+
+/** An element's centre and half size on the page (CSS px), scrolled into view first. */
+async function centreOf(page, id) {
+  await tid(page, id).scrollIntoViewIfNeeded();
+  const b = await tid(page, id).boundingBox();
+  assert.ok(b, `${id} has no box (hidden?)`);
+  return { x: b.x + b.width / 2, y: b.y + b.height / 2, rx: b.width / 2, ry: b.height / 2 };
+}
+
+/** Waits until until(lastState, start) holds (a page function given as source), from `start`. */
+const waitUntilState = (page, until, start, timeout, what) =>
+  waitFor(page, `(${until.toString()})(window.telearm.lastState, ${JSON.stringify(start)})`, null, timeout, what);
+
+// ------------------------------------------------------------------ (a) the phone layout and touch jog
+
+e2e('phone: touch layout, the joystick jogs only with the deadman held, z slider, twist, big E-STOP', async ({ page, context, consoleLog, shot }) => {
+  // The touch layout is used: the controls shown, the plots hidden, the 3D view on top.
+  await waitFor(page, () => document.body.classList.contains('touch'), null, 3000, 'body.touch on a 390 px wide touch screen');
+  for (const id of ['deadman', 'joystick', 'zslider', 'twist', 'phone-tilt', 'estop-big']) assert.ok(await tid(page, id).isVisible(), `${id} visible in the touch layout`);
+  assert.equal(await tid(page, 'plots').isVisible(), false, 'the plots are hidden on a phone');
+  const view = await page.locator('#view').boundingBox(), pad = await tid(page, 'joystick').boundingBox();
+  assert.ok(view.y < pad.y && view.width >= 380, `the 3D view on top, full width: view ${JSON.stringify(view)}, joystick ${JSON.stringify(pad)}`);
+  const big = await tid(page, 'estop-big').boundingBox();
+  assert.ok(big.y + big.height <= 844 && big.y > 700 && big.width > 300 && big.height >= 56, `the big E-STOP at the bottom edge, large: ${JSON.stringify(big)}`);
+  await shot('layout');
+
+  const cdp = await context.newCDPSession(page);
+  const f = new Fingers(cdp);
+  await arm(page);
+  await setMode(page, 'inverse');
+  await waitSettled(page);
+
+  // The joystick pushed without the deadman: nothing sent, nothing moves, one note says why.
+  const js = await centreOf(page, 'joystick');
+  let m0 = await mark(page);
+  const st0 = await state(page);
+  await f.down(2, js.x, js.y);
+  await f.move(2, js.x, js.y - js.rx * 0.9);
+  await waitFor(page, () => window.telearm.input.touch.stick[1] > 0.8, null, 3000, 'the page reads the joystick up');
+  let sent = await afterTicks(page, m0);
+  await f.up(2);
+  assert.deepEqual(sent.filter(isMotion), [], 'joystick without the deadman: no motion message');
+  assert.ok(Math.hypot(...toolOf(await state(page)).map((v, i) => v - toolOf(st0)[i])) < 0.5, 'joystick without the deadman: the tool did not move');
+  assert.ok(await page.evaluate((t) => window.telearm.notes.some((n) => n.t > t && /touch: hold the HOLD TO MOVE button/.test(n.text)), m0.t), 'a note says to hold the deadman');
+
+  /** Holds the deadman (finger 1), then deflects `control` (finger 2) by (dx, dy) of its half size until `until`; lifts both. */
+  async function jog(control, dx, dy, until, what) {
+    await waitSettled(page);
+    const start = await state(page);
+    const c = await centreOf(page, control);
+    const dm = await centreOf(page, 'deadman');
+    await f.down(1, dm.x, dm.y);
+    await waitFor(page, () => window.telearm.input.touch.deadman, null, 2000, 'the deadman held');
+    await f.down(2, c.x, c.y);
+    await f.move(2, c.x + dx * c.rx, c.y + dy * c.ry);
+    try {
+      await waitUntilState(page, until, start, 6000, what);
+    } finally {
+      await f.up(2);
+      await f.up(1);
+    }
+    // Released: a zero twist goes out and the arm comes to HOLD.
+    await waitFor(page, () => { const l = window.telearm.log.filter((e) => e.sent.type === 'tool_twist').at(-1); return l && l.sent.linear_mm_s.every((v) => v === 0) && l.sent.angular_deg_s.every((v) => v === 0); },
+      null, 2000, 'a zero tool_twist after the release');
+    await waitStationState(page, 'HOLD', 5000);
+    await waitSettled(page);
+    return { start, end: await state(page) };
+  }
+  const moved = (r, k) => toolOf(r.end)[k] - toolOf(r.start)[k];
+  // Joystick up = tool +x (base frame), left = +y; the z slider up = +z.
+  let r = await jog('joystick', 0, -0.8, (st, s0) => st.frames_commanded.at(-1)[3] - s0.frames_commanded.at(-1)[3] > 8, 'deadman + joystick up: the tool +x');
+  assert.ok(Math.abs(moved(r, 1)) < 4 && Math.abs(moved(r, 2)) < 4, `joystick up: y ${moved(r, 1).toFixed(1)}, z ${moved(r, 2).toFixed(1)} mm (only x expected)`);
+  r = await jog('joystick', -0.8, 0, (st, s0) => st.frames_commanded.at(-1)[7] - s0.frames_commanded.at(-1)[7] > 8, 'deadman + joystick left: the tool +y');
+  assert.ok(Math.abs(moved(r, 0)) < 4 && Math.abs(moved(r, 2)) < 4, `joystick left: x ${moved(r, 0).toFixed(1)}, z ${moved(r, 2).toFixed(1)} mm (only y expected)`);
+  r = await jog('zslider', 0, -0.8, (st, s0) => st.frames_commanded.at(-1)[11] - s0.frames_commanded.at(-1)[11] > 8, 'deadman + z slider up: the tool +z');
+  assert.ok(Math.abs(moved(r, 0)) < 4 && Math.abs(moved(r, 1)) < 4, `z slider up: x ${moved(r, 0).toFixed(1)}, y ${moved(r, 1).toFixed(1)} mm (only z expected)`);
+  const released = await mark(page);
+  sent = await afterTicks(page, released);
+  assert.deepEqual(sent.filter(nonZeroTwist), [], 'after the release nothing more is sent');
+
+  // Twist: the deadman held, two fingers on the pad turned 40° counter-clockwise (as seen) → the tool yaws +.
+  await waitSettled(page);
+  const yaw0 = rotOf(await state(page));
+  const dm = await centreOf(page, 'deadman'), tw = await centreOf(page, 'twist');
+  const rr = Math.min(tw.rx, tw.ry) * 0.8;
+  await f.down(1, dm.x, dm.y);
+  await f.down(3, tw.x - rr, tw.y);
+  await f.down(4, tw.x + rr, tw.y);
+  const turn = 40 * Math.PI / 180;
+  for (let k = 1; k <= 4; k++) {  // counter-clockwise on screen: the right finger goes up (y down on screen)
+    const a = (turn * k) / 4;
+    await f.move(3, tw.x - rr * Math.cos(a), tw.y + rr * Math.sin(a));
+    await f.move(4, tw.x + rr * Math.cos(a), tw.y - rr * Math.sin(a));
+  }
+  await waitFor(page, () => window.telearm.input.touch.twist > 0.5, null, 3000, 'the page reads a + twist');
+  // The rotation about base z since the start: atan2 of the change in the tool's x axis direction.
+  const yawFrom = (R0) => `((st) => { const f = st.frames_commanded.at(-1); const a0 = Math.atan2(${R0[1][0]}, ${R0[0][0]}); const a = Math.atan2(f[4], f[0]); return ((a - a0) * 180 / Math.PI + 540) % 360 - 180; })(window.telearm.lastState)`;
+  try {
+    await waitFor(page, `${yawFrom(yaw0)} > 5`, null, 6000, 'deadman + twist: the tool yaws + about z by 5°');
+    const twists = await page.evaluate((t) => window.telearm.log.filter((e) => e.t > t && e.sent.type === 'tool_twist').map((e) => e.sent), released.t);
+    assert.ok(twists.some((m) => m.angular_deg_s[2] > 0 && m.linear_mm_s.every((v) => v === 0)), `a twist with a + yaw rate only: ${JSON.stringify(twists.slice(-3))}`);
+  } finally { await f.upAll(); }
+  await waitStationState(page, 'HOLD', 5000);
+  await shot('jogged');
+
+  // The big E-STOP: a tap → ESTOP.
+  const b = await centreOf(page, 'estop-big');
+  await f.down(5, b.x, b.y);
+  await f.up(5);
+  await waitStationState(page, 'ESTOP', 3000);
+  assert.deepEqual(await pageErrors(page, consoleLog), [], 'no errors on the page');
+}, { contextOptions: PHONE });
