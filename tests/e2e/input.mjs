@@ -233,3 +233,96 @@ e2e('phone: touch layout, the joystick jogs only with the deadman held, z slider
   await waitStationState(page, 'ESTOP', 3000);
   assert.deepEqual(await pageErrors(page, consoleLog), [], 'no errors on the page');
 }, { contextOptions: PHONE });
+
+// ------------------------------------------------------------------ (c) the gamepad
+
+/** The reference dead zone, computed here: radial, rescaled from its edge; [up, left] of a stick as tool [x, y]. */
+function expectedStick(x, y, dz = 0.15) {
+  const m = Math.hypot(x, y);
+  if (m <= dz) return [0, 0];
+  const s = Math.min(1, (m - dz) / (1 - dz));
+  return [-(y / m) * s, -(x / m) * s];
+}
+
+e2e('gamepad: the dead zone and the missing deadman move nothing; LB held jogs x/z, the triggers the gripper', async ({ page, consoleLog }) => {
+  await waitFor(page, () => /connected · hold LB to jog/.test(document.querySelector('[data-testid="gamepad-status"]').textContent), null, 3000, 'the gamepad status: connected, deadman not held');
+  await arm(page);
+  await setMode(page, 'inverse');
+  await waitSettled(page);
+  const st0 = await state(page);
+
+  // The dead zone's shape and rescaling, as the page reads the pad (no deadman: nothing is sent either way).
+  for (const [x, y] of [[0.1, -0.1], [0, -0.575], [0.3, 0.4], [-0.9, -0.9]]) {
+    await setGamepadAxes(page, [x, y, 0, 0]);
+    const m0 = await mark(page);
+    await waitFor(page, (t) => window.telearm.input.jogTicks > t + 1, m0.ticks, 2000, 'two jog ticks');
+    const got = await page.evaluate(() => window.telearm.input.pad.axes.slice(0, 2));
+    const want = expectedStick(x, y);
+    assert.ok(Math.abs(got[0] - want[0]) < 1e-9 && Math.abs(got[1] - want[1]) < 1e-9, `stick (${x}, ${y}): page read ${got}, expected ${want}`);
+  }
+
+  // In the dead zone with LB held: nothing sent, nothing moves.
+  await setGamepadAxes(page, [0.1, -0.1, 0.05, 0.12]);  // first: LB with the last, large deflection would jog for a tick
+  await setGamepadButtons(page, { 4: 1 });
+  await waitFor(page, () => /deadman held/.test(document.querySelector('[data-testid="gamepad-status"]').textContent), null, 2000, 'the status: deadman held');
+  let m0 = await mark(page);
+  let sent = await afterTicks(page, m0);
+  assert.deepEqual(sent.filter(isMotion), [], 'sticks inside the dead zone (LB held): no motion message');
+  // Outside the dead zone without LB: nothing sent, one note.
+  await setGamepadButtons(page, { 4: 0 });
+  await setGamepadAxes(page, [0, -0.8, 0, 0]);
+  m0 = await mark(page);
+  sent = await afterTicks(page, m0);
+  assert.deepEqual(sent.filter(isMotion), [], 'stick deflected without LB: no motion message');
+  assert.ok(await page.evaluate((t) => window.telearm.notes.some((n) => n.t > t && /gamepad: hold LB \(button 4, the deadman\) to jog/.test(n.text)), m0.t - 1000), 'a note says to hold LB');
+  const stN = await state(page);
+  assert.ok(Math.hypot(...toolOf(stN).map((v, i) => v - toolOf(st0)[i])) < 0.5, `nothing moved without the deadman: tool ${toolOf(st0).map((v) => v.toFixed(1))} → ${toolOf(stN).map((v) => v.toFixed(1))} mm, ` +
+    `sent ${JSON.stringify(await page.evaluate(() => window.telearm.log.slice(-30).map((e) => e.sent.type)))}`);
+
+  /** Holds LB and deflects the pad (axes, buttons) until `until`; then lets go of everything. */
+  async function hold(axes, buttons, until, what) {
+    await setGamepadAxes(page, [0, 0, 0, 0]);
+    await waitSettled(page);
+    const start = await state(page);
+    await setGamepadButtons(page, { 4: 1, ...buttons });
+    await setGamepadAxes(page, axes);
+    try { await waitUntilState(page, until, start, 6000, what); } finally {
+      await setGamepadAxes(page, [0, 0, 0, 0]);
+      await setGamepadButtons(page, { 4: 0, 6: 0, 7: 0 });
+    }
+    return { start, end: await state(page) };
+  }
+  const moved = (r, k) => toolOf(r.end)[k] - toolOf(r.start)[k];
+  let r = await hold([0, -0.8, 0, 0], {}, (st, s0) => st.frames_commanded.at(-1)[3] - s0.frames_commanded.at(-1)[3] > 8, 'LB + left stick up: the tool +x');
+  assert.ok(Math.abs(moved(r, 1)) < 4 && Math.abs(moved(r, 2)) < 4, `left stick up: y ${moved(r, 1).toFixed(1)}, z ${moved(r, 2).toFixed(1)} mm (only x expected)`);
+  await waitStationState(page, 'HOLD', 5000);
+  r = await hold([0, 0, 0, -0.8], {}, (st, s0) => st.frames_commanded.at(-1)[11] - s0.frames_commanded.at(-1)[11] > 8, 'LB + right stick up: the tool +z');
+  assert.ok(Math.abs(moved(r, 0)) < 4 && Math.abs(moved(r, 1)) < 4, `right stick up: x ${moved(r, 0).toFixed(1)}, y ${moved(r, 1).toFixed(1)} mm (only z expected)`);
+  await waitStationState(page, 'HOLD', 5000);
+  // Releasing LB with the stick still deflected stops at once.
+  await waitSettled(page);
+  const s1 = await state(page);
+  await setGamepadButtons(page, { 4: 1 });
+  await setGamepadAxes(page, [0, -0.8, 0, 0]);
+  await waitUntilState(page, (st, s0) => st.frames_commanded.at(-1)[3] - s0.frames_commanded.at(-1)[3] > 4, s1, 6000, 'LB + stick: moving');
+  await setGamepadButtons(page, { 4: 0 });
+  await waitStationState(page, 'HOLD', 5000);
+  await setGamepadAxes(page, [0, 0, 0, 0]);
+
+  // The triggers: RT opens, LT closes (the gripper command, and the state's gripper_open).
+  const w = await page.evaluate(() => window.telearm.welcome);
+  assert.ok(w.model.gripper, 'the thesis arm has a gripper');
+  await page.evaluate(() => window.telearm.send({ type: 'gripper', open: 0.5 }));
+  await waitFor(page, () => Math.abs(window.telearm.lastState.gripper_open - 0.5) < 0.02, null, 5000, 'the gripper at 0.5');
+  let g0 = await state(page);
+  await hold([0, 0, 0, 0], { 7: 1 }, (st, s0) => st.gripper_open > s0.gripper_open + 0.2, 'LB + RT: the gripper opens');
+  g0 = await state(page);
+  await hold([0, 0, 0, 0], { 6: 1 }, (st, s0) => st.gripper_open < s0.gripper_open - 0.2, 'LB + LT: the gripper closes');
+  m0 = await mark(page);
+  await setGamepadButtons(page, { 7: 1 });  // RT without LB: nothing
+  sent = await afterTicks(page, m0);
+  await setGamepadButtons(page, { 7: 0 });
+  assert.deepEqual(sent.filter(isMotion), [], 'RT without LB: no gripper command');
+  assert.ok(g0.gripper_open > 0.6, `the gripper opened first: ${g0.gripper_open}`);
+  assert.deepEqual(await pageErrors(page, consoleLog), [], 'no errors on the page');
+}, { initScript: installSyntheticGamepad });
