@@ -326,3 +326,93 @@ e2e('gamepad: the dead zone and the missing deadman move nothing; LB held jogs x
   assert.ok(g0.gripper_open > 0.6, `the gripper opened first: ${g0.gripper_open}`);
   assert.deepEqual(await pageErrors(page, consoleLog), [], 'no errors on the page');
 }, { initScript: installSyntheticGamepad });
+
+// ------------------------------------------------------------------ (b) the phone's orientation
+
+/** The reference quaternion, computed here another way: the matrix Rz(alpha)·Rx(beta)·Ry(gamma)
+ *  (W3C DeviceOrientation, intrinsic Z-X'-Y'), then its quaternion by Shepperd's method. */
+function referenceQuaternion(alpha, beta, gamma) {
+  const r = Math.PI / 180, [a, b, g] = [alpha * r, beta * r, gamma * r];
+  const Rz = [[Math.cos(a), -Math.sin(a), 0], [Math.sin(a), Math.cos(a), 0], [0, 0, 1]];
+  const Rx = [[1, 0, 0], [0, Math.cos(b), -Math.sin(b)], [0, Math.sin(b), Math.cos(b)]];
+  const Ry = [[Math.cos(g), 0, Math.sin(g)], [0, 1, 0], [-Math.sin(g), 0, Math.cos(g)]];
+  const mul = (A, B) => A.map((row) => B[0].map((_, j) => row.reduce((s, v, k) => s + v * B[k][j], 0)));
+  const R = mul(mul(Rz, Rx), Ry);
+  const t = R[0][0] + R[1][1] + R[2][2];
+  let q;
+  if (t > 0) { const s = 2 * Math.sqrt(1 + t); q = [s / 4, (R[2][1] - R[1][2]) / s, (R[0][2] - R[2][0]) / s, (R[1][0] - R[0][1]) / s]; }
+  else if (R[0][0] > R[1][1] && R[0][0] > R[2][2]) { const s = 2 * Math.sqrt(1 + R[0][0] - R[1][1] - R[2][2]); q = [(R[2][1] - R[1][2]) / s, s / 4, (R[0][1] + R[1][0]) / s, (R[0][2] + R[2][0]) / s]; }
+  else if (R[1][1] > R[2][2]) { const s = 2 * Math.sqrt(1 + R[1][1] - R[0][0] - R[2][2]); q = [(R[0][2] - R[2][0]) / s, (R[0][1] + R[1][0]) / s, s / 4, (R[1][2] + R[2][1]) / s]; }
+  else { const s = 2 * Math.sqrt(1 + R[2][2] - R[0][0] - R[1][1]); q = [(R[1][0] - R[0][1]) / s, (R[0][2] + R[2][0]) / s, (R[1][2] + R[2][1]) / s, s / 4]; }
+  return q;
+}
+/** Same rotation: |q1·q2| = 1 (q and -q are one rotation). */
+const sameRotation = (q1, q2) => Math.abs(q1.reduce((s, v, i) => s + v * q2[i], 0)) > 1 - 1e-9;
+/** The angle (deg) between two rotation matrices. */
+const rotAngleDeg = (A, B) => {
+  let tr = 0;
+  for (let i = 0; i < 3; i++) for (let k = 0; k < 3; k++) tr += A[k][i] * B[k][i];
+  return Math.acos(Math.max(-1, Math.min(1, (tr - 1) / 2))) * 180 / Math.PI;
+};
+
+e2e('phone tilt: deviceorientation events stream input_sample with the W3C quaternion, the deadman engages the phone source and the tool turns', async ({ page, context, consoleLog, shot }) => {
+  const w = await page.evaluate(() => window.telearm.welcome);
+  assert.ok(w.input?.sources?.includes('phone'), `the welcome lists the phone input source: welcome.input ${JSON.stringify(w.input)}`);
+  await arm(page);
+  await setMode(page, 'inverse');
+  await waitSettled(page);
+  const f = new Fingers(await context.newCDPSession(page));
+  const tap = async (id) => { const c = await centreOf(page, id); await f.down(9, c.x, c.y); await f.up(9); };
+  // The sensor: a deviceorientation event every 16 ms with the angles in window.__ori.
+  await page.evaluate(() => {
+    window.__ori = { alpha: 30, beta: 20, gamma: -10 };
+    window.__oriTimer = setInterval(() => window.dispatchEvent(new DeviceOrientationEvent('deviceorientation', { ...window.__ori, absolute: false })), 16);
+  });
+  await tap('phone-tilt');
+  await waitFor(page, () => window.telearm.lastState.input?.source === 'phone', null, 3000, 'the phone source selected by the tilt toggle');
+  assert.match(await tid(page, 'phone-tilt').innerText(), /on/);
+  await waitFor(page, () => window.telearm.log.filter((e) => e.sent.type === 'input_sample').length >= 10, null, 3000, 'input_sample messages streaming');
+  const samples = (n) => page.evaluate((n) => window.telearm.log.filter((e) => e.sent.type === 'input_sample').slice(-n).map((e) => e.sent), n);
+  for (const s of await samples(5)) {
+    assert.equal(s.source, 'phone');
+    assert.equal(s.deadman, false, 'deadman not held yet');
+    assert.ok(sameRotation(s.orientation_wxyz, referenceQuaternion(30, 20, -10)), `sample ${s.orientation_wxyz} vs reference ${referenceQuaternion(30, 20, -10)} for (30, 20, -10)`);
+  }
+  let st = await state(page);
+  assert.equal(st.input.engaged, false, 'not engaged without the deadman');
+  const R0 = rotOf(st);
+
+  // The deadman held: engaged (following); turn the phone 25° about its z: the tool turns.
+  const dm = await centreOf(page, 'deadman');
+  await f.down(1, dm.x, dm.y);
+  await waitFor(page, () => window.telearm.lastState.input?.engaged === true && ['following', 'ramping'].includes(window.telearm.lastState.input.status), null, 3000, 'engaged by the deadman');
+  assert.equal((await samples(1))[0].deadman, true, 'the samples carry deadman true');
+  for (let k = 1; k <= 5; k++) {  // turned over ~0.25 s, not in one step
+    await page.evaluate((a) => { window.__ori.alpha = a; }, 30 + 5 * k);
+    // The page's next samples carry the new angle's quaternion (the reference computed here).
+    await waitFor(page, (q) => {
+      const s = window.telearm.log.filter((e) => e.sent.type === 'input_sample').at(-1).sent;
+      return s.deadman && Math.abs(s.orientation_wxyz.reduce((d, v, i) => d + v * q[i], 0)) > 1 - 1e-9;
+    }, referenceQuaternion(30 + 5 * k, 20, -10), 1000, `a sample at alpha ${30 + 5 * k}° matching the reference quaternion`);
+  }
+  await waitFor(page, `(${rotAngleDeg.toString()})(${JSON.stringify(R0)}, (${rotOf.toString()})(window.telearm.lastState)) > 5`, null, 6000, 'the tool turned by more than 5° with the phone');
+  await waitFor(page, () => window.telearm.lastState.input.status === 'following', null, 3000, 'status following');
+  const last = (await samples(1))[0];
+  assert.ok(sameRotation(last.orientation_wxyz, referenceQuaternion(55, 20, -10)), `sample ${last.orientation_wxyz} vs reference for (55, 20, -10)`);
+  await shot('following');
+
+  // Released: disengaged, and the samples say so.
+  await f.up(1);
+  await waitFor(page, () => window.telearm.lastState.input?.engaged === false && window.telearm.lastState.input.status === 'disengaged', null, 3000, 'disengaged on release');
+  assert.equal((await samples(1))[0].deadman, false);
+  // The sensor goes quiet with the deadman held: stale after 300 ms, not following.
+  await f.down(1, dm.x, dm.y);
+  await waitFor(page, () => window.telearm.lastState.input?.engaged === true, null, 3000, 'engaged again');
+  await page.evaluate(() => clearInterval(window.__oriTimer));
+  await waitFor(page, () => window.telearm.lastState.input.engaged === false && ['stale', 'disengaged'].includes(window.telearm.lastState.input.status), null, 3000, 'stale without samples');
+  await f.up(1);
+  // The toggle off gives the arm back to the page.
+  await tap('phone-tilt');
+  await waitFor(page, () => window.telearm.lastState.input?.source === 'browser', null, 3000, 'the browser source again');
+  assert.deepEqual(await pageErrors(page, consoleLog), [], 'no errors on the page');
+}, { contextOptions: PHONE });
