@@ -416,3 +416,60 @@ e2e('phone tilt: deviceorientation events stream input_sample with the W3C quate
   await waitFor(page, () => window.telearm.lastState.input?.source === 'browser', null, 3000, 'the browser source again');
   assert.deepEqual(await pageErrors(page, consoleLog), [], 'no errors on the page');
 }, { contextOptions: PHONE });
+
+// ------------------------------------------------------------------ (d) the Input panel
+
+e2e('Input panel: every source selected, the scale set, Engage where there is a clutch, jogs held back for another source, no error', async ({ page, consoleLog }) => {
+  const w = await page.evaluate(() => window.telearm.welcome);
+  assert.ok(w.input?.sources?.length, `the welcome lists input sources: welcome.input ${JSON.stringify(w.input)}`);
+  assert.ok(await tid(page, 'input-panel').isVisible());
+  for (const s of w.input.sources) assert.equal(await tid(page, `input-source-${s}`).count(), 1, `a button for source ${s}`);
+  await arm(page);
+  await waitFor(page, () => window.telearm.lastState.input?.source === 'browser', null, 3000, 'the browser source by default');
+  await waitFor(page, () => /browser/.test(document.querySelector('[data-testid="input-status"]').textContent), null, 2000, 'the status line names the source');
+  assert.ok(await tid(page, 'input-engage').isDisabled(), 'no clutch for the page itself');
+  const listed = await tid(page, 'input-source-list').innerText();
+  for (const s of w.input.sources) assert.match(listed, new RegExp(s), `the source list names ${s}: ${listed}`);
+
+  // The scale: the slider's value goes to the station and comes back in the state.
+  const setScale = (v) => page.evaluate((v) => {
+    const el = document.querySelector('[data-testid="input-scale"]');
+    el.value = String(v);
+    el.dispatchEvent(new Event('input', { bubbles: true }));
+    el.dispatchEvent(new Event('change', { bubbles: true }));
+  }, v);
+  assert.equal(await tid(page, 'input-scale').getAttribute('min'), String(w.input.scale_min));
+  assert.equal(await tid(page, 'input-scale').getAttribute('max'), String(w.input.scale_max));
+  await setScale(0.5);
+  await waitFor(page, () => Math.abs(window.telearm.lastState.input.scale - 0.5) < 1e-6, null, 3000, 'browser scale 0.5 in the state');
+  await waitFor(page, () => document.querySelector('[data-testid="input-scale-val"]').textContent === '0.50', null, 2000, 'the scale read-out 0.50');
+
+  // Every source the station has: selected by its button, shown active; a source with a clutch gets Engage/Disengage pressed.
+  for (const s of w.input.sources) {
+    await tid(page, `input-source-${s}`).click();
+    await waitFor(page, (s) => window.telearm.lastState.input.source === s, s, 3000, `source ${s} selected`);
+    await waitFor(page, (s) => document.querySelector(`[data-testid="input-source-${s}"]`).classList.contains('active'), s, 2000, `the ${s} button active`);
+    const available = await page.evaluate((s) => window.telearm.lastState.input.sources.find((x) => x.name === s)?.available, s);
+    if ((s === 'leader' || s === 'imu') && available) {
+      assert.equal(await tid(page, 'input-engage').isDisabled(), false, `${s}: Engage enabled`);
+      await tid(page, 'input-engage').click();
+      await waitFor(page, () => window.telearm.lastState.input.engaged === true, null, 3000, `${s} engaged`);
+      await waitFor(page, () => document.querySelector('[data-testid="input-engage"]').textContent === 'Disengage', null, 2000, 'the button offers Disengage');
+      await tid(page, 'input-engage').click();
+      await waitFor(page, () => window.telearm.lastState.input.engaged === false, null, 3000, `${s} disengaged`);
+    }
+    if (s !== 'browser') {
+      // The page's own jog is held back while another source drives: a note, nothing sent.
+      const t0 = await page.evaluate(() => performance.now());
+      await page.locator('#view').click({ position: { x: 5, y: 5 } });
+      await page.keyboard.down('w');
+      await waitFor(page, ([t0, s]) => window.telearm.notes.some((n) => n.t > t0 && n.text.startsWith(`jog: the ${s} source drives the arm`)), [t0, s], 3000, `a note that the ${s} source drives`);
+      await page.keyboard.up('w');
+      const sent = await page.evaluate((t0) => window.telearm.log.filter((e) => e.t > t0 && e.sent.type === 'tool_twist').length, t0);
+      assert.equal(sent, 0, `${s} selected: no tool_twist sent`);
+    }
+  }
+  await tid(page, 'input-source-browser').click();
+  await waitFor(page, () => window.telearm.lastState.input.source === 'browser', null, 3000, 'back to the browser source');
+  assert.deepEqual(await pageErrors(page, consoleLog), [], 'no errors on the page');
+});

@@ -10,6 +10,7 @@ import { CspacePanel } from './cspace_panel';
 import { Connection, stationUrl } from './conn';
 import { ControlBar } from './control_bar';
 import { InputPanel } from './input_panel';
+import type { InputState } from './input_types';
 import { JogInput } from './jog_input';
 import { JointsPanel } from './joints_panel';
 import { LinkPanel, type LinkView } from './link_panel';
@@ -215,8 +216,9 @@ function frame(now: number): void {
     planView.update(st);
     bar.onState(st);
     pose.onState(st);
-    // Read-outs at 10 Hz, but a change of station or device state (ESTOP!) shows at once.
-    const key = `${st.state}|${st.device?.status}|${st.mode}`;
+    // Read-outs at 10 Hz, but a change of station or device state (ESTOP!) or of the input source's clutch shows at once.
+    const inp = (st as StateMsg & { input?: InputState }).input;
+    const key = `${st.state}|${st.device?.status}|${st.mode}|${inp?.source}|${inp?.engaged}`;
     if (now - lastDomUpdate > 100 || key !== lastDomKey) { lastDomUpdate = now; lastDomKey = key; updateDom(st); }
   }
   planView.tick(now, conn.lastState);
