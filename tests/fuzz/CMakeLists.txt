@@ -7,7 +7,7 @@ if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
 endif()
 
 # A smoke run in make test (the 10^7-execution runs are make fuzz-long's): 10 s each finds a
-# regression the seeds reach, and keeps the four of them under a minute of CI on two cores.
+# regression the seeds reach, and keeps the five of them under a minute of CI on two cores.
 set(TELEARM_FUZZ_SECONDS 10 CACHE STRING "Seconds each fuzz ctest runs")
 
 add_executable(telearm_fuzz_seeds fuzz_seed_corpus.cpp)
@@ -51,3 +51,7 @@ telearm_fuzzer(telearm_fuzz_bus fuzz_bus_status.cpp bus)
 target_sources(telearm_fuzz_bus PRIVATE ${PROJECT_SOURCE_DIR}/src/telearm/bus/feetech.cpp
                                         ${PROJECT_SOURCE_DIR}/src/telearm/bus/dynamixel.cpp)
 target_include_directories(telearm_fuzz_bus PRIVATE ${PROJECT_SOURCE_DIR}/src)
+# The serial IMU line parser (docs/input-imu.md), compiled into the fuzzer for the same reason.
+telearm_fuzzer(telearm_fuzz_imu fuzz_imu_line.cpp imu Eigen3::Eigen fmt::fmt)
+target_sources(telearm_fuzz_imu PRIVATE ${PROJECT_SOURCE_DIR}/src/telearm/input/imu_lines.cpp)
+target_include_directories(telearm_fuzz_imu PRIVATE ${PROJECT_SOURCE_DIR}/src)
