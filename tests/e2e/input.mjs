@@ -7,8 +7,10 @@
 // at once. Env: as run.mjs (TELEARM_EXE, TELEARM_E2E_ARTIFACTS, TELEARM_E2E_ONLY).
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
+import { spawn } from 'node:child_process';
 import fs from 'node:fs';
 import path from 'node:path';
+import readline from 'node:readline';
 import { startStation, launchBrowser, repoRoot, webDir, installSyntheticGamepad, setGamepadAxes, setGamepadButtons, pageErrors } from './lib.mjs';
 
 const artifacts = process.env.TELEARM_E2E_ARTIFACTS ?? path.join(repoRoot, 'build', 'e2e-artifacts');
@@ -25,11 +27,31 @@ after(async () => { await browser?.close(); });
 const PHONE = { viewport: { width: 390, height: 844 }, isMobile: true, hasTouch: true, deviceScaleFactor: 3 };
 const DESKTOP = { viewport: { width: 1400, height: 900 } };
 
-/** A case with its own station and one page (contextOptions: the emulated device); artifacts on failure. */
-function e2e(name, fn, { timeout = 90000, contextOptions = DESKTOP, initScript = null } = {}) {
+/**
+ * The simulated serial IMU (tests/tools/imu_sim, docs/input-imu.md) on a pty, turning slowly about
+ * z: resolves with the pty's path (its only stdout line) and stop().
+ */
+async function startImuSim(log) {
+  const child = spawn(imuSimExe, ['--format', 'quat', '--rate-hz', '50', '--yaw-deg-s', '5'], { stdio: ['ignore', 'pipe', 'pipe'] });
+  const out = fs.createWriteStream(log);
+  child.stderr.on('data', (d) => out.write(d));
+  const exited = new Promise((r) => child.on('exit', r));
+  const pty = await new Promise((resolve, reject) => {
+    const timer = setTimeout(() => reject(new Error(`telearm-imu-sim printed no pty path within 10 s (see ${log})`)), 10000);
+    readline.createInterface({ input: child.stdout }).once('line', (l) => { clearTimeout(timer); resolve(l.trim()); });
+    child.on('exit', (code) => { clearTimeout(timer); reject(new Error(`telearm-imu-sim exited (code ${code}) before printing its pty (see ${log})`)); });
+  });
+  return { pty, async stop() { child.kill('SIGTERM'); await exited; out.end(); } };
+}
+const imuSimExe = process.env.TELEARM_IMU_SIM ?? path.join(repoRoot, 'build', 'release', 'tests', 'tools', 'imu_sim', 'telearm-imu-sim');
+
+/** A case with its own station and one page (contextOptions: the emulated device; imu: a simulated IMU given to the station); artifacts on failure. */
+function e2e(name, fn, { timeout = 90000, contextOptions = DESKTOP, initScript = null, imu = false } = {}) {
   const slug = `input-${name.replace(/[^a-z0-9]+/gi, '-').replace(/^-|-$/g, '').toLowerCase()}`;
-  test(name, { timeout, skip: only && !name.includes(only) ? `TELEARM_E2E_ONLY=${only}` : false }, async () => {
-    const station = await startStation({ name: slug, artifacts });
+  const skip = only && !name.includes(only) ? `TELEARM_E2E_ONLY=${only}` : imu && !fs.existsSync(imuSimExe) ? `no telearm-imu-sim at ${imuSimExe} (set TELEARM_IMU_SIM)` : false;
+  test(name, { timeout, skip }, async () => {
+    const sim = imu ? await startImuSim(path.join(artifacts, `${slug}.imu-sim.log`)) : null;
+    const station = await startStation({ name: slug, artifacts, extra: sim ? ['--imu', `serial:${sim.pty}`] : [] }).catch(async (e) => { await sim?.stop(); throw e; });
     const consoleLog = [];
     const context = await browser.newContext(contextOptions);
     if (initScript) await context.addInitScript(initScript);
@@ -49,6 +71,7 @@ function e2e(name, fn, { timeout = 90000, contextOptions = DESKTOP, initScript =
     } finally {
       await context.close().catch(() => {});
       await station.stop();
+      await sim?.stop();
     }
   });
 }
@@ -419,12 +442,13 @@ e2e('phone tilt: deviceorientation events stream input_sample with the W3C quate
 
 // ------------------------------------------------------------------ (d) the Input panel
 
-e2e('Input panel: every source selected, the scale set, Engage where there is a clutch, jogs held back for another source, no error', async ({ page, consoleLog }) => {
+e2e('Input panel: every source selected, the scale set, the IMU engaged and disengaged, jogs held back for another source, no error', async ({ page, consoleLog }) => {
   const w = await page.evaluate(() => window.telearm.welcome);
-  assert.ok(w.input?.sources?.length, `the welcome lists input sources: welcome.input ${JSON.stringify(w.input)}`);
+  assert.deepEqual(w.input?.sources, ['browser', 'imu', 'phone'], `the welcome lists the browser, the simulated IMU and the phone: welcome.input ${JSON.stringify(w.input)}`);
   assert.ok(await tid(page, 'input-panel').isVisible());
   for (const s of w.input.sources) assert.equal(await tid(page, `input-source-${s}`).count(), 1, `a button for source ${s}`);
   await arm(page);
+  await setMode(page, 'inverse');  // the IMU turns the tool: a tool mode
   await waitFor(page, () => window.telearm.lastState.input?.source === 'browser', null, 3000, 'the browser source by default');
   await waitFor(page, () => /browser/.test(document.querySelector('[data-testid="input-status"]').textContent), null, 2000, 'the status line names the source');
   assert.ok(await tid(page, 'input-engage').isDisabled(), 'no clutch for the page itself');
@@ -450,10 +474,14 @@ e2e('Input panel: every source selected, the scale set, Engage where there is a 
     await waitFor(page, (s) => window.telearm.lastState.input.source === s, s, 3000, `source ${s} selected`);
     await waitFor(page, (s) => document.querySelector(`[data-testid="input-source-${s}"]`).classList.contains('active'), s, 2000, `the ${s} button active`);
     const available = await page.evaluate((s) => window.telearm.lastState.input.sources.find((x) => x.name === s)?.available, s);
+    if (s === 'imu') assert.ok(available, 'the simulated IMU is available (fresh samples)');
     if ((s === 'leader' || s === 'imu') && available) {
       assert.equal(await tid(page, 'input-engage').isDisabled(), false, `${s}: Engage enabled`);
       await tid(page, 'input-engage').click();
+      const R0 = rotOf(await state(page));
       await waitFor(page, () => window.telearm.lastState.input.engaged === true, null, 3000, `${s} engaged`);
+      // The simulated IMU turns at 5°/s about z: the engaged tool turns with it.
+      await waitFor(page, `(${rotAngleDeg.toString()})(${JSON.stringify(R0)}, (${rotOf.toString()})(window.telearm.lastState)) > 1`, null, 5000, `the tool turning with the ${s}`);
       await waitFor(page, () => document.querySelector('[data-testid="input-engage"]').textContent === 'Disengage', null, 2000, 'the button offers Disengage');
       await tid(page, 'input-engage').click();
       await waitFor(page, () => window.telearm.lastState.input.engaged === false, null, 3000, `${s} disengaged`);
@@ -472,4 +500,4 @@ e2e('Input panel: every source selected, the scale set, Engage where there is a 
   await tid(page, 'input-source-browser').click();
   await waitFor(page, () => window.telearm.lastState.input.source === 'browser', null, 3000, 'back to the browser source');
   assert.deepEqual(await pageErrors(page, consoleLog), [], 'no errors on the page');
-});
+}, { imu: true });

@@ -2,9 +2,9 @@
 // clutch (Engage / Disengage), the selected source's motion scale and the station's read-out of
 // it: status, why it last let go, the leader's disagreement, each source's sample age.
 import type { App } from './app';
-import { sendInput, type InputSourceName, type InputState, type InputWelcome } from './input_types';
+import type { InputWelcome } from './input_types';
 import { $, Throttle, fmt, setHtml } from './ui';
-import type { Msg, StateMsg, Welcome } from './types';
+import type { StateMsg, Welcome } from './types';
 
 const SOURCE_TITLES: Record<string, string> = {
   browser: 'This page: keys, gamepad, touch jog, sliders and the gizmo',
@@ -27,18 +27,18 @@ export class InputPanel {
     scale.addEventListener('input', () => {
       this.scaleDragging = true;
       $('input-scale-val').textContent = Number(scale.value).toFixed(2);
-      const source = (app.conn.lastState as (StateMsg & { input?: InputState }) | null)?.input?.source ?? 'browser';
-      this.scaleOut.push({ type: 'input_scale', source, scale: Number(scale.value) } as unknown as Msg);  // input_types.ts: sendInput
+      const source = app.conn.lastState?.input?.source ?? 'browser';
+      this.scaleOut.push({ type: 'input_scale', source, scale: Number(scale.value) });
     });
     scale.addEventListener('change', () => { this.scaleOut.flush(); this.scaleDragging = false; });
     $('input-engage').onclick = () => {
-      const engaged = (app.conn.lastState as (StateMsg & { input?: InputState }) | null)?.input?.engaged ?? false;
-      void sendInput(app, { type: 'clutch', engaged: !engaged });
+      const engaged = app.conn.lastState?.input?.engaged ?? false;
+      void app.send({ type: 'clutch', engaged: !engaged });
     };
   }
 
   onWelcome(w: Welcome): void {
-    this.info = (w as Welcome & { input?: InputWelcome }).input ?? null;
+    this.info = w.input ?? null;
     const box = $('input-sources');
     box.innerHTML = '';
     const has = !!this.info?.sources?.length;
@@ -53,14 +53,14 @@ export class InputPanel {
       b.dataset.source = name;
       b.dataset.testid = `input-source-${name}`;
       b.textContent = name;
-      b.title = SOURCE_TITLES[name] ?? name;
-      b.onclick = () => void sendInput(this.app, { type: 'input_select', source: name as InputSourceName });
+      b.title = `${SOURCE_TITLES[name] ?? name}${this.info.devices?.[name] ? ` (${this.info.devices[name]})` : ''}`;
+      b.onclick = () => void this.app.send({ type: 'input_select', source: name });
       box.appendChild(b);
     }
   }
 
   render(st: StateMsg): void {
-    const inp = (st as StateMsg & { input?: InputState }).input;
+    const inp = st.input;
     if (!inp) { setHtml('input-status', this.info ? 'input: waiting for the station\'s input state' : ''); return; }
     if (inp.source !== this.lastSource) { this.lastSource = inp.source; this.onSource(inp.source); }
     document.querySelectorAll<HTMLButtonElement>('#input-sources button').forEach((b) => b.classList.toggle('active', b.dataset.source === inp.source));
@@ -77,7 +77,7 @@ export class InputPanel {
     }
     const parts = [`<b>${inp.source}</b>`, inp.engaged ? 'engaged' : 'not engaged', inp.status];
     if (inp.reason) parts.push(`last let go: ${inp.reason}`);
-    if (inp.source === 'leader' && inp.error_deg !== undefined) parts.push(`leader−follower ${fmt(inp.error_deg, 1)}°`);
+    if (inp.source === 'leader' && inp.error_deg !== undefined) parts.push(`${inp.mapping ?? ''} leader−follower ${fmt(inp.error_deg, 1)}°${inp.error_joint !== undefined && inp.error_joint >= 0 ? ` (joint ${inp.error_joint + 1})` : ''}`);
     setHtml('input-status', parts.join(' · '));
     setHtml('input-source-list', (inp.sources ?? []).map((s) =>
       `<span class="${s.available ? 'src-ok' : 'src-off'}" data-testid="input-src-${s.name}">${s.name} ${s.available ? '✓' : '✗'}${s.age_ms !== undefined ? ` ${fmt(s.age_ms, 0)} ms` : ''}</span>`).join(' · '));

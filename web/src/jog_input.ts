@@ -6,7 +6,6 @@
 // trajectory mode, another input source selected) it is held back with one note per press.
 import type { App } from './app';
 import { readGamepad, type PadReading } from './gamepad';
-import type { InputState } from './input_types';
 import type { JointsPanel } from './joints_panel';
 import type { TouchJog } from './touch_jog';
 import { $ } from './ui';
@@ -31,7 +30,7 @@ function jogBlocked(st: StateMsg): string | null {
   if (!st.lease?.you) return 'jog: you do not hold the control lease (press Take)';
   if (!['ARMED', 'MOVING', 'HOLD'].includes(st.state)) return `jog: the station is ${st.state}; arm it first`;
   if (st.mode === 'trajectory') return 'jog: the trajectory mode drives the arm; press Stop or pick another mode to jog';
-  const source = (st as StateMsg & { input?: InputState }).input?.source;
+  const source = st.input?.source;
   if (source && source !== 'browser') return `jog: the ${source} source drives the arm; select browser in the Input panel to jog from the page`;
   return null;
 }

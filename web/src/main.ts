@@ -10,7 +10,6 @@ import { CspacePanel } from './cspace_panel';
 import { Connection, stationUrl } from './conn';
 import { ControlBar } from './control_bar';
 import { InputPanel } from './input_panel';
-import type { InputState } from './input_types';
 import { JogInput } from './jog_input';
 import { JointsPanel } from './joints_panel';
 import { LinkPanel, type LinkView } from './link_panel';
@@ -46,7 +45,7 @@ conn.onReply = (msg, r) => {
   // A stale motion input is counted in the link badge (conn.staleInputs), not one note per jog.
   if (!r.ok && r.code === 'stale_input') return;
   // The phone's samples stream at the sensor's rate: a refusal is noted when its reason changes, not 60 times a second.
-  if (msg.type === ('input_sample' as string)) {
+  if (msg.type === 'input_sample') {
     const why = r.ok ? '' : `${r.code ?? 'error'}${r.error ? ' — ' + r.error : ''}`;
     if (why && why !== lastSampleRefusal) note(`input_sample: ${why}`, 'error');
     lastSampleRefusal = why;
@@ -217,7 +216,7 @@ function frame(now: number): void {
     bar.onState(st);
     pose.onState(st);
     // Read-outs at 10 Hz, but a change of station or device state (ESTOP!) or of the input source's clutch shows at once.
-    const inp = (st as StateMsg & { input?: InputState }).input;
+    const inp = st.input;
     const key = `${st.state}|${st.device?.status}|${st.mode}|${inp?.source}|${inp?.engaged}`;
     if (now - lastDomUpdate > 100 || key !== lastDomKey) { lastDomUpdate = now; lastDomKey = key; updateDom(st); }
   }

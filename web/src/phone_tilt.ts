@@ -5,7 +5,6 @@
 // hold-to-move button. For the phone the deadman IS the clutch: pressing it makes the station take
 // the phone's pose as the reference, releasing it lets go.
 import type { App } from './app';
-import { sendInput } from './input_types';
 
 const D2R = Math.PI / 180;
 type Quat = [number, number, number, number];  // w, x, y, z
@@ -57,7 +56,7 @@ export class PhoneTilt {
       try { answer = await api.requestPermission(); } catch (e) { answer = `refused (${(e as Error).message})`; }
       if (answer !== 'granted') { this.app.note(`phone tilt: orientation permission ${answer}; expected granted`, 'error'); return; }
     }
-    const r = await sendInput(this.app, { type: 'input_select', source: 'phone' });
+    const r = await this.app.send({ type: 'input_select', source: 'phone' });
     if (!r.ok) return;  // the refusal is a note already (Connection.onReply)
     this.on = true;
     this.samples = 0;
@@ -73,7 +72,7 @@ export class PhoneTilt {
     this.on = false;
     window.removeEventListener('deviceorientation', this.listener);
     this.render();
-    if (selectBrowser) void sendInput(this.app, { type: 'input_select', source: 'browser' });
+    if (selectBrowser) void this.app.send({ type: 'input_select', source: 'browser' });
   }
 
   /** The deadman changed: one sample now, so the clutch follows the button, not the next sensor event. */
@@ -94,7 +93,7 @@ export class PhoneTilt {
 
   private send(q: Quat): void {
     this.samples++;
-    void sendInput(this.app, { type: 'input_sample', source: 'phone', orientation_wxyz: [...q], deadman: this.deadman() });
+    void this.app.send({ type: 'input_sample', source: 'phone', orientation_wxyz: [...q], deadman: this.deadman() });
   }
 
   private render(): void {

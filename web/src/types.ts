@@ -1,4 +1,5 @@
 import type { ClientMessage } from './api_types';
+import type { InputState, InputWelcome } from './input_types';
 
 // Message shapes of the station API v1 (docs/api.md). Only the fields the UI reads are typed;
 // everything is optional-tolerant because a station may omit parts (e.g. legacy devices).
@@ -50,6 +51,8 @@ export interface Welcome {
   /** Null with `telearm run --no-collision` (no planning, no clearance). */
   planning?: PlanningInfo | null;
   camera?: CameraInfo | null;
+  /** The input sources this station has (docs/input.md); absent on a station without them. */
+  input?: InputWelcome;
 }
 
 /** The closest pair of the commanded arm and the scene (or itself), base frame, mm. */
@@ -94,6 +97,8 @@ export interface StateMsg {
   ellipsoid?: Ellipsoid | null;
   grasped?: string | null;
   control?: { rate_hz?: number; overruns?: number; cycle_p99_us?: number };
+  /** Which input source drives, its clutch and scale (docs/input.md). */
+  input?: InputState;
 }
 
 /** The station's link report (docs/api.md), pushed after each answered WebSocket ping (every 500 ms). */
