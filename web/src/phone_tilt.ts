@@ -83,8 +83,15 @@ export class PhoneTilt {
 
   private onOrientation(e: DeviceOrientationEvent): void {
     if (e.alpha === null || e.beta === null || e.gamma === null) {
-      if (!this.noAnglesNoted) this.app.note('phone tilt: the orientation event carries no angles (no sensor on this device?)', 'error');
-      this.noAnglesNoted = true;
+      // A browser without the sensor sends one event with no angles when the listener is added;
+      // only when no real sample follows within a second is that the answer.
+      if (!this.noAnglesNoted) {
+        this.noAnglesNoted = true;
+        const before = this.samples;
+        window.setTimeout(() => {
+          if (this.on && this.samples === before) this.app.note('phone tilt: the orientation events carry no angles (alpha, beta, gamma null): this device has no orientation sensor', 'error');
+        }, 1000);
+      }
       return;
     }
     this.last = orientationQuaternion(e.alpha, e.beta, e.gamma);
