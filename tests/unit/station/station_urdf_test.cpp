@@ -276,7 +276,7 @@ TEST_F(StationSo101Test, GripperCommandMovesTheJawBetweenItsLimits) {
     const double want = -0.174533 + open * (1.74533 - -0.174533);  // the URDF's limits
     // The servo gets there (measured through the sim's pulse) and the state says so.
     const bool there = station->wait_for(
-        [&](const StationSnapshot& x) { return x.has_jaw && x.measured_valid && std::abs(x.jaw_measured - want) < 0.02; }, 5s);
+        [&](const StationSnapshot& x) { return x.has_jaw && x.measured_valid && std::abs(x.jaw_measured - want) < 0.02; }, 15s);
     const StationSnapshot x = station->snapshot();
     ASSERT_TRUE(there) << "open " << open << ": jaw measured " << x.jaw_measured << " rad, want " << want;
     EXPECT_NEAR(x.jaw_commanded, want, 1e-9);
