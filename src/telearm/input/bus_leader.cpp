@@ -302,10 +302,16 @@ struct BusLeader::Impl {
     // 3. Torque off: a leader is moved by hand.
     for (const auto& s : servos_) {
       const bus::Register& r = s.model->require("Torque_Enable");
-      const bus::ServoReply rep = client_->write(s.id, r.address, r.size, 0);
-      const bool applied = rep.ok() || (rep.failure == bus::Failure::error_bits &&
-                                        (o_.protocol == bus::Protocol::feetech ||
-                                         bus::dynamixel::error_number(rep.error) == bus::dynamixel::ErrorNumber::none));
+      // Retried until the start's deadline, as the pings are: a busy bus (or machine) may lose
+      // a status packet, which must not cost the whole start.
+      bus::ServoReply rep;
+      bool applied = false;
+      do {
+        rep = client_->write(s.id, r.address, r.size, 0);
+        applied = rep.ok() || (rep.failure == bus::Failure::error_bits &&
+                               (o_.protocol == bus::Protocol::feetech ||
+                                bus::dynamixel::error_number(rep.error) == bus::dynamixel::ErrorNumber::none));
+      } while (!applied && Clock::now() < deadline);
       if (!applied) return s.label + ": writing Torque_Enable = 0 failed (" + rep.detail + ")";
     }
     // 4. Each servo's Homing_Offset: the calibration's ticks are in the frame of a servo holding
@@ -314,7 +320,9 @@ struct BusLeader::Impl {
     const bool feetech = o_.protocol == bus::Protocol::feetech;
     for (auto& s : servos_) {
       const bus::Register& r = s.model->require("Homing_Offset");
-      const bus::ServoReply rep = client_->read(s.id, r.address, r.size);
+      bus::ServoReply rep;
+      do rep = client_->read(s.id, r.address, r.size);
+      while (!rep.value && Clock::now() < deadline);
       if (!rep.value) return s.label + ": reading Homing_Offset failed (" + rep.detail + ")";
       const auto servo_offset = static_cast<double>(bus::decode_register(r, *rep.value));
       const double file_offset = s.cal ? s.cal->homing_offset : servo_offset;

@@ -56,9 +56,21 @@ bool SerialImu::wait_for_stop(std::chrono::milliseconds d) {
   return wake_.wait_for(lock, d, [this] { return stopping_; });
 }
 
+namespace {
+// A pseudo-terminal's number goes to the next program that opens one: a lost pty is never
+// reopened (it would read someone else's terminal). A serial adapter's path comes back when it
+// is plugged in again.
+bool is_pty(const std::string& path) { return path.rfind("/dev/pts/", 0) == 0; }
+}  // namespace
+
 void SerialImu::run(Sink& sink) {
   for (;;) {
     read_until_lost(sink);
+    if (is_pty(options_.path)) {
+      while (!wait_for_stop(options_.reopen_interval)) {
+      }
+      return;
+    }
     // Lost (or stopping): reopen every reopen_interval until stop(); the wait is the sleep.
     while (!wait_for_stop(options_.reopen_interval)) {
       try {
@@ -89,8 +101,9 @@ void SerialImu::read_until_lost(Sink& sink) {
       n = port_->read_some(buffer, options_.read_poll);
     } catch (const link::TransportError& e) {
       const std::string text = fmt::format(
-          "serial IMU on {}: expected orientation lines, got the port gone ({}); reopening every {} ms", options_.path, e.what(),
-          options_.reopen_interval.count());
+          "serial IMU on {}: expected orientation lines, got the port gone ({}); {}", options_.path, e.what(),
+          is_pty(options_.path) ? std::string("a pty is not reopened (its number goes to the next program that opens one)")
+                                : fmt::format("reopening every {} ms", options_.reopen_interval.count()));
       port_->close();
       {
         const std::lock_guard lock(mutex_);

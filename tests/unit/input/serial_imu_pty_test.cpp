@@ -221,9 +221,10 @@ TEST(SerialImuPty, SimulatorKilledMeansDisconnectedAndReported) {
   EXPECT_FALSE(st.connected);  // set before the report is sent
   EXPECT_GE(st.errors, 1u);
   EXPECT_EQ(st.last_error, e[0]);
-  // Gone for good (a pty's path vanishes with it): the device retries every 50 ms, asleep in
-  // between. Over ~10 attempts this process uses almost no CPU; a spinning reader would use the
-  // whole window. (A measured window, not a wait for something.)
+  // Gone for good: a pty is not reopened (its number goes to the next program that opens one,
+  // e.g. a parallel test's), so the reader sleeps until stop(). This process uses almost no CPU
+  // meanwhile; a spinning reader would use the whole window. (A measured window, not a wait.)
+  EXPECT_NE(e[0].find("a pty is not reopened"), std::string::npos) << e[0];
   const double cpu0 = cpu_seconds();
   const auto t0 = Clock::now();
   sink.wait(1500ms, [](const Samples&, const Errors&) { return false; });
