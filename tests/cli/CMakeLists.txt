@@ -48,3 +48,8 @@ endif()
 telearm_test(telearm_lerobot_cli_tests LABELS cli SOURCES lerobot_cli_test.cpp LIBS nlohmann_json::nlohmann_json)
 target_compile_definitions(telearm_lerobot_cli_tests PRIVATE TELEARM_CLI="$<TARGET_FILE:telearm>")
 add_dependencies(telearm_lerobot_cli_tests telearm telearm-bussim)
+# RunInput's simulated leader (run_access_cli_test.cpp) needs the leader firmware and the simulator.
+if(TARGET telearm_fw_leader AND TARGET telearm-avrsim)
+  target_compile_definitions(telearm_cli_tests PRIVATE TELEARM_TEST_LEADER_FIRMWARE=1)
+  add_dependencies(telearm_cli_tests telearm_fw_leader telearm-avrsim)
+endif()

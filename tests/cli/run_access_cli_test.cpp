@@ -105,6 +105,9 @@ TEST(RunInput, BadLeaderAndImuOptionsSayWhatWasExpected) {
 }
 
 TEST(RunInput, TheSimulatedLeaderStartsWithTheStationAndSaysHowToMoveIt) {
+#ifndef TELEARM_TEST_LEADER_FIRMWARE
+  GTEST_SKIP() << "this tree does not build the leader firmware (TELEARM_BUILD_FIRMWARE off: the sanitizer tree); the Release tree runs it";
+#endif
   const fs::path d = temp_dir("leader");
   Background st(run_args(d) + " --leader avrsim", (d / "err.txt").string());
   const std::string link = st.read_line(std::chrono::seconds(30));
