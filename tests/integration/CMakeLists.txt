@@ -136,20 +136,28 @@ if(TELEARM_FIRMWARE_ELF)
     target_compile_definitions(pot_leader_avrsim_test PRIVATE TELEARM_AVRSIM_EXE="$<TARGET_FILE:telearm-avrsim>"
       TELEARM_FIRMWARE_ELF="${TELEARM_FIRMWARE_ELF}" TELEARM_LEADER_FIRMWARE_ELF="${TELEARM_LEADER_FIRMWARE_ELF}")
     add_dependencies(pot_leader_avrsim_test telearm-avrsim telearm_firmware telearm_fw_leader)
-    # The station with the leader (both firmwares in simavr) and with a serial IMU on a pty.
-    if(TARGET telearm-imu-sim)
-      telearm_test(station_input_test LABELS integration
-        SOURCES station_input_test.cpp
-        LIBS telearm_input_pot_leader telearm_input_imu telearm_input_bus telearm_bus telearm_station telearm_backends util)
-      target_include_directories(station_input_test PRIVATE ${PROJECT_SOURCE_DIR}/tests ${PROJECT_SOURCE_DIR}/tests/support)
-      target_compile_definitions(station_input_test PRIVATE TELEARM_AVRSIM_EXE="$<TARGET_FILE:telearm-avrsim>"
-        TELEARM_FIRMWARE_ELF="${TELEARM_FIRMWARE_ELF}" TELEARM_LEADER_FIRMWARE_ELF="${TELEARM_LEADER_FIRMWARE_ELF}"
-        TELEARM_IMU_SIM_EXE="$<TARGET_FILE:telearm-imu-sim>")
-      add_dependencies(station_input_test telearm-avrsim telearm_firmware telearm_fw_leader telearm-imu-sim)
-    endif()
   endif()
   foreach(t link_session_avrsim_test link_cli_avrsim_test link_corruption_avrsim_test station_obstacle_avrsim_test station_planned_script_test)
     target_compile_definitions(${t} PRIVATE ${link_defs})
     add_dependencies(${t} telearm-avrsim telearm_firmware telearm_thesis_fixture telearm)
   endforeach()
+endif()
+
+# Issue 17's sources through the whole station (station_input_test.cpp): the bus-servo leader
+# against the emulator and the serial IMU on a pty in every tree (the sanitizers' too, with the
+# follower's logic as the sim backend); the potentiometer leader, and the follower as our
+# firmware in simavr, where the firmware is built.
+if(TARGET telearm-imu-sim)
+  telearm_test(station_input_test LABELS integration
+    SOURCES station_input_test.cpp
+    LIBS telearm_input_imu telearm_input_bus telearm_bus telearm_station telearm_backends util)
+  target_include_directories(station_input_test PRIVATE ${PROJECT_SOURCE_DIR}/tests ${PROJECT_SOURCE_DIR}/tests/support)
+  target_compile_definitions(station_input_test PRIVATE TELEARM_IMU_SIM_EXE="$<TARGET_FILE:telearm-imu-sim>")
+  add_dependencies(station_input_test telearm-imu-sim)
+  if(TELEARM_FIRMWARE_ELF AND TELEARM_LEADER_FIRMWARE_ELF AND TARGET telearm_fw_leader)
+    target_link_libraries(station_input_test PRIVATE telearm_input_pot_leader)
+    target_compile_definitions(station_input_test PRIVATE TELEARM_AVRSIM_EXE="$<TARGET_FILE:telearm-avrsim>"
+      TELEARM_FIRMWARE_ELF="${TELEARM_FIRMWARE_ELF}" TELEARM_LEADER_FIRMWARE_ELF="${TELEARM_LEADER_FIRMWARE_ELF}")
+    add_dependencies(station_input_test telearm-avrsim telearm_firmware telearm_fw_leader)
+  endif()
 endif()

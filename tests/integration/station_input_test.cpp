@@ -10,7 +10,9 @@
 #include "emulated_bus.hpp"
 
 #include "telearm/input/bus_leader.hpp"
+#ifdef TELEARM_LEADER_FIRMWARE_ELF
 #include "telearm/input/pot_leader.hpp"
+#endif
 #include "telearm/input/serial_imu.hpp"
 #include "telearm/model/builtin_models.hpp"
 #include "telearm/station/station.hpp"
@@ -35,13 +37,18 @@ constexpr double kDeg = M_PI / 180;
 
 class StationInput : public ::testing::Test {
  protected:
+  // The follower: our firmware in simavr where this tree builds it, else its logic (the sim backend).
   void start_station(std::unique_ptr<input::InputDevice> device, InputSource source, const RobotModel& model = thesis_5dof_model()) {
-    ::setenv("TELEARM_FIRMWARE_ELF", TELEARM_FIRMWARE_ELF, 1);
     StationOptions o;
     o.collision = false;
+#ifdef TELEARM_FIRMWARE_ELF
+    ::setenv("TELEARM_FIRMWARE_ELF", TELEARM_FIRMWARE_ELF, 1);
     BackendOptions bo;
     bo.self_exe = TELEARM_AVRSIM_EXE;  // telearm-avrsim is found next to it
     station = std::make_unique<Station>(model, Calibration::thesis_default(model), make_backend("avrsim", bo), o);
+#else
+    station = std::make_unique<Station>(model, Calibration::thesis_default(model), make_backend("sim", {}), o);
+#endif
     station->add_input_device(source, std::move(device));
     station->start(20s);
     ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::idle && x.measured_valid; }, 20s))
@@ -75,6 +82,7 @@ class StationInput : public ::testing::Test {
   std::unique_ptr<Station> station;
 };
 
+#ifdef TELEARM_LEADER_FIRMWARE_ELF  // the firmware trees (Release): both arms in simavr
 input::PotLeaderSimOptions leader_sim_options() {
   input::PotLeaderSimOptions o;
   o.avrsim_exe = TELEARM_AVRSIM_EXE;
@@ -172,6 +180,8 @@ TEST_F(StationInput, PotLeaderEngagesOnlyWhenCloseRampsInFollowsClutchesScalesAn
   r = send({{"type", "clutch"}, {"engaged", true}});
   EXPECT_EQ(r.value("code", ""), "bad_state") << r.dump();
 }
+
+#endif
 
 // An unpowered bus-servo arm (six emulated Feetech STS3215 on a real pty; their positions set
 // "by hand" while their torque is off) leads the follower (the firmware's logic: the sim backend).
