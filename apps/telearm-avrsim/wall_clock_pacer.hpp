@@ -16,8 +16,14 @@ class WallClockPacer {
 
   // speed: simulated seconds per wall second; 0 = as fast as possible. max_lag_s: when the
   // simulation falls this far behind (slow host), forget the debt instead of sprinting to repay
-  // it, so a stall does not become a burst of fast-forwarded firmware time.
-  explicit WallClockPacer(double speed, double max_lag_s = 0.25);
+  // it, so a stall does not become a burst of fast-forwarded firmware time. It is kept far below
+  // the firmware's 250 ms link watchdog: a sprint squeezes up to max_lag_s of the firmware's time
+  // into a moment in which the host's frames still come at the wall clock's pace, so at 250 ms a
+  // busy host alone made the firmware see the host silent for its whole watchdog (a link lost in
+  // the browser suites with a compiler running beside them). A stall now costs the firmware at
+  // most 20 ms of compressed time: it sees a real device's view of a slow host, frames that come
+  // late and together.
+  explicit WallClockPacer(double speed, double max_lag_s = 0.02);
 
   void start(double sim_time_s, Clock::time_point now);
 

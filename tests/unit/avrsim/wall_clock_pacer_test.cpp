@@ -44,6 +44,19 @@ TEST(WallClockPacer, ForgetsALagLongerThanTheLimitInsteadOfSprinting) {
   EXPECT_NEAR(p.wait_s(0.2, t0 + 1s), 0.2, 1e-9);
 }
 
+// The default forgets any lag over 20 ms: a sprint never squeezes more than that of the
+// firmware's time, far inside its 250 ms link watchdog.
+TEST(WallClockPacer, TheDefaultForgetsALagOverTwentyMilliseconds) {
+  WallClockPacer p(1.0);
+  const auto t0 = WallClockPacer::Clock::time_point{} + 10s;
+  p.start(0.0, t0);
+  EXPECT_EQ(p.wait_s(0.0, t0 + 15ms), 0.0);  // 15 ms behind: caught up
+  EXPECT_EQ(p.rebase_count(), 0u);
+  EXPECT_EQ(p.wait_s(0.0, t0 + 30ms), 0.0);  // 30 ms behind: forgotten
+  EXPECT_EQ(p.rebase_count(), 1u);
+  EXPECT_NEAR(p.wait_s(0.01, t0 + 30ms), 0.01, 1e-9);
+}
+
 TEST(WallClockPacer, RejectsNegativeSpeed) { EXPECT_THROW(WallClockPacer(-1.0), std::invalid_argument); }
 
 }  // namespace
