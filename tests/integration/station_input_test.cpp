@@ -212,6 +212,16 @@ TEST_F(StationInput, BusLeaderDrivesTheFollowerAndASilentServoStopsIt) {
   q[1] += 6 * kDeg;
   q[3] -= 9 * kDeg;
   set_leader(q);
+  // What the operator may not do: select a source telearm run was not given, clutch the
+  // browser, hand the phone's clutch a clutch message.
+  json r = send({{"type", "input_select"}, {"source", "imu"}});
+  EXPECT_EQ(r.value("code", ""), "bad_state") << r.dump();
+  EXPECT_NE(r.value("error", "").find("no imu was given to telearm run"), std::string::npos) << r.dump();
+  r = send({{"type", "clutch"}, {"engaged", true}});
+  EXPECT_NE(r.value("error", "").find("the browser has no clutch"), std::string::npos) << r.dump();
+  ok({{"type", "input_select"}, {"source", "phone"}});
+  r = send({{"type", "clutch"}, {"engaged", true}});
+  EXPECT_NE(r.value("error", "").find("the phone's clutch is its hold-to-move button"), std::string::npos) << r.dump();
   ok({{"type", "input_select"}, {"source", "leader"}});
   ASSERT_TRUE(station->wait_for([&](const StationSnapshot&) {
     const SourceSample x = station->inputs().latest(InputSource::leader);

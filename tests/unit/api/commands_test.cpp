@@ -168,6 +168,29 @@ TEST(ApiCommands, EnumNamesAreTheRegistrysChoicesInOrder) {
   for (std::size_t i = 0; i < states.choices.size(); ++i) EXPECT_EQ(to_string(static_cast<StateName>(i)), states.choices[i]);
 }
 
+// The input messages' checks the registry's field kinds cannot say (docs/api.md, docs/input.md):
+// a quaternion that is not a unit one, a mapping for a source that has none.
+TEST(ApiCommands, InputMessagesRefuseWhatTheFieldKindsCannotSay) {
+  auto refused = [](const json& m, const std::string& says) {
+    try {
+      (void)decode(m, 5);
+      ADD_FAILURE() << "decoded " << m.dump();
+    } catch (const DecodeError& e) {
+      EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
+    }
+  };
+  refused({{"type", "input_sample"}, {"source", "phone"}, {"orientation_wxyz", {0.5, 0, 0, 0}}, {"deadman", true}},
+          "input_sample: \"orientation_wxyz\": expected a unit quaternion (norm 1 ± 0.05), got norm 0.500");
+  refused({{"type", "input_sample"}, {"source", "phone"}, {"orientation_wxyz", {0, 0, 0, 0}}, {"deadman", true}}, "got norm 0.000");
+  refused({{"type", "input_sample"}, {"source", "leader"}, {"orientation_wxyz", {1, 0, 0, 0}}, {"deadman", true}}, "\"source\"");
+  refused({{"type", "input_select"}, {"source", "imu"}, {"mapping", "relative"}}, "only the leader has one, got it for \"imu\"");
+  refused({{"type", "input_scale"}, {"source", "leader"}, {"scale", 5}}, "\"scale\"");
+  refused({{"type", "clutch"}, {"engaged", "yes"}}, "\"engaged\"");
+  // Within the tolerance, the quaternion is kept as sent (the hub normalises it).
+  const Message m = decode({{"type", "input_sample"}, {"source", "phone"}, {"orientation_wxyz", {1.03, 0, 0, 0}}, {"deadman", false}}, 5);
+  EXPECT_DOUBLE_EQ(std::get<InputSample>(m.command).orientation_wxyz[0], 1.03);
+}
+
 TEST(ApiCommands, OperatorEventsAreWhatTheOperatorDidNotTheMotionInputs) {
   std::set<std::string_view> events;
   std::mt19937 rng(3);
