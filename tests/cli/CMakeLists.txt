@@ -53,3 +53,6 @@ if(TARGET telearm_fw_leader AND TARGET telearm-avrsim)
   target_compile_definitions(telearm_cli_tests PRIVATE TELEARM_TEST_LEADER_FIRMWARE=1)
   add_dependencies(telearm_cli_tests telearm_fw_leader telearm-avrsim)
 endif()
+# RunInput's bus-servo leader runs against telearm-bussim.
+target_compile_definitions(telearm_cli_tests PRIVATE TELEARM_BUSSIM_EXE="$<TARGET_FILE:telearm-bussim>")
+add_dependencies(telearm_cli_tests telearm-bussim telearm)

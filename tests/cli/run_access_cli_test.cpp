@@ -6,10 +6,12 @@
 #include "run_command.hpp"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <sys/stat.h>
 
 #include <filesystem>
+#include <sstream>
 #include <string>
 
 namespace {
@@ -115,6 +117,41 @@ TEST(RunInput, TheSimulatedLeaderStartsWithTheStationAndSaysHowToMoveIt) {
   EXPECT_NE(telearm::testing::slurp(d / "err.txt").find("simulated leader arm: set its pots with lines 'adc CH MILLIVOLTS' on "), std::string::npos)
       << telearm::testing::slurp(d / "err.txt");
   EXPECT_EQ(st.stop(), 0);
+  fs::remove_all(d);
+}
+
+// `--leader feetech:PTY` as a user gives it, against six emulated STS3215 (telearm-bussim): the
+// command line's ids and joint count reach the bus leader, which streams (its torque-off write
+// is checked against the emulator in telearm_bus_leader_tests); the follower engages on it
+// (relative mapping) and the last state says so.
+TEST(RunInput, AFeetechLeaderOnTheEmulatorIsOpenedAndEngaged) {
+  const fs::path d = temp_dir("busleader");
+  Background bus(std::string(TELEARM_BUSSIM_EXE) + " --protocol feetech --ids 1,2,3,4,5,6 --control-pty " + (d / "ctl").string(),
+                 (d / "bussim.txt").string());
+  const std::string ready = bus.read_line(std::chrono::seconds(10));
+  const auto j = nlohmann::json::parse(ready, nullptr, false);
+  ASSERT_TRUE(j.is_object() && j.contains("pty")) << ready << telearm::testing::slurp(d / "bussim.txt");
+  const std::string script =
+      "{\"type\":\"arm\"}\n{\"type\":\"input_select\",\"source\":\"leader\",\"mapping\":\"relative\"}\n"
+      "{\"type\":\"wait\",\"s\":0.5}\n{\"type\":\"clutch\",\"engaged\":true}\n{\"type\":\"wait\",\"s\":0.3}\n";
+  const auto r = run_command("script --robot sim --calibration builtin --state-hz 0 --leader feetech:" + j["pty"].get<std::string>(), script);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.out.find("\"ok\":false"), std::string::npos) << r.out;
+  // The last state line: the leader drives, engaged, with samples.
+  std::string last;
+  std::istringstream lines(r.out);
+  for (std::string l; std::getline(lines, l);)
+    if (l.find("\"type\":\"state\"") != std::string::npos) last = l;
+  const auto st = nlohmann::json::parse(last, nullptr, false);
+  ASSERT_TRUE(st.is_object()) << r.out;
+  EXPECT_EQ(st["input"]["source"], "leader") << last;
+  EXPECT_EQ(st["input"]["engaged"], true) << last;
+  EXPECT_EQ(st["input"]["mapping"], "relative") << last;
+  bool sampled = false;
+  for (const auto& src : st["input"]["sources"])
+    if (src["name"] == "leader") sampled = src.value("samples", 0) > 50;
+  EXPECT_TRUE(sampled) << last;
+  EXPECT_EQ(bus.stop(), 0);
   fs::remove_all(d);
 }
 
