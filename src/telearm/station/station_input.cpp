@@ -60,11 +60,14 @@ void Station::input_tick(double now, double dt, motion::OperatorInput& in, bool 
   work_.input_source = src;
   work_.input_scale = active_.scale[static_cast<std::size_t>(src)];
   work_.input_mapping = active_.mapping;
+  // Every source's newest sample, once a cycle (the selected one's is this cycle's input too).
+  std::array<SourceSample, kInputSources> latest;
   for (int i = 0; i < kInputSources; ++i) {
-    const SourceSample x = inputs_.latest(static_cast<InputSource>(i));
-    work_.input_available[static_cast<std::size_t>(i)] = inputs_.available(static_cast<InputSource>(i));
-    work_.input_age_s[static_cast<std::size_t>(i)] = x.t_s < 0 ? -1 : std::max(0.0, now - x.t_s);
-    work_.input_samples[static_cast<std::size_t>(i)] = x.count;
+    const std::size_t u = static_cast<std::size_t>(i);
+    latest[u] = inputs_.latest(static_cast<InputSource>(i));
+    work_.input_available[u] = inputs_.available(static_cast<InputSource>(i));
+    work_.input_age_s[u] = latest[u].t_s < 0 ? -1 : std::max(0.0, now - latest[u].t_s);
+    work_.input_samples[u] = latest[u].count;
   }
   if (input_engaged_ && engaged_source_ != src) input_disengage(in, now, "another source was selected");
   if (src == InputSource::browser) {
@@ -76,7 +79,10 @@ void Station::input_tick(double now, double dt, motion::OperatorInput& in, bool 
     return;
   }
 
-  const SourceSample smp = inputs_.latest(src);
+  const SourceSample& smp = latest[static_cast<std::size_t>(src)];
+  // The leader's joints mapped onto the follower's: the first min(leader, follower) of them.
+  const std::size_t m = std::min(n, static_cast<std::size_t>(std::clamp(smp.q.count, 0, kMaxDof)));
+  const std::span<const double> leader_q(smp.q.q.data(), m);
   const double age = smp.t_s < 0 ? INFINITY : now - smp.t_s;
   const bool fresh = age <= stale_after_s(src);
   const bool tool_mode = active_.mode == Mode::inverse || active_.mode == Mode::restricted || active_.mode == Mode::constrained;
@@ -99,8 +105,7 @@ void Station::input_tick(double now, double dt, motion::OperatorInput& in, bool 
     }
     if (smp.joints) {
       input::JointFollower::Disagreement d;
-      const std::size_t m = std::min(n, static_cast<std::size_t>(std::clamp(smp.q.count, 0, kMaxDof)));
-      if (!follower_.engage(active_.mapping, std::span<const double>(smp.q.q.data(), m), q_cmd.first(m), &d)) {
+      if (!follower_.engage(active_.mapping, leader_q, q_cmd.first(m), &d)) {
         set_reason(work_.input_reason, "leader and follower differ by {:.1f} deg at joint {} '{}' (engage within {:.1f} deg): move the leader closer",
                    d.rad / kDeg, d.joint, d.joint >= 0 ? model_.actuated_joint(d.joint).name : std::string_view("?"),
                    input::JointFollower::Options{}.engage_threshold_rad / kDeg);
@@ -146,12 +151,11 @@ void Station::input_tick(double now, double dt, motion::OperatorInput& in, bool 
   if (input_engaged_) {
     const double scale = active_.scale[static_cast<std::size_t>(src)];
     if (smp.joints) {
-      const std::size_t m = std::min(n, static_cast<std::size_t>(std::clamp(smp.q.count, 0, kMaxDof)));
       in = motion::OperatorInput{};
       in.kind = motion::InputKind::joint_target;
       in.t_s = now;
       for (std::size_t i = 0; i < n; ++i) in.joints[i] = q_cmd[i];  // unmapped joints stay
-      follower_.target(std::span<const double>(smp.q.q.data(), m), scale, dt, std::span<double>(in.joints.data(), m));
+      follower_.target(leader_q, scale, dt, std::span<double>(in.joints.data(), m));
       if (smp.q.has_gripper && follower_.status() == input::FollowStatus::following) {
         jaw_from_leader_ = true;
         jaw_leader_open_ = std::clamp(smp.q.gripper_open, 0.0, 1.0);
@@ -165,8 +169,7 @@ void Station::input_tick(double now, double dt, motion::OperatorInput& in, bool 
     }
   }
   if (smp.joints && smp.t_s >= 0) {
-    const std::size_t m = std::min(n, static_cast<std::size_t>(std::clamp(smp.q.count, 0, kMaxDof)));
-    const auto d = input::JointFollower::disagreement(std::span<const double>(smp.q.q.data(), m), q_cmd.first(m));
+    const auto d = input::JointFollower::disagreement(leader_q, q_cmd.first(m));
     work_.input_error_rad = d.rad;
     work_.input_error_joint = d.joint;
   }
