@@ -49,7 +49,9 @@ TEST(LinkAvrsim, TargetsYieldMeasuredPulsesWithin2usAfterTheRateLimitedTime) {
 
   const std::array<std::uint16_t, 6> target{1000, 1200, 1400, 1600, 1800, 2000};
   ASSERT_TRUE(s.set_targets(six(target)).ok());
-  samples.clear();
+  // Keep the last home sample: on a busy machine the firmware can take the targets before its
+  // next report, and then that one is the last sample before the motion began.
+  samples.erase(samples.begin(), samples.end() - 1);
   const bool arrived = collect_until(sim, samples, [&](const PulseSample& p) {
     for (std::size_t i = 0; i < 6; ++i) if (!p.us[i] || std::abs(*p.us[i] - target[i]) > 2) return false;
     return true;
@@ -59,9 +61,12 @@ TEST(LinkAvrsim, TargetsYieldMeasuredPulsesWithin2usAfterTheRateLimitedTime) {
   // Rate limit 1000 us/s: servo 0 (500 us away) takes 0.5 s, servo 3 (100 us) 0.1 s. Motion
   // start = last sample still at 1500; arrival = first sample at the target. A report shows the
   // last completed pulse (up to 20 ms old), so allow one servo frame plus one report period.
+  // Within 2 us of home, as the arming check: a frame's UART interrupts arriving as a pulse
+  // ends can lengthen that one pulse by a microsecond (a CI run saw no sample within 0.5 us);
+  // at 1000 us/s, 2 us is 2 ms of motion.
   double t_start = -1, t_end = -1, t3_end = -1;
   for (const auto& p : samples) {
-    if (std::abs(*p.us[0] - 1500) <= 0.5) t_start = p.t_s;
+    if (t_end < 0 && std::abs(*p.us[0] - 1500) <= 2) t_start = p.t_s;
     if (t_end < 0 && std::abs(*p.us[0] - 1000) <= 2) t_end = p.t_s;
     if (t3_end < 0 && p.us[3] && std::abs(*p.us[3] - 1600) <= 2) t3_end = p.t_s;
   }
