@@ -31,8 +31,12 @@ const DESKTOP = { viewport: { width: 1400, height: 900 } };
  * The simulated serial IMU (tests/tools/imu_sim, docs/input-imu.md) on a pty, turning slowly about
  * z: resolves with the pty's path (its only stdout line) and stop().
  */
+/** The bad line the simulated IMU sends twice a second: markup, which the page must show as text. */
+const IMU_MARKUP_LINE = 'Q <img src=x onerror="window.__xss=1"> 0 0 0';
+
 async function startImuSim(log) {
-  const child = spawn(imuSimExe, ['--format', 'quat', '--rate-hz', '50', '--yaw-deg-s', '5'], { stdio: ['ignore', 'pipe', 'pipe'] });
+  const child = spawn(imuSimExe, ['--format', 'quat', '--rate-hz', '50', '--yaw-deg-s', '5', '--garbage-every', '25', '--garbage-line', IMU_MARKUP_LINE],
+    { stdio: ['ignore', 'pipe', 'pipe'] });
   const out = fs.createWriteStream(log);
   child.stderr.on('data', (d) => out.write(d));
   const exited = new Promise((r) => child.on('exit', r));
@@ -499,5 +503,16 @@ e2e('Input panel: every source selected, the scale set, the IMU engaged and dise
   }
   await tid(page, 'input-source-browser').click();
   await waitFor(page, () => window.telearm.lastState.input.source === 'browser', null, 3000, 'back to the browser source');
+
+  // The IMU's bad lines (markup, quoted in the device error the state carries) are counted and
+  // shown as text: no element made from them, nothing run.
+  await waitFor(page, () => /<img/.test(window.telearm.lastState.input.sources.find((x) => x.name === 'imu')?.last_error ?? ''), null, 5000,
+    'the state carries the IMU\'s last device error, quoting its line');
+  const imuErr = await page.evaluate(() => window.telearm.lastState.input.sources.find((x) => x.name === 'imu'));
+  assert.ok(imuErr.errors >= 1, `errors counted: ${JSON.stringify(imuErr)}`);
+  await waitFor(page, () => /errors/.test(document.querySelector('[data-testid="input-src-imu"]').textContent), null, 3000, 'the source list counts the IMU\'s errors');
+  assert.match(await tid(page, 'input-src-imu').getAttribute('title'), /Q <img src=x onerror="window.__xss=1">/, 'the error, as text, in the title');
+  assert.equal(await page.locator('[data-testid="input-panel"] img').count(), 0, 'no element made from the device\'s text');
+  assert.equal(await page.evaluate(() => window.__xss), undefined, 'nothing of it ran');
   assert.deepEqual(await pageErrors(page, consoleLog), [], 'no errors on the page');
 }, { imu: true });

@@ -97,14 +97,6 @@ TEST_F(StationInput, PotLeaderEngagesOnlyWhenCloseRampsInFollowsClutchesScalesAn
   const std::vector<double> q0 = q_commanded();
   ASSERT_EQ(q0.size(), 5u);
   std::array<double, 5> lq{};
-  auto set_leader = [&](std::initializer_list<double> offsets_deg) {
-    std::size_t i = 0;
-    for (double d : offsets_deg) {
-      lq[i] = q0[i] + d * kDeg;
-      ++i;
-    }
-    leader.set_angles(lq);
-  };
   auto leader_seen = [&](const std::array<double, 5>& want) {  // the station has the leader's new pose
     return station->wait_for(
         [&](const StationSnapshot& x) {
@@ -116,6 +108,34 @@ TEST_F(StationInput, PotLeaderEngagesOnlyWhenCloseRampsInFollowsClutchesScalesAn
           return true;
         },
         5s);
+  };
+  // The operator's hand: the pots move there in steps of at most 2 degrees, each seen by the
+  // station before the next (a leader that jumps is refused: input_hub.hpp).
+  bool started = false;
+  auto set_leader = [&](std::initializer_list<double> offsets_deg) {
+    std::array<double, 5> to = lq;
+    std::size_t i = 0;
+    for (double d : offsets_deg) {
+      to[i] = q0[i] + d * kDeg;
+      ++i;
+    }
+    if (!started) {  // where the pots are at the start does not matter: nothing is engaged
+      started = true;
+      lq = to;
+      leader.set_angles(lq);
+      return;
+    }
+    double far = 0;
+    for (std::size_t j = 0; j < 5; ++j) far = std::max(far, std::abs(to[j] - lq[j]));
+    const int steps = std::max(1, static_cast<int>(std::ceil(far / (2 * kDeg))));
+    const std::array<double, 5> from = lq;
+    for (int k = 1; k <= steps; ++k) {
+      for (std::size_t j = 0; j < 5; ++j) lq[j] = from[j] + (to[j] - from[j]) * k / steps;
+      leader.set_angles(lq);
+      if (k < steps) {
+        ASSERT_TRUE(leader_seen(lq)) << "step " << k << " of " << steps;
+      }
+    }
   };
 
   // The browser drives until the leader is selected; then the browser's jogs are refused.
@@ -204,9 +224,39 @@ TEST_F(StationInput, BusLeaderDrivesTheFollowerAndASilentServoStopsIt) {
   ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::armed; }, 5s));
   const std::vector<double> q0 = q_commanded();
   // The default leader map: tick 2048 = 0 rad, 4096 ticks a turn (docs/input-bus.md).
-  auto set_leader = [&](const std::vector<double>& q) {
+  auto put_leader = [&](const std::vector<double>& q) {
     for (std::size_t i = 0; i < 5; ++i) rig.emulator.set_present_position(static_cast<std::uint8_t>(i + 1), std::lround(2048 + q[i] * 4096 / (2 * M_PI)));
     rig.emulator.set_present_position(6, 2048);
+  };
+  auto leader_seen = [&](const std::vector<double>& q) {
+    return station->wait_for([&](const StationSnapshot&) {
+      const SourceSample x = station->inputs().latest(InputSource::leader);
+      if (!x.joints) return false;
+      for (std::size_t i = 0; i < 5; ++i)
+        if (std::abs(x.q.q[i] - q[i]) > 0.2 * kDeg) return false;
+      return true;
+    }, 5s);
+  };
+  // The operator's hand: the horns turn there in steps of at most 2 degrees, each seen by the
+  // station before the next (a leader that jumps is refused: input_hub.hpp).
+  std::vector<double> at;
+  auto set_leader = [&](const std::vector<double>& q) {
+    if (at.empty()) {
+      at = q;
+      put_leader(q);
+      return;
+    }
+    double far = 0;
+    for (std::size_t j = 0; j < 5; ++j) far = std::max(far, std::abs(q[j] - at[j]));
+    const int steps = std::max(1, static_cast<int>(std::ceil(far / (2 * kDeg))));
+    const std::vector<double> from = at;
+    for (int k = 1; k <= steps; ++k) {
+      for (std::size_t j = 0; j < 5; ++j) at[j] = from[j] + (q[j] - from[j]) * k / steps;
+      put_leader(at);
+      if (k < steps) {
+        ASSERT_TRUE(leader_seen(at)) << "step " << k << " of " << steps;
+      }
+    }
   };
   std::vector<double> q = q0;
   q[1] += 6 * kDeg;
@@ -223,16 +273,32 @@ TEST_F(StationInput, BusLeaderDrivesTheFollowerAndASilentServoStopsIt) {
   r = send({{"type", "clutch"}, {"engaged", true}});
   EXPECT_NE(r.value("error", "").find("the phone's clutch is its hold-to-move button"), std::string::npos) << r.dump();
   ok({{"type", "input_select"}, {"source", "leader"}});
-  ASSERT_TRUE(station->wait_for([&](const StationSnapshot&) {
-    const SourceSample x = station->inputs().latest(InputSource::leader);
-    return x.joints && std::abs(x.q.q[3] - q[3]) < 0.2 * kDeg;
-  }, 5s));
+  ASSERT_TRUE(leader_seen(q));
   ok({{"type", "clutch"}, {"engaged", true}});
   ASSERT_TRUE(wait_measured(q, 0.5 * kDeg, 8s));
   q[0] += 20 * kDeg;
   q[2] += 10 * kDeg;
   set_leader(q);
   ASSERT_TRUE(wait_measured(q, 0.5 * kDeg, 8s));
+  // Servo 2 reads 90 degrees away from one sample to the next (a misread, a slipped horn):
+  // faster than a hand moves it, so the hub refuses the sample and the follower lets go where
+  // it is, naming the joint; it never moves toward the jump.
+  std::vector<double> jumped = q;
+  jumped[1] -= 90 * kDeg;
+  put_leader(jumped);
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return !x.input_engaged; }, 3s));
+  EXPECT_NE(std::string(station->snapshot().input_reason.data()).find("the leader's joint 1 'shoulder' jumped 90 deg"), std::string::npos)
+      << station->snapshot().input_reason.data();
+  EXPECT_FALSE(station->wait_for([&](const StationSnapshot& x) { return std::abs(x.q_commanded_rad[1] - q[1]) > 0.5 * kDeg; }, 400ms))
+      << "moved toward the jump: " << station->snapshot().q_commanded_rad[1] / kDeg << " deg";
+  EXPECT_GE(station->inputs().latest(InputSource::leader).jumps, 1u);
+  EXPECT_NE(station->inputs().info(InputSource::leader).last_device_error.find("jumped"), std::string::npos);
+  // Back where it was, the operator engages again (nothing re-engaged by itself).
+  put_leader(q);
+  ASSERT_TRUE(leader_seen(q));
+  EXPECT_FALSE(station->snapshot().input_engaged);
+  ok({{"type", "clutch"}, {"engaged", true}});
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.input_status == input::FollowStatus::following; }, 5s));
   // Servo 3 stops answering: the leader drops its samples (never half a pose), the stream goes
   // stale and the follower holds.
   bus::EmulatorOptions faults = eo;

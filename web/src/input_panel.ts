@@ -3,7 +3,7 @@
 // it: status, why it last let go, the leader's disagreement, each source's sample age.
 import type { App } from './app';
 import type { InputWelcome } from './input_types';
-import { $, Throttle, fmt, setHtml } from './ui';
+import { $, Throttle, esc, fmt, setHtml } from './ui';
 import type { StateMsg, Welcome } from './types';
 
 const SOURCE_TITLES: Record<string, string> = {
@@ -76,10 +76,10 @@ export class InputPanel {
       $('input-scale-val').textContent = fmt(inp.scale, 2);
     }
     const parts = [`<b>${inp.source}</b>`, inp.engaged ? 'engaged' : 'not engaged', inp.status];
-    if (inp.reason) parts.push(`last let go: ${inp.reason}`);
+    if (inp.reason) parts.push(`last let go: ${esc(inp.reason)}`);
     if (inp.source === 'leader' && inp.error_deg !== undefined) parts.push(`${inp.mapping ?? ''} leader−follower ${fmt(inp.error_deg, 1)}°${inp.error_joint !== undefined && inp.error_joint >= 0 ? ` (joint ${inp.error_joint + 1})` : ''}`);
     setHtml('input-status', parts.join(' · '));
     setHtml('input-source-list', (inp.sources ?? []).map((s) =>
-      `<span class="${s.available ? 'src-ok' : 'src-off'}" data-testid="input-src-${s.name}">${s.name} ${s.available ? '✓' : '✗'}${s.age_ms !== undefined ? ` ${fmt(s.age_ms, 0)} ms` : ''}</span>`).join(' · '));
+      `<span class="${s.available ? 'src-ok' : 'src-off'}" data-testid="input-src-${s.name}"${s.last_error ? ` title="${esc(s.last_error)}"` : ''}>${s.name} ${s.available ? '✓' : '✗'}${s.age_ms !== undefined ? ` ${fmt(s.age_ms, 0)} ms` : ''}${s.errors ? ` · ${s.errors} errors` : ''}</span>`).join(' · '));
   }
 }

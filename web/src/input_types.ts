@@ -11,7 +11,7 @@ export interface InputState {
   scale: number; reason?: string;
   /** Leader only: the mapping and how far leader and follower disagree (the worst joint). */
   mapping?: 'absolute' | 'relative'; error_deg?: number; error_joint?: number;
-  sources: { name: InputSourceName; available: boolean; age_ms?: number; samples?: number }[];
+  sources: { name: InputSourceName; available: boolean; age_ms?: number; samples?: number; errors?: number; last_error?: string }[];
 }
 /** welcome.input: the sources this station has (the device's own line for each), the scale's range. */
 export interface InputWelcome { sources: InputSourceName[]; devices?: Record<string, string>; scale_min: number; scale_max: number; engage_threshold_deg?: number }

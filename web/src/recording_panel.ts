@@ -1,7 +1,7 @@
 // Recordings: the header's Record toggle (commanded and measured q into the station's database)
 // and the "Recordings" panel: list the sessions, replay one.
 import type { App } from './app';
-import { $, fmt } from './ui';
+import { $, esc, fmt } from './ui';
 import type { StateMsg } from './types';
 
 interface SessionInfo { id: number | string; started_utc?: string; samples?: number; duration_s?: number; note?: string }
@@ -27,7 +27,7 @@ export class RecordingPanel {
         li.appendChild(b);
         ul.appendChild(li);
       }
-      if (!list.length) ul.innerHTML = `<li class="small">${r.ok ? 'no sessions yet' : 'error: ' + (r.error ?? r.code)}</li>`;
+      if (!list.length) ul.innerHTML = `<li class="small">${r.ok ? 'no sessions yet' : 'error: ' + esc(String(r.error ?? r.code))}</li>`;
     };
   }
 

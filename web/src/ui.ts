@@ -6,6 +6,12 @@ export const fmt = (v: number | undefined | null, d = 1) => (v === undefined || 
 export const vec = (a: number[] | undefined, d = 1) => (a ? a.map((x) => fmt(x, d)).join(', ') : '–');
 
 const htmlCache = new Map<string, string>();
+/** Text for innerHTML: what a station relays from outside (a URDF's joint names, a device's
+ *  error quoting what it sent) is shown, never parsed as markup. */
+export function esc(text: string): string {
+  return text.replace(/[&<>"']/g, (c) => ({ '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;', "'": '&#39;' })[c] as string);
+}
+
 /** Sets innerHTML only when it changed (no layout work for identical read-outs). */
 export function setHtml(id: string, html: string): void {
   if (htmlCache.get(id) === html) return;

@@ -2,9 +2,25 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
+#include <cmath>
 #include <stdexcept>
 
 namespace telearm::station {
+
+namespace {
+
+// A device error's text, on a device's thread (publish is noexcept: out of memory gives "").
+template <class... Args>
+std::string say(fmt::format_string<Args...> f, Args&&... args) noexcept {
+  try {
+    return fmt::format(f, std::forward<Args>(args)...);
+  } catch (...) {
+    return {};
+  }
+}
+
+}  // namespace
 
 const char* to_string(InputSource s) noexcept {
   switch (s) {
@@ -27,15 +43,7 @@ class InputHub::DeviceSink final : public input::Sink {
   DeviceSink(InputHub& hub, InputSource source) : hub_(hub), source_(source) {}
   void joints(const input::JointSample& s) noexcept override { hub_.publish(source_, s); }
   void orientation(const input::OrientationSample& s) noexcept override { hub_.publish(source_, s); }
-  void device_error(std::string_view what) noexcept override {
-    Slot& slot = hub_.slots_[index(source_)];
-    std::lock_guard lock(slot.info_mu);
-    ++slot.errors;
-    try {
-      slot.last_error.assign(what);
-    } catch (...) {  // out of memory: the count still tells
-    }
-  }
+  void device_error(std::string_view what) noexcept override { hub_.refuse(source_, what); }
 
  private:
   InputHub& hub_;
@@ -77,10 +85,53 @@ void InputHub::stop() noexcept {
     if (d) d->stop();
 }
 
-void InputHub::publish(InputSource source, const input::JointSample& s) noexcept {
+void InputHub::refuse(InputSource source, std::string_view what) noexcept {
   Slot& slot = slots_[index(source)];
   std::lock_guard lock(slot.writer_mu);
-  slot.last.t_s = clock_s_();
+  ++slot.last.errors;
+  const std::size_t n = std::min(what.size(), slot.last.last_error.size() - 1);
+  std::copy_n(what.data(), n, slot.last.last_error.data());
+  slot.last.last_error[n] = '\0';
+  slot.value.store(slot.last);
+}
+
+void InputHub::publish(InputSource source, const input::JointSample& s) noexcept {
+  if (s.count < 0 || s.count > kMaxDof) {
+    refuse(source, say("the {}'s sample has {} joints (expected 0..{}): dropped", to_string(source), s.count, kMaxDof));
+    return;
+  }
+  for (int i = 0; i < s.count; ++i)
+    if (!std::isfinite(s.q[static_cast<std::size_t>(i)])) {
+      refuse(source, say("the {}'s sample has joint {} = {} (expected a finite angle in rad): dropped", to_string(source), i,
+                                 s.q[static_cast<std::size_t>(i)]));
+      return;
+    }
+  if (s.has_gripper && !std::isfinite(s.gripper_open)) {
+    refuse(source, say("the {}'s sample has a gripper opening of {} (expected 0..1): dropped", to_string(source), s.gripper_open));
+    return;
+  }
+  Slot& slot = slots_[index(source)];
+  std::unique_lock lock(slot.writer_mu);
+  const double now = clock_s_();
+  if (slot.last.joints && slot.last.t_s >= 0) {
+    const double dt = now - slot.last.t_s;
+    const double allowed = kMaxJointSpeedRadS * std::max(dt, kJumpMinIntervalS);
+    const int n = std::min(s.count, slot.last.q.count);
+    for (int i = 0; i < n; ++i) {
+      const double d = std::abs(s.q[static_cast<std::size_t>(i)] - slot.last.q.q[static_cast<std::size_t>(i)]);
+      if (d <= allowed) continue;
+      ++slot.last.jumps;
+      slot.last.jump_joint = i;
+      slot.last.jump_rad = d;
+      slot.last.jump_dt_s = dt;
+      slot.value.store(slot.last);
+      lock.unlock();
+      refuse(source, say("the {}'s joint {} jumped {:.1f} deg in {:.0f} ms (faster than {:.0f} rad/s: a loose wire or a misread?): dropped",
+                                 to_string(source), i, d * 180 / M_PI, dt * 1000, kMaxJointSpeedRadS));
+      return;
+    }
+  }
+  slot.last.t_s = now;
   ++slot.last.count;
   slot.last.joints = true;
   slot.last.q = s;
@@ -88,12 +139,35 @@ void InputHub::publish(InputSource source, const input::JointSample& s) noexcept
 }
 
 void InputHub::publish(InputSource source, const input::OrientationSample& s) noexcept {
+  const Eigen::Vector4d c = s.q_ref_device.coeffs();
+  if (!c.allFinite() || c.norm() < 1e-6) {
+    refuse(source, say("the {}'s orientation ({}, {}, {}, {}) is not a rotation (expected a unit quaternion): dropped", to_string(source),
+                               s.q_ref_device.w(), s.q_ref_device.x(), s.q_ref_device.y(), s.q_ref_device.z()));
+    return;
+  }
+  const Eigen::Quaterniond q = s.q_ref_device.normalized();
   Slot& slot = slots_[index(source)];
-  std::lock_guard lock(slot.writer_mu);
-  slot.last.t_s = clock_s_();
+  std::unique_lock lock(slot.writer_mu);
+  const double now = clock_s_();
+  if (!slot.last.joints && slot.last.t_s >= 0) {
+    const double dt = now - slot.last.t_s;
+    const Eigen::Quaterniond prev(slot.last.wxyz[0], slot.last.wxyz[1], slot.last.wxyz[2], slot.last.wxyz[3]);
+    const double d = q.angularDistance(prev);
+    if (d > kMaxTurnSpeedRadS * std::max(dt, kJumpMinIntervalS)) {
+      ++slot.last.jumps;
+      slot.last.jump_joint = -1;
+      slot.last.jump_rad = d;
+      slot.last.jump_dt_s = dt;
+      slot.value.store(slot.last);
+      lock.unlock();
+      refuse(source, say("the {} turned {:.1f} deg in {:.0f} ms (faster than {:.0f} rad/s: a heading re-aligned or a misread?): dropped",
+                                 to_string(source), d * 180 / M_PI, dt * 1000, kMaxTurnSpeedRadS));
+      return;
+    }
+  }
+  slot.last.t_s = now;
   ++slot.last.count;
   slot.last.joints = false;
-  const Eigen::Quaterniond q = s.q_ref_device.normalized();
   slot.last.wxyz = {q.w(), q.x(), q.y(), q.z()};
   slot.last.deadman = s.deadman;
   slot.value.store(slot.last);
@@ -106,10 +180,9 @@ InputHub::Info InputHub::info(InputSource source) const {
     out.describe = d->describe();
     out.stats = d->stats();
   }
-  const Slot& slot = slots_[index(source)];
-  std::lock_guard lock(slot.info_mu);
-  out.device_errors = slot.errors;
-  out.last_device_error = slot.last_error;
+  const SourceSample s = latest(source);
+  out.device_errors = s.errors;
+  out.last_device_error = s.last_error.data();
   return out;
 }
 

@@ -33,7 +33,24 @@ struct SourceSample {
   input::JointSample q;        // leader arms
   std::array<double, 4> wxyz{1, 0, 0, 0};  // orientation devices: unit quaternion
   bool deadman = true;
+  // Samples refused as jumps (see InputHub::publish), and the newest one's size: the station
+  // lets go of a source whose count changes while it follows it.
+  std::uint64_t jumps = 0;
+  int jump_joint = -1;     // the leader's joint; -1 for an orientation
+  double jump_rad = 0;     // how far it jumped
+  double jump_dt_s = 0;    // since the last sample taken
+  // Device errors: the device's own (a timeout, a lost link) and the samples refused.
+  std::uint64_t errors = 0;
+  std::array<char, 160> last_error{};  // NUL-terminated, cut to fit
 };
+
+/// The fastest a hand moves a leader joint or turns an IMU or a phone, rad/s. A sample that
+/// moves faster than this since the last one taken (with the interval floored at
+/// kJumpMinIntervalS, for samples that arrive together) is a jump: a pot's wiper losing
+/// contact, a misread servo, an AHRS re-aligning its heading. It is refused, not followed.
+inline constexpr double kMaxJointSpeedRadS = 15.0;
+inline constexpr double kMaxTurnSpeedRadS = 20.0;
+inline constexpr double kJumpMinIntervalS = 0.01;
 
 class InputHub {
  public:
@@ -51,7 +68,11 @@ class InputHub {
   void start();
   void stop() noexcept;
 
-  /// Any thread: a sample of `source`, stamped now.
+  /// Any thread: a sample of `source`, stamped now. Refused, as a device error saying why: a
+  /// joint count outside 0..kMaxDof, an angle or gripper opening that is not finite or a
+  /// quaternion that is not (or has no length), and a jump (faster than kMaxJointSpeedRadS /
+  /// kMaxTurnSpeedRadS since the last sample taken: counted in SourceSample::jumps, the newest
+  /// sample stays the last one taken, so a stream that keeps jumping goes stale).
   void publish(InputSource source, const input::JointSample& s) noexcept;
   void publish(InputSource source, const input::OrientationSample& s) noexcept;
   /// The control loop: the newest sample of `source` (wait-free).
@@ -69,13 +90,11 @@ class InputHub {
  private:
   static std::size_t index(InputSource s) noexcept { return static_cast<std::size_t>(s); }
   class DeviceSink;
+  void refuse(InputSource source, std::string_view what) noexcept;  // a device error
   struct Slot {
     std::mutex writer_mu;  // among writers only; the reader never takes it
     Seqlock<SourceSample> value;
     SourceSample last;     // guarded by writer_mu
-    mutable std::mutex info_mu;
-    std::uint64_t errors = 0;  // guarded by info_mu
-    std::string last_error;    // guarded by info_mu
   };
   std::function<double()> clock_s_;
   std::array<Slot, kInputSources> slots_;

@@ -155,6 +155,8 @@ struct StationSnapshot {
   std::array<bool, kInputSources> input_available{};
   std::array<double, kInputSources> input_age_s{};  // since the source's newest sample; < 0: none yet
   std::array<std::uint64_t, kInputSources> input_samples{};
+  std::array<std::uint64_t, kInputSources> input_errors{};  // the hub's device errors (refused samples included)
+  std::array<std::array<char, 160>, kInputSources> input_last_error{};  // the newest of them; "" for none
   struct Transition {
     double t_s = 0;
     StationState from = StationState::connecting, to = StationState::connecting;
@@ -310,6 +312,7 @@ class Station final : public server::StationApi {
   input::OrientationClutch orientation_clutch_;
   InputSource engaged_source_ = InputSource::browser;
   bool input_engaged_ = false;
+  std::uint64_t jumps_at_engage_ = 0;  // the engaged source's SourceSample::jumps when it engaged
   bool phone_wait_release_ = false;  // after a stale or refused engage: the deadman must be let go first
   bool jaw_from_leader_ = false;      // the leader's gripper drives the jaw (until the next gripper command)
   double jaw_leader_open_ = 0, jaw_inbox_at_release_ = -1, inbox_gripper_ = 0.5;  // the gripper command as the inbox has it

@@ -68,6 +68,8 @@ void Station::input_tick(double now, double dt, motion::OperatorInput& in, bool 
     work_.input_available[u] = inputs_.available(static_cast<InputSource>(i));
     work_.input_age_s[u] = latest[u].t_s < 0 ? -1 : std::max(0.0, now - latest[u].t_s);
     work_.input_samples[u] = latest[u].count;
+    work_.input_errors[u] = latest[u].errors;
+    work_.input_last_error[u] = latest[u].last_error;
   }
   if (input_engaged_ && engaged_source_ != src) input_disengage(in, now, "another source was selected");
   if (src == InputSource::browser) {
@@ -120,6 +122,7 @@ void Station::input_tick(double now, double dt, motion::OperatorInput& in, bool 
     }
     input_engaged_ = true;
     engaged_source_ = src;
+    jumps_at_engage_ = smp.jumps;
     work_.input_reason[0] = '\0';
   };
 
@@ -142,6 +145,20 @@ void Station::input_tick(double now, double dt, motion::OperatorInput& in, bool 
     input_disengage(in, now, "stale: no sample within the source's window");
     set_reason(work_.input_reason, "stale: no sample from the {} for {:.0f} ms (window {:.0f} ms): holding; engage again", to_string(src),
                std::isfinite(age) ? age * 1000 : -1.0, stale_after_s(src) * 1000);
+    if (src == InputSource::phone) phone_wait_release_ = true;
+  }
+  if (input_engaged_ && smp.jumps != jumps_at_engage_) {
+    // The hub refused a sample as a jump (input_hub.hpp): the device cannot be trusted until the
+    // operator looks and engages again.
+    input_disengage(in, now, "jump");
+    if (smp.jump_joint < 0)
+      set_reason(work_.input_reason, "the {} turned {:.0f} deg in {:.0f} ms (faster than a hand turns it): holding; engage again", to_string(src),
+                 smp.jump_rad / kDeg, smp.jump_dt_s * 1000);
+    else
+      set_reason(work_.input_reason, "the {}'s joint {} '{}' jumped {:.0f} deg in {:.0f} ms (faster than a hand moves it: a loose wire or a misread?): holding; engage again",
+                 to_string(src), smp.jump_joint,
+                 static_cast<std::size_t>(smp.jump_joint) < n ? model_.actuated_joint(smp.jump_joint).name : std::string_view("unmapped"),
+                 smp.jump_rad / kDeg, smp.jump_dt_s * 1000);
     if (src == InputSource::phone) phone_wait_release_ = true;
   }
   if (input_engaged_ && !motion_mode) input_disengage(in, now, "the mode changed to one the source cannot drive");

@@ -196,6 +196,10 @@ json input_json(const StationSnapshot& s) {
       e["age_ms"] = s.input_age_s[u] * 1000;
       e["samples"] = s.input_samples[u];
     }
+    if (s.input_errors[u] > 0) {  // a device's own errors and the samples the hub refused
+      e["errors"] = s.input_errors[u];
+      e["last_error"] = std::string(s.input_last_error[u].data());
+    }
     sources.push_back(std::move(e));
   }
   json j = {{"source", to_string(s.input_source)},

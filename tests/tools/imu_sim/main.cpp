@@ -62,6 +62,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(-1, 17))
       ->capture_default_str();
   app.add_option("--garbage-every", garbage_every, "One bad line after every N good ones (0: none)")->check(CLI::Range(0, 1000000));
+  std::string garbage_line;
+  app.add_option("--garbage-line", garbage_line, "The bad line to send (default: the built-in kinds in turn), e.g. markup a page must show as text");
   app.add_option("--banner-every", banner_every, "The firmware's banner line after every N good ones (0: none)")->check(CLI::Range(0, 1000000));
   app.add_option("--count", count, "Stop after this many good lines (0: run until SIGTERM)")->check(CLI::NonNegativeNumber);
   CLI11_PARSE(app, argc, argv);
@@ -113,7 +115,7 @@ int main(int argc, char** argv) {
     ++written;
     if (garbage_every > 0 && written % garbage_every == 0) {
       const auto i = static_cast<std::size_t>(bad++ % 4);
-      send(format == "ang" ? kBadAng[i] : kBadQuat[i]);
+      send(!garbage_line.empty() ? garbage_line.c_str() : format == "ang" ? kBadAng[i] : kBadQuat[i]);
     }
     if (banner_every > 0 && written % banner_every == 0) {
       send("Pololu MinIMU-9 + Arduino AHRS");

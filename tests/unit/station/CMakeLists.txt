@@ -1,5 +1,5 @@
 # Station unit tests (label: unit).
-telearm_test(telearm_station_tests LABELS unit SOURCES calibration_test.cpp lerobot_calibration_test.cpp recorder_test.cpp scene_test.cpp seqlock_test.cpp LIBS telearm_station telearm_kinematics)
+telearm_test(telearm_station_tests LABELS unit SOURCES calibration_test.cpp input_hub_test.cpp lerobot_calibration_test.cpp recorder_test.cpp scene_test.cpp seqlock_test.cpp LIBS telearm_station telearm_kinematics)
 
 # The RobotBackend contract against `sim` (the firmware core in-process). The same source runs
 # against avrsim and legacy under label integration (tests/integration/CMakeLists.txt).
