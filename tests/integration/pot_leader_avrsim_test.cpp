@@ -218,6 +218,88 @@ TEST(PotLeaderAvrsim, SimulatorKilledIsADeviceErrorAndSamplesStop) {
   EXPECT_EQ(leader->stats().last_error, errors.back());
 }
 
+// The board unplugged and plugged in again: the leader reports the loss, reopens its port every
+// reopen_interval, refuses what is not a leader on it (said once), and streams again from the
+// leader that comes back. The "port" is the factory: nothing while unplugged, then a follower
+// firmware, then a new leader simulator with its pots elsewhere.
+TEST(PotLeaderAvrsim, UnpluggedAndPluggedInAgainItReopensTakesOnlyALeaderAndStreamsAgain) {
+  const auto cal = ti::default_pot_leader_calibration();
+  std::mutex port_mu;
+  telearm::link::TransportFactory port;  // guarded by port_mu; empty: unplugged
+  auto first = std::make_unique<ti::PotLeaderSim>(cal, sim_options());
+  port = first->transport_factory();
+  ti::PotLeaderOptions o;
+  o.reopen_interval = 100ms;
+  ti::PotLeader leader(
+      [&]() -> std::unique_ptr<telearm::link::Transport> {
+        std::lock_guard lock(port_mu);
+        if (!port) throw telearm::link::TransportError("no such device (unplugged)");
+        return port();
+      },
+      "/dev/ttyACM-test", cal, o);
+  const std::vector<double> a{0.3, -0.2, 0.1, 0.0, 0.4};
+  first->set_angles(a, 0.5);
+  RecordingSink sink;
+  leader.start(sink);
+  ASSERT_TRUE(sink.wait_for(5s, [&](const auto& s, const auto&) { return !s.empty() && matches(cal, s.back().sample, a, 0.5); }));
+
+  {
+    std::lock_guard lock(port_mu);
+    port = nullptr;
+  }
+  ASSERT_EQ(::kill(first->pid(), SIGKILL), 0);
+  ASSERT_TRUE(sink.wait_for(5s, [](const auto&, const auto& e) {
+    for (const auto& x : e)
+      if (x.find("link lost") != std::string::npos) return true;
+    return false;
+  })) << "no device_error";
+  std::string lost;
+  for (const auto& x : sink.errors())
+    if (x.find("link lost") != std::string::npos) lost = x;
+  EXPECT_NE(lost.find("reopening every 100 ms"), std::string::npos) << lost;
+  EXPECT_FALSE(leader.stats().connected);
+  first.reset();
+  const std::size_t before = sink.samples().size();
+
+  // A follower board on the port: refused by its IDENTIFY, said once, no samples.
+  telearm::link::SimulatedArmOptions fo;
+  fo.avrsim_exe = TELEARM_AVRSIM_EXE;
+  fo.firmware_elf = TELEARM_FIRMWARE_ELF;
+  auto follower = std::make_shared<telearm::link::SimulatedArm>(fo);
+  {
+    std::lock_guard lock(port_mu);
+    port = telearm::link::simulated_arm_factory(follower, 115200);
+  }
+  auto refusals = [](const std::vector<std::string>& e) {
+    int n = 0;
+    for (const auto& x : e) n += x.find("not a leader") != std::string::npos;
+    return n;
+  };
+  ASSERT_TRUE(sink.wait_for(10s, [&](const auto&, const auto& e) { return refusals(e) >= 1; }));
+  {
+    std::lock_guard lock(port_mu);
+    port = nullptr;
+  }
+  follower.reset();
+  EXPECT_EQ(refusals(sink.errors()), 1) << "said once, not every 100 ms";
+  EXPECT_EQ(sink.samples().size(), before);
+
+  // The leader again, its pots elsewhere: streaming resumes with the new angles.
+  ti::PotLeaderSim second(cal, sim_options());
+  const std::vector<double> b{-0.4, 0.25, -0.1, 0.2, -0.3};
+  second.set_angles(b, 0.2);
+  {
+    std::lock_guard lock(port_mu);
+    port = second.transport_factory();
+  }
+  ASSERT_TRUE(sink.wait_for(15s, [&](const auto& s, const auto&) { return s.size() > before && matches(cal, s.back().sample, b, 0.2); }))
+      << "no samples after the leader came back";
+  EXPECT_TRUE(leader.stats().connected);
+  EXPECT_NE(leader.describe().find("(telearm-leader "), std::string::npos) << leader.describe();
+  for (const auto& x : sink.errors()) EXPECT_EQ(x.find("cannot open"), std::string::npos) << "unplugged is not an error each time: " << x;
+  leader.stop();
+}
+
 TEST(PotLeaderAvrsim, RefusesAFollowerFirmware) {
   telearm::link::SimulatedArmOptions o;
   o.avrsim_exe = TELEARM_AVRSIM_EXE;

@@ -209,7 +209,12 @@ PotLeader::PotLeader(link::TransportFactory open, std::string where, PotLeaderCa
 PotLeader::~PotLeader() { stop(); }
 
 std::string PotLeader::describe() const {
-  return "potentiometer leader on " + where_ + (identity_.empty() ? std::string() : " (" + identity_ + ")");
+  std::string id;
+  {
+    std::lock_guard lock(mu_);
+    id = identity_;
+  }
+  return "potentiometer leader on " + where_ + (id.empty() ? std::string() : " (" + id + ")");
 }
 
 namespace {
@@ -229,27 +234,34 @@ void write_msg(link::Transport& t, const auto& msg, std::uint8_t seq) {
 
 void PotLeader::start(Sink& sink) {
   if (reader_.joinable()) throw std::runtime_error(describe() + ": already started");
+  stop_ = false;
+  connect();  // on the caller's thread, so start() fails with the reason when it is the wrong device
+  sink_ = &sink;
+  reader_ = std::thread([this] { run(); });
+}
+
+void PotLeader::connect() {
+  std::unique_ptr<link::Transport> t;
   try {
-    transport_ = open_();
+    t = open_();
   } catch (const std::exception& e) {
     throw std::runtime_error("potentiometer leader on " + where_ + ": cannot open: " + e.what());
   }
   parser_.reset();
-  // Handshake on the caller's thread, so start() fails with the reason when it is the wrong
-  // device. LEADER_SAMPLE frames may already arrive (the IDENTIFY starts the stream): skipped.
+  // The handshake. LEADER_SAMPLE frames may already arrive (the IDENTIFY starts the stream): skipped.
   const auto deadline = Clock::now() + options_.handshake_timeout;
   auto next_identify = Clock::now();
   std::uint8_t identify_seq = 0;
   std::optional<proto::IdentifyReply> reply;
   std::uint8_t buf[256];
   try {
-    while (!reply && Clock::now() < deadline) {
+    while (!reply && Clock::now() < deadline && !stop_) {
       if (Clock::now() >= next_identify) {
         identify_seq = tx_seq_++;
-        write_msg(*transport_, proto::Identify{}, identify_seq);
+        write_msg(*t, proto::Identify{}, identify_seq);
         next_identify = Clock::now() + options_.identify_retry;
       }
-      const std::size_t n = transport_->read_some(buf, std::chrono::milliseconds(20));
+      const std::size_t n = t->read_some(buf, std::chrono::milliseconds(20));
       // The whole chunk goes through the parser, also after the reply: the frame that follows
       // it must stay whole for the reader thread.
       for (std::size_t i = 0; i < n; ++i) {
@@ -266,11 +278,12 @@ void PotLeader::start(Sink& sink) {
       }
     }
   } catch (const link::TransportError& e) {
-    transport_->close();
+    t->close();
     throw std::runtime_error("potentiometer leader on " + where_ + ": link lost during the handshake: " + e.what());
   }
   if (!reply) {
-    transport_->close();
+    t->close();
+    if (stop_) throw std::runtime_error("potentiometer leader on " + where_ + ": stopped during the handshake");
     throw std::runtime_error("potentiometer leader on " + where_ + ": no IDENTIFY_REPLY within " +
                              std::to_string(options_.handshake_timeout.count()) +
                              " ms (expected a board running the telearm leader firmware, telearm_fw_leader, at " +
@@ -280,27 +293,54 @@ void PotLeader::start(Sink& sink) {
   const std::string version = std::to_string(reply->fw_major) + "." + std::to_string(reply->fw_minor) + "." +
                               std::to_string(reply->fw_patch);
   if (name != kLeaderName) {
-    transport_->close();
+    t->close();
     throw std::runtime_error("potentiometer leader on " + where_ + ": the device there is '" + name + "' " + version +
                              ", not a leader (expected IDENTIFY name '" + kLeaderName +
                              "': flash firmware/telearm_fw_leader.hex; 'telearm-fw' is the follower arm controller)");
   }
   if (reply->protocol_version != proto::kProtocolVersion) {
-    transport_->close();
+    t->close();
     throw std::runtime_error("potentiometer leader on " + where_ + ": speaks protocol v" +
                              std::to_string(reply->protocol_version) + ", expected v" + std::to_string(proto::kProtocolVersion));
   }
-  identity_ = name + " " + version;
-  sink_ = &sink;
-  {
-    std::lock_guard lock(mu_);
-    stats_.connected = true;
-    last_sample_time_ = Clock::now();
-  }
   const auto& st = parser_.stats();
   parser_errors_reported_ = st.crc_errors + st.length_errors + st.truncated + st.junk_runs;
-  stop_ = false;
-  reader_ = std::thread([this] { run(); });
+  std::lock_guard lock(mu_);
+  if (transport_) transport_->close();
+  transport_ = std::move(t);
+  identity_ = name + " " + version;
+  stats_.connected = true;
+  last_sample_time_ = Clock::now();
+  last_seq_.reset();  // a board plugged in again starts its counter anew
+  silent_reported_ = false;
+}
+
+bool PotLeader::reconnect(const std::string& why) {
+  if (!options_.reopen) {
+    report("link lost (" + why + "); " + (options_.reopen_reason.empty() ? std::string("not reopened") : options_.reopen_reason) +
+           ": no more samples until the leader is started again");
+    return false;
+  }
+  report("link lost (" + why + "); reopening every " + std::to_string(options_.reopen_interval.count()) +
+         " ms (the follower holds until the operator engages again)");
+  std::string last_failure;
+  while (!stop_) {
+    // The wait is the sleep, in slices so stop() never waits long.
+    const auto until = Clock::now() + options_.reopen_interval;
+    while (!stop_ && Clock::now() < until) std::this_thread::sleep_for(std::min<Clock::duration>(std::chrono::milliseconds(20), until - Clock::now()));
+    if (stop_) break;
+    try {
+      connect();
+      return true;
+    } catch (const std::exception& e) {
+      // A missing port is the expected state while unplugged; anything else (another device
+      // on the port, no answer) is said once per kind.
+      const std::string what = e.what();
+      if (what != last_failure && what.find("cannot open") == std::string::npos) report("reopening: " + what);
+      last_failure = what;
+    }
+  }
+  return false;
 }
 
 void PotLeader::stop() noexcept {
@@ -421,14 +461,20 @@ void PotLeader::run() {
         std::lock_guard lock(mu_);
         stats_.connected = false;
       }
-      report(std::string("link lost (") + e.what() + "); no more samples until the leader is started again");
-      return;
+      if (!reconnect(e.what())) return;
+      next_heartbeat = Clock::now();
     }
   }
 }
 
 std::unique_ptr<InputDevice> make_pot_leader(const std::string& path, PotLeaderCalibration calibration) {
   PotLeaderOptions o;
+  // A pseudo-terminal's number goes to the next program that opens one: a lost pty is never
+  // reopened. A USB serial adapter's path comes back when the board is plugged in again.
+  if (path.rfind("/dev/pts/", 0) == 0) {
+    o.reopen = false;
+    o.reopen_reason = "a pty is not reopened (its number goes to the next program that opens one)";
+  }
   return std::make_unique<PotLeader>(link::serial_factory(path, o.baud), path, std::move(calibration), o);
 }
 
@@ -513,6 +559,9 @@ link::TransportFactory PotLeaderSim::transport_factory() const {
 }
 
 std::unique_ptr<PotLeader> PotLeaderSim::make_device(PotLeaderOptions options) const {
+  // Nothing restarts a simulator that is gone: its pty is not reopened.
+  options.reopen = false;
+  options.reopen_reason = "a simulated leader is not restarted";
   return std::make_unique<PotLeader>(link::simulated_arm_factory(sim_, options.baud), sim_->pty(), calibration_, options);
 }
 

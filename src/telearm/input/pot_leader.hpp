@@ -84,6 +84,11 @@ struct PotLeaderOptions {
   std::chrono::milliseconds identify_retry{250};       // IDENTIFY resent this often meanwhile
   std::chrono::milliseconds heartbeat_period{100};     // well inside the firmware's 250 ms watchdog
   std::chrono::milliseconds silence_timeout{500};      // no LEADER_SAMPLE this long: device_error
+  // A lost link (the board unplugged, its simulator gone): the port is opened again this often,
+  // and the handshake repeated (only a telearm leader is taken), until stop().
+  bool reopen = true;
+  std::chrono::milliseconds reopen_interval{500};
+  std::string reopen_reason;  // said when reopen is false
 };
 
 class PotLeader final : public InputDevice {
@@ -106,6 +111,8 @@ class PotLeader final : public InputDevice {
 
  private:
   void run();
+  void connect();  // opens and handshakes; throws std::runtime_error saying why not
+  bool reconnect(const std::string& why);  // false: stopped, or not to be reopened
   void handle_frame(const protocol::Frame& f);
   void account_parser();
   void report(const std::string& what);
@@ -114,9 +121,9 @@ class PotLeader final : public InputDevice {
   std::string where_;
   PotLeaderCalibration calibration_;
   PotLeaderOptions options_;
-  std::unique_ptr<link::Transport> transport_;
+  std::unique_ptr<link::Transport> transport_;  // replaced under mu_, used by the reader thread
   Sink* sink_ = nullptr;
-  std::string identity_;  // "telearm-leader 0.1.0", after the handshake
+  std::string identity_;  // "telearm-leader 0.1.0", after the handshake; guarded by mu_
   std::thread reader_;
   std::atomic<bool> stop_{false};
   std::uint8_t tx_seq_ = 0;
