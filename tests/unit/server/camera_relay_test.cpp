@@ -210,6 +210,57 @@ TEST(CameraRelay, FramesCarryTheirHeaderAndBytesAndAtMostTwoWaitForAnAck) {
   EXPECT_EQ(rig.server->counters().camera_frames, 3U);
 }
 
+// What a page (or anyone with the token) may send on /camera: the ack of a frame in flight. The
+// rest is answered with bad_message saying what was expected and what came, and the stream goes
+// on; an absurd message closes the connection with 1009.
+TEST(CameraRelay, AnythingButTheAckOfAFrameInFlightIsRefusedSayingWhatCameAndTheStreamGoesOn) {
+  Rig rig;
+  const auto images = jpegs();
+  rig.feed.publish(images[0]);
+  CameraClient c;
+  ASSERT_FALSE(c.connect(rig.port, "/camera?token=" + kToken));
+  EXPECT_EQ(c.read().text["state"], "streaming");
+  const auto f1 = c.read_frame();
+  ASSERT_EQ(f1.header["seq"], 1);
+  auto refused = [&](const std::string& what, bool binary, const std::string& want) {
+    c.ws.binary(binary);
+    c.ws.write(net::buffer(what));
+    c.ws.binary(false);
+    const auto r = c.read();
+    ASSERT_FALSE(r.binary) << what;
+    EXPECT_EQ(r.text.value("type", ""), "reply") << r.text.dump();
+    EXPECT_EQ(r.text.value("ok", true), false) << r.text.dump();
+    EXPECT_EQ(r.text.value("code", ""), "bad_message") << r.text.dump();
+    EXPECT_NE(r.text.value("error", "").find(want), std::string::npos) << what << " -> " << r.text.dump();
+  };
+  refused("hello", false, "camera: expected {\"ack\":SEQ} (SEQ the seq of a frame received), got 'hello'");
+  refused(std::string("\x01\x02\x03", 3), true, "expected a text message {\"ack\":SEQ}, got a binary message of 3 bytes");
+  refused(R"({"ack":"1"})", false, R"(got '{"ack":"1"}')");
+  refused(R"({"ack":-1})", false, R"(got '{"ack":-1}')");
+  refused(R"({"ack":1,"more":2})", false, "got '{\"ack\":1,\"more\":2}'");
+  refused(R"([1])", false, "got '[1]'");
+  refused(std::string(100, 'x'), false, "got '" + std::string(60, 'x') + "...'");
+  refused(R"({"ack":99})", false, "ack for frame 99, which is not awaiting one (awaiting: 1)");
+  // None of it acknowledged frame 1: with two in flight nothing more comes until a real ack.
+  rig.feed.publish(images[1]);
+  rig.server->camera_frame_ready();
+  EXPECT_EQ(c.read_frame().header["seq"], 2);
+  rig.feed.publish(images[2]);
+  rig.server->camera_frame_ready();
+  EXPECT_TRUE(c.nothing_within(300ms));
+  c.ack(1);
+  const auto f3 = c.read_frame();
+  EXPECT_EQ(f3.header["seq"], 3);
+  EXPECT_EQ(f3.jpeg, *images[2]);
+  refused(R"({"ack":1})", false, "ack for frame 1, which is not awaiting one (awaiting: 3, 2)");
+
+  refused(std::string(5000, ' '), false, "expected {\"ack\":SEQ} messages of at most 4096 bytes, got one of 5000 bytes");
+  // Absurd: the connection is closed with 1009 (too big).
+  c.ws.write(net::buffer(std::string(70000, ' ')));
+  EXPECT_FALSE(c.run_read_for(10s) && !c.read_ec) << "the connection stayed open";
+  EXPECT_EQ(c.ws.reason().code, websocket::close_code::too_big);
+}
+
 TEST(CameraRelay, StatusChangesAreSentAndAccessIsTheStations) {
   Rig rig;
   CameraClient c;
