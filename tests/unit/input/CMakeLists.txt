@@ -31,3 +31,8 @@ endif()
 telearm_test(telearm_pot_leader_tests LABELS unit
   SOURCES pot_leader_calibration_test.cpp
   LIBS telearm_input_pot_leader)
+
+# ---- the orientation devices' reference frames and the tilt mapping (clutch.hpp; label unit) ---
+telearm_test(telearm_input_clutch_tests LABELS unit
+  SOURCES orientation_clutch_test.cpp
+  LIBS telearm_input)
