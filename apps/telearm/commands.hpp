@@ -62,6 +62,7 @@ struct StationCliOptions {
   std::string bus_model, bus_ids, bus_centers, bus_dirs, bussim_args;
   // Input devices (docs/input.md): a leader arm and a serial IMU (apps/telearm/input_options.cpp).
   std::string leader, leader_calibration, leader_ids, imu;
+  std::string imu_frame, imu_heading;  // "" : zup, heading at engage (docs/input-imu.md "Reference frames")
   unsigned leader_baud = 0;  // 0: the kind's usual (115200 our leader firmware, 1000000 bus servos)
 };
 /// The leader and IMU options (add_station_options calls it).

@@ -11,6 +11,7 @@
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
+#include <cmath>
 #include <cstdio>
 #include <memory>
 #include <sstream>
@@ -71,6 +72,28 @@ std::string after_colon(const std::string& spec, std::string_view option) {
   return dev;
 }
 
+// --imu-frame zup|ned and --imu-heading engage|DEG.
+input::OrientationFrame imu_frame(const std::string& frame, const std::string& heading) {
+  input::FramePreset preset = input::FramePreset::zup;
+  if (frame == "ned") preset = input::FramePreset::ned;
+  else if (!frame.empty() && frame != "zup") throw std::invalid_argument(fmt::format("--imu-frame: expected zup or ned, got '{}'", frame));
+  input::OrientationFrame f = input::OrientationFrame::for_preset(preset);
+  if (!heading.empty() && heading != "engage") {
+    std::size_t used = 0;
+    double deg = NAN;
+    try {
+      deg = std::stod(heading, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != heading.size() || !(deg >= -360 && deg <= 360))
+      throw std::invalid_argument(fmt::format("--imu-heading: expected engage or degrees -360..360, got '{}'", heading));
+    f.heading_at_engage = false;
+    f.heading_rad = deg * M_PI / 180;
+  }
+  return f;
+}
+
 }  // namespace
 
 void add_input_options(CLI::App* cmd, StationCliOptions& o) {
@@ -85,6 +108,12 @@ void add_input_options(CLI::App* cmd, StationCliOptions& o) {
   cmd->add_option("--imu", o.imu,
                   "A serial IMU as an input source: serial:DEV[@BAUD] sending MinIMU-9 AHRS '!ANG:' lines or 'Q w x y z' lines "
                   "(docs/input-imu.md)");
+  cmd->add_option("--imu-frame", o.imu_frame,
+                  "The IMU's reference frame: zup (default: a quaternion sender in a z-up frame) or ned (the MinIMU-9 AHRS firmware's "
+                  "north-east-down; use it for a MinIMU-9)");
+  cmd->add_option("--imu-heading", o.imu_heading,
+                  "engage (default: the IMU's forward when the clutch engages is the robot's +x) or DEG: the yaw the IMU reports when "
+                  "pointed along the robot's +x");
 }
 
 template <class F>
@@ -150,6 +179,9 @@ void add_input_devices(station::Station& st, const StationCliOptions& o) {
       dev.resize(at);
     }
     st.add_input_device(InputSource::imu, input::make_serial_imu(dev, baud));
+    st.set_input_frame(InputSource::imu, imu_frame(o.imu_frame, o.imu_heading));
+  } else if (!o.imu_frame.empty() || !o.imu_heading.empty()) {
+    throw std::invalid_argument("--imu-frame and --imu-heading need --imu");
   }
 }
 

@@ -278,7 +278,7 @@ export interface InputSelectMsg {
   type: 'input_select';
   id?: number | string;
   source: 'browser' | 'leader' | 'imu' | 'phone';
-  mapping?: 'absolute' | 'relative';
+  mapping?: 'absolute' | 'relative' | 'orientation' | 'tilt';
 }
 
 /** engage or disengage the selected device source */

@@ -132,8 +132,22 @@ void read(const MessageSpec&, const json& m, CspaceSlice& c) {
 void read(const MessageSpec& s, const json& m, InputSelect& c) {
   c.source = *choice<InputSourceName>(s, m, "source");
   c.mapping = choice<InputMapping>(s, m, "mapping");
-  if (c.mapping && c.source != InputSourceName::leader)
-    throw std::invalid_argument(fmt::format("input_select: \"mapping\": only the leader has one, got it for \"{}\"", m.at("source").get<std::string>()));
+  if (!c.mapping) return;
+  const bool leader_mapping = *c.mapping == InputMapping::absolute || *c.mapping == InputMapping::relative;
+  const std::string source = m.at("source").get<std::string>(), mapping = m.at("mapping").get<std::string>();
+  switch (c.source) {
+    case InputSourceName::leader:
+      if (!leader_mapping)
+        throw std::invalid_argument(fmt::format("input_select: \"mapping\": the leader's are absolute or relative, got \"{}\"", mapping));
+      break;
+    case InputSourceName::imu:
+    case InputSourceName::phone:
+      if (leader_mapping)
+        throw std::invalid_argument(fmt::format("input_select: \"mapping\": the {}'s are orientation or tilt, got \"{}\"", source, mapping));
+      break;
+    case InputSourceName::browser:
+      throw std::invalid_argument(fmt::format("input_select: \"mapping\": the browser has none, got \"{}\"", mapping));
+  }
 }
 void read(const MessageSpec&, const json& m, Clutch& c) { c.engaged = m.at("engaged").get<bool>(); }
 void read(const MessageSpec& s, const json& m, InputScale& c) {
@@ -283,7 +297,14 @@ const char* name(InputSourceName n) {
 }
 void write(const InputSelect& c, json& m) {
   m["source"] = name(c.source);
-  if (c.mapping) m["mapping"] = *c.mapping == InputMapping::absolute ? "absolute" : "relative";
+  if (c.mapping) {
+    switch (*c.mapping) {
+      case InputMapping::absolute: m["mapping"] = "absolute"; break;
+      case InputMapping::relative: m["mapping"] = "relative"; break;
+      case InputMapping::orientation: m["mapping"] = "orientation"; break;
+      case InputMapping::tilt: m["mapping"] = "tilt"; break;
+    }
+  }
 }
 void write(const Clutch& c, json& m) { m["engaged"] = c.engaged; }
 void write(const InputScale& c, json& m) {

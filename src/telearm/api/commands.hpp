@@ -36,7 +36,7 @@ enum class RecordAction : std::uint8_t { start, stop };
 enum class PlanAlgorithm : std::uint8_t { rrt_connect, rrt_star, prm, kpiece };  // the registry's order
 enum class StateName : std::uint8_t { connecting, idle, armed, moving, hold, estop, link_lost };  // the registry's order
 enum class InputSourceName : std::uint8_t { browser, leader, imu, phone };  // the registry's order
-enum class InputMapping : std::uint8_t { absolute, relative };
+enum class InputMapping : std::uint8_t { absolute, relative, orientation, tilt };  // the registry's order
 
 struct Vec3 {
   double x = 0, y = 0, z = 0;
@@ -119,7 +119,7 @@ struct InputSelect {
   static constexpr std::string_view kType = "input_select";
   static constexpr bool kEvent = true;
   InputSourceName source = InputSourceName::browser;
-  std::optional<InputMapping> mapping;  // leader only: absolute (mirror, the default) or relative (clutched, scaled)
+  std::optional<InputMapping> mapping;  // leader: absolute (mirror, the default) or relative (clutched, scaled); imu, phone: orientation (the default) or tilt (tilt-to-velocity)
 };
 struct Clutch { static constexpr std::string_view kType = "clutch"; static constexpr bool kEvent = true; bool engaged = false; };
 struct InputScale {

@@ -95,7 +95,7 @@ const std::vector<MessageSpec>& table() {
         {"fixed_deg", FieldKind::numbers, false, 0, 360, {}, 0, "the other joints' angles (default: the commanded ones)"}},
        "collision map over two joints, the others fixed"},
       {"input_select", true, false, Runs::inline_,
-       {choice("source", kInputSources), choice("mapping", {"absolute", "relative"}, false)},
+       {choice("source", kInputSources), choice("mapping", {"absolute", "relative", "orientation", "tilt"}, false)},
        "which input source drives the arm (docs/input.md); disengages the clutch"},
       {"clutch", true, false, Runs::inline_, {boolean("engaged")}, "engage or disengage the selected device source"},
       {"input_scale", true, false, Runs::inline_, {choice("source", kInputSources), number("scale", kInputScaleMin, kInputScaleMax)},

@@ -262,6 +262,7 @@ void Station::tick(double now, double dt) {
       active_.stop_generation = inbox_.stop_generation;
       active_.source = inbox_.source;
       active_.mapping = inbox_.mapping;
+      active_.device_mapping = inbox_.device_mapping;
       active_.scale = inbox_.scale;
       active_.clutch_request = inbox_.clutch_request;
       active_.clutch_engage = inbox_.clutch_engage;

@@ -148,6 +148,7 @@ struct StationSnapshot {
   bool input_stale = false;            // the selected device source has no fresh sample
   double input_scale = 1;
   input::JointFollower::Mapping input_mapping = input::JointFollower::Mapping::absolute;
+  input::OrientationMapping input_device_mapping = input::OrientationMapping::orientation;  // imu, phone
   double input_error_rad = 0;          // leader: the largest |leader - follower| now
   int input_error_joint = -1;
   std::uint64_t input_clutch_seen = 0;  // the last clutch request the loop has acted on
@@ -203,6 +204,10 @@ class Station final : public server::StationApi {
   /// station; a device that cannot start makes start() throw.
   void add_input_device(InputSource source, std::unique_ptr<input::InputDevice> device) { inputs_.add_device(source, std::move(device)); }
   [[nodiscard]] InputHub& inputs() noexcept { return inputs_; }
+  /// Before start(): an orientation source's reference frame (imu, phone; docs/input-imu.md
+  /// "Reference frames"). Defaults: the imu zup, the phone its W3C frame; both take the heading
+  /// at engage.
+  void set_input_frame(InputSource source, const input::OrientationFrame& frame) noexcept { input_frames_[static_cast<std::size_t>(source)] = frame; }
 
   [[nodiscard]] StationSnapshot snapshot() const;
   /// Waits until a snapshot newer than now satisfies pred (or the timeout passes).
@@ -232,6 +237,7 @@ class Station final : public server::StationApi {
     std::uint64_t stop_generation = 0;  // bumped by stop / lease loss: drop held velocity inputs
     InputSource source = InputSource::browser;
     input::JointFollower::Mapping mapping = input::JointFollower::Mapping::absolute;
+    input::OrientationMapping device_mapping = input::OrientationMapping::orientation;  // imu, phone
     std::array<double, kInputSources> scale{1, 1, 1, 1};
     std::uint64_t clutch_request = 0;  // bumped by every clutch message (and input_select: disengage)
     bool clutch_engage = false;
@@ -308,8 +314,11 @@ class Station final : public server::StationApi {
   StationSnapshot work_;
   input::JointFollower follower_;
   input::OrientationClutch orientation_clutch_;
+  std::array<input::OrientationFrame, kInputSources> input_frames_{input::OrientationFrame{}, input::OrientationFrame{},
+                                                                   input::OrientationFrame::for_preset(input::FramePreset::zup), input::OrientationFrame::phone()};
   InputSource engaged_source_ = InputSource::browser;
   bool input_engaged_ = false;
+  input::OrientationMapping engaged_device_mapping_ = input::OrientationMapping::orientation;  // the mapping the clutch engaged with
   bool phone_wait_release_ = false;  // after a stale or refused engage: the deadman must be let go first
   bool jaw_from_leader_ = false;      // the leader's gripper drives the jaw (until the next gripper command)
   double jaw_leader_open_ = 0, jaw_inbox_at_release_ = -1, inbox_gripper_ = 0.5;  // the gripper command as the inbox has it

@@ -237,6 +237,9 @@ struct Station::Commands {
       if (src == InputSource::leader)
         s.inbox_.mapping = c.mapping.value_or(api::InputMapping::absolute) == api::InputMapping::absolute ? input::JointFollower::Mapping::absolute
                                                                                                        : input::JointFollower::Mapping::relative;
+      if (src == InputSource::imu || src == InputSource::phone)
+        s.inbox_.device_mapping = c.mapping.value_or(api::InputMapping::orientation) == api::InputMapping::tilt ? input::OrientationMapping::tilt
+                                                                                                             : input::OrientationMapping::orientation;
       s.inbox_.clutch_request += 1;  // disengaged: the new source engages only when asked
       s.inbox_.clutch_engage = false;
     }

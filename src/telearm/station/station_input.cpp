@@ -60,6 +60,7 @@ void Station::input_tick(double now, double dt, motion::OperatorInput& in, bool 
   work_.input_source = src;
   work_.input_scale = active_.scale[static_cast<std::size_t>(src)];
   work_.input_mapping = active_.mapping;
+  work_.input_device_mapping = active_.device_mapping;
   // Every source's newest sample, once a cycle (the selected one's is this cycle's input too).
   std::array<SourceSample, kInputSources> latest;
   for (int i = 0; i < kInputSources; ++i) {
@@ -116,7 +117,10 @@ void Station::input_tick(double now, double dt, motion::OperatorInput& in, bool 
         set_reason(work_.input_reason, "the {} turns the tool: choose the inverse, restricted or constrained mode", to_string(src));
         return;
       }
+      // The source's reference frame (its heading taken now unless it is fixed), then the references.
+      orientation_clutch_.set_frame(input_frames_[static_cast<std::size_t>(src)]);
       orientation_clutch_.engage(quat(smp), servo_->T_base_tool_commanded());
+      engaged_device_mapping_ = active_.device_mapping;
     }
     input_engaged_ = true;
     engaged_source_ = src;
@@ -161,6 +165,16 @@ void Station::input_tick(double now, double dt, motion::OperatorInput& in, bool 
         jaw_leader_open_ = std::clamp(smp.q.gripper_open, 0.0, 1.0);
         jaw_inbox_at_release_ = inbox_gripper_;
       }
+    } else if (engaged_device_mapping_ == input::OrientationMapping::tilt) {
+      // Tilt: the servo's own tool twist (linear only, base frame: the orientation is held),
+      // stamped with the sample's time and its source's window, so the servo itself stops it
+      // when the samples stop, even before this loop disengages.
+      in = motion::OperatorInput{};
+      in.kind = motion::InputKind::tool_twist;
+      in.t_s = smp.t_s;
+      in.stale_after_s = stale_after_s(src);
+      in.linear_mm_s = orientation_clutch_.tilt_velocity_mm_s(quat(smp), scale);
+      in.angular_rad_s = Eigen::Vector3d::Zero();
     } else {
       in = motion::OperatorInput{};
       in.kind = motion::InputKind::tool_pose;

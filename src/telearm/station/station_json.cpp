@@ -208,6 +208,8 @@ json input_json(const StationSnapshot& s) {
     j["mapping"] = s.input_mapping == input::JointFollower::Mapping::absolute ? "absolute" : "relative";
     j["error_deg"] = s.input_error_rad / kDeg;
     j["error_joint"] = s.input_error_joint;
+  } else if (s.input_source == InputSource::imu || s.input_source == InputSource::phone) {
+    j["mapping"] = input::to_string(s.input_device_mapping);
   }
   return j;
 }

@@ -125,7 +125,8 @@ json valid_message(const MessageSpec& spec, int dof, std::mt19937& rng, bool wit
   for (const FieldSpec& f : spec.fields)
     if (f.required || with_optional) m[std::string(f.name)] = valid_value(f, dof, rng);
   if (spec.type == "input_sample") m["orientation_wxyz"] = json::array({0.5, -0.5, 0.5, -0.5});  // a unit quaternion (decode checks the norm)
-  if (spec.type == "input_select" && m.contains("mapping")) m["source"] = "leader";             // only the leader has a mapping
+  if (spec.type == "input_select" && m.contains("mapping"))  // the mapping's own source: the leader's, or the imu's/phone's
+    m["source"] = m["mapping"] == "absolute" || m["mapping"] == "relative" ? "leader" : "imu";
   return m;
 }
 

@@ -69,7 +69,8 @@ json valid(const MessageSpec& spec, int dof, std::mt19937& rng, bool all) {
     const double w = 2 * u(rng) - 1, x = 2 * u(rng) - 1, y = 2 * u(rng) - 1, z = 2 * u(rng) - 1, n = std::sqrt(w * w + x * x + y * y + z * z);
     m["orientation_wxyz"] = json::array({w / n, x / n, y / n, z / n});
   }
-  if (spec.type == InputSelect::kType && m.contains("mapping")) m["source"] = "leader";  // only the leader has a mapping
+  if (spec.type == InputSelect::kType && m.contains("mapping"))  // the mapping's own source: the leader's, or the imu's/phone's
+    m["source"] = m["mapping"] == "absolute" || m["mapping"] == "relative" ? "leader" : (u(rng) < 0.5 ? "imu" : "phone");
   return m;
 }
 
@@ -183,7 +184,21 @@ TEST(ApiCommands, InputMessagesRefuseWhatTheFieldKindsCannotSay) {
           "input_sample: \"orientation_wxyz\": expected a unit quaternion (norm 1 ± 0.05), got norm 0.500");
   refused({{"type", "input_sample"}, {"source", "phone"}, {"orientation_wxyz", {0, 0, 0, 0}}, {"deadman", true}}, "got norm 0.000");
   refused({{"type", "input_sample"}, {"source", "leader"}, {"orientation_wxyz", {1, 0, 0, 0}}, {"deadman", true}}, "\"source\"");
-  refused({{"type", "input_select"}, {"source", "imu"}, {"mapping", "relative"}}, "only the leader has one, got it for \"imu\"");
+  refused({{"type", "input_select"}, {"source", "imu"}, {"mapping", "relative"}}, "input_select: \"mapping\": the imu's are orientation or tilt, got \"relative\"");
+  refused({{"type", "input_select"}, {"source", "imu"}, {"mapping", "absolute"}}, "the imu's are orientation or tilt, got \"absolute\"");
+  refused({{"type", "input_select"}, {"source", "phone"}, {"mapping", "absolute"}}, "the phone's are orientation or tilt, got \"absolute\"");
+  refused({{"type", "input_select"}, {"source", "leader"}, {"mapping", "tilt"}}, "input_select: \"mapping\": the leader's are absolute or relative, got \"tilt\"");
+  refused({{"type", "input_select"}, {"source", "leader"}, {"mapping", "orientation"}}, "the leader's are absolute or relative, got \"orientation\"");
+  refused({{"type", "input_select"}, {"source", "browser"}, {"mapping", "tilt"}}, "the browser has none, got \"tilt\"");
+  refused({{"type", "input_select"}, {"source", "imu"}, {"mapping", "tilted"}}, "\"mapping\"");
+  // The new values decode for their sources and encode back.
+  for (const char* src : {"imu", "phone"})
+    for (const char* mapping : {"orientation", "tilt"}) {
+      const json in = {{"type", "input_select"}, {"source", src}, {"mapping", mapping}};
+      const Message d = decode(in, 5);
+      EXPECT_EQ(std::get<InputSelect>(d.command).mapping, std::string(mapping) == "tilt" ? InputMapping::tilt : InputMapping::orientation);
+      EXPECT_EQ(encode(d.command).value("mapping", ""), mapping) << src;
+    }
   refused({{"type", "input_scale"}, {"source", "leader"}, {"scale", 5}}, "\"scale\"");
   refused({{"type", "clutch"}, {"engaged", "yes"}}, "\"engaged\"");
   // Within the tolerance, the quaternion is kept as sent (the hub normalises it).
