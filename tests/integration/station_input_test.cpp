@@ -2,7 +2,8 @@
 // leader firmware in simavr, its ADC pins set through telearm-avrsim's --adc-pty) drives the
 // follower (our follower firmware in a second simavr) through the engage guard, the ramp,
 // following, the clutch, the relative mapping with scaling and the stale stop; a serial IMU
-// (telearm-imu-sim on a real pty) turns the tool through the clutch. The checks are the
+// (telearm-imu-sim on a real pty) turns the tool through the clutch, or by its tilt moves it
+// (the tilt mapping). The checks are the
 // follower firmware's own telemetry (the measured pulses, through the calibration) and the
 // kinematics, not the station's intent alone.
 #include "cli/process_helpers.hpp"
@@ -25,6 +26,7 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <vector>
 
 namespace telearm::station {
@@ -38,7 +40,8 @@ constexpr double kDeg = M_PI / 180;
 class StationInput : public ::testing::Test {
  protected:
   // The follower: our firmware in simavr where this tree builds it, else its logic (the sim backend).
-  void start_station(std::unique_ptr<input::InputDevice> device, InputSource source, const RobotModel& model = thesis_5dof_model()) {
+  void start_station(std::unique_ptr<input::InputDevice> device, InputSource source, const RobotModel& model = thesis_5dof_model(),
+                     const std::function<void(Station&)>& before_start = {}) {
     StationOptions o;
     o.collision = false;
 #ifdef TELEARM_FIRMWARE_ELF
@@ -50,6 +53,7 @@ class StationInput : public ::testing::Test {
     station = std::make_unique<Station>(model, Calibration::thesis_default(model), make_backend("sim", {}), o);
 #endif
     station->add_input_device(source, std::move(device));
+    if (before_start) before_start(*station);
     station->start(20s);
     ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::idle && x.measured_valid; }, 20s))
         << to_string(station->snapshot().state);
@@ -284,6 +288,62 @@ TEST_F(StationInput, SerialImuTurnsTheToolThroughTheClutchAndStopsWhenItGoesSile
   sim.stop();
   ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return !x.input_engaged && x.state == StationState::hold; }, 3s));
   EXPECT_NE(std::string(station->snapshot().input_reason.data()).find("stale"), std::string::npos);
+  std::error_code ec;
+  std::filesystem::remove(log, ec);
+}
+
+TEST_F(StationInput, TiltedImuMovesTheToolForwardKeepingItsOrientationAndStopsWhenItGoesSilent) {
+  // A MinIMU-9 (its firmware's "!ANG:" lines, NED, --imu-frame ned) held level, then on cue
+  // tilted forward (nose down: the pitch falls at 20 deg/s to -20 deg).
+  const auto log = std::filesystem::temp_directory_path() / ("station_imu_tilt_" + std::to_string(::getpid()) + ".log");
+  telearm::testing::Background sim(std::string(TELEARM_IMU_SIM_EXE) +
+                                       " --format ang --rate-hz 50 --yaw-deg-s 0 --yaw0-deg 57 --pitch-deg-s -20 --pitch-max-deg 20 --pitch-on-sigusr1",
+                                   log.string());
+  const std::string pty = sim.read_line(10s);
+  ASSERT_EQ(pty.rfind("/dev/", 0), 0u) << pty;
+  ASSERT_NO_FATAL_FAILURE(start_station(input::make_serial_imu(pty, 115200), InputSource::imu, thesis_5dof_model(), [](Station& s) {
+    s.set_input_frame(InputSource::imu, input::OrientationFrame::for_preset(input::FramePreset::ned));
+  }));
+  ok({{"type", "mode"}, {"mode", "inverse"}});
+  ok({{"type", "input_select"}, {"source", "imu"}, {"mapping", "tilt"}});
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.input_device_mapping == input::OrientationMapping::tilt; }, 3s));
+  auto R = [](const StationSnapshot& x) {
+    Eigen::Matrix3d m;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) m(r, c) = x.T_base_tool_commanded.m[static_cast<std::size_t>(4 * r + c)];
+    return m;
+  };
+  auto p = [](const StationSnapshot& x) {
+    return Eigen::Vector3d(x.T_base_tool_commanded.m[3], x.T_base_tool_commanded.m[7], x.T_base_tool_commanded.m[11]);
+  };
+  ok({{"type", "clutch"}, {"engaged", true}});
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.input_engaged; }, 3s)) << station->snapshot().input_reason.data();
+  // Level (no tilt since engaging, whatever its compass yaw): the tool stays.
+  const StationSnapshot before = station->snapshot();
+  EXPECT_FALSE(station->wait_for([&](const StationSnapshot& x) { return (p(x) - p(before)).norm() > 0.5; }, 300ms));
+  // Tilted forward: the tool point moves along the base's +x, its orientation held.
+  ASSERT_EQ(::kill(sim.pid(), SIGUSR1), 0);
+  double worst_turn_rad = 0, worst_sideways_mm = 0;
+  const bool moved = station->wait_for(
+      [&](const StationSnapshot& x) {
+        const Eigen::Vector3d d = p(x) - p(before);
+        worst_turn_rad = std::max(worst_turn_rad, Eigen::AngleAxisd(R(x) * R(before).transpose()).angle());
+        worst_sideways_mm = std::max(worst_sideways_mm, Eigen::Vector2d(d.y(), d.z()).norm());
+        return d.x() > 10;
+      },
+      10s);
+  ASSERT_TRUE(moved) << "moved " << (p(station->snapshot()) - p(before)).transpose() << " mm; " << station->snapshot().input_reason.data();
+  EXPECT_TRUE(station->snapshot().input_engaged);
+  EXPECT_LT(worst_turn_rad, 1 * kDeg);
+  EXPECT_LT(worst_sideways_mm, 2.0);
+  // The IMU goes silent: stale, the tool stops and stays.
+  sim.stop();
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return !x.input_engaged && x.state == StationState::hold; }, 3s))
+      << to_string(station->snapshot().state);
+  EXPECT_NE(std::string(station->snapshot().input_reason.data()).find("stale"), std::string::npos);
+  const StationSnapshot stopped = station->snapshot();
+  EXPECT_LT(Eigen::AngleAxisd(R(stopped) * R(before).transpose()).angle(), 1 * kDeg);
+  EXPECT_FALSE(station->wait_for([&](const StationSnapshot& x) { return (p(x) - p(stopped)).norm() > 0.2; }, 400ms));
   std::error_code ec;
   std::filesystem::remove(log, ec);
 }

@@ -4,8 +4,9 @@
 // the IMU's serial port (`--imu serial:/dev/pts/N`). Then it writes, on the pty, one orientation
 // line every 1/rate seconds (on an absolute schedule, so a late line does not shift the rest)
 // with Arduino's "\r\n" endings, of the scripted motion
-//   line k (t = k / rate):  q = Rz(yaw0 + yaw_rate·t) · Ry(pitch) · Rx(roll)
-// in the MinIMU-9 AHRS firmware's "!ANG:roll,pitch,yaw" form or as a "Q w x y z" / "q,w,x,y,z"
+//   line k (t = k / rate):  q = Rz(yaw0 + yaw_rate·t) · Ry(pitch(t)) · Rx(roll)
+//   pitch(t) = clamp(pitch0 + pitch_rate·(t − t_cue)⁺, ±pitch_max)
+// (t_cue = 0, or with --pitch-on-sigusr1 the moment SIGUSR1 came: a test tilts the IMU on cue) in the MinIMU-9 AHRS firmware's "!ANG:roll,pitch,yaw" form or as a "Q w x y z" / "q,w,x,y,z"
 // line (src/telearm/input/imu_lines.hpp). --garbage-every N inserts one bad line after every N
 // good ones (cycling through kinds the parser must refuse) without changing the motion's
 // schedule; --banner-every N inserts the firmware's banner (a line to be ignored). Lines nobody
@@ -20,6 +21,7 @@
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <array>
 #include <cerrno>
 #include <chrono>
@@ -35,6 +37,8 @@ namespace {
 
 volatile sig_atomic_t g_stop = 0;
 void on_signal(int) { g_stop = 1; }
+volatile sig_atomic_t g_cue = 0;
+void on_cue(int) { g_cue = 1; }
 
 double rad(double deg) { return deg * std::numbers::pi / 180.0; }
 
@@ -47,7 +51,8 @@ constexpr std::array<const char*, 4> kBadQuat{"Q 1 0 0", "Q 1 x 0 0", "Q 2 0 0 0
 int main(int argc, char** argv) {
   CLI::App app{"telearm-imu-sim: a simulated serial IMU on a pty (docs/input-imu.md). The first stdout line is the pty's path."};
   std::string format = "ang";
-  double rate_hz = 50, yaw_deg_s = 30, yaw0_deg = 0, pitch_deg = 0, roll_deg = 0;
+  double rate_hz = 50, yaw_deg_s = 30, yaw0_deg = 0, pitch_deg = 0, roll_deg = 0, pitch_deg_s = 0, pitch_max_deg = 89;
+  bool pitch_on_cue = false;
   int decimals = -1, garbage_every = 0, banner_every = 0;
   long long count = 0;
   app.add_option("--format", format, "ang (MinIMU-9 AHRS \"!ANG:r,p,y\"), quat (\"Q w x y z\") or quat-comma (\"q,w,x,y,z\")")
@@ -57,6 +62,9 @@ int main(int argc, char** argv) {
   app.add_option("--yaw-deg-s", yaw_deg_s, "Yaw rate of the scripted motion, deg/s")->check(CLI::Range(-3600.0, 3600.0))->capture_default_str();
   app.add_option("--yaw0-deg", yaw0_deg, "Yaw at line 0, deg")->check(CLI::Range(-180.0, 180.0))->capture_default_str();
   app.add_option("--pitch-deg", pitch_deg, "Constant pitch, deg")->check(CLI::Range(-89.0, 89.0))->capture_default_str();
+  app.add_option("--pitch-deg-s", pitch_deg_s, "Pitch rate from the cue on, deg/s (positive: nose up)")->check(CLI::Range(-3600.0, 3600.0))->capture_default_str();
+  app.add_option("--pitch-max-deg", pitch_max_deg, "The pitch ramp stops at +-this, deg")->check(CLI::Range(0.0, 89.0))->capture_default_str();
+  app.add_flag("--pitch-on-sigusr1", pitch_on_cue, "Start the pitch ramp when SIGUSR1 comes (default: at line 0)");
   app.add_option("--roll-deg", roll_deg, "Constant roll, deg")->check(CLI::Range(-180.0, 180.0))->capture_default_str();
   app.add_option("--decimals", decimals, "Digits after the point (the firmware prints 2; -1: round-trip precision)")
       ->check(CLI::Range(-1, 17))
@@ -82,6 +90,7 @@ int main(int argc, char** argv) {
   fcntl(master, F_SETFL, fcntl(master, F_GETFL) | O_NONBLOCK);
   signal(SIGINT, on_signal);
   signal(SIGTERM, on_signal);
+  signal(SIGUSR1, on_cue);
   signal(SIGPIPE, SIG_IGN);
   std::printf("%s\n", name.data());
   std::fflush(stdout);
@@ -97,14 +106,18 @@ int main(int argc, char** argv) {
       g_stop = 1;
     }
   };
+  double cue_s = -1;  // the first line's time after SIGUSR1 (--pitch-on-sigusr1)
   const auto start = std::chrono::steady_clock::now();
   const auto period = std::chrono::duration<double>(1.0 / rate_hz);
   for (long long k = 0; !g_stop && (count == 0 || k < count); ++k) {
     std::this_thread::sleep_until(start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(period * static_cast<double>(k)));
     if (g_stop) break;
     const double t_s = static_cast<double>(k) / rate_hz;
+    if (pitch_on_cue && g_cue && cue_s < 0) cue_s = t_s;
+    const double ramp_s = pitch_on_cue ? (cue_s < 0 ? 0 : t_s - cue_s) : t_s;
+    const double pitch_now_deg = std::clamp(pitch_deg + pitch_deg_s * ramp_s, -pitch_max_deg, pitch_max_deg);
     const Eigen::Quaterniond q = Eigen::AngleAxisd(rad(yaw0_deg + yaw_deg_s * t_s), Eigen::Vector3d::UnitZ()) *
-                                 Eigen::AngleAxisd(rad(pitch_deg), Eigen::Vector3d::UnitY()) *
+                                 Eigen::AngleAxisd(rad(pitch_now_deg), Eigen::Vector3d::UnitY()) *
                                  Eigen::AngleAxisd(rad(roll_deg), Eigen::Vector3d::UnitX());
     if (format == "ang")
       send(telearm::input::format_imu_ang_line(q, decimals));
