@@ -307,6 +307,7 @@ TEST_F(StationInput, TiltedImuMovesTheToolForwardKeepingItsOrientationAndStopsWh
   ok({{"type", "mode"}, {"mode", "inverse"}});
   ok({{"type", "input_select"}, {"source", "imu"}, {"mapping", "tilt"}});
   ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.input_device_mapping == input::OrientationMapping::tilt; }, 3s));
+  EXPECT_EQ(Station::state_to_json(station->snapshot(), station->model())["input"].value("mapping", ""), "tilt");
   auto R = [](const StationSnapshot& x) {
     Eigen::Matrix3d m;
     for (int r = 0; r < 3; ++r)

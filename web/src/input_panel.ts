@@ -78,6 +78,7 @@ export class InputPanel {
     const parts = [`<b>${inp.source}</b>`, inp.engaged ? 'engaged' : 'not engaged', inp.status];
     if (inp.reason) parts.push(`last let go: ${inp.reason}`);
     if (inp.source === 'leader' && inp.error_deg !== undefined) parts.push(`${inp.mapping ?? ''} leader−follower ${fmt(inp.error_deg, 1)}°${inp.error_joint !== undefined && inp.error_joint >= 0 ? ` (joint ${inp.error_joint + 1})` : ''}`);
+    if ((inp.source === 'imu' || inp.source === 'phone') && inp.mapping) parts.push(inp.mapping === 'tilt' ? 'tilt moves the tool' : 'turns the tool');
     setHtml('input-status', parts.join(' · '));
     setHtml('input-source-list', (inp.sources ?? []).map((s) =>
       `<span class="${s.available ? 'src-ok' : 'src-off'}" data-testid="input-src-${s.name}">${s.name} ${s.available ? '✓' : '✗'}${s.age_ms !== undefined ? ` ${fmt(s.age_ms, 0)} ms` : ''}</span>`).join(' · '));

@@ -9,8 +9,9 @@ export type InputSourceName = InputSelectMsg['source'];
 export interface InputState {
   source: InputSourceName; engaged: boolean; status: 'following' | 'ramping' | 'disengaged' | 'stale' | string;
   scale: number; reason?: string;
-  /** Leader only: the mapping and how far leader and follower disagree (the worst joint). */
-  mapping?: 'absolute' | 'relative'; error_deg?: number; error_joint?: number;
+  /** The mapping (leader: absolute|relative; imu, phone: orientation|tilt) and, leader only, how
+   *  far leader and follower disagree (the worst joint). */
+  mapping?: 'absolute' | 'relative' | 'orientation' | 'tilt'; error_deg?: number; error_joint?: number;
   sources: { name: InputSourceName; available: boolean; age_ms?: number; samples?: number }[];
 }
 /** welcome.input: the sources this station has (the device's own line for each), the scale's range. */
