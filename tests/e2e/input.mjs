@@ -490,6 +490,19 @@ e2e('Input panel: every source selected, the scale set, the IMU engaged and dise
       await tid(page, 'input-engage').click();
       await waitFor(page, () => window.telearm.lastState.input.engaged === false, null, 3000, `${s} disengaged`);
     }
+    // The mapping choice: none for the page itself; a device source's own mappings, each one
+    // chosen goes to the station and comes back in the state.
+    if (s === 'browser') assert.equal(await page.locator('#input-mapping-row').isVisible(), false, 'no mapping for the page itself');
+    else {
+      await waitFor(page, () => !document.getElementById('input-mapping-row').hidden, null, 2000, `the mapping choice for the ${s}`);
+      const values = await page.evaluate(() => [...document.querySelectorAll('[data-testid="input-mapping"] option')].map((o) => o.value));
+      const want = s === 'leader' ? ['absolute', 'relative'] : ['orientation', 'tilt'];
+      assert.deepEqual(values, want, `the ${s}'s mappings`);
+      for (const m of [...want.slice(1), want[0]]) {
+        await tid(page, 'input-mapping').selectOption(m);
+        await waitFor(page, ([s, m]) => window.telearm.lastState.input.source === s && window.telearm.lastState.input.mapping === m, [s, m], 3000, `${s} mapping ${m} in the state`);
+      }
+    }
     if (s !== 'browser') {
       // The page's own jog is held back while another source drives: a note, nothing sent.
       const t0 = await page.evaluate(() => performance.now());

@@ -13,6 +13,13 @@ const SOURCE_TITLES: Record<string, string> = {
   phone: 'This phone\'s orientation sensor (Phone tilt): the deadman is the clutch',
 };
 
+/** Each device source's mappings (input_select's `mapping`), the default first. */
+const MAPPINGS: Record<string, [string, string][]> = {
+  leader: [['absolute', 'absolute: the follower mirrors the leader (engages within the threshold)'], ['relative', 'relative: the follower moves by the leader\'s motion since engaging, scaled']],
+  imu: [['orientation', 'orientation: the tool turns with the device'], ['tilt', 'tilt: tilting the device moves the tool, orientation held']],
+  phone: [['orientation', 'orientation: the tool turns with the phone'], ['tilt', 'tilt: tilting the phone moves the tool, orientation held']],
+};
+
 export class InputPanel {
   private info: InputWelcome | null = null;
   private scaleDragging = false;
@@ -31,6 +38,11 @@ export class InputPanel {
       this.scaleOut.push({ type: 'input_scale', source, scale: Number(scale.value) });
     });
     scale.addEventListener('change', () => { this.scaleOut.flush(); this.scaleDragging = false; });
+    const mapping = $<HTMLSelectElement>('input-mapping');
+    mapping.onchange = () => {
+      const source = app.conn.lastState?.input?.source;
+      if (source && MAPPINGS[source]) void app.send({ type: 'input_select', source, mapping: mapping.value as 'absolute' | 'relative' | 'orientation' | 'tilt' });
+    };
     $('input-engage').onclick = () => {
       const engaged = app.conn.lastState?.input?.engaged ?? false;
       void app.send({ type: 'clutch', engaged: !engaged });
@@ -71,6 +83,21 @@ export class InputPanel {
     engage.disabled = inp.source === 'browser' || inp.source === 'phone';
     engage.title = inp.source === 'browser' ? 'The page\'s own input needs no clutch'
       : inp.source === 'phone' ? 'The phone\'s clutch is the HOLD TO MOVE button' : 'Engage: take the device\'s pose now as the reference (the arm does not jump)';
+    // The mapping choice of the selected device source (none for the page itself).
+    const choices = MAPPINGS[inp.source];
+    const mapping = $<HTMLSelectElement>('input-mapping');
+    $('input-mapping-row').hidden = !choices;
+    if (choices && mapping.dataset.source !== inp.source) {
+      mapping.dataset.source = inp.source;
+      mapping.replaceChildren(...choices.map(([value, title]) => {
+        const o = document.createElement('option');
+        o.value = value;
+        o.textContent = value;
+        o.title = title;
+        return o;
+      }));
+    }
+    if (choices && inp.mapping && document.activeElement !== mapping && mapping.value !== inp.mapping) mapping.value = inp.mapping;
     if (!this.scaleDragging) {
       $<HTMLInputElement>('input-scale').value = String(inp.scale);
       $('input-scale-val').textContent = fmt(inp.scale, 2);

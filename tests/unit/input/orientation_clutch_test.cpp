@@ -164,7 +164,10 @@ TEST(OrientationFrame, HeadingWithForwardNearVerticalFollowsTheUpAxis) {
 }
 
 TEST(TiltVelocity, DeadZoneRampAndSaturation) {
-  const TiltOptions o;  // 5 deg, 30 deg, 50 mm/s
+  const TiltOptions o;  // the defaults the checks below are worked out for
+  ASSERT_NEAR(o.dead_zone_rad, 5 * kDeg, 1e-12);
+  ASSERT_NEAR(o.full_speed_rad, 30 * kDeg, 1e-12);
+  ASSERT_EQ(o.base_speed_mm_s, 50);
   EXPECT_EQ(tilt_velocity_mm_s(Ry(4.9 * kDeg), 1), Eigen::Vector3d::Zero());
   EXPECT_EQ(tilt_velocity_mm_s(Ry(-4.9 * kDeg), 1), Eigen::Vector3d::Zero());
   EXPECT_NEAR((tilt_velocity_mm_s(Ry(17.5 * kDeg), 1) - Eigen::Vector3d(25, 0, 0)).norm(), 0, 1e-9);  // half way: half speed
