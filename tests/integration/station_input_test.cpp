@@ -415,5 +415,63 @@ TEST_F(StationInput, TiltedImuMovesTheToolForwardKeepingItsOrientationAndStopsWh
   std::filesystem::remove(log, ec);
 }
 
+// The phone's samples as the page sends them (input_sample): the deadman engages, the tool turns
+// with a slow turn, and a sample that turns 90 degrees from one to the next (a heading that
+// re-aligned) is refused by the hub: the arm lets go where it is, says why, and the phone must
+// let go of its button and press again.
+TEST_F(StationInput, PhoneThatJumpsIsLetGoOfAndMustBePressedAgain) {
+  const RobotModel model = thesis_5dof_model();
+  StationOptions o;
+  o.collision = false;
+  station = std::make_unique<Station>(model, Calibration::thesis_default(model), make_backend("sim", {}), o);
+  station->start(10s);
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::idle; }, 10s));
+  ok({{"type", "arm"}});
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.state == StationState::armed; }, 5s));
+  ok({{"type", "mode"}, {"mode", "inverse"}});
+  ok({{"type", "input_select"}, {"source", "phone"}});
+  auto sample = [&](double yaw_deg, bool deadman) {
+    const Eigen::Quaterniond q(Eigen::AngleAxisd(yaw_deg * kDeg, Eigen::Vector3d::UnitZ()));
+    return send({{"type", "input_sample"}, {"source", "phone"}, {"orientation_wxyz", {q.w(), q.x(), q.y(), q.z()}}, {"deadman", deadman}});
+  };
+  auto R = [](const StationSnapshot& x) {
+    Eigen::Matrix3d m;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) m(r, c) = x.T_base_tool_commanded.m[static_cast<std::size_t>(4 * r + c)];
+    return m;
+  };
+  // The page streams at ~60 Hz; here a sample every ~15 ms while waiting on each condition.
+  auto stream_until = [&](double& yaw_deg, double step_deg, bool deadman, auto pred, std::chrono::milliseconds timeout) {
+    const auto end = Clock::now() + timeout;
+    while (Clock::now() < end) {
+      yaw_deg += step_deg;
+      const json r = sample(yaw_deg, deadman);
+      if (!r.value("ok", false)) ADD_FAILURE() << r.dump();
+      if (station->wait_for(pred, 15ms)) return true;
+    }
+    return false;
+  };
+  double yaw = 0;
+  ASSERT_TRUE(stream_until(yaw, 0, true, [](const StationSnapshot& x) { return x.input_engaged; }, 3s)) << station->snapshot().input_reason.data();
+  const StationSnapshot before = station->snapshot();
+  // 0.5 degree a sample (~30 deg/s): the tool turns with it.
+  ASSERT_TRUE(stream_until(yaw, 0.5, true, [&](const StationSnapshot& x) { return Eigen::AngleAxisd(R(x) * R(before).transpose()).angle() > 5 * kDeg; }, 5s));
+  // 90 degrees at once: refused, let go of, named.
+  yaw += 90;
+  ASSERT_TRUE(sample(yaw, true).value("ok", false));
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return !x.input_engaged; }, 2s));
+  const StationSnapshot let_go = station->snapshot();
+  EXPECT_NE(std::string(let_go.input_reason.data()).find("the phone turned 90 deg in"), std::string::npos) << let_go.input_reason.data();
+  EXPECT_GE(station->inputs().latest(InputSource::phone).jumps, 1u);
+  EXPECT_NE(Station::state_to_json(let_go, station->model())["input"]["sources"][3].value("last_error", "").find("turned"), std::string::npos);
+  // Held: the same (jumped) orientation keeps coming with the button held; nothing re-engages
+  // and the tool does not turn toward it.
+  EXPECT_FALSE(stream_until(yaw, 0, true, [](const StationSnapshot& x) { return x.input_engaged; }, 400ms));
+  EXPECT_LT(Eigen::AngleAxisd(R(station->snapshot()) * R(let_go).transpose()).angle(), 6 * kDeg) << "turned toward the jump";
+  // Let go and pressed again: engaged from where the phone is now.
+  ASSERT_TRUE(stream_until(yaw, 0, false, [](const StationSnapshot& x) { return !x.input_engaged; }, 1s));
+  ASSERT_TRUE(stream_until(yaw, 0, true, [](const StationSnapshot& x) { return x.input_engaged; }, 3s)) << station->snapshot().input_reason.data();
+}
+
 }  // namespace
 }  // namespace telearm::station
