@@ -16,6 +16,7 @@ export class PlanningPanel {
   plan: Plan | null = null;
   branches: IkBranch[] = [];
   private executed = false;
+  private stopNoted = '';  // the station's stop reason already noted
   private picked = -1;
   private goalInputs: HTMLInputElement[] = [];
   private goalFilled = false;
@@ -201,8 +202,10 @@ export class PlanningPanel {
     this.updateButtons(st);
     if (this.executed && this.plan && st.trajectory) {
       const tr = st.trajectory;
-      const t = tr.state === 'idle' ? 'done' : `${tr.state} ${fmt(tr.t_s, 2)} / ${fmt(tr.duration_s, 2)} s`;
-      this.status(`plan ${this.plan.id} (${this.plan.algorithm}): ${this.plan.waypoints_deg.length} waypoints, ${fmt(this.plan.duration_s, 2)} s — ${t}`);
+      const stopped = tr.state === 'idle' && !!tr.reason;
+      const t = stopped ? `stopped at ${fmt(tr.t_s, 2)} s: ${tr.reason}` : tr.state === 'idle' ? 'done' : `${tr.state} ${fmt(tr.t_s, 2)} / ${fmt(tr.duration_s, 2)} s`;
+      if (stopped && this.stopNoted !== tr.reason) { this.stopNoted = tr.reason ?? ''; this.app.note(`plan ${this.plan.id}: ${tr.reason}`, 'error'); }
+      this.status(`plan ${this.plan.id} (${this.plan.algorithm}): ${this.plan.waypoints_deg.length} waypoints, ${fmt(this.plan.duration_s, 2)} s — ${t}`, stopped);
     }
     const el = $('clearance');
     const c = st.clearance;

@@ -92,7 +92,7 @@ export interface StateMsg {
   lease?: { holder: number | null; you: boolean };
   recording?: { active: boolean; session: number | string | null };
   /** The player (waypoints, replay, an executed plan): idle / playing / paused, time along it. */
-  trajectory?: { state: string; index: number; count: number; speed: number; t_s?: number; duration_s?: number };
+  trajectory?: { state: string; index: number; count: number; speed: number; t_s?: number; duration_s?: number; reason?: string };
   clearance?: Clearance | null;
   ellipsoid?: Ellipsoid | null;
   grasped?: string | null;

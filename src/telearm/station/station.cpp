@@ -258,6 +258,10 @@ void Station::tick(double now, double dt) {
         inbox_.play = Inbox::PlayCommand::none;
         if (play == Inbox::PlayCommand::start) plan_.swap(inbox_.plan);
         playback_speed_ = inbox_.play_speed;
+        // Why the station itself stopped it (a scene edit across the path ahead); a start clears it.
+        if (play == Inbox::PlayCommand::stop) work_.playback_reason = inbox_.play_reason;
+        if (play == Inbox::PlayCommand::start) work_.playback_reason[0] = '\0';
+        inbox_.play_reason[0] = '\0';
       }
       active_.stop_generation = inbox_.stop_generation;
       active_.source = inbox_.source;
@@ -529,11 +533,12 @@ void Station::scene_changed() {
     inbox_.fixtures = std::move(f);
     inbox_.fixtures_dirty = true;
     if (checker) {
-      inbox_.checker = std::move(checker);
+      inbox_.checker = checker;
       inbox_.checker_dirty = true;
     }
   }
   scene_version_.fetch_add(1);
+  if (checker) recheck_started_path(*checker);
 }
 
 void Station::post_input(const motion::OperatorInput& in, std::uint64_t epoch) {

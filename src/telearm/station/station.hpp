@@ -128,6 +128,7 @@ struct StationSnapshot {
   PlaybackState playback = PlaybackState::idle;
   int playback_index = 0, playback_count = 0;
   double playback_speed = 1, playback_t_s = 0, playback_duration_s = 0;
+  std::array<char, 160> playback_reason{};  // why the station itself stopped the last playback ("" otherwise)
   bool recording = false;
   std::int64_t recording_session = 0;
   std::uint64_t overruns = 0, ticks = 0;
@@ -236,6 +237,7 @@ class Station final : public server::StationApi {
     std::shared_ptr<const Plan> plan;  // set with a play command
     enum class PlayCommand { none, start, pause, resume, stop } play = PlayCommand::none;
     double play_speed = 1;
+    std::array<char, 160> play_reason{};  // with a stop the station itself made: why ("" otherwise)
     std::uint64_t stop_generation = 0;  // bumped by stop / lease loss: drop held velocity inputs
     InputSource source = InputSource::browser;
     input::JointFollower::Mapping mapping = input::JointFollower::Mapping::absolute;
@@ -272,6 +274,9 @@ class Station final : public server::StationApi {
   void post_input(const motion::OperatorInput& in, std::uint64_t epoch);
   void post_stop();
   void estop_loop();  // the e-stop thread: ESTOP to the device, confirmations, the event
+  // A scene edit while a checked path plays: the path ahead checked against the new scene, and
+  // the playback stopped (decelerating where it is) when it collides, saying why.
+  void recheck_started_path(const planning::CollisionChecker& checker);
   void scene_changed();  // with scene_mu_ held: new fixtures and checker to the inbox, version++
   // Planning (station_planning.cpp): on the planner thread.
   std::shared_ptr<const planning::CollisionChecker> current_checker() const;  // takes scene_mu_
@@ -343,6 +348,7 @@ class Station final : public server::StationApi {
   std::unique_ptr<detail::CollisionGuard> guard_;  // control thread only
   std::mutex planned_mu_;
   std::shared_ptr<const PlannedPath> planned_;     // guarded by planned_mu_
+  std::shared_ptr<const Plan> started_checked_;    // the checked path last started; guarded by planned_mu_
   std::uint64_t plan_ids_ = 0;                      // guarded by planned_mu_
 
   mutable std::mutex scene_mu_;

@@ -678,6 +678,10 @@ void Station::require_armed(std::string_view type) const {
 void Station::start_plan(std::string_view type, std::shared_ptr<Plan> plan, double speed, std::uint64_t epoch, Mode mode) {
   require_armed(type);
   require_browser_drives(type);
+  {
+    std::lock_guard lock(planned_mu_);
+    started_checked_ = plan && plan->checked ? plan : nullptr;
+  }
   std::lock_guard lock(inbox_mu_);
   if (epoch != estop_epoch_.load()) voided(type);
   inbox_.mode = mode;

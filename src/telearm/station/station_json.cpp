@@ -270,7 +270,8 @@ json Station::state_to_json(const StationSnapshot& s, const RobotModel& model) {
         {"count", s.playback_count},
         {"speed", s.playback_speed},
         {"t_s", s.playback_t_s},
-        {"duration_s", s.playback_duration_s}}},
+        {"duration_s", s.playback_duration_s},
+        {"reason", std::string(s.playback_reason.data())}}},
   };
   // The jaw joint's value and the jaw link's frame (the page draws the jaw's shapes there).
   if (const std::optional<GripperJoint>& jaw = model.gripper(); jaw && s.has_jaw) {

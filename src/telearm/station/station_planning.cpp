@@ -266,6 +266,40 @@ json Station::execute_command(std::string_view type, std::uint64_t epoch) {
   return {{"plan_id", path->id}, {"duration_s", path->plan->duration_s}};
 }
 
+void Station::recheck_started_path(const planning::CollisionChecker& checker) {
+  std::shared_ptr<const Plan> plan;
+  {
+    std::lock_guard lock(planned_mu_);
+    plan = started_checked_;
+  }
+  if (!plan || plan->kind != Plan::Kind::joint || plan->joint_moves.empty()) return;
+  const StationSnapshot snap = snapshot();
+  if (snap.playback == PlaybackState::idle || std::abs(snap.playback_duration_s - plan->duration_s) > 1e-9) return;
+  // The path ahead: where the arm is commanded now, then the end of the segment it is on and of
+  // every segment after it (joint-space straight lines, as the planner checked them).
+  std::vector<Eigen::VectorXd> ahead;
+  ahead.emplace_back(Eigen::Map<const Eigen::VectorXd>(snap.q_commanded_rad.data(), dof_));
+  const auto it = std::upper_bound(plan->start_s.begin(), plan->start_s.end(), snap.playback_t_s);
+  const std::size_t seg = static_cast<std::size_t>(std::max<std::ptrdiff_t>(1, it - plan->start_s.begin()) - 1);
+  Eigen::VectorXd q(dof_), qd(dof_), qdd(dof_);
+  for (std::size_t j = seg; j < plan->joint_moves.size(); ++j) {
+    plan->joint_moves[j].sample(plan->joint_moves[j].duration(), q, qd, qdd);
+    ahead.push_back(q);
+  }
+  planning::CheckerWorkspace ws(checker);
+  planning::Invalidity why;
+  if (planning::path_valid(checker, ws, ahead, 0.1 * kDeg, &why)) return;
+  const std::string text = fmt::format("the scene changed: the planned path ahead collides ({}); stopped where it was: plan again",
+                                       checker.describe(why, {}));
+  std::lock_guard lock(inbox_mu_);
+  inbox_.has_input = false;
+  inbox_.play = Inbox::PlayCommand::stop;
+  inbox_.stop_generation += 1;
+  const std::size_t n = std::min(text.size(), inbox_.play_reason.size() - 1);
+  std::copy_n(text.data(), n, inbox_.play_reason.data());
+  inbox_.play_reason[n] = '\0';
+}
+
 json Station::ik_branches_command(const api::IkBranches& c) {
   const std::shared_ptr<const planning::CollisionChecker> checker = current_checker();
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();

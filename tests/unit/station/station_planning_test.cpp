@@ -291,6 +291,64 @@ TEST_F(StationPlanning, PlanMovesNothingAndExecuteRunsItCheckedAgainstTheScene) 
   EXPECT_EQ(e.value("code", ""), "bad_state") << e.dump();
 }
 
+// An obstacle put across the path ahead while it plays: the station checks the rest of the path
+// against the new scene at once and stops the playback there (decelerating where the arm is, far
+// from the obstacle), saying why; it does not drive on until the guard stops it at contact
+// distance. A scene edit that leaves the path ahead free changes nothing.
+TEST_F(StationPlanning, AnObstaclePutAcrossThePathAheadStopsThePlaybackAtOnceSayingWhy) {
+  arm_at_start();
+  add_sphere();
+  const json r = ok({{"type", "plan"}, {"joints_deg", {40, 40, 60, 40, 0}}, {"seed", 3}});
+  const json& samples = r["plan"]["samples_deg"];
+  ASSERT_GE(samples.size(), 10u);
+  auto tool_at = [&](std::size_t k) -> Eigen::Vector3d {
+    std::vector<double> q;
+    for (double d : samples[k]) q.push_back(d * kDeg);
+    return tool_pose(model, std::span<const double>(q.data(), q.size())).translation();
+  };
+  ok({{"type", "execute"}});
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.playback == PlaybackState::playing && x.playback_t_s > 0.1; }, 5s));
+  // A keep-out box far from the path: nothing changes.
+  ok({{"type", "scene_add"}, {"item", {{"id", "aside"}, {"kind", "keep_out_sphere"}, {"center_mm", {0, 0, -400}}, {"radius_mm", 30}}}});
+  EXPECT_FALSE(station->wait_for([](const StationSnapshot& x) { return x.playback == PlaybackState::idle; }, 100ms))
+      << station->snapshot().playback_reason.data();
+  const StationSnapshot at_edit = station->snapshot();
+  ASSERT_EQ(at_edit.playback, PlaybackState::playing);
+  // A 20 mm sphere where the tool will be late on the path, chosen clear of the arm as it is now
+  // (by 30 mm: the arm moves on a little while the edit is made).
+  // (A sphere 30 mm larger is free of the arm there.)
+  Eigen::Vector3d late = Eigen::Vector3d::Zero();
+  bool found = false;
+  for (std::size_t k = samples.size() * 95 / 100; k > samples.size() * 4 / 10 && !found; --k) {
+    const planning::CollisionChecker probe = independent({{"late", planning::SphereObstacle{tool_at(k), 50}}});
+    planning::CheckerWorkspace pws(probe);
+    found = probe.is_valid(std::span<const double>(at_edit.q_commanded_rad.data(), 5), pws);
+    if (found) late = tool_at(k);
+  }
+  ASSERT_TRUE(found) << "no place on the path ahead clear of the arm";
+  ok({{"type", "scene_add"}, {"item", {{"id", "late"}, {"kind", "keep_out_sphere"}, {"center_mm", {late.x(), late.y(), late.z()}}, {"radius_mm", 20}}}});
+  ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.playback == PlaybackState::idle; }, 2s));
+  const StationSnapshot stopped = station->snapshot();
+  const std::string why = stopped.playback_reason.data();
+  EXPECT_NE(why.find("the scene changed: the planned path ahead collides"), std::string::npos) << why;
+  EXPECT_NE(why.find("'late'"), std::string::npos) << why;
+  EXPECT_EQ(Station::state_to_json(stopped, station->model())["trajectory"].value("reason", ""), why);
+  EXPECT_LT(stopped.playback_t_s, stopped.playback_duration_s * 0.8);
+  ASSERT_TRUE(settled(5s));
+  // Where it came to rest: free, and well clear of the new sphere (the guard alone would have
+  // let it come to 2 mm).
+  const planning::CollisionChecker checker = independent({{"ball", planning::SphereObstacle{centre, 50}}, {"late", planning::SphereObstacle{late, 20}}});
+  planning::CheckerWorkspace ws(checker);
+  const StationSnapshot rest = station->snapshot();
+  const std::span<const double> q(rest.q_commanded_rad.data(), 5);
+  planning::Invalidity inv;
+  EXPECT_TRUE(checker.is_valid(q, ws, &inv)) << checker.describe(inv, q) << " stopped at t=" << stopped.playback_t_s << " of " << stopped.playback_duration_s
+      << ", edit at t=" << at_edit.playback_t_s;
+  EXPECT_GT(checker.distance(q, ws).distance_mm, 10.0);
+  // Nothing resumes it; a new start clears the reason.
+  EXPECT_FALSE(station->wait_for([](const StationSnapshot& x) { return x.playback != PlaybackState::idle; }, 300ms));
+}
+
 TEST_F(StationPlanning, ImpossibleGoalsAreNoPathAndMoveNothing) {
   arm_at_start();
   add_sphere();
