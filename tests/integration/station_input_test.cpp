@@ -37,6 +37,17 @@ using nlohmann::json;
 using Clock = std::chrono::steady_clock;
 constexpr double kDeg = M_PI / 180;
 
+// The commanded tool frame's rotation and point (FK of the commanded joints, from the snapshot).
+Eigen::Matrix3d R(const StationSnapshot& x) {
+  Eigen::Matrix3d m;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) m(r, c) = x.T_base_tool_commanded.m[static_cast<std::size_t>(4 * r + c)];
+  return m;
+}
+Eigen::Vector3d p(const StationSnapshot& x) {
+  return {x.T_base_tool_commanded.m[3], x.T_base_tool_commanded.m[7], x.T_base_tool_commanded.m[11]};
+}
+
 class StationInput : public ::testing::Test {
  protected:
   // The follower: our firmware in simavr where this tree builds it, else its logic (the sim backend).
@@ -326,15 +337,6 @@ TEST_F(StationInput, SerialImuTurnsTheToolThroughTheClutchAndStopsWhenItGoesSile
   // The tool turns in place by the IMU's rotation since engaging, as far as the five-joint arm
   // can (the turn's part about the tool's approach axis: the wrist's roll): the tool's commanded
   // frame (FK of the commanded joints) turns, its point stays.
-  auto R = [](const StationSnapshot& x) {
-    Eigen::Matrix3d m;
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) m(r, c) = x.T_base_tool_commanded.m[static_cast<std::size_t>(4 * r + c)];
-    return m;
-  };
-  auto p = [](const StationSnapshot& x) {
-    return Eigen::Vector3d(x.T_base_tool_commanded.m[3], x.T_base_tool_commanded.m[7], x.T_base_tool_commanded.m[11]);
-  };
   const StationSnapshot before = station->snapshot();
   ok({{"type", "clutch"}, {"engaged", true}});
   ASSERT_TRUE(station->wait_for([&](const StationSnapshot& x) { return Eigen::AngleAxisd(R(x) * R(before).transpose()).angle() > 10 * kDeg; }, 5s));
@@ -374,15 +376,6 @@ TEST_F(StationInput, TiltedImuMovesTheToolForwardKeepingItsOrientationAndStopsWh
   ok({{"type", "input_select"}, {"source", "imu"}, {"mapping", "tilt"}});
   ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.input_device_mapping == input::OrientationMapping::tilt; }, 3s));
   EXPECT_EQ(Station::state_to_json(station->snapshot(), station->model())["input"].value("mapping", ""), "tilt");
-  auto R = [](const StationSnapshot& x) {
-    Eigen::Matrix3d m;
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) m(r, c) = x.T_base_tool_commanded.m[static_cast<std::size_t>(4 * r + c)];
-    return m;
-  };
-  auto p = [](const StationSnapshot& x) {
-    return Eigen::Vector3d(x.T_base_tool_commanded.m[3], x.T_base_tool_commanded.m[7], x.T_base_tool_commanded.m[11]);
-  };
   ok({{"type", "clutch"}, {"engaged", true}});
   ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.input_engaged; }, 3s)) << station->snapshot().input_reason.data();
   // Level (no tilt since engaging, whatever its compass yaw): the tool stays.
@@ -433,12 +426,6 @@ TEST_F(StationInput, PhoneThatJumpsIsLetGoOfAndMustBePressedAgain) {
   auto sample = [&](double yaw_deg, bool deadman) {
     const Eigen::Quaterniond q(Eigen::AngleAxisd(yaw_deg * kDeg, Eigen::Vector3d::UnitZ()));
     return send({{"type", "input_sample"}, {"source", "phone"}, {"orientation_wxyz", {q.w(), q.x(), q.y(), q.z()}}, {"deadman", deadman}});
-  };
-  auto R = [](const StationSnapshot& x) {
-    Eigen::Matrix3d m;
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) m(r, c) = x.T_base_tool_commanded.m[static_cast<std::size_t>(4 * r + c)];
-    return m;
   };
   // The page streams at ~60 Hz; here a sample every ~15 ms while waiting on each condition.
   auto stream_until = [&](double& yaw_deg, double step_deg, bool deadman, auto pred, std::chrono::milliseconds timeout) {
