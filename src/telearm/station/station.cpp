@@ -538,7 +538,13 @@ void Station::scene_changed() {
     }
   }
   scene_version_.fetch_add(1);
-  if (checker) recheck_started_path(*checker);
+  // The playing path against the new scene, on the planning thread (not under scene_mu_, which
+  // the state's readers take; a long path on mesh arms takes a while to check). Queue full or
+  // stopping: the clearance guard still stops the arm before contact.
+  if (checker && planner_jobs_ && snapshot().playback != PlaybackState::idle)
+    (void)planner_jobs_->post([this, checker](bool run) {
+      if (run) recheck_started_path(*checker);
+    });
 }
 
 void Station::post_input(const motion::OperatorInput& in, std::uint64_t epoch) {
