@@ -72,12 +72,15 @@ std::string after_colon(const std::string& spec, std::string_view option) {
   return dev;
 }
 
-// --imu-frame zup|ned and --imu-heading engage|DEG.
+// --imu-frame auto|zup|ned and --imu-heading engage|DEG.
 input::OrientationFrame imu_frame(const std::string& frame, const std::string& heading) {
   input::FramePreset preset = input::FramePreset::zup;
   if (frame == "ned") preset = input::FramePreset::ned;
-  else if (!frame.empty() && frame != "zup") throw std::invalid_argument(fmt::format("--imu-frame: expected zup or ned, got '{}'", frame));
+  else if (!frame.empty() && frame != "zup" && frame != "auto")
+    throw std::invalid_argument(fmt::format("--imu-frame: expected auto, zup or ned, got '{}'", frame));
   input::OrientationFrame f = input::OrientationFrame::for_preset(preset);
+  // auto (the default): ned for the MinIMU-9 firmware's "!ANG:" lines, zup for quaternion lines.
+  f.preset_from_device = frame.empty() || frame == "auto";
   if (!heading.empty() && heading != "engage") {
     std::size_t used = 0;
     double deg = NAN;
@@ -109,8 +112,8 @@ void add_input_options(CLI::App* cmd, StationCliOptions& o) {
                   "A serial IMU as an input source: serial:DEV[@BAUD] sending MinIMU-9 AHRS '!ANG:' lines or 'Q w x y z' lines "
                   "(docs/input-imu.md)");
   cmd->add_option("--imu-frame", o.imu_frame,
-                  "The IMU's reference frame: zup (default: a quaternion sender in a z-up frame) or ned (the MinIMU-9 AHRS firmware's "
-                  "north-east-down; use it for a MinIMU-9)");
+                  "The IMU's reference frame: auto (default: ned for the MinIMU-9 AHRS firmware's '!ANG:' lines, north-east-down; "
+                  "zup for quaternion lines), zup (a sender in a z-up frame) or ned");
   cmd->add_option("--imu-heading", o.imu_heading,
                   "engage (default: the IMU's forward when the clutch engages is the robot's +x) or DEG: the yaw the IMU reports when "
                   "pointed along the robot's +x");

@@ -96,7 +96,7 @@ TEST(RunInput, BadLeaderAndImuOptionsSayWhatWasExpected) {
       {"--leader avrsim --leader-calibration /nonexistent/leader.json", "--leader-calibration: "},
       {"--leader serial:/nonexistent/tty", "/nonexistent/tty"},
       {"--imu serial:/nonexistent/imu", "/nonexistent/imu"},
-      {"--imu serial:/dev/x --imu-frame enu", "--imu-frame: expected zup or ned, got 'enu'"},
+      {"--imu serial:/dev/x --imu-frame enu", "--imu-frame: expected auto, zup or ned, got 'enu'"},
       {"--imu serial:/dev/x --imu-heading north", "--imu-heading: expected engage or degrees -360..360, got 'north'"},
       {"--imu serial:/dev/x --imu-heading 400", "--imu-heading: expected engage or degrees -360..360, got '400'"},
       {"--imu-frame ned", "--imu-frame and --imu-heading need --imu"},

@@ -361,17 +361,16 @@ TEST_F(StationInput, SerialImuTurnsTheToolThroughTheClutchAndStopsWhenItGoesSile
 }
 
 TEST_F(StationInput, TiltedImuMovesTheToolForwardKeepingItsOrientationAndStopsWhenItGoesSilent) {
-  // A MinIMU-9 (its firmware's "!ANG:" lines, NED, --imu-frame ned) held level, then on cue
-  // tilted forward (nose down: the pitch falls at 20 deg/s to -20 deg).
+  // A MinIMU-9 (its firmware's "!ANG:" lines, NED: the station's default frame, auto, takes ned
+  // from the lines themselves) held level, then on cue tilted forward (nose down: the pitch
+  // falls at 20 deg/s to -20 deg).
   const auto log = std::filesystem::temp_directory_path() / ("station_imu_tilt_" + std::to_string(::getpid()) + ".log");
   telearm::testing::Background sim(std::string(TELEARM_IMU_SIM_EXE) +
                                        " --format ang --rate-hz 50 --yaw-deg-s 0 --yaw0-deg 57 --pitch-deg-s -20 --pitch-max-deg 20 --pitch-on-sigusr1",
                                    log.string());
   const std::string pty = sim.read_line(10s);
   ASSERT_EQ(pty.rfind("/dev/", 0), 0u) << pty;
-  ASSERT_NO_FATAL_FAILURE(start_station(input::make_serial_imu(pty, 115200), InputSource::imu, thesis_5dof_model(), [](Station& s) {
-    s.set_input_frame(InputSource::imu, input::OrientationFrame::for_preset(input::FramePreset::ned));
-  }));
+  ASSERT_NO_FATAL_FAILURE(start_station(input::make_serial_imu(pty, 115200), InputSource::imu));
   ok({{"type", "mode"}, {"mode", "inverse"}});
   ok({{"type", "input_select"}, {"source", "imu"}, {"mapping", "tilt"}});
   ASSERT_TRUE(station->wait_for([](const StationSnapshot& x) { return x.input_device_mapping == input::OrientationMapping::tilt; }, 3s));

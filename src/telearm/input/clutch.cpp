@@ -20,6 +20,15 @@ OrientationFrame OrientationFrame::for_preset(FramePreset p) noexcept {
   return f;
 }
 
+OrientationFrame resolve_frame(const OrientationFrame& f, SenderFrame sender) noexcept {
+  if (!f.preset_from_device || sender == SenderFrame::unknown) return f;
+  OrientationFrame r = OrientationFrame::for_preset(sender == SenderFrame::ned ? FramePreset::ned : FramePreset::zup);
+  r.heading_at_engage = f.heading_at_engage;
+  r.heading_rad = f.heading_rad;
+  r.preset_from_device = true;
+  return r;
+}
+
 OrientationFrame OrientationFrame::phone() noexcept {
   OrientationFrame f = for_preset(FramePreset::zup);
   f.forward_device = Eigen::Vector3d::UnitY();

@@ -10,6 +10,7 @@
 #pragma once
 
 #include "telearm/kinematics/ik_analytic.hpp"  // kMaxDof
+#include "telearm/input/input_device.hpp"     // SenderFrame
 
 #include <Eigen/Geometry>
 
@@ -36,6 +37,9 @@ struct OrientationFrame {
   // horizontal plane, becomes the base's +x), which removes the compass's or the power-on yaw;
   // false: the fixed `heading_rad` below.
   bool heading_at_engage = true;
+  // true (--imu-frame auto, the IMU's default): the preset is what the device's format says at
+  // engage (ned for the MinIMU-9 firmware's "!ANG:" lines), `preset` when it says nothing.
+  bool preset_from_device = false;
   // Fixed heading: the yaw the device reports (in its frame's own sense: ned clockwise from
   // north seen from above, zup counter-clockwise from x) when its forward axis points along the
   // base's +x.
@@ -53,6 +57,10 @@ struct OrientationFrame {
   /// screen): zup, forward = the top edge, up = out of the screen (held flat, screen up).
   [[nodiscard]] static OrientationFrame phone() noexcept;
 };
+
+/// The frame to use for a sample whose format implies `sender` (preset_from_device: that
+/// preset, with the forward and up axes of for_preset; otherwise `f` unchanged).
+[[nodiscard]] OrientationFrame resolve_frame(const OrientationFrame& f, SenderFrame sender) noexcept;
 
 /// The heading (rad, counter-clockwise about the z-up frame's vertical, after R_preset) of the
 /// device's forward direction for orientation `q_ref_device`.

@@ -91,7 +91,9 @@ ImuLineResult parse_ang(std::string_view line) {
   const Eigen::Quaterniond q = Eigen::AngleAxisd(rad(angles_deg[2]), Eigen::Vector3d::UnitZ()) *
                                Eigen::AngleAxisd(rad(angles_deg[1]), Eigen::Vector3d::UnitY()) *
                                Eigen::AngleAxisd(rad(angles_deg[0]), Eigen::Vector3d::UnitX());
-  return accept(q.normalized());
+  ImuLineResult r = accept(q.normalized());
+  r.ned = true;
+  return r;
 }
 
 // The separator of a "Q" line: blanks with at most one comma among them, at least one character.

@@ -45,6 +45,7 @@ struct ImuLineResult {
   enum class Kind { orientation, ignored, error };
   Kind kind = Kind::ignored;
   Eigen::Quaterniond q_ref_device = Eigen::Quaterniond::Identity();  // unit; set when orientation
+  bool ned = false;  // an "!ANG:" line: the MinIMU-9 AHRS firmware's NED frame (z down)
   std::string error;                                                 // set when error
 
   [[nodiscard]] bool is_orientation() const { return kind == Kind::orientation; }

@@ -37,9 +37,14 @@ struct JointSample {
 /// The device's orientation in its reference frame (an IMU's world: east-north-up, or whatever
 /// its firmware's fixed frame is), as a unit quaternion. `deadman` is the device's own enable
 /// (a held button; true for devices without one).
+/// The reference frame a device's format implies, when it implies one: the MinIMU-9 AHRS
+/// firmware's "!ANG:" lines are NED (z down); a plain quaternion line says nothing.
+enum class SenderFrame : std::uint8_t { unknown, zup, ned };
+
 struct OrientationSample {
   Eigen::Quaterniond q_ref_device = Eigen::Quaterniond::Identity();
   bool deadman = true;
+  SenderFrame sender_frame = SenderFrame::unknown;
 };
 
 /// Where a device's samples go. Called from the device's thread; must not block (the hub copies

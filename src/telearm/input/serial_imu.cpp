@@ -143,6 +143,7 @@ void SerialImu::line(Sink& sink, std::string_view text, std::size_t bytes) {
     OrientationSample s;
     s.q_ref_device = r.q_ref_device;
     s.deadman = true;  // no button on a serial IMU: the clutch is the station's
+    s.sender_frame = r.ned ? SenderFrame::ned : SenderFrame::unknown;
     sink.orientation(s);
   } else if (r.is_error()) {
     bad_line(sink, "serial IMU on " + options_.path + ": " + r.error);

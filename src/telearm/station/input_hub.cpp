@@ -170,6 +170,7 @@ void InputHub::publish(InputSource source, const input::OrientationSample& s) no
   slot.last.joints = false;
   slot.last.wxyz = {q.w(), q.x(), q.y(), q.z()};
   slot.last.deadman = s.deadman;
+  slot.last.sender_frame = s.sender_frame;
   slot.value.store(slot.last);
 }
 

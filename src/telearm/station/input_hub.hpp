@@ -33,6 +33,7 @@ struct SourceSample {
   input::JointSample q;        // leader arms
   std::array<double, 4> wxyz{1, 0, 0, 0};  // orientation devices: unit quaternion
   bool deadman = true;
+  input::SenderFrame sender_frame = input::SenderFrame::unknown;  // orientation devices: what their format says
   // Samples refused as jumps (see InputHub::publish), and the newest one's size: the station
   // lets go of a source whose count changes while it follows it.
   std::uint64_t jumps = 0;

@@ -321,8 +321,13 @@ class Station final : public server::StationApi {
   StationSnapshot work_;
   input::JointFollower follower_;
   input::OrientationClutch orientation_clutch_;
-  std::array<input::OrientationFrame, kInputSources> input_frames_{input::OrientationFrame{}, input::OrientationFrame{},
-                                                                   input::OrientationFrame::for_preset(input::FramePreset::zup), input::OrientationFrame::phone()};
+  std::array<input::OrientationFrame, kInputSources> input_frames_{input::OrientationFrame{}, input::OrientationFrame{}, imu_auto_frame(),
+                                                                   input::OrientationFrame::phone()};
+  static input::OrientationFrame imu_auto_frame() noexcept {  // zup unless the device's format says otherwise
+    input::OrientationFrame f = input::OrientationFrame::for_preset(input::FramePreset::zup);
+    f.preset_from_device = true;
+    return f;
+  }
   InputSource engaged_source_ = InputSource::browser;
   bool input_engaged_ = false;
   std::uint64_t jumps_at_engage_ = 0;  // the engaged source's SourceSample::jumps when it engaged

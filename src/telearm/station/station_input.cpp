@@ -120,7 +120,7 @@ void Station::input_tick(double now, double dt, motion::OperatorInput& in, bool 
         return;
       }
       // The source's reference frame (its heading taken now unless it is fixed), then the references.
-      orientation_clutch_.set_frame(input_frames_[static_cast<std::size_t>(src)]);
+      orientation_clutch_.set_frame(input::resolve_frame(input_frames_[static_cast<std::size_t>(src)], smp.sender_frame));
       orientation_clutch_.engage(quat(smp), servo_->T_base_tool_commanded());
       engaged_device_mapping_ = active_.device_mapping;
     }

@@ -35,4 +35,4 @@ telearm_test(telearm_pot_leader_tests LABELS unit
 # ---- the orientation devices' reference frames and the tilt mapping (clutch.hpp; label unit) ---
 telearm_test(telearm_input_clutch_tests LABELS unit
   SOURCES orientation_clutch_test.cpp
-  LIBS telearm_input)
+  LIBS telearm_input telearm_input_imu)

@@ -6,6 +6,7 @@
 // (q = M_base_earth^T · B_base_body). The clutch's result is then compared with the physical
 // motion, never with its own formula.
 #include "telearm/input/clutch.hpp"
+#include "telearm/input/imu_lines.hpp"
 
 #include <gtest/gtest.h>
 
@@ -81,6 +82,34 @@ TEST(OrientationFrame, NedDeviceYawedClockwiseTurnsTheToolClockwiseAboutBaseUp) 
   OrientationClutch identity;
   identity.engage(q0, T0);
   EXPECT_GT(angle_between(identity.target(q1, 1).linear(), Q * T0.linear()), 59 * kDeg);
+}
+
+// --imu-frame auto (the IMU's default): the preset is what the line format says at engage. The
+// same clockwise turn of a MinIMU (its "!ANG:" lines: ned) then turns the tool clockwise; a
+// quaternion line says nothing (zup); an explicit preset is kept whatever the lines say.
+TEST(OrientationFrame, AutoTakesTheFramesPresetFromTheDevicesFormat) {
+  OrientationFrame automatic = OrientationFrame::for_preset(FramePreset::zup);
+  automatic.preset_from_device = true;
+  automatic.heading_at_engage = false;
+  automatic.heading_rad = 12 * kDeg;
+  const OrientationFrame from_ang = resolve_frame(automatic, SenderFrame::ned);
+  EXPECT_EQ(from_ang.preset, FramePreset::ned);
+  EXPECT_EQ((from_ang.up_device - Eigen::Vector3d(0, 0, -1)).norm(), 0);  // the MinIMU body: z down
+  EXPECT_FALSE(from_ang.heading_at_engage);
+  EXPECT_EQ(from_ang.heading_rad, 12 * kDeg);
+  EXPECT_EQ(resolve_frame(automatic, SenderFrame::unknown).preset, FramePreset::zup);
+  EXPECT_EQ(resolve_frame(OrientationFrame::for_preset(FramePreset::zup), SenderFrame::ned).preset, FramePreset::zup);
+  // What the parser says of each format.
+  EXPECT_TRUE(parse_imu_line("!ANG:1.00,2.00,3.00").ned);
+  EXPECT_FALSE(parse_imu_line("Q 1 0 0 0").ned);
+
+  const Eigen::Matrix3d M = ned_in_base(41 * kDeg);
+  const Eigen::Matrix3d B0 = minimu_body(0), Q = Rz(-30 * kDeg);  // clockwise seen from above
+  automatic.heading_at_engage = true;
+  OrientationClutch c(resolve_frame(automatic, SenderFrame::ned));
+  const Eigen::Isometry3d T0 = some_tool_pose();
+  c.engage(reported(M, B0), T0);
+  EXPECT_NEAR(angle_between(c.target(reported(M, Q * B0), 1).linear(), Q * T0.linear()), 0, 1e-9);
 }
 
 TEST(OrientationFrame, PitchNoseUpTurnsTheToolAlikeForNedAndZupDevices) {
