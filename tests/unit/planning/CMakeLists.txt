@@ -1,5 +1,5 @@
 # Planning unit tests (label: unit); the seeded random-scene sweep is the slow one (label: planning).
-telearm_test(telearm_planning_tests LABELS unit SOURCES collision_test.cpp planner_test.cpp live_distance_test.cpp LIBS telearm_planning fcl)
+telearm_test(telearm_planning_tests LABELS unit SOURCES collision_test.cpp planner_test.cpp live_distance_test.cpp live_geometry_test.cpp LIBS telearm_planning fcl)
 telearm_test(telearm_planning_scene_tests LABELS planning SOURCES random_scenes_test.cpp LIBS telearm_planning)
 if(TELEARM_SANITIZE)
   # Budgets a planner must find a path within grow with the sanitizers' ~20x slower checks.

@@ -1,0 +1,339 @@
+// The live query's own distances and sphere covers (see live_geometry.hpp).
+#include "telearm/planning/live_geometry.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <unordered_set>
+
+#include <fmt/format.h>
+
+namespace telearm::planning::live {
+namespace {
+
+using Eigen::Vector3d;
+
+Vector3d closest_on_segment(const Vector3d& a, const Vector3d& b, const Vector3d& p) noexcept {
+  const Vector3d ab = b - a;
+  const double len2 = ab.squaredNorm();
+  if (len2 <= 0) return a;
+  return a + std::clamp((p - a).dot(ab) / len2, 0.0, 1.0) * ab;
+}
+
+// Ericson, Real-Time Collision Detection 5.1.9: the closest points of segments p1q1 and p2q2.
+void closest_segment_segment(const Vector3d& p1, const Vector3d& q1, const Vector3d& p2, const Vector3d& q2, Vector3d& c1, Vector3d& c2) noexcept {
+  const Vector3d d1 = q1 - p1, d2 = q2 - p2, r = p1 - p2;
+  const double a = d1.squaredNorm(), e = d2.squaredNorm(), f = d2.dot(r);
+  constexpr double eps = 1e-18;
+  double s = 0, t = 0;
+  if (a <= eps && e <= eps) {
+  } else if (a <= eps) {
+    t = std::clamp(f / e, 0.0, 1.0);
+  } else {
+    const double c = d1.dot(r);
+    if (e <= eps) {
+      s = std::clamp(-c / a, 0.0, 1.0);
+    } else {
+      const double b = d1.dot(d2), denom = a * e - b * b;
+      s = denom > eps * a * e ? std::clamp((b * f - c * e) / denom, 0.0, 1.0) : 0.0;
+      t = (b * s + f) / e;
+      if (t < 0) {
+        t = 0;
+        s = std::clamp(-c / a, 0.0, 1.0);
+      } else if (t > 1) {
+        t = 1;
+        s = std::clamp((b - c) / a, 0.0, 1.0);
+      }
+    }
+  }
+  c1 = p1 + d1 * s;
+  c2 = p2 + d2 * t;
+}
+
+// Ericson 5.1.5: the closest point of triangle abc to p (build time only).
+Vector3d closest_on_triangle(const Vector3d& p, const Vector3d& a, const Vector3d& b, const Vector3d& c) noexcept {
+  const Vector3d ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0) return a;
+  const Vector3d bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3) return b;
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return a + d1 / (d1 - d3) * ab;
+  const Vector3d cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6) return c;
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return a + d2 / (d2 - d6) * ac;
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) return b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b);
+  const double denom = va + vb + vc;
+  if (!(std::abs(denom) > 0)) {  // degenerate (zero area): the closest of its edges
+    Vector3d best = closest_on_segment(a, b, p);
+    for (const Vector3d& q : {closest_on_segment(b, c, p), closest_on_segment(a, c, p)})
+      if ((q - p).squaredNorm() < (best - p).squaredNorm()) best = q;
+    return best;
+  }
+  return a + ab * (vb / denom) + ac * (vc / denom);
+}
+
+// Fills `out` from the cores' closest points ca (on a) and cb (on b), growing by the radii.
+void from_core_points(const Vector3d& ca, const Vector3d& cb, double ra, double rb, Result& out) noexcept {
+  const Vector3d d = cb - ca;
+  const double len = d.norm();
+  const double dist = len - ra - rb;
+  if (dist <= 0) {
+    out.distance_mm = 0;
+    out.contact = true;
+    // A point of the overlap: on the segment between the cores where the two grown shapes meet.
+    const Vector3d u = len > 0 ? Vector3d(d / len) : Vector3d::UnitX();
+    out.point_a_mm = out.point_b_mm = len > 0 ? Vector3d(ca + u * std::clamp(ra + dist / 2, 0.0, len)) : ca;
+    return;
+  }
+  const Vector3d u = d / len;
+  out.distance_mm = dist;
+  out.contact = false;
+  out.point_a_mm = ca + u * ra;
+  out.point_b_mm = cb - u * rb;
+}
+
+bool is_solid(Core::Kind k) noexcept { return k == Core::Kind::box || k == Core::Kind::cylinder; }
+
+}  // namespace
+
+Vector3d closest_on_core(const Core& c, const Vector3d& p) noexcept {
+  switch (c.kind) {
+    case Core::Kind::point: return c.a_mm;
+    case Core::Kind::segment: return closest_on_segment(c.a_mm, c.b_mm, p);
+    case Core::Kind::box: {
+      const Vector3d l = c.T_base.inverse(Eigen::Isometry) * p;
+      return c.T_base * l.cwiseMax(-c.half_mm).cwiseMin(c.half_mm);
+    }
+    case Core::Kind::cylinder: {
+      Vector3d l = c.T_base.inverse(Eigen::Isometry) * p;
+      const double rho = std::hypot(l.x(), l.y());
+      if (rho > c.half_mm.x()) {
+        l.x() *= c.half_mm.x() / rho;
+        l.y() *= c.half_mm.x() / rho;
+      }
+      l.z() = std::clamp(l.z(), -c.half_mm.z(), c.half_mm.z());
+      return c.T_base * l;
+    }
+  }
+  return p;
+}
+
+bool core_distance(const Core& a, const Core& b, Result& out) noexcept {
+  using K = Core::Kind;
+  if (is_solid(a.kind) && is_solid(b.kind)) return false;
+  if (a.kind == K::point) {
+    from_core_points(a.a_mm, closest_on_core(b, a.a_mm), a.radius_mm, b.radius_mm, out);
+    return true;
+  }
+  if (b.kind == K::point) {
+    from_core_points(closest_on_core(a, b.a_mm), b.a_mm, a.radius_mm, b.radius_mm, out);
+    return true;
+  }
+  if (a.kind == K::segment && b.kind == K::segment) {
+    Vector3d ca, cb;
+    closest_segment_segment(a.a_mm, a.b_mm, b.a_mm, b.b_mm, ca, cb);
+    from_core_points(ca, cb, a.radius_mm, b.radius_mm, out);
+    return true;
+  }
+  // A segment against a box or cylinder: the distance from a point of the segment to the solid is
+  // convex along it (the distance to a convex set is a convex function), so a golden-section
+  // search brackets its minimiser; where the segment enters the solid the minimum is 0.
+  const bool seg_first = a.kind == K::segment;
+  const Core& seg = seg_first ? a : b;
+  const Core& solid = seg_first ? b : a;
+  const Vector3d d = seg.b_mm - seg.a_mm;
+  const auto f = [&](double t) { return (closest_on_core(solid, seg.a_mm + t * d) - (seg.a_mm + t * d)).squaredNorm(); };
+  constexpr double g = 0.6180339887498949;
+  double lo = 0, hi = 1, x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo), f1 = f(x1), f2 = f(x2);
+  for (int i = 0; i < kGoldenSteps; ++i) {
+    if (f1 <= f2) {
+      hi = x2;
+      x2 = x1;
+      f2 = f1;
+      x1 = hi - g * (hi - lo);
+      f1 = f(x1);
+    } else {
+      lo = x1;
+      x1 = x2;
+      f1 = f2;
+      x2 = lo + g * (hi - lo);
+      f2 = f(x2);
+    }
+  }
+  // The ends too: golden section never evaluates them, and the minimum is often there.
+  double t = f1 <= f2 ? x1 : x2, ft = std::min(f1, f2);
+  for (double e : {0.0, 1.0})
+    if (const double fe = f(e); fe < ft) {
+      t = e;
+      ft = fe;
+    }
+  const Vector3d ps = seg.a_mm + t * d;
+  const Vector3d pc = closest_on_core(solid, ps);
+  if (seg_first) from_core_points(ps, pc, seg.radius_mm, solid.radius_mm, out);
+  else from_core_points(pc, ps, solid.radius_mm, seg.radius_mm, out);
+  return true;
+}
+
+SphereTree::SphereTree(std::span<const Vector3d> vertices_mm, std::span<const std::array<int, 3>> triangles, double cell_mm) {
+  if (!(cell_mm > 0) || !std::isfinite(cell_mm)) throw std::invalid_argument(fmt::format("sphere cover: the cell must be a finite size > 0 mm, got {}", cell_mm));
+  if (triangles.empty()) throw std::invalid_argument("sphere cover: expected a mesh with at least one triangle, got none");
+  radius_mm_ = cell_mm * std::sqrt(3.0) / 2;
+  // Cells by integer coordinates (21 bits each, offset so negative ones pack too).
+  constexpr std::int64_t kOffset = 1 << 20;
+  const auto key = [&](std::int64_t x, std::int64_t y, std::int64_t z) { return ((x + kOffset) << 42) | ((y + kOffset) << 21) | (z + kOffset); };
+  std::unordered_set<std::int64_t> cells;
+  for (const auto& t : triangles) {
+    for (int k = 0; k < 3; ++k)
+      if (t[static_cast<size_t>(k)] < 0 || static_cast<size_t>(t[static_cast<size_t>(k)]) >= vertices_mm.size())
+        throw std::invalid_argument(fmt::format("sphere cover: triangle corner index {} is outside the {} vertices", t[static_cast<size_t>(k)], vertices_mm.size()));
+    const Vector3d& a = vertices_mm[static_cast<size_t>(t[0])];
+    const Vector3d& b = vertices_mm[static_cast<size_t>(t[1])];
+    const Vector3d& c = vertices_mm[static_cast<size_t>(t[2])];
+    const Eigen::Array3d lo = (a.cwiseMin(b).cwiseMin(c).array() / cell_mm).floor();
+    const Eigen::Array3d hi = (a.cwiseMax(b).cwiseMax(c).array() / cell_mm).floor();
+    if ((hi - lo).maxCoeff() > 1e6 || lo.abs().maxCoeff() > 1e6)
+      throw std::invalid_argument(fmt::format("sphere cover: the mesh spans more than 10^6 cells of {} mm", cell_mm));
+    for (auto x = static_cast<std::int64_t>(lo.x()); x <= static_cast<std::int64_t>(hi.x()); ++x)
+      for (auto y = static_cast<std::int64_t>(lo.y()); y <= static_cast<std::int64_t>(hi.y()); ++y)
+        for (auto z = static_cast<std::int64_t>(lo.z()); z <= static_cast<std::int64_t>(hi.z()); ++z) {
+          const Vector3d centre = (Eigen::Array3d(static_cast<double>(x), static_cast<double>(y), static_cast<double>(z)) + 0.5) * cell_mm;
+          if ((closest_on_triangle(centre, a, b, c) - centre).norm() <= radius_mm_) cells.insert(key(x, y, z));
+        }
+  }
+  std::vector<std::int64_t> sorted(cells.begin(), cells.end());
+  std::sort(sorted.begin(), sorted.end());  // a deterministic order
+  centers_mm_.reserve(sorted.size());
+  constexpr std::int64_t kMask = (std::int64_t{1} << 21) - 1;
+  for (std::int64_t k : sorted)
+    centers_mm_.push_back((Eigen::Array3d(static_cast<double>(((k >> 42) & kMask) - kOffset), static_cast<double>(((k >> 21) & kMask) - kOffset),
+                                          static_cast<double>((k & kMask) - kOffset)) +
+                           0.5) *
+                          cell_mm);
+  nodes_.reserve(2 * centers_mm_.size() / 2 + 2);
+  build(0, static_cast<int>(centers_mm_.size()), 1);
+  if (depth_ > kMaxDepth) throw std::invalid_argument(fmt::format("sphere cover: the hierarchy is {} deep, over {}", depth_, kMaxDepth));
+}
+
+int SphereTree::build(int first, int count, int depth) {
+  depth_ = std::max(depth_, depth);
+  const auto begin = centers_mm_.begin() + first, end = begin + count;
+  Eigen::Vector3d lo = *begin, hi = *begin;
+  for (auto it = begin; it != end; ++it) {
+    lo = lo.cwiseMin(*it);
+    hi = hi.cwiseMax(*it);
+  }
+  Node n{(lo + hi) / 2, 0, first, 0, -1, -1};
+  for (auto it = begin; it != end; ++it) n.radius_mm = std::max(n.radius_mm, (*it - n.center_mm).norm());
+  n.radius_mm += radius_mm_;
+  const int index = static_cast<int>(nodes_.size());
+  nodes_.push_back(n);
+  constexpr int kLeafSpheres = 4;
+  if (count <= kLeafSpheres) {
+    nodes_[static_cast<size_t>(index)].count = count;
+    return index;
+  }
+  int axis = 0;
+  (hi - lo).maxCoeff(&axis);
+  const int half = count / 2;
+  std::nth_element(begin, begin + half, end, [axis](const Vector3d& p, const Vector3d& q) { return p[axis] < q[axis]; });
+  const int left = build(first, half, depth + 1);
+  const int right = build(first + half, count - half, depth + 1);
+  nodes_[static_cast<size_t>(index)].left = left;
+  nodes_[static_cast<size_t>(index)].right = right;
+  return index;
+}
+
+bool SphereTree::distance(const Eigen::Isometry3d& T_base_tree, const Core& c, Result& out) const noexcept {
+  if (nodes_.empty() || out.contact) return false;
+  // A node's spheres are no closer than its bound (the distance from its centre to the core
+  // less both radii): nodes that cannot beat the best so far are skipped.
+  const auto lower = [&](const Node& n, Vector3d& centre, Vector3d& on_core) {
+    centre = T_base_tree * n.center_mm;
+    on_core = closest_on_core(c, centre);
+    return (on_core - centre).norm() - n.radius_mm - c.radius_mm;
+  };
+  std::array<int, kMaxDepth + 2> stack;
+  int top = 0;
+  stack[static_cast<size_t>(top++)] = 0;
+  bool found = false;
+  Vector3d centre, on_core;
+  while (top > 0) {
+    const Node& n = nodes_[static_cast<size_t>(stack[static_cast<size_t>(--top)])];
+    if (lower(n, centre, on_core) >= out.distance_mm) continue;
+    if (n.count > 0) {
+      for (int i = n.first; i < n.first + n.count; ++i) {
+        const Vector3d s = T_base_tree * centers_mm_[static_cast<size_t>(i)];
+        const Vector3d q = closest_on_core(c, s);
+        if ((q - s).norm() - radius_mm_ - c.radius_mm >= out.distance_mm) continue;
+        from_core_points(s, q, radius_mm_, c.radius_mm, out);
+        found = true;
+        if (out.contact) return true;
+      }
+      continue;
+    }
+    // The nearer child last (popped first), so the best falls fast and prunes the other.
+    const Node& l = nodes_[static_cast<size_t>(n.left)];
+    const Node& r = nodes_[static_cast<size_t>(n.right)];
+    Vector3d cl, ql, cr, qr;
+    const double dl = lower(l, cl, ql), dr = lower(r, cr, qr);
+    if (dl < dr) {
+      stack[static_cast<size_t>(top++)] = n.right;
+      stack[static_cast<size_t>(top++)] = n.left;
+    } else {
+      stack[static_cast<size_t>(top++)] = n.left;
+      stack[static_cast<size_t>(top++)] = n.right;
+    }
+  }
+  return found;
+}
+
+bool SphereTree::distance(const Eigen::Isometry3d& T_base_tree, const SphereTree& other, const Eigen::Isometry3d& T_base_other, Result& out) const noexcept {
+  if (nodes_.empty() || other.nodes_.empty() || out.contact) return false;
+  struct Pair {
+    int a, b;
+  };
+  // Each step replaces a pair by at most two (one side split), so the stack never holds more
+  // than the two depths together plus one.
+  std::array<Pair, 2 * kMaxDepth + 4> stack;
+  int top = 0;
+  stack[static_cast<size_t>(top++)] = {0, 0};
+  bool found = false;
+  const auto gap = [&](const Node& na, const Node& nb) {
+    return ((T_base_tree * na.center_mm) - (T_base_other * nb.center_mm)).norm() - na.radius_mm - nb.radius_mm;
+  };
+  while (top > 0) {
+    const Pair p = stack[static_cast<size_t>(--top)];
+    const Node& na = nodes_[static_cast<size_t>(p.a)];
+    const Node& nb = other.nodes_[static_cast<size_t>(p.b)];
+    if (gap(na, nb) >= out.distance_mm) continue;
+    if (na.count > 0 && nb.count > 0) {
+      for (int i = na.first; i < na.first + na.count; ++i) {
+        const Vector3d sa = T_base_tree * centers_mm_[static_cast<size_t>(i)];
+        for (int j = nb.first; j < nb.first + nb.count; ++j) {
+          const Vector3d sb = T_base_other * other.centers_mm_[static_cast<size_t>(j)];
+          if ((sa - sb).norm() - radius_mm_ - other.radius_mm_ >= out.distance_mm) continue;
+          from_core_points(sa, sb, radius_mm_, other.radius_mm_, out);
+          found = true;
+          if (out.contact) return true;
+        }
+      }
+      continue;
+    }
+    // Split the larger inner node.
+    const bool split_a = nb.count > 0 || (na.count == 0 && na.radius_mm >= nb.radius_mm);
+    Pair first = split_a ? Pair{na.left, p.b} : Pair{p.a, nb.left};
+    Pair second = split_a ? Pair{na.right, p.b} : Pair{p.a, nb.right};
+    const auto pair_gap = [&](const Pair& q) { return gap(nodes_[static_cast<size_t>(q.a)], other.nodes_[static_cast<size_t>(q.b)]); };
+    if (pair_gap(first) < pair_gap(second)) std::swap(first, second);
+    stack[static_cast<size_t>(top++)] = first;
+    stack[static_cast<size_t>(top++)] = second;
+  }
+  return found;
+}
+
+}  // namespace telearm::planning::live
