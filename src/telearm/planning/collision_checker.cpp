@@ -111,6 +111,18 @@ CollisionChecker::CollisionChecker(std::shared_ptr<const CollisionModel> model, 
       }
       body.coarse = b.coarse;
       body.coarse_error_mm = b.coarse_error_mm;
+      body.spheres = b.spheres;
+      switch (b.kind) {
+        case BodyKind::box: body.half_mm = static_cast<const fcl::Boxd&>(*b.geometry).side / 2; break;
+        case BodyKind::cylinder: {
+          const auto& c = static_cast<const fcl::Cylinderd&>(*b.geometry);
+          body.half_mm = Eigen::Vector3d(c.radius, c.radius, c.lz / 2);
+          break;
+        }
+        case BodyKind::sphere: body.radius_mm = static_cast<const fcl::Sphered&>(*b.geometry).radius; break;
+        case BodyKind::mesh:
+        case BodyKind::capsule: break;
+      }
       body.padded = grown(b.kind, b.geometry, pad);
       body.padded2 = grown(b.kind, b.geometry, 2 * pad);
       body.bound_radius_mm = b.bound_radius_mm;
@@ -124,20 +136,30 @@ CollisionChecker::CollisionChecker(std::shared_ptr<const CollisionModel> model, 
     Scene s;
     std::visit(Overload{
                    [&](const SphereObstacle& o) {
+                     s.core.kind = live::Core::Kind::point;
+                     s.core.a_mm = o.center_mm;
+                     s.core.radius_mm = o.radius_mm;
                      s.geometry = with_aabb(std::make_shared<fcl::Sphered>(o.radius_mm));
                      s.against_mesh = with_aabb(std::make_shared<fcl::Ellipsoidd>(o.radius_mm, o.radius_mm, o.radius_mm));
                      s.T_base.translation() = o.center_mm;
                      s.own_sphere = true;
                    },
                    [&](const BoxObstacle& o) {
+                     s.core.kind = live::Core::Kind::box;
+                     s.core.T_base = o.T_base_box;
+                     s.core.half_mm = o.size_mm / 2;
                      s.geometry = with_aabb(std::make_shared<fcl::Boxd>(o.size_mm));
                      s.T_base = o.T_base_box;
                    },
                    [&](const CylinderObstacle& o) {
+                     s.core.kind = live::Core::Kind::cylinder;
+                     s.core.T_base = o.T_base_cylinder;
+                     s.core.half_mm = Eigen::Vector3d(o.radius_mm, o.radius_mm, o.length_mm / 2);
                      s.geometry = with_aabb(std::make_shared<fcl::Cylinderd>(o.radius_mm, o.length_mm));
                      s.T_base = o.T_base_cylinder;
                    },
                    [&](const MeshObstacle& o) {
+                     s.spheres = std::make_shared<const live::SphereTree>(o.vertices_mm, o.triangles, kLiveSphereCell_mm);
                      auto bvh = std::make_shared<fcl::BVHModel<fcl::OBBRSSd>>();
                      std::vector<fcl::Vector3d> ps(o.vertices_mm.begin(), o.vertices_mm.end());
                      std::vector<fcl::Triangle> ts;
@@ -158,12 +180,34 @@ CollisionChecker::CollisionChecker(std::shared_ptr<const CollisionModel> model, 
     s.bound_radius_mm = s.geometry->aabb_radius;
     objects_.push_back(std::move(s));
   }
+  // The live query's error bound: the two sides' sphere diameters over the pairs it measures.
+  double link_error = 0, obstacle_error = 0;
+  for (size_t b = 0; b < bodies_.size(); ++b) {
+    const Body& body = bodies_[b];
+    if (model_->links()[static_cast<size_t>(body.link)].depth == 0) continue;
+    link_error = std::max(link_error, options_.own_live_code ? (body.spheres ? body.spheres->error_mm() : 0.0) : body.coarse_error_mm);
+  }
+  for (const Scene& s : objects_) obstacle_error = std::max(obstacle_error, options_.own_live_code && s.spheres ? s.spheres->error_mm() : 0.0);
+  live_error_mm_ = link_error + obstacle_error;
+  for (const auto& [la, lb] : model_->self_pairs())
+    for (int a : link_bodies_[static_cast<size_t>(la)])
+      for (int b : link_bodies_[static_cast<size_t>(lb)]) {
+        const Body &A = bodies_[static_cast<size_t>(a)], &B = bodies_[static_cast<size_t>(b)];
+        const auto e = [&](const Body& x) { return options_.own_live_code ? (x.spheres ? x.spheres->error_mm() : 0.0) : x.coarse_error_mm; };
+        live_error_mm_ = std::max(live_error_mm_, e(A) + e(B));
+      }
 }
 
-void CollisionChecker::place(std::span<const double> q, CheckerWorkspace& ws) const noexcept {
+double CollisionChecker::jaw_value(std::optional<double> jaw) const noexcept {
+  const auto& g = model_->robot().gripper();
+  if (!g || !jaw || !std::isfinite(*jaw)) return gripper_value_;
+  return std::clamp(*jaw, g->min, g->max);
+}
+
+void CollisionChecker::place(std::span<const double> q, CheckerWorkspace& ws, double jaw) const noexcept {
   const CollisionModel& m = *model_;
   forward_kinematics(m.robot(), q, ws.fk);
-  m.body_poses(ws.fk, gripper_value_, ws.T_base_body);
+  m.body_poses(ws.fk, jaw, ws.T_base_body);
   size_t k = 0;
   for (const CollisionLink& l : m.links())
     for (const CollisionBody& b : l.bodies) {
@@ -241,14 +285,136 @@ bool CollisionChecker::is_valid(std::span<const double> q, CheckerWorkspace& ws,
   return true;
 }
 
-Clearance CollisionChecker::distance(std::span<const double> q, CheckerWorkspace& ws) const noexcept { return distance(q, ws, false); }
+Clearance CollisionChecker::distance(std::span<const double> q, CheckerWorkspace& ws) const noexcept { return distance(q, ws, false, gripper_value_); }
 
-Clearance CollisionChecker::live_distance(std::span<const double> q, CheckerWorkspace& ws) const noexcept { return distance(q, ws, true); }
+Clearance CollisionChecker::live_distance(std::span<const double> q, CheckerWorkspace& ws, std::optional<double> jaw) const noexcept {
+  if (options_.own_live_code) return own_live_distance(q, ws, jaw_value(jaw));
+  return distance(q, ws, true, jaw_value(jaw));
+}
 
-Clearance CollisionChecker::distance(std::span<const double> q, CheckerWorkspace& ws, bool live) const noexcept {
+live::Core CollisionChecker::body_core(int body, const CheckerWorkspace& ws) const noexcept {
+  const Body& b = bodies_[static_cast<size_t>(body)];
+  const size_t k = static_cast<size_t>(body);
+  live::Core c;
+  switch (b.kind) {
+    case BodyKind::capsule:
+      c.kind = live::Core::Kind::segment;
+      c.a_mm = ws.segment_a_mm[k];
+      c.b_mm = ws.segment_b_mm[k];
+      c.radius_mm = b.capsule_radius_mm;
+      break;
+    case BodyKind::sphere:
+      c.kind = live::Core::Kind::point;
+      c.a_mm = ws.T_base_body[k].translation();
+      c.radius_mm = b.radius_mm;
+      break;
+    case BodyKind::box:
+    case BodyKind::cylinder:
+      c.kind = b.kind == BodyKind::box ? live::Core::Kind::box : live::Core::Kind::cylinder;
+      c.T_base = ws.T_base_body[k];
+      c.half_mm = b.half_mm;
+      break;
+    case BodyKind::mesh: break;  // measured through its spheres
+  }
+  return c;
+}
+
+Clearance CollisionChecker::own_live_distance(std::span<const double> q, CheckerWorkspace& ws, double jaw) const noexcept {
   Clearance best;
   if (static_cast<int>(q.size()) != model_->robot().dof()) return best;
-  place(q, ws);
+  place(q, ws, jaw);
+  // Every pair writes into `r` only when closer than the best so far (r.distance_mm); `pair`
+  // follows it.
+  live::Result r;
+  PairId pair;
+  // One side each: a primitive (core) or a sphere cover (tree, posed by T). Witness a on `x`.
+  struct Side {
+    const live::SphereTree* tree;
+    const Eigen::Isometry3d* T;
+    live::Core core;
+    const Geometry* exact;  // FCL's, for a solid against a solid
+  };
+  const auto measure = [&](const Side& x, const Side& y, PairId id) {
+    live::Result t;
+    t.distance_mm = r.distance_mm;
+    bool closer = false;
+    if (x.tree && y.tree) {
+      closer = x.tree->distance(*x.T, *y.tree, *y.T, t);
+    } else if (x.tree) {
+      closer = x.tree->distance(*x.T, y.core, t);
+    } else if (y.tree) {
+      closer = y.tree->distance(*y.T, x.core, t);
+      std::swap(t.point_a_mm, t.point_b_mm);
+    } else if (!live::core_distance(x.core, y.core, t)) {
+      // A box or cylinder against a box or cylinder: FCL (allocates; no builtin arm has these).
+      fcl::DistanceRequestd request(true);
+      request.gjk_solver_type = fcl::GST_INDEP;
+      fcl::DistanceResultd result;
+      const double d = fcl::distance(x.exact, *x.T, y.exact, *y.T, request, result);
+      if (d > 0) {
+        t.distance_mm = d;
+        t.contact = false;
+        t.point_a_mm = result.nearest_points[0];
+        t.point_b_mm = result.nearest_points[1];
+      } else {
+        t.distance_mm = 0;
+        t.contact = true;
+        fcl::CollisionRequestd creq(1, true);
+        fcl::CollisionResultd cres;
+        fcl::collide(x.exact, *x.T, y.exact, *y.T, creq, cres);
+        t.point_a_mm = t.point_b_mm = cres.numContacts() > 0 ? cres.getContact(0).pos : Eigen::Vector3d((result.nearest_points[0] + result.nearest_points[1]) / 2);
+      }
+      closer = t.distance_mm < r.distance_mm;
+    } else {
+      closer = t.distance_mm < r.distance_mm;
+    }
+    if (!closer) return;
+    r = t;
+    pair = id;
+  };
+  const auto body_side = [&](int b) {
+    const Body& body = bodies_[static_cast<size_t>(b)];
+    return Side{body.spheres.get(), &ws.T_base_body[static_cast<size_t>(b)], body.spheres ? live::Core{} : body_core(b, ws), body.exact.get()};
+  };
+  const auto slack = [](const Side& s) { return s.tree ? s.tree->sphere_radius_mm() : 0.0; };  // spheres reach past the surface by this
+  for (int b = 0; b < static_cast<int>(bodies_.size()) && !r.contact; ++b) {
+    const Body& body = bodies_[static_cast<size_t>(b)];
+    const size_t k = static_cast<size_t>(b);
+    // A link no joint moves keeps its distance to the scene (see distance()).
+    if (model_->links()[static_cast<size_t>(body.link)].depth == 0) continue;
+    const Side x = body_side(b);
+    for (int o = 0; o < static_cast<int>(objects_.size()) && !r.contact; ++o) {
+      const Scene& s = objects_[static_cast<size_t>(o)];
+      const Side y{s.spheres.get(), &s.T_base, s.core, s.geometry.get()};
+      const double lower = (ws.bound_center_mm[k] - s.bound_center_mm).norm() - body.bound_radius_mm - s.bound_radius_mm - slack(x) - slack(y);
+      if (lower >= r.distance_mm) continue;
+      measure(x, y, {body.link, -1, o});
+    }
+  }
+  for (const auto& [la, lb] : model_->self_pairs())
+    for (int a : link_bodies_[static_cast<size_t>(la)])
+      for (int b : link_bodies_[static_cast<size_t>(lb)]) {
+        if (r.contact) break;
+        const size_t ka = static_cast<size_t>(a), kb = static_cast<size_t>(b);
+        const Body &A = bodies_[ka], &B = bodies_[kb];
+        const Side x = body_side(a), y = body_side(b);
+        const double lower = (ws.bound_center_mm[ka] - ws.bound_center_mm[kb]).norm() - A.bound_radius_mm - B.bound_radius_mm - slack(x) - slack(y);
+        if (lower >= r.distance_mm) continue;
+        measure(x, y, {la, lb, -1});
+      }
+  if (!pair.valid()) return best;
+  best.distance_mm = r.contact ? 0.0 : r.distance_mm;
+  best.contact = r.contact;
+  best.pair = pair;
+  best.point_a_mm = r.point_a_mm;
+  best.point_b_mm = r.point_b_mm;
+  return best;
+}
+
+Clearance CollisionChecker::distance(std::span<const double> q, CheckerWorkspace& ws, bool live, double jaw) const noexcept {
+  Clearance best;
+  if (static_cast<int>(q.size()) != model_->robot().dof()) return best;
+  place(q, ws, jaw);
   fcl::DistanceRequestd request(true);  // with the nearest points (base frame: both shapes are posed in it)
   // FCL's own GJK for the live query: the libccd wrapper news two objects for every shape pair
   // and mesh triangle it measures (measured: ~7x fewer allocations a query on the thesis arm,

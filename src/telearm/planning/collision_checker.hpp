@@ -9,6 +9,7 @@
 
 #include "telearm/kinematics/forward_kinematics.hpp"
 #include "telearm/planning/collision_model.hpp"
+#include "telearm/planning/live_geometry.hpp"
 #include "telearm/planning/obstacles.hpp"
 
 #include <Eigen/Geometry>
@@ -35,6 +36,10 @@ struct CheckerOptions {
   /// Capsule links against spheres through motion/fixtures.hpp instead of FCL (the same answer,
   /// faster). Off: everything through FCL (the bench's peer).
   bool own_capsule_code = true;
+  /// live_distance through our own allocation-free geometry (live_geometry.hpp: primitive
+  /// distances, meshes as sphere covers). Off: the FCL path on the coarse meshes it replaced
+  /// (allocates inside FCL; kept as the bench's peer).
+  bool own_live_code = true;
 };
 
 /// What touches or is closest: link `link_a` and either link `link_b` (self) or obstacle
@@ -91,13 +96,21 @@ class CollisionChecker {
   bool is_valid(std::span<const double> q, CheckerWorkspace& ws, Invalidity* why = nullptr) const noexcept;
   /// The closest distance (no padding) over the checked self pairs and arm vs every obstacle.
   Clearance distance(std::span<const double> q, CheckerWorkspace& ws) const noexcept;
-  /// The same for every control cycle (the station's clearance guard), fast enough for it:
-  /// mesh bodies are measured on their coarse copies (CollisionBody::coarse), the result lowered
-  /// by their error bound, so it never exceeds the true distance (contact: possibly touching);
-  /// self pairs of two mesh bodies are checked for contact only (distance 0 when touching, else
-  /// not measured), since a BVH-to-BVH distance takes milliseconds. Primitives are exact. Links
-  /// no joint moves (the base) are left out: their distance never changes.
-  Clearance live_distance(std::span<const double> q, CheckerWorkspace& ws) const noexcept;
+  /// The same for every control cycle (the station's clearance guard), without allocating or
+  /// locking (own_live_code): primitives by our closed forms (live_geometry.hpp), exact; meshes
+  /// by the spheres covering them (CollisionBody::spheres), never above the true distance and at
+  /// most live_error_mm() below it (contact: possibly touching). Links no joint moves (the base)
+  /// are left out: their distance never changes. `jaw`: the gripper jaw's joint value (rad or mm,
+  /// clamped to its limits) for this query; unset or not finite: gripper_value(). A box or
+  /// cylinder link against a box or cylinder obstacle (no builtin arm has one) still goes through
+  /// FCL, which allocates.
+  Clearance live_distance(std::span<const double> q, CheckerWorkspace& ws, std::optional<double> jaw = std::nullopt) const noexcept;
+  /// How far below the true distance live_distance may be: the largest sum of the two sides'
+  /// sphere diameters over the pairs it measures (0 with no mesh anywhere); with own_live_code
+  /// off, the coarse meshes' bound instead.
+  double live_error_mm() const noexcept { return live_error_mm_; }
+  /// The jaw value a live query with `jaw` uses.
+  double jaw_value(std::optional<double> jaw) const noexcept;
 
   /// "link 'upper_arm'" / "obstacle 'table'" / "obstacle #0 (sphere)".
   std::string link_label(int link) const;
@@ -108,10 +121,13 @@ class CollisionChecker {
   std::string describe(const Invalidity& why, std::span<const double> q) const;
 
   /// Poses every body for q (FK, capsule ends, bounding spheres) into ws.
-  void place(std::span<const double> q, CheckerWorkspace& ws) const noexcept;
+  void place(std::span<const double> q, CheckerWorkspace& ws) const noexcept { place(q, ws, gripper_value_); }
+  void place(std::span<const double> q, CheckerWorkspace& ws, double jaw) const noexcept;
 
  private:
-  Clearance distance(std::span<const double> q, CheckerWorkspace& ws, bool live) const noexcept;
+  Clearance distance(std::span<const double> q, CheckerWorkspace& ws, bool live, double jaw) const noexcept;
+  Clearance own_live_distance(std::span<const double> q, CheckerWorkspace& ws, double jaw) const noexcept;
+  live::Core body_core(int body, const CheckerWorkspace& ws) const noexcept;
   bool body_hits_obstacle(int body, int obstacle, const CheckerWorkspace& ws) const noexcept;
   bool bodies_hit(int a, int b, const CheckerWorkspace& ws) const noexcept;
 
@@ -129,8 +145,12 @@ class CollisionChecker {
     double coarse_error_mm = 0;
     double bound_radius_mm = 0;
     double capsule_radius_mm = 0;
+    std::shared_ptr<const live::SphereTree> spheres;  // meshes: for live_distance
+    Eigen::Vector3d half_mm = Eigen::Vector3d::Zero();  // box: half sides; cylinder: (r, r, half length)
+    double radius_mm = 0;                                // sphere
   };
   std::vector<Body> bodies_;
+  double live_error_mm_ = 0;
   std::vector<std::vector<int>> link_bodies_;
   struct Scene {
     std::shared_ptr<const fcl::CollisionGeometry<double>> geometry, padded;  // padded: for mesh links
@@ -139,6 +159,8 @@ class CollisionChecker {
     Eigen::Vector3d bound_center_mm = Eigen::Vector3d::Zero();
     double bound_radius_mm = 0;
     bool own_sphere = false;  // capsule links against it through motion::capsule_sphere_clearance
+    live::Core core;          // primitives, for live_distance
+    std::shared_ptr<const live::SphereTree> spheres;  // meshes: for live_distance
   };
   std::vector<Scene> objects_;
 };

@@ -2,6 +2,7 @@
 #include "telearm/planning/collision_model.hpp"
 
 #include "telearm/model/mesh_reference.hpp"
+#include "telearm/planning/live_geometry.hpp"
 #include "telearm/motion/teleop_servo.hpp"
 
 #include <fcl/geometry/bvh/BVH_model.h>
@@ -114,8 +115,9 @@ struct MeshGeometry {
   std::shared_ptr<const Geometry> geometry;
   int triangles = 0;
   std::uint64_t content_hash = 0;  // of the vertices (mm) and triangles, for CollisionModel::key
-  std::shared_ptr<const Geometry> coarse;  // vertex-clustered (kCoarseCell_mm), for live queries
+  std::shared_ptr<const Geometry> coarse;  // vertex-clustered (kCoarseCell_mm), for the FCL live path
   int coarse_triangles = 0;
+  std::shared_ptr<const live::SphereTree> spheres;  // the surface's sphere cover, for live queries
 };
 
 // The live queries' meshes: every vertex moved to the centre of its kCoarseCell_mm grid cell,
@@ -191,8 +193,12 @@ MeshGeometry cached_mesh(const std::string& path, const Eigen::Vector3d& scale) 
   bvh->addSubModel(ps, ts);
   bvh->endModel();
   bvh->computeLocalAABB();
-  MeshGeometry out{bvh, static_cast<int>(ts.size()), h.h, nullptr, 0};
+  MeshGeometry out{bvh, static_cast<int>(ts.size()), h.h, nullptr, 0, nullptr};
   out.coarse = clustered(ps, ts, out.coarse_triangles);
+  {
+    std::vector<Eigen::Vector3d> vs(ps.begin(), ps.end());
+    out.spheres = std::make_shared<const live::SphereTree>(vs, mesh.triangles, kLiveSphereCell_mm);
+  }
   std::lock_guard lock(mesh_cache_mutex);
   cache.emplace(key, out);
   return out;
@@ -388,6 +394,7 @@ CollisionModel::CollisionModel(const RobotModel& robot, const CollisionModelOpti
           b.coarse = it->second.coarse;
           b.coarse_error_mm = kCoarseError_mm;
           b.coarse_triangles = it->second.coarse_triangles;
+          b.spheres = it->second.spheres;
           b.T_link_body = shape.T_link_shape;
           b.source = path;
           b.triangles = it->second.triangles;

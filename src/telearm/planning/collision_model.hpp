@@ -22,6 +22,9 @@ namespace fcl {
 template <typename S>
 class CollisionGeometry;
 }
+namespace telearm::planning::live {
+class SphereTree;
+}
 
 namespace telearm::planning {
 
@@ -45,7 +48,15 @@ struct CollisionBody {
   std::shared_ptr<const fcl::CollisionGeometry<double>> coarse;
   double coarse_error_mm = 0;
   int coarse_triangles = 0;
+  // Meshes: the spheres covering the full surface (live_geometry.hpp, a kLiveSphereCell_mm grid)
+  // that the live query measures without FCL; a distance to them is never above the true one
+  // and at most spheres->error_mm() below it. Null for primitives.
+  std::shared_ptr<const live::SphereTree> spheres;
 };
+
+/// The grid cell of the meshes' sphere covers (live_geometry.hpp), mm: spheres of half its
+/// diagonal (1.73 mm), so the live distance to a mesh is at most 3.46 mm below the true one.
+inline constexpr double kLiveSphereCell_mm = 2.0;
 
 /// How a link's pose follows from the forward kinematics.
 enum class LinkPlacement : std::uint8_t {

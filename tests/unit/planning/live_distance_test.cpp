@@ -1,7 +1,8 @@
 // The live clearance (CollisionChecker::live_distance, what the station's guard asks every
 // control cycle) against the exact FCL distance on the full meshes: never more than it (the guard
-// may stop early, never late), and not far below it (within the coarse meshes' error bound plus
-// the traversal's), over seeded random SO-101 configurations among spheres and boxes.
+// may stop early, never late), and not far below it (within the checker's live_error_mm(): the
+// meshes' sphere covers' diameters), over seeded random SO-101 configurations among spheres and
+// boxes.
 #include "planning_test_support.hpp"
 
 #include "telearm/model/builtin_models.hpp"
@@ -37,7 +38,7 @@ TEST(LiveDistance, NeverExceedsTheExactDistanceOnTheSo101Meshes) {
   std::mt19937_64 rng(0x11fe);
   std::uniform_real_distribution<double> u(-1, 1);
   int compared = 0, near = 0;
-  double worst_gap = 0;
+  double worst_gap = 0, bound = 0;
   std::chrono::duration<double> live_time{0}, exact_time{0};
   // The exact distance on 400k triangles takes ~25 ms a query (~20x that under the sanitizers).
   const int scenes = TELEARM_PLANNING_SLOWDOWN > 1 ? 2 : 4;
@@ -51,6 +52,13 @@ TEST(LiveDistance, NeverExceedsTheExactDistanceOnTheSo101Meshes) {
     scene.push_back({"table", box_between(Eigen::Vector3d(-400, -400, -30), Eigen::Vector3d(400, 400, -8))});
     const CollisionChecker checker(model, scene);
     CheckerWorkspace ws(checker);
+    // The scene pairs' bound: a mesh link's sphere diameter (the obstacles are primitives, exact).
+    bound = 0;
+    for (const CollisionLink& l : model->links())
+      for (const CollisionBody& b : l.bodies)
+        if (b.spheres) bound = std::max(bound, b.spheres->error_mm());
+    EXPECT_GT(bound, 0) << "the SO-101's links are meshes: their sphere covers have an error";
+    EXPECT_GE(checker.live_error_mm(), bound);
     for (int i = 0; i < 30; ++i) {
       Eigen::VectorXd q(robot.dof());
       for (int j = 0; j < robot.dof(); ++j)
@@ -97,9 +105,9 @@ TEST(LiveDistance, NeverExceedsTheExactDistanceOnTheSo101Meshes) {
   }
   EXPECT_GT(compared, 10 * scenes);
   EXPECT_GT(near, 5);
-  EXPECT_LE(worst_gap, 2 * coarse_error + 1.0 + 1e-6) << "the live distance is within its error bound of the exact one";
+  EXPECT_LE(worst_gap, bound + 1e-6) << "the live distance is within its error bound of the exact one";
   std::cout << "live vs exact on the SO-101: " << compared << " compared (" << near << " within 50 mm), worst gap " << worst_gap
-            << " mm (bound " << 2 * coarse_error + 1 << "), " << coarse_triangles << " of " << triangles << " triangles, live "
+            << " mm (bound " << bound << ", coarse meshes' " << coarse_error << "), " << coarse_triangles << " of " << triangles << " triangles, live "
             << live_time.count() * 1e3 << " ms, exact " << exact_time.count() * 1e3 << " ms in all\n";
 }
 
