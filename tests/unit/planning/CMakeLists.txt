@@ -5,3 +5,7 @@ if(TELEARM_SANITIZE)
   # Budgets a planner must find a path within grow with the sanitizers' ~20x slower checks.
   target_compile_definitions(telearm_planning_tests PRIVATE TELEARM_PLANNING_SLOWDOWN=10)
 endif()
+# The live clearance query allocates nothing (counts every operator new, so its own binary).
+telearm_test(telearm_live_no_allocation_tests LABELS unit SOURCES live_no_allocation_test.cpp ${PROJECT_SOURCE_DIR}/tests/support/allocation_counter.cpp
+  LIBS telearm_planning)
+target_include_directories(telearm_live_no_allocation_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
