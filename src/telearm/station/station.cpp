@@ -375,6 +375,8 @@ void Station::tick(double now, double dt) {
     // A checked path keeps its own timing (slowing it would let the player run ahead and the
     // arm cut its corners); the guard still stops it before contact.
     if (guard_) servo_->set_guard_slowing(!(playback_ != PlaybackState::idle && plan_ && plan_->checked));
+    // The guard measures the jaw where it is commanded (an open jaw reaches farther).
+    if (guard_ && model_.gripper()) guard_->set_jaw(model_.gripper()->value_at(active_.gripper_open));
     step = servo_->step(in, dt, now);
     if (playback_ == PlaybackState::playing && plan_ && playback_t_ >= plan_->duration_s &&
         (step.status == motion::StepStatus::holding || step.status == motion::StepStatus::limit_reached ||
@@ -455,6 +457,7 @@ void Station::tick(double now, double dt) {
   }
   if (guard_) {
     const auto t_guard = Clock::now();
+    if (model_.gripper()) guard_->set_jaw(model_.gripper()->value_at(active_.gripper_open));  // the leader may have moved it
     const planning::Clearance& c = guard_->clearance_at(q_cmd);
     work_.clearance_mm = c.distance_mm;
     work_.clearance_contact = c.contact;

@@ -65,10 +65,16 @@ CollisionGuard::CollisionGuard(std::shared_ptr<const planning::CollisionChecker>
 
 double CollisionGuard::clearance_mm(std::span<const double> q) noexcept { return clearance_at(q).distance_mm; }
 
+void CollisionGuard::set_jaw(std::optional<double> jaw_value) noexcept {
+  if (jaw_value == jaw_) return;
+  jaw_ = jaw_value;
+  has_last_ = false;  // the cached answer was for the other jaw
+}
+
 const planning::Clearance& CollisionGuard::clearance_at(std::span<const double> q) noexcept {
   const size_t n = std::min(q.size(), last_q_.size());
   if (has_last_ && std::equal(q.begin(), q.begin() + static_cast<std::ptrdiff_t>(n), last_q_.begin())) return last_;
-  last_ = checker_->live_distance(q, ws_);
+  last_ = checker_->live_distance(q, ws_, jaw_);
   std::copy(q.begin(), q.begin() + static_cast<std::ptrdiff_t>(n), last_q_.begin());
   has_last_ = true;
   return last_;

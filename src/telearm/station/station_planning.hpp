@@ -9,6 +9,7 @@
 #include "telearm/station/scene.hpp"
 
 #include <array>
+#include <optional>
 #include <memory>
 #include <span>
 #include <vector>
@@ -25,6 +26,11 @@ class CollisionGuard final : public motion::ClearanceGuard {
  public:
   explicit CollisionGuard(std::shared_ptr<const planning::CollisionChecker> checker);
   double clearance_mm(std::span<const double> q) noexcept override;
+  /// The jaw's joint value (rad or mm) the queries place the gripper at; unset: the checker's
+  /// gripper_value(). The station sets the commanded jaw every cycle before the servo's step, so
+  /// an open jaw is measured open (a change drops the cached answer).
+  void set_jaw(std::optional<double> jaw_value) noexcept;
+  const std::optional<double>& jaw() const noexcept { return jaw_; }
   /// The closest pair at q (computed again unless q is the configuration asked last).
   const planning::Clearance& clearance_at(std::span<const double> q) noexcept;
   const planning::CollisionChecker& checker() const noexcept { return *checker_; }
@@ -37,6 +43,7 @@ class CollisionGuard final : public motion::ClearanceGuard {
   planning::CheckerWorkspace ws_;
   std::array<double, kMaxDof> last_q_{};
   bool has_last_ = false;
+  std::optional<double> jaw_;
   planning::Clearance last_;
 };
 

@@ -114,3 +114,76 @@ TEST(LiveDistance, NeverExceedsTheExactDistanceOnTheSo101Meshes) {
 }  // namespace
 }  // namespace telearm::planning
 
+
+namespace telearm::planning {
+namespace {
+
+// The jaw where it is: an obstacle just outside the closed jaw but where the open jaw reaches
+// reads closer (or in contact) with the jaw open; the exact FCL distance with the checker's jaw
+// set to each value (CheckerOptions::gripper_value) says the same independently.
+TEST(LiveDistance, MeasuresTheJawWhereItIsCommanded) {
+  const RobotModel robot = load_urdf_model(builtin_model_urdf_path("so101"));
+  ASSERT_TRUE(robot.gripper());
+  const GripperJoint& g = *robot.gripper();
+  const auto model = CollisionModel::build(robot);
+  const Eigen::VectorXd q = Eigen::VectorXd::Zero(robot.dof());
+  // The jaw's sphere-cover point that moves most between closed and open: the tip.
+  FkWorkspace fk(robot);
+  forward_kinematics(robot, as_span(q), fk);
+  std::vector<Eigen::Isometry3d> closed(static_cast<size_t>(model->bodies())), open(closed.size());
+  model->body_poses(fk, g.min, closed);
+  model->body_poses(fk, g.max, open);
+  size_t k = 0;
+  Eigen::Vector3d tip_open = Eigen::Vector3d::Zero(), tip_closed = Eigen::Vector3d::Zero();
+  double moved = 0;
+  for (const CollisionLink& l : model->links())
+    for (const CollisionBody& b : l.bodies) {
+      if (l.placement == LinkPlacement::jaw && b.spheres)
+        for (const Eigen::Vector3d& c : b.spheres->centers_mm())
+          if (const double m = (open[k] * c - closed[k] * c).norm(); m > moved) {
+            moved = m;
+            tip_open = open[k] * c;
+            tip_closed = closed[k] * c;
+          }
+      ++k;
+    }
+  ASSERT_GT(moved, 20) << "the SO-101's jaw tip moves between closed and open";
+  // A 4 mm ball on the open tip (overlapping it), and one 8 mm beyond it along the motion.
+  const Eigen::Vector3d out = (tip_open - tip_closed).normalized();
+  for (const double beyond_mm : {0.0, 8.0}) {
+    const std::vector<Obstacle> scene = {{"pebble", SphereObstacle{tip_open + out * (beyond_mm + (beyond_mm > 0 ? 4 : 0)), 4}}};
+    CheckerOptions at_closed, at_open;
+    at_closed.gripper_value = g.min;
+    at_open.gripper_value = g.max;
+    const CollisionChecker checker(model, scene);  // its own jaw: closed (the minimum)
+    const CollisionChecker exact_closed(model, scene, at_closed), exact_open(model, scene, at_open);
+    CheckerWorkspace ws(checker), wc(exact_closed), wo(exact_open);
+    const Clearance live_closed = checker.live_distance(as_span(q), ws);
+    const Clearance live_closed_given = checker.live_distance(as_span(q), ws, g.min);
+    const Clearance live_open = checker.live_distance(as_span(q), ws, g.max);
+    const Clearance live_past_open = checker.live_distance(as_span(q), ws, g.max + 10);  // clamped to the limit
+    const Clearance ex_closed = exact_closed.distance(as_span(q), wc), ex_open = exact_open.distance(as_span(q), wo);
+    SCOPED_TRACE(beyond_mm);
+    EXPECT_EQ(live_closed.distance_mm, live_closed_given.distance_mm) << "unset is the checker's gripper_value";
+    EXPECT_EQ(live_open.distance_mm, live_past_open.distance_mm);
+    // Independently: the exact distances say the pebble is outside the closed jaw, nearer the open one.
+    ASSERT_FALSE(ex_closed.contact);
+    ASSERT_GT(ex_closed.distance_mm, 5 + checker.live_error_mm());
+    ASSERT_LT(ex_open.distance_mm, ex_closed.distance_mm);
+    EXPECT_FALSE(live_closed.contact) << checker.describe(live_closed.pair);
+    EXPECT_LT(live_open.distance_mm, live_closed.distance_mm);
+    EXPECT_LE(live_open.distance_mm, ex_open.distance_mm + 1e-6);
+    EXPECT_LE(live_closed.distance_mm, ex_closed.distance_mm + 1e-6);
+    if (beyond_mm == 0) {
+      EXPECT_TRUE(live_open.contact) << "the ball overlaps the open jaw's tip: " << live_open.distance_mm << " mm";
+      EXPECT_EQ(live_open.distance_mm, 0);
+    } else {
+      EXPECT_FALSE(ex_open.contact);
+    }
+    std::cout << "pebble " << beyond_mm << " mm past the open tip: live closed " << live_closed.distance_mm << " open " << live_open.distance_mm
+              << " mm; exact closed " << ex_closed.distance_mm << " open " << ex_open.distance_mm << " mm\n";
+  }
+}
+
+}  // namespace
+}  // namespace telearm::planning
