@@ -187,3 +187,35 @@ TEST(LiveDistance, MeasuresTheJawWhereItIsCommanded) {
 
 }  // namespace
 }  // namespace telearm::planning
+
+namespace telearm::planning {
+namespace {
+
+// Self pairs of two meshes are measured through both sphere covers (not contact only): with no
+// obstacle the live clearance is the self one, never above the exact BVH distance and at most
+// live_error_mm() below it; at home the arm is not reported touching itself.
+TEST(LiveDistance, SelfPairsOfMeshesAreMeasuredWithinTheBound) {
+  const RobotModel robot = load_urdf_model(builtin_model_urdf_path("so101"));
+  const CollisionChecker checker(CollisionModel::build(robot), {});
+  CheckerWorkspace ws(checker);
+  const Eigen::VectorXd home = Eigen::VectorXd::Zero(robot.dof());
+  const Clearance at_home = checker.live_distance(as_span(home), ws);
+  EXPECT_FALSE(at_home.contact) << checker.describe(at_home.pair);
+  std::mt19937_64 rng(0x5e1f);
+  const int n = TELEARM_PLANNING_SLOWDOWN > 1 ? 4 : 12;
+  int measured = 0;
+  for (int i = 0; i < n; ++i) {
+    Eigen::VectorXd q(robot.dof());
+    for (int j = 0; j < robot.dof(); ++j) q[j] = std::uniform_real_distribution<double>(robot.actuated_joint(j).min, robot.actuated_joint(j).max)(rng);
+    const Clearance live = checker.live_distance(as_span(q), ws);
+    const Clearance exact = checker.distance(as_span(q), ws);
+    if (!exact.pair.valid()) continue;
+    ++measured;
+    EXPECT_LE(live.distance_mm, exact.distance_mm + 1e-6) << checker.describe(live.pair) << " vs " << checker.describe(exact.pair);
+    EXPECT_GE(live.distance_mm, exact.distance_mm - checker.live_error_mm() - 1e-6) << checker.describe(live.pair) << " vs " << checker.describe(exact.pair);
+  }
+  EXPECT_GT(measured, n / 2);
+}
+
+}  // namespace
+}  // namespace telearm::planning
