@@ -4,9 +4,14 @@
 //                                  capsule-sphere pairs through our capsule clearance code
 //   collision/check/fcl/scene:K    the same checks, every pair through FCL (the peer, same binary)
 //   collision/distance/fcl   the closest distance with witness points (FCL), same scenes
-//   collision/live/so101/K   the station's clearance guard query (live_distance: coarse meshes,
-//                            fixed links out, mesh self pairs by contact) for the SO-101 among 4
-//                            primitives and a table (K = 1) or the 4 primitives alone (K = 0)
+//   collision/live/so101/K   the station's clearance guard query (live_distance: our own
+//                            primitive distances and sphere-covered meshes, no allocation, fixed
+//                            links out) for the SO-101 among 4 primitives and a table (K = 1) or
+//                            the 4 primitives alone (K = 0)
+//   collision/live_fcl/so101/K  the FCL path it replaced (own_live_code = false: coarse meshes,
+//                            mesh self pairs by contact; allocates), same scenes (the peer)
+//   collision/live/thesis, collision/live_fcl/thesis  the same two for the thesis 5-DOF arm
+//                            (capsules) among a sphere, a box, a cylinder and a mesh (8 scenes)
 //   collision/exact/so101/K  the exact distance on the full meshes, same scenes (the peer)
 //   planning/<arm>           RRT-Connect over seeded random scenes of 1-8 spheres and boxes (start
 //                            and goal drawn until connected without obstacles, obstacles kept 10 mm
@@ -143,16 +148,53 @@ const So101Rig& so101_rig() {
   return rig;
 }
 
-void BM_so101_distance(benchmark::State& state, bool live) {
+enum class Query { live, live_fcl, exact };
+
+void BM_so101_distance(benchmark::State& state, Query query) {
   const So101Rig& rig = so101_rig();
+  const bool live = query != Query::exact;
+  CheckerOptions o;
+  o.own_live_code = query != Query::live_fcl;
   std::vector<std::unique_ptr<CollisionChecker>> checkers;
-  for (const auto& scene : rig.scenes[state.range(0)]) checkers.push_back(std::make_unique<CollisionChecker>(rig.model, scene));
+  for (const auto& scene : rig.scenes[state.range(0)]) checkers.push_back(std::make_unique<CollisionChecker>(rig.model, scene, o));
   CheckerWorkspace ws(*checkers[0]);
   size_t k = 0;
   for (auto _ : state) {
     const CollisionChecker& c = *checkers[(k / 64) % checkers.size()];
     const std::span<const double> q = as_span(rig.qs[k % rig.qs.size()]);
     benchmark::DoNotOptimize(live ? c.live_distance(q, ws) : c.distance(q, ws));
+    ++k;
+  }
+  state.counters["queries_per_s"] = benchmark::Counter(static_cast<double>(k), benchmark::Counter::kIsRate);
+}
+
+// The thesis 5-DOF arm (capsules) among a sphere, a box, a cylinder and a mesh (a box's
+// triangles), 8 seeded scenes around its workspace.
+void BM_thesis_live(benchmark::State& state, bool own) {
+  static const auto model = CollisionModel::build(thesis_5dof_model());
+  CheckerOptions o;
+  o.own_live_code = own;
+  std::mt19937_64 rng(0x7e515);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::vector<std::unique_ptr<CollisionChecker>> checkers;
+  for (int s = 0; s < 8; ++s) {
+    const auto centre = [&] { return Eigen::Vector3d(300 * u(rng), 300 * u(rng), 200 + 150 * u(rng)); };
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.translation() = centre();
+    T.linear() = Eigen::AngleAxisd(u(rng) * M_PI, Eigen::Vector3d(u(rng), u(rng), 1).normalized()).toRotationMatrix();
+    const Eigen::Vector3d cb = centre(), cm = centre();
+    std::vector<Obstacle> scene = {{"s", SphereObstacle{centre(), 30 + 20 * u(rng)}},
+                                   {"b", box_between(cb - Eigen::Vector3d(40, 40, 40), cb + Eigen::Vector3d(40, 40, 40))},
+                                   {"c", CylinderObstacle{T, 30, 200}},
+                                   {"m", box_as_mesh(box_between(cm - Eigen::Vector3d(50, 30, 40), cm + Eigen::Vector3d(50, 30, 40)))}};
+    checkers.push_back(std::make_unique<CollisionChecker>(model, scene, o));
+  }
+  std::vector<Eigen::VectorXd> qs;
+  for (int k = 0; k < 512; ++k) qs.push_back(random_q(model->robot(), rng));
+  CheckerWorkspace ws(*checkers[0]);
+  size_t k = 0;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(checkers[(k / 64) % checkers.size()]->live_distance(as_span(qs[k % qs.size()]), ws));
     ++k;
   }
   state.counters["queries_per_s"] = benchmark::Counter(static_cast<double>(k), benchmark::Counter::kIsRate);
@@ -249,8 +291,11 @@ void BM_plan(benchmark::State& state, const std::string& name) {
 BENCHMARK_CAPTURE(BM_check, ours, true)->Name("collision/check/ours")->ArgName("scene")->Arg(0)->Arg(1)->Arg(2);
 BENCHMARK_CAPTURE(BM_check, fcl, false)->Name("collision/check/fcl")->ArgName("scene")->Arg(0)->Arg(1)->Arg(2);
 BENCHMARK(BM_distance)->Name("collision/distance/fcl");
-BENCHMARK_CAPTURE(BM_so101_distance, live, true)->Name("collision/live/so101")->ArgName("table")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
-BENCHMARK_CAPTURE(BM_so101_distance, exact, false)->Name("collision/exact/so101")->ArgName("table")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_so101_distance, live, Query::live)->Name("collision/live/so101")->ArgName("table")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_so101_distance, live_fcl, Query::live_fcl)->Name("collision/live_fcl/so101")->ArgName("table")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_thesis_live, live, true)->Name("collision/live/thesis")->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_thesis_live, live_fcl, false)->Name("collision/live_fcl/thesis")->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_so101_distance, exact, Query::exact)->Name("collision/exact/so101")->ArgName("table")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_plan, thesis, std::string("thesis-5dof"))->Name("planning/thesis-5dof")->Iterations(1)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_plan, so101, std::string("so101"))->Name("planning/so101")->Iterations(1)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_plan, ur5, std::string("ur5"))->Name("planning/ur5")->Iterations(1)->Unit(benchmark::kMillisecond);

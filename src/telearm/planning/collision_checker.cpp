@@ -376,7 +376,9 @@ Clearance CollisionChecker::own_live_distance(std::span<const double> q, Checker
     const Body& body = bodies_[static_cast<size_t>(b)];
     return Side{body.spheres.get(), &ws.T_base_body[static_cast<size_t>(b)], body.spheres ? live::Core{} : body_core(b, ws), body.exact.get()};
   };
-  const auto slack = [](const Side& s) { return s.tree ? s.tree->sphere_radius_mm() : 0.0; };  // spheres reach past the surface by this
+  // A cover's spheres reach up to a diameter past the surface (a centre within a radius of it),
+  // so past the body's bounding sphere by as much.
+  const auto slack = [](const Side& s) { return s.tree ? s.tree->error_mm() : 0.0; };
   for (int b = 0; b < static_cast<int>(bodies_.size()) && !r.contact; ++b) {
     const Body& body = bodies_[static_cast<size_t>(b)];
     const size_t k = static_cast<size_t>(b);

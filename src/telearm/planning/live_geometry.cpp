@@ -106,11 +106,11 @@ Vector3d closest_on_core(const Core& c, const Vector3d& p) noexcept {
     case Core::Kind::point: return c.a_mm;
     case Core::Kind::segment: return closest_on_segment(c.a_mm, c.b_mm, p);
     case Core::Kind::box: {
-      const Vector3d l = c.T_base.inverse(Eigen::Isometry) * p;
+      const Vector3d l = c.T_base.linear().transpose() * (p - c.T_base.translation());
       return c.T_base * l.cwiseMax(-c.half_mm).cwiseMin(c.half_mm);
     }
     case Core::Kind::cylinder: {
-      Vector3d l = c.T_base.inverse(Eigen::Isometry) * p;
+      Vector3d l = c.T_base.linear().transpose() * (p - c.T_base.translation());
       const double rho = std::hypot(l.x(), l.y());
       if (rho > c.half_mm.x()) {
         l.x() *= c.half_mm.x() / rho;
@@ -248,92 +248,111 @@ int SphereTree::build(int first, int count, int depth) {
   return index;
 }
 
-bool SphereTree::distance(const Eigen::Isometry3d& T_base_tree, const Core& c, Result& out) const noexcept {
+bool SphereTree::distance(const Eigen::Isometry3d& T_base_tree, const Core& core, Result& out) const noexcept {
   if (nodes_.empty() || out.contact) return false;
+  // The core brought into the tree's frame once (not every centre into the base frame); the
+  // witnesses go back at the end.
+  const Eigen::Isometry3d T_tree_base = T_base_tree.inverse(Eigen::Isometry);
+  Core c = core;
+  c.a_mm = T_tree_base * core.a_mm;
+  c.b_mm = T_tree_base * core.b_mm;
+  c.T_base = T_tree_base * core.T_base;
   // A node's spheres are no closer than its bound (the distance from its centre to the core
   // less both radii): nodes that cannot beat the best so far are skipped.
-  const auto lower = [&](const Node& n, Vector3d& centre, Vector3d& on_core) {
-    centre = T_base_tree * n.center_mm;
-    on_core = closest_on_core(c, centre);
-    return (on_core - centre).norm() - n.radius_mm - c.radius_mm;
+  const auto lower = [&](const Node& n) { return (closest_on_core(c, n.center_mm) - n.center_mm).norm() - n.radius_mm - c.radius_mm; };
+  struct Entry {
+    int node;
+    double lower_mm;
   };
-  std::array<int, kMaxDepth + 2> stack;
+  std::array<Entry, kMaxDepth + 2> stack;
   int top = 0;
-  stack[static_cast<size_t>(top++)] = 0;
+  stack[static_cast<size_t>(top++)] = {0, lower(nodes_[0])};
   bool found = false;
-  Vector3d centre, on_core;
+  Result local;
+  local.distance_mm = out.distance_mm;
   while (top > 0) {
-    const Node& n = nodes_[static_cast<size_t>(stack[static_cast<size_t>(--top)])];
-    if (lower(n, centre, on_core) >= out.distance_mm) continue;
+    const Entry e = stack[static_cast<size_t>(--top)];
+    if (e.lower_mm >= local.distance_mm) continue;
+    const Node& n = nodes_[static_cast<size_t>(e.node)];
     if (n.count > 0) {
       for (int i = n.first; i < n.first + n.count; ++i) {
-        const Vector3d s = T_base_tree * centers_mm_[static_cast<size_t>(i)];
+        const Vector3d& s = centers_mm_[static_cast<size_t>(i)];
         const Vector3d q = closest_on_core(c, s);
-        if ((q - s).norm() - radius_mm_ - c.radius_mm >= out.distance_mm) continue;
-        from_core_points(s, q, radius_mm_, c.radius_mm, out);
+        if ((q - s).norm() - radius_mm_ - c.radius_mm >= local.distance_mm) continue;
+        from_core_points(s, q, radius_mm_, c.radius_mm, local);
         found = true;
-        if (out.contact) return true;
+        if (local.contact) break;
       }
+      if (local.contact) break;
       continue;
     }
     // The nearer child last (popped first), so the best falls fast and prunes the other.
-    const Node& l = nodes_[static_cast<size_t>(n.left)];
-    const Node& r = nodes_[static_cast<size_t>(n.right)];
-    Vector3d cl, ql, cr, qr;
-    const double dl = lower(l, cl, ql), dr = lower(r, cr, qr);
-    if (dl < dr) {
-      stack[static_cast<size_t>(top++)] = n.right;
-      stack[static_cast<size_t>(top++)] = n.left;
-    } else {
-      stack[static_cast<size_t>(top++)] = n.left;
-      stack[static_cast<size_t>(top++)] = n.right;
-    }
+    const Entry l{n.left, lower(nodes_[static_cast<size_t>(n.left)])}, r{n.right, lower(nodes_[static_cast<size_t>(n.right)])};
+    const bool left_first = l.lower_mm < r.lower_mm;
+    stack[static_cast<size_t>(top++)] = left_first ? r : l;
+    stack[static_cast<size_t>(top++)] = left_first ? l : r;
   }
-  return found;
+  if (!found) return false;
+  out.distance_mm = local.distance_mm;
+  out.contact = local.contact;
+  out.point_a_mm = T_base_tree * local.point_a_mm;
+  out.point_b_mm = T_base_tree * local.point_b_mm;
+  return true;
 }
 
 bool SphereTree::distance(const Eigen::Isometry3d& T_base_tree, const SphereTree& other, const Eigen::Isometry3d& T_base_other, Result& out) const noexcept {
   if (nodes_.empty() || other.nodes_.empty() || out.contact) return false;
-  struct Pair {
+  // Everything in this tree's frame: only the other's centres move.
+  const Eigen::Isometry3d T = T_base_tree.inverse(Eigen::Isometry) * T_base_other;
+  struct Entry {
     int a, b;
+    double lower_mm;
+  };
+  const auto gap = [&](int a, int b) {
+    const Node& na = nodes_[static_cast<size_t>(a)];
+    const Node& nb = other.nodes_[static_cast<size_t>(b)];
+    return Entry{a, b, (na.center_mm - T * nb.center_mm).norm() - na.radius_mm - nb.radius_mm};
   };
   // Each step replaces a pair by at most two (one side split), so the stack never holds more
   // than the two depths together plus one.
-  std::array<Pair, 2 * kMaxDepth + 4> stack;
+  std::array<Entry, 2 * kMaxDepth + 4> stack;
   int top = 0;
-  stack[static_cast<size_t>(top++)] = {0, 0};
+  stack[static_cast<size_t>(top++)] = gap(0, 0);
   bool found = false;
-  const auto gap = [&](const Node& na, const Node& nb) {
-    return ((T_base_tree * na.center_mm) - (T_base_other * nb.center_mm)).norm() - na.radius_mm - nb.radius_mm;
-  };
-  while (top > 0) {
-    const Pair p = stack[static_cast<size_t>(--top)];
+  Result local;
+  local.distance_mm = out.distance_mm;
+  while (top > 0 && !local.contact) {
+    const Entry p = stack[static_cast<size_t>(--top)];
+    if (p.lower_mm >= local.distance_mm) continue;
     const Node& na = nodes_[static_cast<size_t>(p.a)];
     const Node& nb = other.nodes_[static_cast<size_t>(p.b)];
-    if (gap(na, nb) >= out.distance_mm) continue;
     if (na.count > 0 && nb.count > 0) {
-      for (int i = na.first; i < na.first + na.count; ++i) {
-        const Vector3d sa = T_base_tree * centers_mm_[static_cast<size_t>(i)];
-        for (int j = nb.first; j < nb.first + nb.count; ++j) {
-          const Vector3d sb = T_base_other * other.centers_mm_[static_cast<size_t>(j)];
-          if ((sa - sb).norm() - radius_mm_ - other.radius_mm_ >= out.distance_mm) continue;
-          from_core_points(sa, sb, radius_mm_, other.radius_mm_, out);
+      for (int j = nb.first; j < nb.first + nb.count && !local.contact; ++j) {
+        const Vector3d sb = T * other.centers_mm_[static_cast<size_t>(j)];
+        for (int i = na.first; i < na.first + na.count; ++i) {
+          const Vector3d& sa = centers_mm_[static_cast<size_t>(i)];
+          if ((sa - sb).norm() - radius_mm_ - other.radius_mm_ >= local.distance_mm) continue;
+          from_core_points(sa, sb, radius_mm_, other.radius_mm_, local);
           found = true;
-          if (out.contact) return true;
+          if (local.contact) break;
         }
       }
       continue;
     }
     // Split the larger inner node.
     const bool split_a = nb.count > 0 || (na.count == 0 && na.radius_mm >= nb.radius_mm);
-    Pair first = split_a ? Pair{na.left, p.b} : Pair{p.a, nb.left};
-    Pair second = split_a ? Pair{na.right, p.b} : Pair{p.a, nb.right};
-    const auto pair_gap = [&](const Pair& q) { return gap(nodes_[static_cast<size_t>(q.a)], other.nodes_[static_cast<size_t>(q.b)]); };
-    if (pair_gap(first) < pair_gap(second)) std::swap(first, second);
+    Entry first = split_a ? gap(na.left, p.b) : gap(p.a, nb.left);
+    Entry second = split_a ? gap(na.right, p.b) : gap(p.a, nb.right);
+    if (first.lower_mm < second.lower_mm) std::swap(first, second);
     stack[static_cast<size_t>(top++)] = first;
     stack[static_cast<size_t>(top++)] = second;
   }
-  return found;
+  if (!found) return false;
+  out.distance_mm = local.distance_mm;
+  out.contact = local.contact;
+  out.point_a_mm = T_base_tree * local.point_a_mm;
+  out.point_b_mm = T_base_tree * local.point_b_mm;
+  return true;
 }
 
 }  // namespace telearm::planning::live
