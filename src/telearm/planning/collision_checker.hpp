@@ -3,7 +3,9 @@
 // spheres use our own capsule clearance code (motion/fixtures.hpp), which is faster there
 // (bench/bench_planning.cpp: ~10 % more checks/s among 8 spheres), and checked against FCL in
 // tests/unit/planning. Against boxes our capsule_box_clearance (exact minimisation along the
-// segment) is slower than FCL's GJK (~25 % fewer checks/s), so boxes go through FCL. Const after construction; every query writes into a caller-owned
+// segment) is slower than FCL's GJK (~25 % fewer checks/s), so boxes go through FCL. The live
+// (every control cycle) query goes through our own allocation-free geometry instead
+// (live_geometry.hpp), not FCL. Const after construction; every query writes into a caller-owned
 // CheckerWorkspace (one per thread). Lengths in mm, angles in rad.
 #pragma once
 

@@ -42,7 +42,7 @@ struct CollisionBody {
   double bound_radius_mm = 0;
   std::string source;  // the mesh file it came from, resolved ("" for primitives)
   int triangles = 0;   // meshes
-  // Meshes: a vertex-clustered copy for the live (every control cycle) queries, and how far
+  // Meshes: a vertex-clustered copy for the FCL live path (CheckerOptions::own_live_code off), and how far
   // the true surface may be from it (distances to it minus this never exceed the true ones).
   // Null for primitives (they are their own).
   std::shared_ptr<const fcl::CollisionGeometry<double>> coarse;
