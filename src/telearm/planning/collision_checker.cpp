@@ -332,7 +332,6 @@ Clearance CollisionChecker::own_live_distance(std::span<const double> q, Checker
     const live::SphereTree* tree;
     const Eigen::Isometry3d* T;
     live::Core core;
-    const Geometry* exact;  // FCL's, for a solid against a solid
   };
   const auto measure = [&](const Side& x, const Side& y, PairId id) {
     live::Result t;
@@ -345,27 +344,8 @@ Clearance CollisionChecker::own_live_distance(std::span<const double> q, Checker
     } else if (y.tree) {
       closer = y.tree->distance(*y.T, x.core, t);
       std::swap(t.point_a_mm, t.point_b_mm);
-    } else if (!live::core_distance(x.core, y.core, t)) {
-      // A box or cylinder against a box or cylinder: FCL (allocates; no builtin arm has these).
-      fcl::DistanceRequestd request(true);
-      request.gjk_solver_type = fcl::GST_INDEP;
-      fcl::DistanceResultd result;
-      const double d = fcl::distance(x.exact, *x.T, y.exact, *y.T, request, result);
-      if (d > 0) {
-        t.distance_mm = d;
-        t.contact = false;
-        t.point_a_mm = result.nearest_points[0];
-        t.point_b_mm = result.nearest_points[1];
-      } else {
-        t.distance_mm = 0;
-        t.contact = true;
-        fcl::CollisionRequestd creq(1, true);
-        fcl::CollisionResultd cres;
-        fcl::collide(x.exact, *x.T, y.exact, *y.T, creq, cres);
-        t.point_a_mm = t.point_b_mm = cres.numContacts() > 0 ? cres.getContact(0).pos : Eigen::Vector3d((result.nearest_points[0] + result.nearest_points[1]) / 2);
-      }
-      closer = t.distance_mm < r.distance_mm;
     } else {
+      live::core_distance(x.core, y.core, t);
       closer = t.distance_mm < r.distance_mm;
     }
     if (!closer) return;
@@ -374,7 +354,7 @@ Clearance CollisionChecker::own_live_distance(std::span<const double> q, Checker
   };
   const auto body_side = [&](int b) {
     const Body& body = bodies_[static_cast<size_t>(b)];
-    return Side{body.spheres.get(), &ws.T_base_body[static_cast<size_t>(b)], body.spheres ? live::Core{} : body_core(b, ws), body.exact.get()};
+    return Side{body.spheres.get(), &ws.T_base_body[static_cast<size_t>(b)], body.spheres ? live::Core{} : body_core(b, ws)};
   };
   // A cover's spheres reach up to a diameter past the surface (a centre within a radius of it),
   // so past the body's bounding sphere by as much.
@@ -387,7 +367,7 @@ Clearance CollisionChecker::own_live_distance(std::span<const double> q, Checker
     const Side x = body_side(b);
     for (int o = 0; o < static_cast<int>(objects_.size()) && !r.contact; ++o) {
       const Scene& s = objects_[static_cast<size_t>(o)];
-      const Side y{s.spheres.get(), &s.T_base, s.core, s.geometry.get()};
+      const Side y{s.spheres.get(), &s.T_base, s.core};
       const double lower = (ws.bound_center_mm[k] - s.bound_center_mm).norm() - body.bound_radius_mm - s.bound_radius_mm - slack(x) - slack(y);
       if (lower >= r.distance_mm) continue;
       measure(x, y, {body.link, -1, o});

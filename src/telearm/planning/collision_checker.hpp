@@ -103,9 +103,7 @@ class CollisionChecker {
   /// by the spheres covering them (CollisionBody::spheres), never above the true distance and at
   /// most live_error_mm() below it (contact: possibly touching). Links no joint moves (the base)
   /// are left out: their distance never changes. `jaw`: the gripper jaw's joint value (rad or mm,
-  /// clamped to its limits) for this query; unset or not finite: gripper_value(). A box or
-  /// cylinder link against a box or cylinder obstacle (no builtin arm has one) still goes through
-  /// FCL, which allocates.
+  /// clamped to its limits) for this query; unset or not finite: gripper_value().
   Clearance live_distance(std::span<const double> q, CheckerWorkspace& ws, std::optional<double> jaw = std::nullopt) const noexcept;
   /// How far below the true distance live_distance may be: the largest sum of the two sides'
   /// sphere diameters over the pairs it measures (0 with no mesh anywhere); with own_live_code

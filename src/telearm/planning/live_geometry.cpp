@@ -99,6 +99,213 @@ void from_core_points(const Vector3d& ca, const Vector3d& cb, double ra, double 
 
 bool is_solid(Core::Kind k) noexcept { return k == Core::Kind::box || k == Core::Kind::cylinder; }
 
+// The support point of a box or cylinder core (not grown) in direction d (base frame).
+Vector3d support(const Core& c, const Vector3d& d) noexcept {
+  const Vector3d l = c.T_base.linear().transpose() * d;
+  Vector3d p;
+  if (c.kind == Core::Kind::box) {
+    p = Vector3d(l.x() >= 0 ? c.half_mm.x() : -c.half_mm.x(), l.y() >= 0 ? c.half_mm.y() : -c.half_mm.y(), l.z() >= 0 ? c.half_mm.z() : -c.half_mm.z());
+  } else {
+    const double rho = std::hypot(l.x(), l.y());
+    p = rho > 0 ? Vector3d(l.x() * c.half_mm.x() / rho, l.y() * c.half_mm.x() / rho, 0) : Vector3d::Zero();
+    p.z() = l.z() >= 0 ? c.half_mm.z() : -c.half_mm.z();
+  }
+  return c.T_base * p;
+}
+
+// Ericson 5.1.5 with the barycentric weights of the closest point of triangle abc to the origin.
+void closest_on_triangle_weights(const Vector3d& a, const Vector3d& b, const Vector3d& c, double w[3]) noexcept {
+  const Vector3d ab = b - a, ac = c - a, ap = -a;
+  w[0] = w[1] = w[2] = 0;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0) return void(w[0] = 1);
+  const Vector3d bp = -b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3) return void(w[1] = 1);
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) {
+    const double t = d1 / (d1 - d3);
+    w[0] = 1 - t;
+    w[1] = t;
+    return;
+  }
+  const Vector3d cp = -c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6) return void(w[2] = 1);
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) {
+    const double t = d2 / (d2 - d6);
+    w[0] = 1 - t;
+    w[2] = t;
+    return;
+  }
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+    const double t = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+    w[1] = 1 - t;
+    w[2] = t;
+    return;
+  }
+  const double denom = va + vb + vc;
+  if (!(std::abs(denom) > 0)) return void(w[0] = 1);
+  w[1] = vb / denom;
+  w[2] = vc / denom;
+  w[0] = 1 - w[1] - w[2];
+}
+
+struct SimplexVertex {
+  Vector3d w, a, b;  // w = a - b: a on the first shape, b on the second
+};
+
+// The closest point of the simplex (1-4 vertices) to the origin: reduces it to the vertices
+// that carry it and returns their weights. False when the origin is inside the tetrahedron.
+bool reduce_simplex(std::array<SimplexVertex, 4>& s, int& n, std::array<double, 4>& lambda) noexcept {
+  if (n == 1) {
+    lambda[0] = 1;
+    return true;
+  }
+  if (n == 2) {
+    const Vector3d d = s[1].w - s[0].w;
+    const double len2 = d.squaredNorm();
+    const double t = len2 > 0 ? std::clamp(-s[0].w.dot(d) / len2, 0.0, 1.0) : 0.0;
+    if (t <= 0) {
+      n = 1;
+      lambda[0] = 1;
+    } else if (t >= 1) {
+      s[0] = s[1];
+      n = 1;
+      lambda[0] = 1;
+    } else {
+      lambda[0] = 1 - t;
+      lambda[1] = t;
+    }
+    return true;
+  }
+  const auto keep = [&](const int* idx, const double* w, int m) {
+    std::array<SimplexVertex, 4> out;
+    int k = 0;
+    for (int i = 0; i < m; ++i)
+      if (w[i] > 0) {
+        out[static_cast<size_t>(k)] = s[static_cast<size_t>(idx[i])];
+        lambda[static_cast<size_t>(k)] = w[i];
+        ++k;
+      }
+    if (k == 0) {  // cannot happen (weights sum to 1); keep the first
+      out[0] = s[static_cast<size_t>(idx[0])];
+      lambda[0] = 1;
+      k = 1;
+    }
+    s = out;
+    n = k;
+  };
+  if (n == 3) {
+    double w[3];
+    closest_on_triangle_weights(s[0].w, s[1].w, s[2].w, w);
+    const int idx[3] = {0, 1, 2};
+    keep(idx, w, 3);
+    return true;
+  }
+  // A tetrahedron: the origin inside it, or the closest of the faces it lies outside of.
+  static constexpr int faces[4][4] = {{0, 1, 2, 3}, {0, 1, 3, 2}, {0, 2, 3, 1}, {1, 2, 3, 0}};  // three corners, the opposite one
+  double best = INFINITY;
+  int best_face = -1;
+  double best_w[3] = {1, 0, 0};
+  for (int f = 0; f < 4; ++f) {
+    const Vector3d& a = s[static_cast<size_t>(faces[f][0])].w;
+    const Vector3d& b = s[static_cast<size_t>(faces[f][1])].w;
+    const Vector3d& c = s[static_cast<size_t>(faces[f][2])].w;
+    const Vector3d& d = s[static_cast<size_t>(faces[f][3])].w;
+    const Vector3d nrm = (b - a).cross(c - a);
+    const double side_origin = -a.dot(nrm), side_d = (d - a).dot(nrm);
+    if (side_origin * side_d > 0) continue;  // the origin on the inner side of this face
+    double w[3];
+    closest_on_triangle_weights(a, b, c, w);
+    const double dist2 = (w[0] * a + w[1] * b + w[2] * c).squaredNorm();
+    if (dist2 < best) {
+      best = dist2;
+      best_face = f;
+      std::copy(w, w + 3, best_w);
+    }
+  }
+  if (best_face < 0) {
+    // Inside: the origin's barycentric weights in the tetrahedron.
+    Eigen::Matrix3d m;
+    m << s[1].w - s[0].w, s[2].w - s[0].w, s[3].w - s[0].w;
+    const Vector3d x = m.colPivHouseholderQr().solve(-s[0].w);
+    lambda = {1 - x.sum(), x[0], x[1], x[2]};
+    return false;
+  }
+  keep(faces[best_face], best_w, 3);
+  return true;
+}
+
+// GJK (Gilbert, Johnson, Keerthi) between two solids on their support functions, with a
+// fixed-size simplex. The distance returned is the largest lower bound seen (v.w / |v|), so it is
+// never above the true one; it stops when that is within kGjkRelative of the upper bound |v|.
+constexpr double kGjkRelative = 1e-10;
+constexpr int kGjkIterations = 128;
+void gjk(const Core& A, const Core& B, Result& out) noexcept {
+  std::array<SimplexVertex, 4> s;
+  std::array<double, 4> lambda{1, 0, 0, 0};
+  int n = 1;
+  Vector3d d = B.T_base.translation() - A.T_base.translation();
+  if (d.squaredNorm() == 0) d = Vector3d::UnitX();
+  s[0].a = support(A, d);
+  s[0].b = support(B, -d);
+  s[0].w = s[0].a - s[0].b;
+  Vector3d v = s[0].w;
+  double lower = 0;
+  bool inside = false;
+  for (int it = 0; it < kGjkIterations; ++it) {
+    const double vv = v.squaredNorm();
+    if (vv <= 1e-24) {
+      inside = true;
+      break;
+    }
+    SimplexVertex x;
+    x.a = support(A, -v);
+    x.b = support(B, v);
+    x.w = x.a - x.b;
+    const double vw = v.dot(x.w);
+    if (vw > 0) lower = std::max(lower, vw / std::sqrt(vv));
+    if (vv - vw <= kGjkRelative * vv) break;
+    const std::array<SimplexVertex, 4> s_before = s;
+    const std::array<double, 4> lambda_before = lambda;
+    const int n_before = n;
+    s[static_cast<size_t>(n++)] = x;
+    if (!reduce_simplex(s, n, lambda)) {
+      // The origin in the tetrahedron: contact, unless a lower bound above 0 was seen (a
+      // separating direction: then the tetrahedron is a flat one misjudged by rounding, and
+      // the last simplex stands).
+      if (lower > 0) {
+        s = s_before;
+        lambda = lambda_before;
+        n = n_before;
+      } else {
+        inside = true;
+      }
+      break;
+    }
+    v = Vector3d::Zero();
+    for (int i = 0; i < n; ++i) v += lambda[static_cast<size_t>(i)] * s[static_cast<size_t>(i)].w;
+  }
+  Vector3d pa = Vector3d::Zero(), pb = Vector3d::Zero();
+  for (int i = 0; i < n; ++i) {
+    pa += lambda[static_cast<size_t>(i)] * s[static_cast<size_t>(i)].a;
+    pb += lambda[static_cast<size_t>(i)] * s[static_cast<size_t>(i)].b;
+  }
+  if (inside || lower <= 0) {
+    out.distance_mm = 0;
+    out.contact = true;
+    out.point_a_mm = out.point_b_mm = (pa + pb) / 2;  // the weights put pa = pb in both
+    return;
+  }
+  out.distance_mm = lower;
+  out.contact = false;
+  out.point_a_mm = pa;
+  out.point_b_mm = pb;
+}
+
 }  // namespace
 
 Vector3d closest_on_core(const Core& c, const Vector3d& p) noexcept {
@@ -125,7 +332,10 @@ Vector3d closest_on_core(const Core& c, const Vector3d& p) noexcept {
 
 bool core_distance(const Core& a, const Core& b, Result& out) noexcept {
   using K = Core::Kind;
-  if (is_solid(a.kind) && is_solid(b.kind)) return false;
+  if (is_solid(a.kind) && is_solid(b.kind)) {
+    gjk(a, b, out);
+    return true;
+  }
   if (a.kind == K::point) {
     from_core_points(a.a_mm, closest_on_core(b, a.a_mm), a.radius_mm, b.radius_mm, out);
     return true;

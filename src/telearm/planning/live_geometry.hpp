@@ -40,7 +40,10 @@ struct Result {
 /// against a box or cylinder by golden-section minimisation of the point-core distance along it
 /// (convex in the segment parameter) with a fixed count of kGoldenSteps, which brackets the
 /// minimiser within 0.618^kGoldenSteps of the segment's length (< 1e-9 mm for segments under
-/// 10 m). False (nothing written) for a box or cylinder against a box or cylinder.
+/// 10 m). A box or cylinder against a box or cylinder by GJK on their support functions
+/// (fixed-size simplex, at most 128 iterations): the distance reported is GJK's lower bound,
+/// never above the true one, within 1e-10 of it relative when it converges. Always true (the
+/// return value says the pair was measured).
 bool core_distance(const Core& a, const Core& b, Result& out) noexcept;
 inline constexpr int kGoldenSteps = 64;
 

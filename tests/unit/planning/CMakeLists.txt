@@ -9,3 +9,4 @@ endif()
 telearm_test(telearm_live_no_allocation_tests LABELS unit SOURCES live_no_allocation_test.cpp ${PROJECT_SOURCE_DIR}/tests/support/allocation_counter.cpp
   LIBS telearm_planning)
 target_include_directories(telearm_live_no_allocation_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
+target_compile_definitions(telearm_live_no_allocation_tests PRIVATE TELEARM_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")

@@ -111,6 +111,7 @@ const char* name(Core::Kind k) {
 struct Combination {
   Core::Kind a, b;
   double tolerance_mm;  // FCL's GJK (boxes, cylinders) answers within its own tolerance
+  double surface_mm = 1e-6;  // how far off its surface a witness may be (ours by GJK: a chord of a cylinder's rim)
 };
 
 TEST(LiveGeometry, PrimitiveDistancesMatchFcl) {
@@ -119,13 +120,14 @@ TEST(LiveGeometry, PrimitiveDistancesMatchFcl) {
       {K::point, K::point, 1e-6},     {K::point, K::segment, 1e-6}, {K::point, K::box, 1e-4},     {K::point, K::cylinder, 1e-4},
       {K::segment, K::segment, 1e-6}, {K::segment, K::box, 1e-4},   {K::segment, K::cylinder, 1e-4}, {K::box, K::segment, 1e-4},
       {K::cylinder, K::point, 1e-4},
+      {K::box, K::box, 1e-4, 1e-4},     {K::box, K::cylinder, 1e-3, 1e-3}, {K::cylinder, K::cylinder, 1e-3, 1e-3},
   };
   std::mt19937_64 rng(0x1e0de);
   fcl::DistanceRequestd request(true);
   request.gjk_solver_type = fcl::GST_INDEP;
   request.distance_tolerance = 1e-10;
   for (const Combination& cmb : combinations) {
-    int apart = 0, touching = 0;
+    int apart = 0, touching = 0, fcl_above = 0;
     double worst = 0;
     for (int k = 0; k < 2000; ++k) {
       const Shape a = make(cmb.a, rng, 120), b = make(cmb.b, rng, 120);
@@ -148,25 +150,30 @@ TEST(LiveGeometry, PrimitiveDistancesMatchFcl) {
       fcl::DistanceResultd res;
       const double d = fcl::distance(a.fcl.get(), a.T, b.fcl.get(), b.T, request, res);
       EXPECT_FALSE(ours.contact) << what << ": FCL " << d << " mm apart";
-      EXPECT_NEAR(ours.distance_mm, d, cmb.tolerance_mm) << what;
-      worst = std::max(worst, std::abs(ours.distance_mm - d));
-      EXPECT_NEAR(sdf(a, ours.point_a_mm), 0, 1e-6) << what << ": witness a off its surface";
-      EXPECT_NEAR(sdf(b, ours.point_b_mm), 0, 1e-6) << what << ": witness b off its surface";
-      EXPECT_NEAR((ours.point_a_mm - ours.point_b_mm).norm(), ours.distance_mm, 1e-9) << what;
+      const bool by_gjk = cmb.a != K::point && cmb.a != K::segment && cmb.b != K::point && cmb.b != K::segment;
+      if (by_gjk && ours.distance_mm < d - cmb.tolerance_mm) {
+        // FCL's own GJK stops early now and then (its answer above the truth); ours is then
+        // proved by its witnesses: a point of each shape (below) as far apart as ours says.
+        ++fcl_above;
+      } else {
+        EXPECT_NEAR(ours.distance_mm, d, cmb.tolerance_mm) << what;
+        worst = std::max(worst, std::abs(ours.distance_mm - d));
+      }
+      EXPECT_NEAR(sdf(a, ours.point_a_mm), 0, cmb.surface_mm) << what << ": witness a off its surface";
+      EXPECT_NEAR(sdf(b, ours.point_b_mm), 0, cmb.surface_mm) << what << ": witness b off its surface";
+      EXPECT_LE(sdf(a, ours.point_a_mm), 1e-9 + (by_gjk ? 1e-9 : cmb.surface_mm)) << what << ": witness a outside its shape";
+      EXPECT_LE(sdf(b, ours.point_b_mm), 1e-9 + (by_gjk ? 1e-9 : cmb.surface_mm)) << what << ": witness b outside its shape";
+      EXPECT_NEAR((ours.point_a_mm - ours.point_b_mm).norm(), ours.distance_mm, std::max(1e-9, cmb.surface_mm)) << what;
+      // Never above the truth: FCL's own answer may sit a tolerance above it, not below.
+      EXPECT_LE(ours.distance_mm, d + cmb.tolerance_mm) << what;
       // Never above FCL's beyond the tolerance in either direction: ours is the minimiser.
       if (HasFailure()) return;
     }
     EXPECT_GT(apart, 200) << name(cmb.a) << "-" << name(cmb.b);
+    EXPECT_LE(fcl_above, apart / 50) << name(cmb.a) << "-" << name(cmb.b) << ": FCL above ours that often";
     EXPECT_GT(touching, 50) << name(cmb.a) << "-" << name(cmb.b);
-    std::cout << name(cmb.a) << "-" << name(cmb.b) << ": " << apart << " apart, " << touching << " touching, worst |ours - FCL| " << worst << " mm\n";
+    std::cout << name(cmb.a) << "-" << name(cmb.b) << ": " << apart << " apart, " << touching << " touching, worst |ours - FCL| " << worst << " mm, FCL above ours (its GJK stopping early) " << fcl_above << "\n";
   }
-}
-
-TEST(LiveGeometry, SolidAgainstSolidIsLeftToTheCaller) {
-  std::mt19937_64 rng(7);
-  Result r;
-  EXPECT_FALSE(core_distance(make(Core::Kind::box, rng, 50).core, make(Core::Kind::cylinder, rng, 50).core, r));
-  EXPECT_EQ(r.distance_mm, INFINITY);
 }
 
 TEST(LiveGeometry, SphereCoverHoldsTheSurfaceWithinItsError) {

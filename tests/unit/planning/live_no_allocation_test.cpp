@@ -110,6 +110,23 @@ TEST(LiveDistanceNoAllocation, So101AmongASphereABoxACylinderAndATable) {
   expect_within_bound(checker, qs, live, false);
 }
 
+TEST(LiveDistanceNoAllocation, Ur5CylindersAmongABoxAndACylinder) {
+  // Cylinder links against a box and a cylinder: the solid-solid pairs (GJK of our own).
+  const RobotModel robot = load_urdf_model(std::string(TELEARM_TEST_DATA_DIR) + "/ur5.urdf");
+  Eigen::Isometry3d T_cyl = Eigen::Isometry3d::Identity();
+  T_cyl.translation() = Eigen::Vector3d(-300, 300, 300);
+  const CollisionChecker checker(CollisionModel::build(robot), {{"crate", box_between(Eigen::Vector3d(250, -350, 0), Eigen::Vector3d(500, -100, 300))},
+                                                                {"post", CylinderObstacle{T_cyl, 60, 600}}});
+  const auto qs = random_configurations(robot, 0x0e5, 64);
+  std::vector<Clearance> live;
+  const Count c = count_live(checker, qs, live);
+  EXPECT_EQ(c.allocations, 0) << "live_distance allocated on the UR5";
+  EXPECT_GT(c.apart, 5);
+  std::cout << "UR5: " << c.allocations << " allocations over 64 queries (" << c.contacts << " in contact, " << c.apart << " apart)\n";
+  expect_within_bound(checker, qs, live, true);
+  EXPECT_EQ(checker.live_error_mm(), 0) << "no mesh: every pair exact";
+}
+
 TEST(LiveDistanceNoAllocation, TheFclPathItReplacesDoesAllocate) {
   // The peer the bench compares with: the counter sees FCL's allocations (so a 0 above means
   // something).
