@@ -216,7 +216,7 @@ TEST(LiveGeometry, SphereCoverHoldsTheSurfaceWithinItsError) {
     Core probe;
     probe.a_mm = Vector3d(u(rng), u(rng), u(rng)) * 150;
     probe.radius_mm = 2;
-    if (sdf(s, probe.a_mm) < 5) continue;
+    if (sdf(s, probe.a_mm) < probe.radius_mm + tree.error_mm() + 1) continue;  // apart from every sphere
     double brute = INFINITY;
     for (const Vector3d& c : tree.centers_mm()) brute = std::min(brute, (c - probe.a_mm).norm() - tree.sphere_radius_mm() - 2);
     Result r;
