@@ -5,10 +5,12 @@
 // checked against an independent checker: FCL alone (own_capsule_code off) on the same
 // collision model, with no padding.
 #include "telearm/station/station.hpp"
+#include "telearm/station/station_planning.hpp"
 
 #include "telearm/kinematics/forward_kinematics.hpp"
 #include "telearm/kinematics/rotation.hpp"
 #include "telearm/model/builtin_models.hpp"
+#include "telearm/model/urdf_import.hpp"
 #include "telearm/planning/collision_checker.hpp"
 #include "telearm/planning/collision_model.hpp"
 
@@ -543,6 +545,49 @@ TEST_F(StationPlanning, MeshAndCylinderObstaclesAreAvoided) {
   json bad = send({{"type", "scene_add"}, {"item", {{"kind", "keep_out_mesh"}, {"vertices_mm", {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}}, {"triangles", {{0, 1, 3}}}}}});
   EXPECT_EQ(bad.value("code", ""), "bad_message");
   EXPECT_NE(bad.value("error", "").find("\"triangles\"[0]"), std::string::npos) << bad.dump();
+}
+
+
+// The guard measures the jaw the station commands (set_jaw with GripperJoint::value_at of the
+// opening, as station.cpp does every cycle): on the SO-101 a ball just past the open jaw's tip is
+// in contact with the jaw open and far with it closed, and a change of jaw drops the cached answer.
+TEST(StationGuard, MeasuresTheCommandedJaw) {
+  const RobotModel robot = load_urdf_model(builtin_model_urdf_path("so101"));
+  ASSERT_TRUE(robot.gripper());
+  const GripperJoint& g = *robot.gripper();
+  const auto model = planning::CollisionModel::build(robot);
+  const std::vector<double> q(static_cast<size_t>(robot.dof()), 0.0);
+  // The jaw's sphere-cover point that moves most between closed and open.
+  FkWorkspace fk(robot);
+  forward_kinematics(robot, q, fk);
+  std::vector<Eigen::Isometry3d> closed(static_cast<size_t>(model->bodies())), open(closed.size());
+  model->body_poses(fk, g.value_at(0), closed);
+  model->body_poses(fk, g.value_at(1), open);
+  Eigen::Vector3d tip = Eigen::Vector3d::Zero();
+  double moved = 0;
+  size_t k = 0;
+  for (const planning::CollisionLink& l : model->links())
+    for (const planning::CollisionBody& b : l.bodies) {
+      if (l.placement == planning::LinkPlacement::jaw && b.spheres)
+        for (const Eigen::Vector3d& c : b.spheres->centers_mm())
+          if (const double m = (open[k] * c - closed[k] * c).norm(); m > moved) {
+            moved = m;
+            tip = open[k] * c;
+          }
+      ++k;
+    }
+  ASSERT_GT(moved, 20);
+  detail::CollisionGuard guard(std::make_shared<const planning::CollisionChecker>(
+      model, std::vector<planning::Obstacle>{{"pebble", planning::SphereObstacle{tip, 4}}}));
+  guard.set_jaw(g.value_at(0));
+  const double at_closed = guard.clearance_mm(q);
+  guard.set_jaw(g.value_at(1));
+  const planning::Clearance at_open = guard.clearance_at(q);  // same q: the cache must not answer
+  EXPECT_GT(at_closed, 20) << "the pebble is far from the closed jaw";
+  EXPECT_TRUE(at_open.contact) << "the pebble overlaps the open jaw's tip: " << at_open.distance_mm << " mm";
+  EXPECT_EQ(at_open.distance_mm, 0);
+  guard.set_jaw(std::nullopt);  // the checker's own jaw (closed)
+  EXPECT_EQ(guard.clearance_mm(q), at_closed);
 }
 
 }  // namespace
