@@ -25,7 +25,7 @@ TEST(LiveDistance, NeverExceedsTheExactDistanceOnTheSo101Meshes) {
   const RobotModel robot = load_urdf_model(builtin_model_urdf_path("so101"));
   const auto model = CollisionModel::build(robot);
   double coarse_error = 0;
-  int coarse_triangles = 0, triangles = 0;
+  int coarse_triangles = 0, triangles = 0, spheres = 0;
   for (const CollisionLink& l : model->links())
     for (const CollisionBody& b : l.bodies) {
       if (b.kind != BodyKind::mesh) continue;
@@ -33,6 +33,8 @@ TEST(LiveDistance, NeverExceedsTheExactDistanceOnTheSo101Meshes) {
       coarse_error = std::max(coarse_error, b.coarse_error_mm);
       coarse_triangles += b.coarse_triangles;
       triangles += b.triangles;
+      ASSERT_TRUE(b.spheres) << b.source;
+      spheres += b.spheres->spheres();
     }
   EXPECT_LT(coarse_triangles, triangles / 2) << "the coarse meshes are what makes the live query fast";
   std::mt19937_64 rng(0x11fe);
@@ -107,7 +109,7 @@ TEST(LiveDistance, NeverExceedsTheExactDistanceOnTheSo101Meshes) {
   EXPECT_GT(near, 5);
   EXPECT_LE(worst_gap, bound + 1e-6) << "the live distance is within its error bound of the exact one";
   std::cout << "live vs exact on the SO-101: " << compared << " compared (" << near << " within 50 mm), worst gap " << worst_gap
-            << " mm (bound " << bound << ", coarse meshes' " << coarse_error << "), " << coarse_triangles << " of " << triangles << " triangles, live "
+            << " mm (bound " << bound << ", coarse meshes' " << coarse_error << "), " << spheres << " spheres over " << triangles << " triangles, live "
             << live_time.count() * 1e3 << " ms, exact " << exact_time.count() * 1e3 << " ms in all\n";
 }
 
