@@ -14,8 +14,9 @@ telearm_warnings(telearm_planning)
 # 320k triangles, the distance traversals) run in every mesh-loading test are built at -O2 and
 # without UBSan's checks (ASan's stay): UBSan's checks keep Eigen's fixed-size expressions inside
 # FCL from being inlined, and loading the SO-101's meshes took 16 s a test at -O1 and 12 s at -O2
-# with them, 4.1 s without (CollisionModel.So101LoadsItsStlMeshes). The rest of planning/ and
-# every caller keep both sanitizers.
+# with them, 4.1 s without (CollisionModel.So101LoadsItsStlMeshes). live_geometry.cpp likewise:
+# covering the SO-101's meshes with 72k spheres took that test from 4.1 to 16.2 s at -O1 with
+# UBSan. The rest of planning/ and every caller keep both sanitizers.
 if(TELEARM_SANITIZE)
-  set_source_files_properties(collision_model.cpp collision_checker.cpp PROPERTIES COMPILE_OPTIONS "-O2;-fno-sanitize=undefined")
+  set_source_files_properties(collision_model.cpp collision_checker.cpp live_geometry.cpp PROPERTIES COMPILE_OPTIONS "-O2;-fno-sanitize=undefined")
 endif()
