@@ -1098,7 +1098,10 @@ e2e('clean tour: every panel pressed, Play and Replay move the arm, no error any
   assert.deepEqual(objs.map((o) => o.shape).sort(), ['box', 'cylinder', 'sphere']);
   for (const o of objs) assert.ok(dist(o.position_mm, at) < 1, `${o.id} not at the tool`);
   await tid(page, 'grasp').click();
-  await waitFor(page, () => document.querySelector('[data-testid="grasped"]').textContent !== 'none', null, 3000, 'an object grasped');
+  // The panel and the station agree (a state built before the reply may arrive after it: the
+  // panel does not let it flash the old value back).
+  await waitFor(page, () => { const t = document.querySelector('[data-testid="grasped"]').textContent; return t !== 'none' && window.telearm.lastState.grasped === t; },
+    null, 3000, 'an object grasped, the panel and the state agreeing');
   const held = await tid(page, 'grasped').innerText();
   assert.ok(objs.some((o) => o.id === held), `grasped ${held}`);
   await setMode(page, 'direct');

@@ -17,8 +17,16 @@ export class ObjectsPanel {
     $('add-obj-box').onclick = addObj('box');
     $('add-obj-sphere').onclick = addObj('sphere');
     $('add-obj-cylinder').onclick = addObj('cylinder');
-    $('grasp').onclick = async () => { const r = await app.send({ type: 'grasp' }); if (r.ok) this.setGrasped(typeof r.grasped === 'string' ? r.grasped : null); };
-    $('release').onclick = async () => { const r = await app.send({ type: 'release' }); if (r.ok) this.setGrasped(null); };
+    $('grasp').onclick = async () => { const r = await app.send({ type: 'grasp' }); if (r.ok) this.fromReply(typeof r.grasped === 'string' ? r.grasped : null); };
+    $('release').onclick = async () => { const r = await app.send({ type: 'release' }); if (r.ok) this.fromReply(null); };
+  }
+
+  /** A state built before the reply can arrive after it: for a moment after a grasp or release
+   *  reply, a state that disagrees with it is taken as older (it would flash the old value). */
+  private replyUntil = 0;
+  private fromReply(id: string | null): void {
+    this.replyUntil = performance.now() + 500;
+    this.setGrasped(id);
   }
 
   private setGrasped(id: string | null): void { this.grasped = id; $('grasped').textContent = id ?? 'none'; this.app.view.setGrasped(id); }
@@ -30,6 +38,8 @@ export class ObjectsPanel {
   }
 
   render(st: StateMsg): void {
-    if (st.grasped !== undefined && st.grasped !== this.grasped) this.setGrasped(st.grasped);
+    if (st.grasped === undefined || st.grasped === this.grasped) { this.replyUntil = 0; return; }
+    if (performance.now() < this.replyUntil) return;
+    this.setGrasped(st.grasped);
   }
 }
