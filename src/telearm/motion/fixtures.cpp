@@ -1,6 +1,8 @@
 // Virtual fixtures (see fixtures.hpp for the contract).
 #include "telearm/motion/fixtures.hpp"
 
+#include "telearm/motion/golden_section.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
@@ -181,25 +183,7 @@ double capsule_box_clearance(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
   // The distance from a point on the segment to a convex box is convex in the segment
   // parameter: golden-section search finds its minimum to 1e-12 of the segment length.
   auto f = [&](double t) { return point_box_distance(a + t * (b - a), box.min, box.max); };
-  double lo = 0, hi = 1;
-  const double g = (std::sqrt(5.0) - 1) / 2;
-  double x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo), f1 = f(x1), f2 = f(x2);
-  for (int i = 0; i < 80; ++i) {
-    if (f1 <= f2) {
-      hi = x2;
-      x2 = x1;
-      f2 = f1;
-      x1 = hi - g * (hi - lo);
-      f1 = f(x1);
-    } else {
-      lo = x1;
-      x1 = x2;
-      f1 = f2;
-      x2 = lo + g * (hi - lo);
-      f2 = f(x2);
-    }
-  }
-  return std::min({f(0), f(1), f1, f2}) - r;
+  return golden_section_min(f, 80).f - r;
 }
 
 }  // namespace telearm::motion

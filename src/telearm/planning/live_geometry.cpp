@@ -1,6 +1,8 @@
 // The live query's own distances and sphere covers (see live_geometry.hpp).
 #include "telearm/planning/live_geometry.hpp"
 
+#include "telearm/motion/golden_section.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
@@ -358,30 +360,8 @@ bool core_distance(const Core& a, const Core& b, Result& out) noexcept {
   const Core& solid = seg_first ? b : a;
   const Vector3d d = seg.b_mm - seg.a_mm;
   const auto f = [&](double t) { return (closest_on_core(solid, seg.a_mm + t * d) - (seg.a_mm + t * d)).squaredNorm(); };
-  constexpr double g = 0.6180339887498949;
-  double lo = 0, hi = 1, x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo), f1 = f(x1), f2 = f(x2);
-  for (int i = 0; i < kGoldenSteps; ++i) {
-    if (f1 <= f2) {
-      hi = x2;
-      x2 = x1;
-      f2 = f1;
-      x1 = hi - g * (hi - lo);
-      f1 = f(x1);
-    } else {
-      lo = x1;
-      x1 = x2;
-      f1 = f2;
-      x2 = lo + g * (hi - lo);
-      f2 = f(x2);
-    }
-  }
-  // The ends too: golden section never evaluates them, and the minimum is often there.
-  double t = f1 <= f2 ? x1 : x2, ft = std::min(f1, f2);
-  for (double e : {0.0, 1.0})
-    if (const double fe = f(e); fe < ft) {
-      t = e;
-      ft = fe;
-    }
+  const motion::LineMinimum m = motion::golden_section_min(f, kGoldenSteps);
+  const double t = m.t;
   const Vector3d ps = seg.a_mm + t * d;
   const Vector3d pc = closest_on_core(solid, ps);
   if (seg_first) from_core_points(ps, pc, seg.radius_mm, solid.radius_mm, out);
