@@ -455,7 +455,10 @@ TEST_F(StationInput, PhoneThatJumpsIsLetGoOfAndMustBePressedAgain) {
   EXPECT_FALSE(stream_until(yaw, 0, true, [](const StationSnapshot& x) { return x.input_engaged; }, 400ms));
   EXPECT_LT(Eigen::AngleAxisd(R(station->snapshot()) * R(let_go).transpose()).angle(), 6 * kDeg) << "turned toward the jump";
   // Let go and pressed again: engaged from where the phone is now.
-  ASSERT_TRUE(stream_until(yaw, 0, false, [](const StationSnapshot& x) { return !x.input_engaged; }, 1s));
+  // (Let go for a few control cycles: the loop reads the newest sample once a cycle, so a
+  // release shorter than a cycle is not seen, as with a real button.)
+  const std::uint64_t released_at = station->snapshot().seq;
+  ASSERT_TRUE(stream_until(yaw, 0, false, [&](const StationSnapshot& x) { return !x.input_engaged && x.seq > released_at + 3; }, 2s));
   ASSERT_TRUE(stream_until(yaw, 0, true, [](const StationSnapshot& x) { return x.input_engaged; }, 3s)) << station->snapshot().input_reason.data();
 }
 

@@ -302,6 +302,7 @@ void Station::tick(double now, double dt) {
     motion::OperatorInput none;
     if (input_engaged_) input_disengage(none, now, "not armed (disarmed, e-stopped or the link lost)");
     input_tick(now, dt, none, false);
+    settle_jaw();
     active_.has_input = false;
     playback_ = PlaybackState::idle;
     had_motion_since_arm_ = false;
@@ -321,6 +322,7 @@ void Station::tick(double now, double dt) {
       active_.has_input = false;
     }
     input_tick(now, dt, in, true);  // a device source that drives replaces the input
+    settle_jaw();
     switch (play) {
       case Inbox::PlayCommand::start:
         if (plan_) {
@@ -379,8 +381,6 @@ void Station::tick(double now, double dt) {
     // A checked path keeps its own timing (slowing it would let the player run ahead and the
     // arm cut its corners); the guard still stops it before contact.
     if (guard_) servo_->set_guard_slowing(!(playback_ != PlaybackState::idle && plan_ && plan_->checked));
-    // The guard measures the jaw where it is commanded (an open jaw reaches farther).
-    if (guard_ && model_.gripper()) guard_->set_jaw(model_.gripper()->value_at(active_.gripper_open));
     step = servo_->step(in, dt, now);
     if (playback_ == PlaybackState::playing && plan_ && playback_t_ >= plan_->duration_s &&
         (step.status == motion::StepStatus::holding || step.status == motion::StepStatus::limit_reached ||
@@ -392,10 +392,6 @@ void Station::tick(double now, double dt) {
 
   // 4. Pulses to the device (latest-value; the backend never blocks the loop).
   const auto q_cmd = servo_->q_commanded();
-  // The leader's gripper drives the jaw while it follows, and keeps it there after, until the
-  // operator's next gripper command (so disengaging never snaps the jaw back).
-  if (jaw_from_leader_ && !input_engaged_ && inbox_gripper_ != jaw_inbox_at_release_) jaw_from_leader_ = false;
-  if (jaw_from_leader_) active_.gripper_open = jaw_leader_open_;
   const double grip_deg = options_.gripper_closed_servo_deg +
                           active_.gripper_open * (options_.gripper_open_servo_deg - options_.gripper_closed_servo_deg);
   if (armed) {
@@ -461,7 +457,6 @@ void Station::tick(double now, double dt) {
   }
   if (guard_) {
     const auto t_guard = Clock::now();
-    if (model_.gripper()) guard_->set_jaw(model_.gripper()->value_at(active_.gripper_open));  // the leader may have moved it
     const planning::Clearance& c = guard_->clearance_at(q_cmd);
     work_.clearance_mm = c.distance_mm;
     work_.clearance_contact = c.contact;

@@ -250,6 +250,9 @@ class Station final : public server::StationApi {
   /// servo's input for this cycle, or none. Engages, disengages and fills work_'s input fields.
   void input_tick(double now_s, double dt_s, motion::OperatorInput& in, bool armed);
   void input_disengage(motion::OperatorInput& in, double now_s, std::string_view why) noexcept;
+  /// After input_tick, before the servo's step: the cycle's jaw opening (the leader's gripper
+  /// while it drives it) and the clearance guard's jaw there, once a cycle.
+  void settle_jaw() noexcept;
   /// Browser messages that move the arm are refused while another source drives.
   void require_browser_drives(std::string_view type) const;
 

@@ -5,6 +5,7 @@
 #include "telearm/station/station.hpp"
 
 #include "telearm/station/station_internal.hpp"
+#include "telearm/station/station_planning.hpp"
 
 #include <fmt/format.h>
 
@@ -208,6 +209,15 @@ void Station::input_tick(double now, double dt, motion::OperatorInput& in, bool 
   work_.input_status = !input_engaged_ ? input::FollowStatus::disengaged : smp.joints ? follower_.status() : input::FollowStatus::following;
   work_.input_stale = !fresh;
   work_.input_clutch_seen = seen_clutch_request_;
+}
+
+void Station::settle_jaw() noexcept {
+  // The leader's gripper drives the jaw while it follows, and keeps it there after, until the
+  // operator's next gripper command (so disengaging never snaps the jaw back).
+  if (jaw_from_leader_ && !input_engaged_ && inbox_gripper_ != jaw_inbox_at_release_) jaw_from_leader_ = false;
+  if (jaw_from_leader_) active_.gripper_open = jaw_leader_open_;
+  // The cycle's jaw is settled: the guard measures it there (an open jaw reaches farther).
+  if (guard_ && model_.gripper()) guard_->set_jaw(model_.gripper()->value_at(active_.gripper_open));
 }
 
 void Station::require_browser_drives(std::string_view type) const {
