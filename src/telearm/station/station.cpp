@@ -554,11 +554,14 @@ void Station::post_input(const motion::OperatorInput& in, std::uint64_t epoch) {
   inbox_.has_input = true;
 }
 
-void Station::post_stop() {
+void Station::post_stop(std::string_view reason) {
   std::lock_guard lock(inbox_mu_);
   inbox_.has_input = false;
   inbox_.play = Inbox::PlayCommand::stop;
   inbox_.stop_generation += 1;
+  const std::size_t n = std::min(reason.size(), inbox_.play_reason.size() - 1);
+  std::copy_n(reason.data(), n, inbox_.play_reason.data());
+  inbox_.play_reason[n] = '\0';
 }
 
 void Station::on_lease_lost() { post_stop(); }

@@ -275,7 +275,7 @@ class Station final : public server::StationApi {
   void start_plan(std::string_view type, std::shared_ptr<Plan> plan, double speed, std::uint64_t epoch, Mode mode = Mode::trajectory);
   /// Posts a motion input; throws CommandError "voided" when an e-stop came since `epoch`.
   void post_input(const motion::OperatorInput& in, std::uint64_t epoch);
-  void post_stop();
+  void post_stop(std::string_view reason = {});  // reason: when the station itself stops a playback (the state's trajectory.reason)
   void estop_loop();  // the e-stop thread: ESTOP to the device, confirmations, the event
   // A scene edit while a checked path plays: the path ahead checked against the new scene, and
   // the playback stopped (decelerating where it is) when it collides, saying why.

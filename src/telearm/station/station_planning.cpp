@@ -297,13 +297,7 @@ void Station::recheck_started_path(const planning::CollisionChecker& checker) {
   if (planning::path_valid(checker, ws, ahead, 0.1 * kDeg, &why)) return;
   const std::string text = fmt::format("the scene changed: the planned path ahead collides ({}); stopped where it was: plan again",
                                        checker.describe(why, {}));
-  std::lock_guard lock(inbox_mu_);
-  inbox_.has_input = false;
-  inbox_.play = Inbox::PlayCommand::stop;
-  inbox_.stop_generation += 1;
-  const std::size_t n = std::min(text.size(), inbox_.play_reason.size() - 1);
-  std::copy_n(text.data(), n, inbox_.play_reason.data());
-  inbox_.play_reason[n] = '\0';
+  post_stop(text);
 }
 
 json Station::ik_branches_command(const api::IkBranches& c) {
